@@ -1,0 +1,15 @@
+//! # teleop-net: the link, without I/O
+//!
+//! What the two sites exchange and how it survives the internet: the wire format,
+//! Communication Signal Management, wave-integral transmission with its energy
+//! filter, the channel energy observer and a deterministic link emulator.
+//!
+//! Everything here is sans-IO (quinn-proto is the model): time is an argument, no
+//! function reads a clock or a socket, and all randomness comes from a seed. The
+//! site crates wrap these state machines with Zenoh and real clocks; the lab runs
+//! them in virtual time.
+//!
+//! Not here: anything about robots (this crate moves vectors of wave values), and
+//! sockets or Zenoh sessions (the sites' transport shells).
+
+pub mod fixed;
