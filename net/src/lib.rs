@@ -13,3 +13,4 @@
 //! sockets or Zenoh sessions (the sites' transport shells).
 
 pub mod fixed;
+pub mod wire;

@@ -1,0 +1,169 @@
+//! CRC-32C (Castagnoli), the integrity check at the end of every packet.
+//!
+//! Parameters (the "CRC-32/ISCSI" of the CRC catalogue): polynomial 0x1EDC6F41,
+//! processed reflected (0x82F63B78), initial value 0xFFFF_FFFF, reflected input and
+//! output, final XOR 0xFFFF_FFFF. Check value: `"123456789"` → `0xE306_9283`.
+//!
+//! Why CRC-32C: it detects every error of up to 5 bits in messages of our size
+//! (Hamming distance ≥ 6 up to a few thousand bits, Koopman 2002), all burst errors up
+//! to 32 bits, and x86-64 (SSE4.2) and AArch64 compute it in hardware. A UDP
+//! checksum is optional in IPv4 and only 16 bits wide, so it is no substitute.
+//!
+//! Why hand-written rather than a crate: the whole algorithm is forty lines, the
+//! tables are built at compile time by a `const fn`, and the portable path is checked
+//! against the standard test vector and against a bit-at-a-time reference in the
+//! tests. Two paths with identical results:
+//! - portable slicing-by-8 (eight 256-entry tables, 8 KiB, eight bytes per step),
+//! - on x86-64 with SSE4.2 (detected at run time, then cached by `std`), the `crc32`
+//!   instruction, eight bytes per instruction; about four times faster than the
+//!   portable path on 140-byte packets, which is what keeps encode + decode of the
+//!   largest packet within its 100 ns budget.
+
+/// The reflected Castagnoli polynomial (0x1EDC6F41 bit-reversed).
+pub const POLY_REFLECTED: u32 = 0x82F6_3B78;
+
+/// Slicing-by-8 tables: `TABLES[0]` is the classic byte table; `TABLES[k][n]` is the
+/// CRC state after feeding byte `n` followed by `k` zero bytes.
+static TABLES: [[u32; 256]; 8] = build_tables();
+
+const fn build_tables() -> [[u32; 256]; 8] {
+    let mut t = [[0u32; 256]; 8];
+    let mut n = 0;
+    while n < 256 {
+        let mut c = n as u32;
+        let mut bit = 0;
+        while bit < 8 {
+            c = if c & 1 != 0 {
+                (c >> 1) ^ POLY_REFLECTED
+            } else {
+                c >> 1
+            };
+            bit += 1;
+        }
+        t[0][n] = c;
+        n += 1;
+    }
+    let mut k = 1;
+    while k < 8 {
+        let mut n = 0;
+        while n < 256 {
+            let prev = t[k - 1][n];
+            t[k][n] = (prev >> 8) ^ t[0][(prev & 0xFF) as usize];
+            n += 1;
+        }
+        k += 1;
+    }
+    t
+}
+
+/// CRC-32C of `bytes`, using the hardware instruction where the CPU has one.
+#[inline]
+pub fn checksum(bytes: &[u8]) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("sse4.2") {
+            // SAFETY: the CPU supports SSE4.2, checked just above.
+            return unsafe { checksum_sse42(bytes) };
+        }
+    }
+    checksum_portable(bytes)
+}
+
+/// CRC-32C of `bytes` by slicing-by-8 tables, on any CPU.
+pub fn checksum_portable(bytes: &[u8]) -> u32 {
+    let mut crc = !0u32;
+    let mut chunks = bytes.chunks_exact(8);
+    for c in &mut chunks {
+        let lo = crc ^ u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+        crc = TABLES[7][(lo & 0xFF) as usize]
+            ^ TABLES[6][((lo >> 8) & 0xFF) as usize]
+            ^ TABLES[5][((lo >> 16) & 0xFF) as usize]
+            ^ TABLES[4][(lo >> 24) as usize]
+            ^ TABLES[3][c[4] as usize]
+            ^ TABLES[2][c[5] as usize]
+            ^ TABLES[1][c[6] as usize]
+            ^ TABLES[0][c[7] as usize];
+    }
+    for &b in chunks.remainder() {
+        crc = (crc >> 8) ^ TABLES[0][((crc ^ b as u32) & 0xFF) as usize];
+    }
+    !crc
+}
+
+/// CRC-32C of `bytes` one bit at a time: the definition, for tests only.
+pub fn checksum_bitwise(bytes: &[u8]) -> u32 {
+    let mut crc = !0u32;
+    for &b in bytes {
+        crc ^= b as u32;
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ POLY_REFLECTED
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    !crc
+}
+
+/// CRC-32C with the SSE4.2 `crc32` instruction, eight bytes at a time.
+///
+/// # Safety
+/// The CPU must support SSE4.2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "sse4.2")]
+unsafe fn checksum_sse42(bytes: &[u8]) -> u32 {
+    use std::arch::x86_64::{_mm_crc32_u8, _mm_crc32_u64};
+    let mut crc = !0u64;
+    let mut chunks = bytes.chunks_exact(8);
+    for c in &mut chunks {
+        let word = u64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]);
+        crc = _mm_crc32_u64(crc, word);
+    }
+    let mut crc = crc as u32;
+    for &b in chunks.remainder() {
+        crc = _mm_crc32_u8(crc, b);
+    }
+    !crc
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn check_value_matches_the_standard_vector() {
+        assert_eq!(checksum(b"123456789"), 0xE306_9283);
+        assert_eq!(checksum_portable(b"123456789"), 0xE306_9283);
+        assert_eq!(checksum_bitwise(b"123456789"), 0xE306_9283);
+    }
+
+    #[test]
+    fn empty_input_has_crc_zero() {
+        assert_eq!(checksum(b""), 0);
+        assert_eq!(checksum_portable(b""), 0);
+    }
+
+    #[test]
+    fn iscsi_test_vectors_match() {
+        // RFC 3720 appendix B.4: 32 bytes of zeros, of 0xFF, ascending, descending.
+        assert_eq!(checksum(&[0u8; 32]), 0x8A91_36AA);
+        assert_eq!(checksum(&[0xFFu8; 32]), 0x62A8_AB43);
+        let asc: [u8; 32] = core::array::from_fn(|i| i as u8);
+        let desc: [u8; 32] = core::array::from_fn(|i| 31 - i as u8);
+        assert_eq!(checksum_portable(&asc), 0x46DD_794E);
+        assert_eq!(checksum_portable(&desc), 0x113F_DB5C);
+    }
+
+    #[test]
+    fn all_paths_agree_on_every_length_up_to_300() {
+        let data: Vec<u8> = (0..300u32)
+            .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
+            .collect();
+        for n in 0..=data.len() {
+            let want = checksum_bitwise(&data[..n]);
+            assert_eq!(checksum_portable(&data[..n]), want, "portable, len {n}");
+            assert_eq!(checksum(&data[..n]), want, "dispatch, len {n}");
+        }
+    }
+}
