@@ -615,3 +615,57 @@ fn error_messages_name_the_values() {
             .contains("version 9")
     );
 }
+
+#[test]
+fn fuzz_seeds_written_from_the_table_alone_decode() {
+    // net/fuzz/seeds were produced by a separate script from the layout table, not by
+    // this codec: that they decode checks the table and the code agree.
+    let seeds: [(&[u8], Kind, u8); 9] = [
+        (
+            include_bytes!("../fuzz/seeds/sample_pose_6"),
+            Kind::SamplePose,
+            6,
+        ),
+        (
+            include_bytes!("../fuzz/seeds/sample_force_3"),
+            Kind::SampleForce,
+            3,
+        ),
+        (include_bytes!("../fuzz/seeds/wave_6"), Kind::Wave, 6),
+        (include_bytes!("../fuzz/seeds/csm_sums_6"), Kind::CsmSums, 6),
+        (
+            include_bytes!("../fuzz/seeds/wave_integral_6"),
+            Kind::WaveIntegral,
+            6,
+        ),
+        (include_bytes!("../fuzz/seeds/tdpa_2"), Kind::Tdpa, 2),
+        (
+            include_bytes!("../fuzz/seeds/heartbeat_1"),
+            Kind::Heartbeat,
+            1,
+        ),
+        (include_bytes!("../fuzz/seeds/estop_6"), Kind::EStop, 6),
+        (include_bytes!("../fuzz/seeds/hello_6"), Kind::Hello, 6),
+    ];
+    for (bytes, kind, dof) in seeds {
+        let p = decode(bytes).unwrap_or_else(|e| panic!("{kind:?}: {e}"));
+        assert_eq!((p.kind(), p.header.dof), (kind, dof));
+        assert_eq!(encoded(&p), bytes);
+    }
+    let hello = decode(include_bytes!("../fuzz/seeds/hello_6")).unwrap();
+    assert_eq!(
+        hello.payload,
+        Payload::Hello(Hello {
+            scheme: 3,
+            protocol: 1,
+            params_hash: 0xAB_CDEF
+        })
+    );
+    assert_eq!(
+        hello.header.echo,
+        Some(Echo {
+            index: 999,
+            held_us: 150
+        })
+    );
+}
