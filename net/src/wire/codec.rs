@@ -11,8 +11,10 @@
 //! 5. flags (`UnknownFlags`), echo (`StrayEcho`) and the payload (`NonFinite`).
 //!
 //! The structural checks come before the CRC so that a short datagram reads as
-//! `Truncated` rather than as corruption. Every read goes through bounds-checked
-//! `split_first_chunk`, so no input can index out of range, and nothing allocates.
+//! `Truncated` rather than as corruption. Every read and write goes through
+//! `get`/`first_chunk`/`as_chunks`, never a bare index, so no input can reach a
+//! panic (the checks before each read make them in range, and the optimizer removes
+//! the redundant tests); nothing allocates.
 //! The encoding is canonical: a byte string that decodes re-encodes to itself.
 
 use super::crc32c;
@@ -21,103 +23,74 @@ use super::layout::*;
 use super::packet::{EStopReason, Echo, Flags, Header, Hello, Kind, Packet, Payload, Quantity};
 use crate::fixed::FixedSum;
 
-/// Bounds-checked little-endian reader over a byte slice.
-struct Reader<'a> {
-    rest: &'a [u8],
-}
-
-impl<'a> Reader<'a> {
-    #[inline(always)]
-    fn take<const N: usize>(&mut self) -> Result<[u8; N], WireError> {
-        match self.rest.split_first_chunk::<N>() {
-            Some((head, tail)) => {
-                self.rest = tail;
-                Ok(*head)
-            }
-            // Unreachable after the length check; kept so the reader is total.
-            None => Err(WireError::Truncated {
-                need: N,
-                got: self.rest.len(),
-            }),
-        }
-    }
-    #[inline(always)]
-    fn u8(&mut self) -> Result<u8, WireError> {
-        Ok(self.take::<1>()?[0])
-    }
-    #[inline(always)]
-    fn u16(&mut self) -> Result<u16, WireError> {
-        Ok(u16::from_le_bytes(self.take()?))
-    }
-    #[inline(always)]
-    fn u32(&mut self) -> Result<u32, WireError> {
-        Ok(u32::from_le_bytes(self.take()?))
-    }
-    #[inline(always)]
-    fn u64(&mut self) -> Result<u64, WireError> {
-        Ok(u64::from_le_bytes(self.take()?))
-    }
-    #[inline(always)]
-    fn i64s(&mut self, dof: usize) -> Result<[FixedSum; MAX_DOF], WireError> {
-        let mut out = [FixedSum(0); MAX_DOF];
-        for slot in out.iter_mut().take(dof) {
-            *slot = FixedSum(i64::from_le_bytes(self.take()?));
-        }
-        Ok(out)
-    }
-    #[inline(always)]
-    fn f64s(&mut self, dof: usize, field: &'static str) -> Result<[f64; MAX_DOF], WireError> {
-        let mut out = [0.0; MAX_DOF];
-        for (i, slot) in out.iter_mut().take(dof).enumerate() {
-            let x = f64::from_le_bytes(self.take()?);
-            if !x.is_finite() {
-                return Err(WireError::NonFinite {
-                    field,
-                    dof: i as u8,
-                });
-            }
-            *slot = x;
-        }
-        Ok(out)
+/// `N` bytes of `b` from `at`. Every call site is in range by the length checks
+/// before it (and the optimizer sees it, so no check is left); out of range would
+/// read as zeros rather than panic.
+#[inline(always)]
+fn arr<const N: usize>(b: &[u8], at: usize) -> [u8; N] {
+    match b.get(at..).and_then(|s| s.first_chunk::<N>()) {
+        Some(a) => *a,
+        None => [0; N],
     }
 }
 
-/// Bounds-checked little-endian writer into a byte slice.
-struct Writer<'a> {
-    rest: &'a mut [u8],
+#[inline(always)]
+fn u64_at(b: &[u8], at: usize) -> u64 {
+    u64::from_le_bytes(arr(b, at))
 }
 
-impl<'a> Writer<'a> {
-    #[inline(always)]
-    fn put<const N: usize>(&mut self, bytes: [u8; N]) -> Result<(), WireError> {
-        let rest = core::mem::take(&mut self.rest);
-        let got = rest.len();
-        match rest.split_first_chunk_mut::<N>() {
-            Some((head, tail)) => {
-                *head = bytes;
-                self.rest = tail;
-                Ok(())
-            }
-            // Unreachable after the length check; kept so the writer is total.
-            None => Err(WireError::BufferTooSmall { need: N, got }),
-        }
-    }
-    #[inline(always)]
-    fn i64s(&mut self, dof: usize, v: &[FixedSum; MAX_DOF]) -> Result<(), WireError> {
-        for s in v.iter().take(dof) {
-            self.put(s.0.to_le_bytes())?;
-        }
-        Ok(())
-    }
-    #[inline(always)]
-    fn f64s(&mut self, dof: usize, v: &[f64; MAX_DOF]) -> Result<(), WireError> {
-        for x in v.iter().take(dof) {
-            self.put(x.to_le_bytes())?;
-        }
-        Ok(())
+/// Writes `bytes` into `b` at `at` (in range by the checks before every call; out
+/// of range would write nothing rather than panic).
+#[inline(always)]
+fn put<const N: usize>(b: &mut [u8], at: usize, bytes: [u8; N]) {
+    if let Some(d) = b.get_mut(at..).and_then(|s| s.first_chunk_mut::<N>()) {
+        *d = bytes;
     }
 }
 
+/// Reads `dof` little-endian i64 sums from the start of `p` (zeros beyond).
+#[inline(always)]
+fn read_sums(p: &[u8], dof: usize) -> [FixedSum; MAX_DOF] {
+    let mut out = [FixedSum(0); MAX_DOF];
+    let (words, _) = p.as_chunks::<8>();
+    for (slot, w) in out.iter_mut().zip(words.iter().take(dof)) {
+        *slot = FixedSum(i64::from_le_bytes(*w));
+    }
+    out
+}
+
+/// Reads `dof` little-endian f64 values from the start of `p` (zeros beyond);
+/// `NonFinite` at the first NaN/∞.
+#[inline(always)]
+fn read_f64s(p: &[u8], dof: usize, field: &'static str) -> Result<[f64; MAX_DOF], WireError> {
+    let mut out = [0.0; MAX_DOF];
+    let (words, _) = p.as_chunks::<8>();
+    for (slot, w) in out.iter_mut().zip(words.iter().take(dof)) {
+        *slot = f64::from_le_bytes(*w);
+    }
+    check_finite(dof, &out, field)?;
+    Ok(out)
+}
+
+/// Writes the first `dof` entries of `v` as little-endian words to the start of `p`.
+#[inline(always)]
+fn write_f64s(p: &mut [u8], v: &[f64; MAX_DOF], dof: usize) {
+    let (chunks, _) = p.as_chunks_mut::<8>();
+    for (c, x) in chunks.iter_mut().zip(v.iter().take(dof)) {
+        *c = x.to_le_bytes();
+    }
+}
+
+/// Writes the first `dof` sums of `v` as little-endian words to the start of `p`.
+#[inline(always)]
+fn write_sums(p: &mut [u8], v: &[FixedSum; MAX_DOF], dof: usize) {
+    let (chunks, _) = p.as_chunks_mut::<8>();
+    for (c, x) in chunks.iter_mut().zip(v.iter().take(dof)) {
+        *c = x.0.to_le_bytes();
+    }
+}
+
+/// `NonFinite` at the first NaN/∞ among the first `dof` entries of `v`.
 #[inline(always)]
 fn check_finite(dof: usize, v: &[f64; MAX_DOF], field: &'static str) -> Result<(), WireError> {
     match v.iter().take(dof).position(|x| !x.is_finite()) {
@@ -174,38 +147,49 @@ pub fn encode(packet: &Packet, buf: &mut [u8]) -> Result<usize, WireError> {
         None => Echo::default(),
     };
 
-    let (body, _) = buf.split_at_mut(len);
-    let mut w = Writer { rest: body };
-    w.put(MAGIC)?;
-    w.put([WIRE_VERSION, packet.kind().code(), flags, h.dof])?;
-    w.put(h.session.to_le_bytes())?;
-    w.put(h.index.to_le_bytes())?;
-    w.put(h.sent_us.to_le_bytes())?;
-    w.put(echo.index.to_le_bytes())?;
-    w.put(echo.held_us.to_le_bytes())?;
+    let got = buf.len();
+    let short = WireError::BufferTooSmall { need: len, got };
+    let (out, _) = buf.split_at_mut_checked(len).ok_or(short)?;
+    put(out, OFF_MAGIC, MAGIC);
+    put(
+        out,
+        OFF_VERSION,
+        [WIRE_VERSION, packet.kind().code(), flags, h.dof],
+    );
+    put(out, OFF_SESSION, h.session.to_le_bytes());
+    put(out, OFF_INDEX, h.index.to_le_bytes());
+    put(out, OFF_SENT_US, h.sent_us.to_le_bytes());
+    put(out, OFF_ECHO_INDEX, echo.index.to_le_bytes());
+    put(out, OFF_ECHO_HELD_US, echo.held_us.to_le_bytes());
+    let (body, crc_out) = out.split_at_mut_checked(len - CRC_LEN).ok_or(short)?;
+    let (_, p) = body.split_at_mut_checked(PAYLOAD).ok_or(short)?;
+    // Split of a two-array payload (WaveIntegral, Tdpa): always in range, as the
+    // payload is 16·dof bytes long for these kinds.
+    let at = (8 * dof).min(p.len());
     match &packet.payload {
-        Payload::Sample { values, .. } => w.f64s(dof, values)?,
-        Payload::Wave(v) => w.f64s(dof, v)?,
-        Payload::CsmSums(s) => w.i64s(dof, s)?,
+        Payload::Sample { values, .. } => write_f64s(p, values, dof),
+        Payload::Wave(v) => write_f64s(p, v, dof),
+        Payload::CsmSums(s) => write_sums(p, s, dof),
         Payload::WaveIntegral { u, e } => {
-            w.i64s(dof, u)?;
-            w.i64s(dof, e)?;
+            let (first, second) = p.split_at_mut(at);
+            write_sums(first, u, dof);
+            write_sums(second, e, dof);
         }
         Payload::Tdpa { value, energy } => {
-            w.f64s(dof, value)?;
-            w.f64s(dof, energy)?;
+            let (first, second) = p.split_at_mut(at);
+            write_f64s(first, value, dof);
+            write_f64s(second, energy, dof);
         }
         Payload::Heartbeat => {}
-        Payload::EStop(r) => w.put(r.0.to_le_bytes())?,
+        Payload::EStop(r) => put(p, 0, r.0.to_le_bytes()),
         Payload::Hello(hello) => {
-            w.put([hello.scheme])?;
-            w.put(hello.protocol.to_le_bytes())?;
-            w.put(hello.params_hash.to_le_bytes())?;
+            put(p, 0, [hello.scheme]);
+            put(p, 1, hello.protocol.to_le_bytes());
+            put(p, 3, hello.params_hash.to_le_bytes());
         }
     }
-    let crc_at = len - CRC_LEN;
-    let crc = crc32c::checksum(&buf[..crc_at]);
-    buf[crc_at..len].copy_from_slice(&crc.to_le_bytes());
+    let crc = crc32c::checksum(body);
+    put(crc_out, 0, crc.to_le_bytes());
     Ok(len)
 }
 
@@ -220,18 +204,17 @@ pub fn decode(bytes: &[u8]) -> Result<Packet, WireError> {
             max: MAX_PACKET_LEN,
         });
     }
-    let mut r = Reader { rest: bytes };
     if got < MIN_PACKET_LEN {
         return Err(WireError::Truncated {
             need: MIN_PACKET_LEN,
             got,
         });
     }
-    let magic = r.take::<4>()?;
+    let magic = arr::<4>(bytes, OFF_MAGIC);
     if magic != MAGIC {
         return Err(WireError::BadMagic(u32::from_le_bytes(magic)));
     }
-    let [version, kind_code, flags, dof] = r.take::<4>()?;
+    let [version, kind_code, flags, dof] = arr::<4>(bytes, OFF_VERSION);
     if version != WIRE_VERSION {
         return Err(WireError::UnsupportedVersion(version));
     }
@@ -254,8 +237,12 @@ pub fn decode(bytes: &[u8]) -> Result<Packet, WireError> {
             got,
         });
     }
-    let (body, crc_bytes) = bytes.split_at(expected - CRC_LEN);
-    let stored = Reader { rest: crc_bytes }.u32()?;
+    let short = WireError::Truncated {
+        need: expected,
+        got,
+    };
+    let (body, crc_in) = bytes.split_at_checked(expected - CRC_LEN).ok_or(short)?;
+    let stored = u32::from_le_bytes(arr(crc_in, 0));
     let computed = crc32c::checksum(body);
     if stored != computed {
         return Err(WireError::BadCrc {
@@ -266,11 +253,8 @@ pub fn decode(bytes: &[u8]) -> Result<Packet, WireError> {
     if flags & !FLAGS_KNOWN != 0 {
         return Err(WireError::UnknownFlags(flags & !FLAGS_KNOWN));
     }
-    let session = r.u64()?;
-    let index = r.u64()?;
-    let sent_us = r.u64()?;
-    let echo_index = r.u64()?;
-    let held_us = r.u32()?;
+    let echo_index = u64_at(bytes, OFF_ECHO_INDEX);
+    let held_us = u32::from_le_bytes(arr(bytes, OFF_ECHO_HELD_US));
     let echo = if flags & FLAG_ECHO != 0 {
         Some(Echo {
             index: echo_index,
@@ -284,36 +268,37 @@ pub fn decode(bytes: &[u8]) -> Result<Packet, WireError> {
     } else {
         None
     };
+    let (_, p) = body.split_at_checked(PAYLOAD).ok_or(short)?;
+    let second = p.get(8 * d..).unwrap_or_default();
     let payload = match kind {
-        Kind::SamplePose | Kind::SampleVelocity | Kind::SampleForce => {
-            let quantity = match kind {
-                Kind::SamplePose => Quantity::Pose,
-                Kind::SampleVelocity => Quantity::Velocity,
-                _ => Quantity::Force,
-            };
-            Payload::Sample {
-                quantity,
-                values: r.f64s(d, "values")?,
-            }
-        }
-        Kind::Wave => Payload::Wave(r.f64s(d, "wave")?),
-        Kind::CsmSums => Payload::CsmSums(r.i64s(d)?),
-        Kind::WaveIntegral => {
-            let u = r.i64s(d)?;
-            let e = r.i64s(d)?;
-            Payload::WaveIntegral { u, e }
-        }
-        Kind::Tdpa => {
-            let value = r.f64s(d, "tdpa value")?;
-            let energy = r.f64s(d, "tdpa energy")?;
-            Payload::Tdpa { value, energy }
-        }
+        Kind::SamplePose => Payload::Sample {
+            quantity: Quantity::Pose,
+            values: read_f64s(p, d, "values")?,
+        },
+        Kind::SampleVelocity => Payload::Sample {
+            quantity: Quantity::Velocity,
+            values: read_f64s(p, d, "values")?,
+        },
+        Kind::SampleForce => Payload::Sample {
+            quantity: Quantity::Force,
+            values: read_f64s(p, d, "values")?,
+        },
+        Kind::Wave => Payload::Wave(read_f64s(p, d, "wave")?),
+        Kind::CsmSums => Payload::CsmSums(read_sums(p, d)),
+        Kind::WaveIntegral => Payload::WaveIntegral {
+            u: read_sums(p, d),
+            e: read_sums(second, d),
+        },
+        Kind::Tdpa => Payload::Tdpa {
+            value: read_f64s(p, d, "tdpa value")?,
+            energy: read_f64s(second, d, "tdpa energy")?,
+        },
         Kind::Heartbeat => Payload::Heartbeat,
-        Kind::EStop => Payload::EStop(EStopReason(r.u16()?)),
+        Kind::EStop => Payload::EStop(EStopReason(u16::from_le_bytes(arr(p, 0)))),
         Kind::Hello => Payload::Hello(Hello {
-            scheme: r.u8()?,
-            protocol: r.u16()?,
-            params_hash: r.u64()?,
+            scheme: arr::<1>(p, 0)[0],
+            protocol: u16::from_le_bytes(arr(p, 1)),
+            params_hash: u64_at(p, 3),
         }),
     };
     Ok(Packet {
@@ -324,9 +309,9 @@ pub fn decode(bytes: &[u8]) -> Result<Packet, WireError> {
                 estop: flags & FLAG_ESTOP != 0,
             },
             dof,
-            session,
-            index,
-            sent_us,
+            session: u64_at(bytes, OFF_SESSION),
+            index: u64_at(bytes, OFF_INDEX),
+            sent_us: u64_at(bytes, OFF_SENT_US),
             echo,
         },
         payload,
