@@ -90,15 +90,27 @@ fn write_sums(p: &mut [u8], v: &[FixedSum; MAX_DOF], dof: usize) {
     }
 }
 
-/// `NonFinite` at the first NaN/∞ among the first `dof` entries of `v`.
+/// `NonFinite` at the first NaN/∞ among the first `dof` entries of `v`. The common
+/// all-finite case is one branch-free pass; the position is searched only on error.
 #[inline(always)]
 fn check_finite(dof: usize, v: &[f64; MAX_DOF], field: &'static str) -> Result<(), WireError> {
-    match v.iter().take(dof).position(|x| !x.is_finite()) {
-        Some(i) => Err(WireError::NonFinite {
-            field,
-            dof: i as u8,
-        }),
-        None => Ok(()),
+    let mut all_finite = true;
+    for (i, x) in v.iter().enumerate() {
+        all_finite &= i >= dof || x.is_finite();
+    }
+    if all_finite {
+        return Ok(());
+    }
+    Err(first_non_finite(dof, v, field))
+}
+
+#[cold]
+#[inline(never)]
+fn first_non_finite(dof: usize, v: &[f64; MAX_DOF], field: &'static str) -> WireError {
+    let i = v.iter().take(dof).position(|x| !x.is_finite()).unwrap_or(0);
+    WireError::NonFinite {
+        field,
+        dof: i as u8,
     }
 }
 
