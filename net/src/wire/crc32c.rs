@@ -9,15 +9,21 @@
 //! to 32 bits, and x86-64 (SSE4.2) and AArch64 compute it in hardware. A UDP
 //! checksum is optional in IPv4 and only 16 bits wide, so it is no substitute.
 //!
-//! Why hand-written rather than a crate: the whole algorithm is forty lines, the
-//! tables are built at compile time by a `const fn`, and the portable path is checked
-//! against the standard test vector and against a bit-at-a-time reference in the
-//! tests. Two paths with identical results:
+//! Why hand-written rather than a crate: the whole algorithm is a few dozen lines,
+//! the tables are built at compile time by a `const fn`, and every path is checked
+//! against the standard test vector, the RFC 3720 vectors and a bit-at-a-time
+//! reference in the tests; a crate would add a dependency for no gain in speed
+//! (the hardware path below is already one instruction per 8 bytes). Two paths with
+//! identical results:
 //! - portable slicing-by-8 (eight 256-entry tables, 8 KiB, eight bytes per step),
 //! - on x86-64 with SSE4.2 (detected at run time, then cached by `std`), the `crc32`
-//!   instruction, eight bytes per instruction; about four times faster than the
-//!   portable path on 140-byte packets, which is what keeps encode + decode of the
-//!   largest packet within its 100 ns budget.
+//!   instruction, eight bytes per instruction: 27 ns for 140 bytes against 83 ns for
+//!   the portable path on the project machine (see `BENCHMARKS.md`).
+//!
+//! Not done: running three `crc32` streams in parallel and joining them with a
+//! carry-less multiplication. It was tried and was slower on the project machine
+//! (AMD Zen 1, where `crc32` has a throughput of one per three cycles, equal to its
+//! latency, so there is no parallelism to win on packets of at most 140 bytes).
 
 /// The reflected Castagnoli polynomial (0x1EDC6F41 bit-reversed).
 pub const POLY_REFLECTED: u32 = 0x82F6_3B78;
