@@ -1,0 +1,1 @@
+//! Twin-pantograph haptic master (thesis chapter 3). Being written.

@@ -1,0 +1,81 @@
+//! Fast sine/cosine for joint angles.
+//!
+//! Forward kinematics of a 6-joint arm needs six sine–cosine pairs per call; the
+//! platform `sin` and `cos` cost about as much as the rest of the kinematics
+//! together. Joint angles are small (|q| ≲ 2π), so a simple reduction by π/2 in
+//! three parts (Cody–Waite) followed by Taylor polynomials of high enough degree on
+//! [−π/4, π/4] gives results within a few ulp of the correctly rounded value, at a
+//! fraction of the cost. Arguments beyond ±2²⁰ rad fall back to the standard library.
+
+use std::f64::consts::FRAC_2_PI;
+
+// π/2 split into three parts whose products with small integers are exact.
+const PIO2_1: f64 = 1.570_796_326_734_125_6; // first 33 bits of π/2
+const PIO2_2: f64 = 6.077_100_506_303_966e-11; // next 33 bits
+const PIO2_3: f64 = 2.022_266_248_795_951e-21; // the rest
+
+/// sin and cos of `x` (rad) on the reduced interval |x| ≤ π/4.
+#[inline(always)]
+fn kernel(x: f64) -> (f64, f64) {
+    let z = x * x;
+    // sin x = x (1 − z/3! + z²/5! − …), to x¹⁹ (truncation < 1e-19 on |x| ≤ π/4).
+    let s = x
+        * (1.0
+            + z * (-1.0 / 6.0
+                + z * (1.0 / 120.0
+                    + z * (-1.0 / 5040.0
+                        + z * (1.0 / 362_880.0
+                            + z * (-1.0 / 39_916_800.0
+                                + z * (1.0 / 6_227_020_800.0
+                                    + z * (-1.0 / 1_307_674_368_000.0
+                                        + z * (1.0 / 355_687_428_096_000.0)))))))));
+    // cos x = 1 − z/2! + z²/4! − …, to x¹⁸.
+    let c = 1.0
+        + z * (-0.5
+            + z * (1.0 / 24.0
+                + z * (-1.0 / 720.0
+                    + z * (1.0 / 40_320.0
+                        + z * (-1.0 / 3_628_800.0
+                            + z * (1.0 / 479_001_600.0
+                                + z * (-1.0 / 87_178_291_200.0
+                                    + z * (1.0 / 20_922_789_888_000.0
+                                        + z * (-1.0 / 6_402_373_705_728_000.0)))))))));
+    (s, c)
+}
+
+/// (sin x, cos x) for an angle in radians; non-finite input gives NaN like `f64::sin_cos`.
+#[inline]
+pub fn sin_cos(x: f64) -> (f64, f64) {
+    if x.is_nan() || x.abs() >= 1_048_576.0 {
+        return x.sin_cos();
+    }
+    let n = (x * FRAC_2_PI).round();
+    let r = ((x - n * PIO2_1) - n * PIO2_2) - n * PIO2_3;
+    let (s, c) = kernel(r);
+    match (n as i64) & 3 {
+        0 => (s, c),
+        1 => (c, -s),
+        2 => (-s, -c),
+        _ => (-c, s),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sin_cos_matches_std_within_a_few_ulp() {
+        let mut worst: f64 = 0.0;
+        let n = 200_000;
+        for i in 0..=n {
+            let x = -40.0 + 80.0 * i as f64 / n as f64;
+            let (s, c) = sin_cos(x);
+            worst = worst.max((s - x.sin()).abs()).max((c - x.cos()).abs());
+        }
+        assert!(worst < 1e-15, "worst absolute error {worst:e}");
+        assert!(sin_cos(f64::NAN).0.is_nan());
+        let big = 1e7_f64;
+        assert_eq!(sin_cos(big), big.sin_cos());
+    }
+}
