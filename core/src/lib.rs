@@ -12,5 +12,7 @@
 //! Units everywhere: centimetres, radians, newtons, newton-metres, seconds; ticks are
 //! integers. Both manipulators share the base frame of the CRS A465 (thesis 3.2).
 
+pub mod channel;
+pub mod device;
 pub mod kinematics;
 pub mod rng;
