@@ -455,7 +455,13 @@ impl Crs {
         }
         let dd = dd.clamp(-1.0, 1.0);
         let extended = dd.abs() > 1.0 - EXT_EPS;
-        let acos_d = dd.acos();
+        // At full extension (or fold) snap ρ to 0 (or π): acos loses half the digits
+        // near ±1, while the snapped pose is within ~1e-12 cm of the target.
+        let acos_d = if extended {
+            if dd > 0.0 { 0.0 } else { PI }
+        } else {
+            dd.acos()
+        };
 
         // Waist: on the axis (r ≈ 0) keep the current θ1.
         let theta1_front = if r < 1e-9 { cur[0] } else { pc.y.atan2(pc.x) };
@@ -513,7 +519,7 @@ impl Crs {
                 // |s5| from the third column (exact near θ5 = 0, unlike √(1 − c5²)).
                 let s5 = u[(0, 2)].hypot(u[(1, 2)]);
                 let arm = [theta1, theta2, theta3];
-                if s5 < 1e-10 {
+                if s5 < 1e-12 {
                     // θ5 = 0: R36 = Rz(q4+q6). θ5 = π: R36 = Rz(q4−q6)·Ry(−π).
                     let (q4, q5, q6) = if c5 > 0.0 {
                         let sum = u[(1, 0)].atan2(u[(0, 0)]);
@@ -535,7 +541,13 @@ impl Crs {
                     // q5 > 0: c4 s5 = −U02, s4 s5 = −U12, s5 c6 = U20, s5 s6 = −U21.
                     let q5 = s5.atan2(c5);
                     let q4 = (-u[(1, 2)]).atan2(-u[(0, 2)]);
-                    let q6 = (-u[(2, 1)]).atan2(u[(2, 0)]);
+                    // θ6 from Rz(θ6) = Ry(−θ5)ᵀ·Rz(θ4)ᵀ·U rather than from the third
+                    // row alone, so that near θ5 = 0 the error of θ4 is compensated
+                    // and the composite rotation stays exact.
+                    let (s4, c4) = sin_cos(q4);
+                    let m00 = c5 * (c4 * u[(0, 0)] + s4 * u[(1, 0)]) + s5 * u[(2, 0)];
+                    let m10 = -s4 * u[(0, 0)] + c4 * u[(1, 0)];
+                    let q6 = m10.atan2(m00);
                     self.push(
                         &mut out,
                         arm,
