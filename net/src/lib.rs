@@ -12,4 +12,5 @@
 //! Not here: anything about robots (this crate moves vectors of wave values), and
 //! sockets or Zenoh sessions (the sites' transport shells).
 
+pub mod emulator;
 pub mod fixed;
