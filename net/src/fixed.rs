@@ -57,6 +57,22 @@ impl FixedSum {
     pub fn counts_since(self, earlier: FixedSum) -> i64 {
         self.0.wrapping_sub(earlier.0)
     }
+
+    /// Value in value units of a count difference (exact while |counts| < 2⁵³).
+    pub fn counts_to_value(counts: i64) -> f64 {
+        counts as f64 * LSB
+    }
+
+    /// The square of a quantized sample, in counts, rounded up: for a sample of
+    /// `counts` counts (value c·2⁻³²) returns ⌈c²·2⁻³²⌉, so a running Σu² built from
+    /// it never understates the energy. Saturates at `i64::MAX` (for samples beyond
+    /// about ±2¹⁵·⁵ in value, whose squares are not representable).
+    pub fn square_counts_ceil(counts: i64) -> i64 {
+        let c = counts.unsigned_abs() as u128;
+        let sq = c * c;
+        let up = (sq + ((1u128 << FRACTION_BITS) - 1)) >> FRACTION_BITS;
+        i64::try_from(up).unwrap_or(i64::MAX)
+    }
 }
 
 #[cfg(test)]

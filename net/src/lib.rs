@@ -13,3 +13,6 @@
 //! sockets or Zenoh sessions (the sites' transport shells).
 
 pub mod fixed;
+pub mod csm;
+pub mod energy;
+pub mod wave_integral;
