@@ -298,6 +298,31 @@ pub struct CrsFrames {
     pub tool: Pose,
 }
 
+/// The link twists α of table 2.1.
+#[derive(Clone, Copy)]
+enum Twist {
+    Zero,
+    PlusHalfPi,
+    MinusHalfPi,
+}
+
+/// P·Rz(θ)·Rx(α) for α ∈ {0, ±π/2}, given sin θ and cos θ. With columns p0 p1 p2
+/// of P: column 0 is c·p0 + s·p1; for α = 0 columns 1, 2 are −s·p0 + c·p1 and p2;
+/// for α = ±π/2 they are ±p2 and ±(s·p0 − c·p1).
+#[inline(always)]
+fn twist_step(p: &Matrix3<f64>, s: f64, c: f64, alpha: Twist) -> Matrix3<f64> {
+    let p0 = p.column(0);
+    let p1 = p.column(1);
+    let p2 = p.column(2);
+    let x = p0 * c + p1 * s;
+    let (y, z) = match alpha {
+        Twist::Zero => (p1 * c - p0 * s, p2.into_owned()),
+        Twist::PlusHalfPi => (p2.into_owned(), p0 * s - p1 * c),
+        Twist::MinusHalfPi => (-p2, p1 * c - p0 * s),
+    };
+    Matrix3::from_columns(&[x, y, z])
+}
+
 fn check_joints(q: &[f64; 6]) -> Result<(), CrsError> {
     for (j, &value) in q.iter().enumerate() {
         if !value.is_finite() {
@@ -343,26 +368,22 @@ impl Crs {
         let (s5, c5) = sin_cos(q[4]);
         let (s6, c6) = sin_cos(q[5]);
 
-        // Rotation of each A_i with α ∈ {0, ±π/2} written out: columns x, y, z.
-        // α = −π/2: [c 0 −s; s 0 c; 0 −1 0]; α = +π/2: [c 0 s; s 0 −c; 0 1 0].
-        let r1 = Matrix3::new(c1, 0.0, -s1, s1, 0.0, c1, 0.0, -1.0, 0.0);
-        let r2 = Matrix3::new(c2, -s2, 0.0, s2, c2, 0.0, 0.0, 0.0, 1.0);
-        let r3 = Matrix3::new(c3, 0.0, -s3, s3, 0.0, c3, 0.0, -1.0, 0.0);
-        let r4 = Matrix3::new(c4, 0.0, s4, s4, 0.0, -c4, 0.0, 1.0, 0.0);
-        let r5 = Matrix3::new(c5, 0.0, -s5, s5, 0.0, c5, 0.0, -1.0, 0.0);
-        let r6 = Matrix3::new(c6, -s6, 0.0, s6, c6, 0.0, 0.0, 0.0, 1.0);
+        // R_{0,i} = R_{0,i−1}·Rot(A_i), with the sparsity of α ∈ {0, ±π/2} used
+        // column by column (see `twist_step`): about a third of a full 3×3 product.
+        let r1 = twist_step(&Matrix3::identity(), s1, c1, Twist::MinusHalfPi);
+        let r02 = twist_step(&r1, s2, c2, Twist::Zero);
+        let r03 = twist_step(&r02, s3, c3, Twist::MinusHalfPi);
+        let r04 = twist_step(&r03, s4, c4, Twist::PlusHalfPi);
+        let r05 = twist_step(&r04, s5, c5, Twist::MinusHalfPi);
+        let r06 = twist_step(&r05, s6, c6, Twist::Zero);
 
         let z0 = Vector3::z();
         let o0 = Vector3::zeros();
         let o1 = Vector3::new(0.0, 0.0, g.d1);
-        let o2 = o1 + r1 * Vector3::new(g.a2 * c2, g.a2 * s2, 0.0);
-        let r02 = r1 * r2;
-        let r03 = r02 * r3;
-        let o3 = o2; // A3 has d = a = 0
+        // A2 translates a2 along x₂ = R02's first column; A3 has d = a = 0.
+        let o2 = o1 + r02.column(0) * g.a2;
+        let o3 = o2;
         let o4 = o3 + r03.column(2) * g.d4;
-        let r04 = r03 * r4;
-        let r05 = r04 * r5;
-        let r06 = r05 * r6;
         let o6 = o4 + r06.column(2) * g.d6;
         let flange = Pose::from_parts(
             Translation3::from(o6),
@@ -510,10 +531,9 @@ impl Crs {
                 // for this DH table (α4 = π/2, α5 = −π/2).
                 let (s3, c3) = sin_cos(theta3);
                 let (s2, c2) = (-cq2, sq2);
-                let r1 = Matrix3::new(c1, 0.0, -s1, s1, 0.0, c1, 0.0, -1.0, 0.0);
-                let r2 = Matrix3::new(c2, -s2, 0.0, s2, c2, 0.0, 0.0, 0.0, 1.0);
-                let r3 = Matrix3::new(c3, 0.0, -s3, s3, 0.0, c3, 0.0, -1.0, 0.0);
-                let r03 = r1 * r2 * r3;
+                let r1 = twist_step(&Matrix3::identity(), s1, c1, Twist::MinusHalfPi);
+                let r02 = twist_step(&r1, s2, c2, Twist::Zero);
+                let r03 = twist_step(&r02, s3, c3, Twist::MinusHalfPi);
                 let u = r03.transpose() * rd;
                 let c5 = u[(2, 2)].clamp(-1.0, 1.0);
                 // |s5| from the third column (exact near θ5 = 0, unlike √(1 − c5²)).
