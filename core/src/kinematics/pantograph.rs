@@ -1,1 +1,0 @@
-//! Twin-pantograph haptic master (thesis chapter 3). Being written.
