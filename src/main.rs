@@ -1,1 +1,58 @@
-fn main() {}
+//! `teleop`: the one command-line tool of the teleop workspace. Argument parsing
+//! and dispatch only; the work is done by the crates (`teleop-core`, `teleop-net`,
+//! and the site and lab crates).
+
+mod bench;
+mod kin;
+
+use clap::{Parser, Subcommand, ValueEnum};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "teleop", version, about = "Internet bilateral teleoperation", long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Kinematics as a tool: JSON lines on stdin, one JSON line out per line in.
+    Kin {
+        /// Which manipulator.
+        #[arg(value_enum)]
+        device: kin::Device,
+        /// Which computation.
+        #[arg(value_enum)]
+        op: kin::Op,
+    },
+    /// In-process speed figures, one JSON line per figure.
+    Bench {
+        /// What to time.
+        #[arg(value_enum)]
+        what: BenchWhat,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum BenchWhat {
+    /// FK, FK+Jacobian and IK of the CRS A465; FK+Jᵀ of the pantograph.
+    Kin,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Kin { device, op } => kin::run(device, op),
+        Command::Bench { what } => match what {
+            BenchWhat::Kin => bench::kin(),
+        },
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("teleop: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
