@@ -163,6 +163,9 @@ const QUANTILES: [(f64, f64); 7] = [
     (0.95, 1.644_853_627),
 ];
 
+/// Standardized quantile `Y(q, Φ⁻¹(q))` of a jitter distribution.
+type UnitQuantile = fn(f64, f64) -> f64;
+
 fn pareto_unit(q: f64) -> f64 {
     4.0 / 3.0 * ((1.0 - q).powf(-1.0 / 3.0) - 1.5)
 }
@@ -173,7 +176,7 @@ fn pareto_unit(q: f64) -> f64 {
 fn delay_quantiles_match_uniform_normal_pareto_and_pareto_normal_distributions() {
     const N: u64 = 200_000;
     let (mu, sigma) = (100.0, 20.0);
-    let cases: [(DelayDistribution, fn(f64, f64) -> f64); 4] = [
+    let cases: [(DelayDistribution, UnitQuantile); 4] = [
         (DelayDistribution::Uniform, |q, _z| 2.0 * q - 1.0),
         (DelayDistribution::Normal, |_q, z| z),
         (DelayDistribution::Pareto, |q, _z| pareto_unit(q)),
@@ -419,12 +422,12 @@ fn per_packet_trace_replay_reproduces_the_trace_delays_and_losses() {
         let dt = Duration::from_millis(100); // larger than any delay: no overtaking
         let d = run(&mut link, n, dt, 8);
         let lost = lost_flags(n, &d);
-        for i in 0..n as usize {
+        for (i, &l) in lost.iter().enumerate() {
             let row = match end {
                 TraceEnd::Loop => i % rows.len(),
                 TraceEnd::Hold => i.min(rows.len() - 1),
             };
-            assert_eq!(lost[i], rows[row].1, "{end:?} datagram {i}");
+            assert_eq!(l, rows[row].1, "{end:?} datagram {i}");
         }
         for x in &d {
             let i = x.index as usize;
