@@ -69,11 +69,19 @@ pub(crate) struct SlotMeta {
     pub(crate) delay_ns: u64,
 }
 
+/// Bits of a heap key holding the slot index (`QUEUE_CAPACITY_LIMIT` = 2²⁰).
+const SLOT_BITS: u32 = 20;
+
 /// Datagrams in flight ordered by delivery time (ties: first pushed, first out).
+///
+/// A heap key is one `u128`: due time (ns) in the high 64 bits, then a 44-bit push
+/// counter, then the 20-bit slot index, so a single integer comparison orders by
+/// time and then by push order. (The push counter wraps after 2⁴⁴ ≈ 1.8·10¹³
+/// datagrams, which would only perturb the order of datagrams due at the very same
+/// nanosecond.)
 #[derive(Debug, Clone)]
 pub(crate) struct TimedQueue {
-    /// (due ns, push order, slot)
-    heap: BinaryHeap<Reverse<(u64, u64, u32)>>,
+    heap: BinaryHeap<Reverse<u128>>,
     data: Box<[u8]>,
     meta: Box<[SlotMeta]>,
     free: Vec<u32>,
@@ -110,24 +118,26 @@ impl TimedQueue {
             len: bytes.len(),
             ..meta
         };
-        self.heap.push(Reverse((due_ns, self.pushes, slot)));
-        self.pushes += 1;
+        let order = (self.pushes << SLOT_BITS) | u64::from(slot);
+        self.heap
+            .push(Reverse((u128::from(due_ns) << 64) | u128::from(order)));
+        self.pushes = self.pushes.wrapping_add(1) & ((1 << (64 - SLOT_BITS)) - 1);
         Some(payload)
     }
 
     /// When the earliest datagram is due (ns).
     pub(crate) fn next_due(&self) -> Option<u64> {
-        self.heap.peek().map(|Reverse((due, _, _))| *due)
+        self.heap.peek().map(|Reverse(key)| (key >> 64) as u64)
     }
 
     /// Removes the earliest datagram if it is due at or before `now_ns`, copies its
     /// payload into `out` (truncated to `out.len()`) and returns its bookkeeping.
     pub(crate) fn pop_due(&mut self, now_ns: u64, out: &mut [u8]) -> Option<SlotMeta> {
-        match self.heap.peek() {
-            Some(Reverse((due, _, _))) if *due <= now_ns => {}
-            _ => return None,
+        if self.next_due()? > now_ns {
+            return None;
         }
-        let Reverse((_, _, slot)) = self.heap.pop()?;
+        let Reverse(key) = self.heap.pop()?;
+        let slot = (key as u64 & ((1 << SLOT_BITS) - 1)) as u32;
         let meta = self.meta[slot as usize];
         let start = slot as usize * self.max_datagram;
         let n = meta.len.min(out.len());
