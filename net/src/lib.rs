@@ -12,5 +12,9 @@
 //! Not here: anything about robots (this crate moves vectors of wave values), and
 //! sockets or Zenoh sessions (the sites' transport shells).
 
+pub mod csm;
 pub mod emulator;
+pub mod energy;
 pub mod fixed;
+pub mod wave_integral;
+pub mod wire;
