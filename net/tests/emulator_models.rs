@@ -660,3 +660,54 @@ fn oversize_datagrams_are_dropped_and_counted() {
     assert_eq!(small, [7u8; 10]);
     assert_eq!(link.stats().truncated, 1);
 }
+
+/// netem's correlated uniform `u_n = (1 − ρ)U_n + ρu_{n−1}` is an AR(1) process:
+/// with uniform jitter (delay linear in u) the lag-1 autocorrelation of delays is ρ
+/// and the standard deviation shrinks to σ/√3 · √((1 − ρ)/(1 + ρ)). Checked within
+/// 0.02 (correlation) and 2 % (spread) over 200 k datagrams sent in order.
+#[test]
+fn delay_correlation_gives_netem_ar1_autocorrelation_and_spread() {
+    const N: usize = 200_000;
+    for (rho, seed) in [(0.0, 31), (0.25, 32), (0.75, 33)] {
+        let cfg = LinkConfig {
+            delay: DelayConfig {
+                mean_ms: 100.0,
+                jitter_ms: 30.0,
+                correlation: rho,
+                distribution: DelayDistribution::Uniform,
+                order: DeliveryOrder::Jitter,
+            },
+            queue_capacity: N,
+            ..LinkConfig::default()
+        };
+        let mut link = LinkEmulator::new(cfg, seed).unwrap();
+        for i in 0..N as u64 {
+            link.send(Duration::ZERO, &i.to_le_bytes());
+        }
+        let mut delays = vec![0.0f64; N];
+        let mut buf = [0u8; 8];
+        while let Some(e) = link.next_event() {
+            link.poll(e, &mut buf).unwrap();
+            delays[u64::from_le_bytes(buf) as usize] = e.as_secs_f64() * 1e3;
+        }
+        let mean = delays.iter().sum::<f64>() / N as f64;
+        let var = delays.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / N as f64;
+        let lag1 = delays
+            .windows(2)
+            .map(|w| (w[0] - mean) * (w[1] - mean))
+            .sum::<f64>()
+            / (N - 1) as f64
+            / var;
+        assert!(
+            (lag1 - rho).abs() < 0.02,
+            "ρ {rho}: lag-1 autocorrelation {lag1}"
+        );
+        let want_sd = 30.0 / 3f64.sqrt() * ((1.0 - rho) / (1.0 + rho)).sqrt();
+        let sd = var.sqrt();
+        assert!(
+            ((sd - want_sd) / want_sd).abs() < 0.02,
+            "ρ {rho}: sd {sd} vs {want_sd}"
+        );
+        assert!((mean - 100.0).abs() < 0.2, "ρ {rho}: mean {mean}");
+    }
+}
