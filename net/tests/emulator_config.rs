@@ -2,8 +2,8 @@
 //! errors that name the offending field and value.
 
 use teleop_net::emulator::{
-    Blackout, DelayDistribution, EmulatorError, LinkConfig, LinkEmulator, LossConfig, TraceConfig,
-    TraceEnd,
+    Blackout, DelayDistribution, EmulatorError, LinkConfig, LinkEmulator, LinkSpec, LossConfig,
+    TraceConfig, TraceEnd,
 };
 
 fn field_of(e: EmulatorError) -> (String, String) {
@@ -235,4 +235,37 @@ fn profiles_parse_from_str_and_unknown_names_list_the_known_ones() {
     assert_eq!(c.delay.mean_ms, 40.0);
     assert!((c.loss.stationary_loss_rate() - 0.1).abs() < 1e-12);
     LinkEmulator::new(c, 0).unwrap();
+}
+
+#[test]
+fn link_spec_applies_section_overrides_on_top_of_a_profile() {
+    let spec: LinkSpec = serde_json::from_str(
+        r#"{ "profile": "mobile-bad", "loss": { "model": "bernoulli", "p": 0.3 },
+             "blackouts": [ { "start_s": 1, "end_s": 2 } ] }"#,
+    )
+    .unwrap();
+    let c = spec.resolve().unwrap();
+    let base = LinkConfig::profile("mobile-bad").unwrap();
+    assert_eq!(
+        c.loss,
+        LossConfig::Bernoulli {
+            p: 0.3,
+            correlation: 0.0
+        }
+    );
+    assert_eq!(c.delay, base.delay);
+    assert_eq!(c.rate, base.rate);
+    assert_eq!(c.blackouts.len(), 1);
+    let ideal: LinkSpec = serde_json::from_str("{}").unwrap();
+    assert_eq!(ideal.resolve().unwrap(), LinkConfig::default());
+    let bad: LinkSpec = serde_json::from_str(r#"{ "profile": "moon" }"#).unwrap();
+    assert!(matches!(
+        bad.resolve(),
+        Err(EmulatorError::UnknownProfile { .. })
+    ));
+    let bad: LinkSpec =
+        serde_json::from_str(r#"{ "loss": { "model": "bernoulli", "p": 2 } }"#).unwrap();
+    assert_eq!(field_of(bad.resolve().unwrap_err()).0, "loss.p");
+    let e = serde_json::from_str::<LinkSpec>(r#"{ "profil": "wifi" }"#).unwrap_err();
+    assert!(e.to_string().contains("profil"), "{e}");
 }

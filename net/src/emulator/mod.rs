@@ -44,7 +44,7 @@ pub use config::LinkConfig;
 pub use delay::{DelayConfig, DelayDistribution, DeliveryOrder};
 pub use impairment::{Chance, ReorderConfig};
 pub use loss::{Blackout, LossConfig};
-pub use profile::PROFILE_NAMES;
+pub use profile::{LinkSpec, PROFILE_NAMES};
 pub use queue::RateConfig;
 pub use stats::{DelayHistogram, LinkStats, LossCounts};
 pub use trace::{Trace, TraceConfig, TraceEnd, TraceError};

@@ -12,15 +12,21 @@
 //!
 //! `lossy-ci` is the harsh-but-quick profile for tests and benchmarks: every
 //! impairment on, no rate limit so it runs at full speed in virtual time.
+//!
+//! In a config file, [`LinkSpec`] names a profile and overrides whole sections of
+//! it, e.g. `{ "profile": "wifi", "loss": { "model": "bernoulli", "p": 0.05 } }`.
 
 use std::str::FromStr;
+
+use serde::Deserialize;
 
 use super::EmulatorError;
 use super::config::LinkConfig;
 use super::delay::{DelayConfig, DelayDistribution, DeliveryOrder};
 use super::impairment::{Chance, ReorderConfig};
-use super::loss::LossConfig;
+use super::loss::{Blackout, LossConfig};
 use super::queue::RateConfig;
+use super::trace::TraceConfig;
 
 /// Names accepted by [`LinkConfig::profile`].
 pub const PROFILE_NAMES: [&str; 7] = [
@@ -160,6 +166,78 @@ impl FromStr for LinkConfig {
     /// A profile by name, as [`LinkConfig::profile`].
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         LinkConfig::profile(s.trim())
+    }
+}
+
+/// A profile plus overrides, as written in a config file. Each section given
+/// replaces the profile's section whole (a `delay` section sets all of `delay`,
+/// with that section's defaults for fields it omits); sections not given keep the
+/// profile's values. Without `profile` the base is the ideal link.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkSpec {
+    /// Name of the base profile (see the module table); `None` for `ideal`.
+    pub profile: Option<String>,
+    /// Replaces the delay section.
+    pub delay: Option<DelayConfig>,
+    /// Replaces the loss model.
+    pub loss: Option<LossConfig>,
+    /// Replaces the duplication probability.
+    pub duplicate: Option<Chance>,
+    /// Replaces the corruption probability.
+    pub corrupt: Option<Chance>,
+    /// Replaces the reorder settings.
+    pub reorder: Option<ReorderConfig>,
+    /// Replaces the rate limit (there is no way to remove a profile's rate here:
+    /// use the `ideal` base and give the sections wanted).
+    pub rate: Option<RateConfig>,
+    /// Replaces the blackout list.
+    pub blackouts: Option<Vec<Blackout>>,
+    /// Sets a trace.
+    pub trace: Option<TraceConfig>,
+    /// Replaces `max_datagram` (bytes).
+    pub max_datagram: Option<usize>,
+    /// Replaces `queue_capacity` (datagrams).
+    pub queue_capacity: Option<usize>,
+}
+
+impl LinkSpec {
+    /// The profile with the overrides applied, validated (trace included).
+    pub fn resolve(&self) -> Result<LinkConfig, EmulatorError> {
+        let mut c = LinkConfig::profile(self.profile.as_deref().unwrap_or("ideal"))?;
+        let s = self.clone();
+        if let Some(v) = s.delay {
+            c.delay = v;
+        }
+        if let Some(v) = s.loss {
+            c.loss = v;
+        }
+        if let Some(v) = s.duplicate {
+            c.duplicate = v;
+        }
+        if let Some(v) = s.corrupt {
+            c.corrupt = v;
+        }
+        if let Some(v) = s.reorder {
+            c.reorder = v;
+        }
+        if let Some(v) = s.rate {
+            c.rate = Some(v);
+        }
+        if let Some(v) = s.blackouts {
+            c.blackouts = v;
+        }
+        if let Some(v) = s.trace {
+            c.trace = Some(v);
+        }
+        if let Some(v) = s.max_datagram {
+            c.max_datagram = v;
+        }
+        if let Some(v) = s.queue_capacity {
+            c.queue_capacity = v;
+        }
+        c.validate()?;
+        Ok(c)
     }
 }
 
