@@ -31,7 +31,12 @@ impl FixedSum {
         if !x.is_finite() || x.abs() >= MAX_ABS {
             return None;
         }
-        Some((x * SCALE).round() as i64)
+        // Round half away from zero, as `f64::round`, without its software call on
+        // baseline x86-64: truncate, then fix up from the exact fractional part.
+        let y = x * SCALE;
+        let t = y as i64;
+        let frac = y - t as f64;
+        Some(t + i64::from(frac >= 0.5) - i64::from(frac <= -0.5))
     }
 
     /// Adds one sample already quantized with [`FixedSum::quantize`].
@@ -86,6 +91,22 @@ mod tests {
         s.add(3.25).unwrap();
         assert!(s.0 < 0, "the sum wrapped");
         assert_eq!(s.since(before), 3.25);
+    }
+
+    #[test]
+    fn quantize_rounds_like_f64_round() {
+        let mut r = teleop_core::rng::Rng::new(5);
+        for i in 0..200_000 {
+            let x = match i % 4 {
+                0 => (r.uniform() - 0.5) * 1e-6,
+                1 => (r.uniform() - 0.5) * 4e9,
+                2 => ((r.below(1 << 20) as f64) + 0.5) * LSB * if i % 8 == 2 { -1.0 } else { 1.0 },
+                _ => (r.uniform() - 0.5) * 200.0,
+            };
+            if let Some(c) = FixedSum::quantize(x) {
+                assert_eq!(c, (x * SCALE).round() as i64, "x = {x}");
+            }
+        }
     }
 
     #[test]

@@ -19,6 +19,15 @@ impl<const N: usize> SampleRing<N> {
         }
     }
 
+    /// Maps an index in 0..2·capacity into the ring (cheaper than `%`).
+    fn wrap(&self, i: usize) -> usize {
+        if i >= self.slots.len() {
+            i - self.slots.len()
+        } else {
+            i
+        }
+    }
+
     /// Samples it can hold.
     pub fn capacity(&self) -> usize {
         self.slots.len()
@@ -49,7 +58,7 @@ impl<const N: usize> SampleRing<N> {
         if self.len == self.capacity() {
             return false;
         }
-        let i = (self.head + self.len) % self.capacity();
+        let i = self.wrap(self.head + self.len);
         self.slots[i] = x;
         self.len += 1;
         true
@@ -61,7 +70,7 @@ impl<const N: usize> SampleRing<N> {
             return None;
         }
         let x = self.slots[self.head];
-        self.head = (self.head + 1) % self.capacity();
+        self.head = self.wrap(self.head + 1);
         self.len -= 1;
         Some(x)
     }
@@ -71,12 +80,12 @@ impl<const N: usize> SampleRing<N> {
         if self.len == 0 {
             return None;
         }
-        let i = (self.head + self.len - 1) % self.capacity();
+        let i = self.wrap(self.head + self.len - 1);
         Some(&mut self.slots[i])
     }
 
     /// The held samples, oldest first.
     pub fn iter(&self) -> impl Iterator<Item = &[f64; N]> {
-        (0..self.len).map(move |j| &self.slots[(self.head + j) % self.capacity()])
+        (0..self.len).map(move |j| &self.slots[self.wrap(self.head + j)])
     }
 }
