@@ -27,6 +27,7 @@ pub struct FixedSum(pub i64);
 impl FixedSum {
     /// Rounds one sample to fixed point (nearest count). `None` if the sample is not
     /// finite or its magnitude exceeds [`MAX_ABS`].
+    #[inline]
     pub fn quantize(x: f64) -> Option<i64> {
         if !x.is_finite() || x.abs() >= MAX_ABS {
             return None;
@@ -40,6 +41,7 @@ impl FixedSum {
     }
 
     /// Adds one sample already quantized with [`FixedSum::quantize`].
+    #[inline]
     pub fn add_counts(&mut self, counts: i64) {
         self.0 = self.0.wrapping_add(counts);
     }
@@ -54,16 +56,19 @@ impl FixedSum {
 
     /// Exact difference `self − earlier` in value units (valid while the true
     /// difference lies within ±2³¹).
+    #[inline]
     pub fn since(self, earlier: FixedSum) -> f64 {
         self.0.wrapping_sub(earlier.0) as f64 * LSB
     }
 
     /// Exact difference in counts.
+    #[inline]
     pub fn counts_since(self, earlier: FixedSum) -> i64 {
         self.0.wrapping_sub(earlier.0)
     }
 
     /// Value in value units of a count difference (exact while |counts| < 2⁵³).
+    #[inline]
     pub fn counts_to_value(counts: i64) -> f64 {
         counts as f64 * LSB
     }

@@ -12,7 +12,7 @@
 //! Not here: anything about robots (this crate moves vectors of wave values), and
 //! sockets or Zenoh sessions (the sites' transport shells).
 
-pub mod fixed;
 pub mod csm;
 pub mod energy;
+pub mod fixed;
 pub mod wave_integral;

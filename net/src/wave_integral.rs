@@ -193,8 +193,8 @@ impl<const N: usize> WaveIntegralReceiver<N> {
                 last: self.last_index,
             });
         }
-        for d in 0..N {
-            let inc = e_sum[d].counts_since(self.e_d[d]);
+        for (d, (new, old)) in e_sum.iter().zip(&self.e_d).enumerate() {
+            let inc = new.counts_since(*old);
             if inc < 0 {
                 self.invalid += 1;
                 return Err(PacketRejected::EnergyDecreased {

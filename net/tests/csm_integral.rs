@@ -17,14 +17,17 @@ fn fifo(buffer_len: usize) -> CsmConfig {
     }
 }
 
-/// Runs one direction over `link`, returns (Σ entered per DOF, receiver, outputs).
+/// Σ of the samples as they entered, per DOF; the receiver; inputs; outputs.
+type OneDirection = ([f64; N], CsmReceiver<N>, Vec<[f64; N]>, Vec<[f64; N]>);
+
+/// Runs one direction over `link`.
 fn run_one_direction(
     cfg: CsmConfig,
     link: LinkConfig,
     ticks: u64,
     drain: u64,
     seed: u64,
-) -> ([f64; N], CsmReceiver<N>, Vec<[f64; N]>, Vec<[f64; N]>) {
+) -> OneDirection {
     let mut rng = Rng::new(seed);
     let mut sig = Signal::random_sines(&mut rng);
     let mut tx = CsmSender::<N>::new();
@@ -74,8 +77,8 @@ fn lossless_in_order_csm_fifo_reproduces_input_delayed() {
         assert_eq!(outs[k], ins[k - delay as usize], "tick {k}");
     }
     let r = rx.report();
-    for d in 0..N {
-        assert!((r.integral_out[d] - sum_in[d]).abs() < 1e-9, "DOF {d}");
+    for (d, s) in sum_in.iter().enumerate() {
+        assert!((r.integral_out[d] - s).abs() < 1e-9, "DOF {d}");
         assert_eq!(r.drift[d], 0.0);
     }
 }
@@ -99,8 +102,8 @@ proptest! {
             prop_assert_eq!(r.drift[d], 0.0);
         }
         // The drain's packets carry the full sums: all the input came out.
-        for d in 0..N {
-            prop_assert!((r.integral_out[d] - sum_in[d]).abs() < 1e-9);
+        for (out, s) in r.integral_out.iter().zip(&sum_in) {
+            prop_assert!((out - s).abs() < 1e-9);
         }
     }
 }
@@ -121,7 +124,10 @@ fn compressor_and_expander_drift_is_measured_and_reservoir_reduces_it() {
     let (_, rx_bank, _, _) = run_one_direction(banked, link, 10_000, 1_000, 5);
     let a = rx_plain.report();
     let b = rx_bank.report();
-    assert!(a.compressions + a.expansions > 0, "the compander acted: {a:?}");
+    assert!(
+        a.compressions + a.expansions > 0,
+        "the compander acted: {a:?}"
+    );
     let da: f64 = a.drift.iter().map(|x| x.abs()).sum();
     let db: f64 = b.drift.iter().map(|x| x.abs()).sum();
     assert!(da > 1e-6, "(1.15)/(1.16) drift is visible: {da}");
@@ -159,7 +165,14 @@ fn stale_and_duplicate_packets_are_counted_and_never_delivered_twice() {
 fn non_finite_and_huge_inputs_never_produce_nan() {
     let mut tx = CsmSender::<N>::new();
     let mut rx = CsmReceiver::<N>::new(CsmConfig::default()).unwrap();
-    let bad = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 1e300, -1e300, 0.5];
+    let bad = [
+        f64::NAN,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        1e300,
+        -1e300,
+        0.5,
+    ];
     for k in 1..=50 {
         let p = tx.push(&bad, None);
         rx.on_packet(p.index, &p.sums).unwrap();
@@ -185,8 +198,12 @@ fn config_loads_with_defaults_and_rejects_bad_values_by_name() {
     assert_eq!(c, CsmConfig::default());
     assert_eq!((c.low, c.target, c.high, c.factor), (0.25, 0.5, 0.75, 2));
     let c: CsmConfig =
-        serde_json::from_str(r#"{"buffer_len": 500, "mode": "smooth", "reservoir": true}"#).unwrap();
-    assert_eq!((c.buffer_len, c.mode, c.reservoir), (500, CsmMode::Smooth, true));
+        serde_json::from_str(r#"{"buffer_len": 500, "mode": "smooth", "reservoir": true}"#)
+            .unwrap();
+    assert_eq!(
+        (c.buffer_len, c.mode, c.reservoir),
+        (500, CsmMode::Smooth, true)
+    );
     assert!(serde_json::from_str::<CsmConfig>(r#"{"bufer_len": 5}"#).is_err());
 
     let bad = CsmConfig {
@@ -200,17 +217,28 @@ fn config_loads_with_defaults_and_rejects_bad_values_by_name() {
         factor: 1,
         ..CsmConfig::default()
     };
-    assert!(CsmReceiver::<N>::new(bad).unwrap_err().to_string().contains("got 1"));
+    assert!(
+        CsmReceiver::<N>::new(bad)
+            .unwrap_err()
+            .to_string()
+            .contains("got 1")
+    );
     let bad = CsmConfig {
         buffer_len: 0,
         ..CsmConfig::default()
     };
-    assert!(matches!(bad.validate(), Err(CsmConfigError::BufferLen { got: 0, .. })));
+    assert!(matches!(
+        bad.validate(),
+        Err(CsmConfigError::BufferLen { got: 0, .. })
+    ));
     let bad = CsmConfig {
         sample_period: f64::NAN,
         ..CsmConfig::default()
     };
-    assert!(matches!(bad.validate(), Err(CsmConfigError::SamplePeriod(_))));
+    assert!(matches!(
+        bad.validate(),
+        Err(CsmConfigError::SamplePeriod(_))
+    ));
     let bad = CsmConfig {
         high: f64::NAN,
         ..CsmConfig::default()
@@ -238,15 +266,17 @@ fn day_of_samples_through_csm_sums_loses_no_precision() {
         // A slowly varying bias plus noise: the running sum grows to ~1e8 (f64
         // would keep only ~1e-8 of resolution per step there).
         let mut u = [0.0; N];
-        let bias = 1.5;
+        let bits = rng.next_u64();
         for (d, x) in u.iter_mut().enumerate() {
-            *x = bias * (d as f64 - 2.5) + (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64) - 0.5;
+            // Noise of 10 random bits per DOF, scaled to ±0.5, plus a bias.
+            let noise = ((bits >> (10 * d)) & 1023) as f64 * (1.0 / 1023.0) - 0.5;
+            *x = 1.5 * (d as f64 - 2.5) + noise;
         }
         let mut entered = [0.0; N];
         let p = tx.push(&u, Some(&mut entered));
         for d in 0..N {
             // `entered` lies on the 2⁻³² grid: scaling is exact, no rounding.
-            exact[d] += (entered[d] * teleop_net::fixed::SCALE) as i128;
+            exact[d] += (entered[d] * teleop_net::fixed::SCALE) as i64 as i128;
             naive[d] += entered[d];
         }
         // Deliver every 7th packet (6 of 7 lost): gaps of 7 samples.
@@ -258,7 +288,7 @@ fn day_of_samples_through_csm_sums_loses_no_precision() {
         }
         let o = rx.pull(k);
         for d in 0..N {
-            out_exact[d] += (o[d] * teleop_net::fixed::SCALE) as i128;
+            out_exact[d] += (o[d] * teleop_net::fixed::SCALE) as i64 as i128;
         }
     }
     for _ in 0..8 {

@@ -33,7 +33,10 @@ fn constant_delay_keeps_s_equal_to_energy_in_flight() {
         hist.push(u.iter().map(|x| x * x).sum::<f64>());
         let from = hist.len().saturating_sub(d);
         let in_flight: f64 = 0.5 * T * hist[from..].iter().sum::<f64>();
-        assert!((s - in_flight).abs() < 1e-9, "tick {k}: S {s} vs {in_flight}");
+        assert!(
+            (s - in_flight).abs() < 1e-9,
+            "tick {k}: S {s} vs {in_flight}"
+        );
     }
     assert!(obs.min() >= 0.0);
 }
@@ -101,15 +104,40 @@ fn holding_last_sample_breaks_passivity_under_random_loss() {
         let ticks = 30_000;
         let drain = 1_000;
         let (mut a, mut b) = signals();
-        let hold = run_both_directions(Channel::Plain { hold: true }, links, (&mut a, &mut b), ticks, drain, seed);
+        let hold = run_both_directions(
+            Channel::Plain { hold: true },
+            links,
+            (&mut a, &mut b),
+            ticks,
+            drain,
+            seed,
+        );
         if hold.min_s < -1e-9 {
             broken += 1;
         }
         let (mut a, mut b) = signals();
-        let zero = run_both_directions(Channel::Plain { hold: false }, links, (&mut a, &mut b), ticks, drain, seed);
-        assert!(zero.min_s >= -1e-9, "zero-on-loss S = {} ({links:?})", zero.min_s);
+        let zero = run_both_directions(
+            Channel::Plain { hold: false },
+            links,
+            (&mut a, &mut b),
+            ticks,
+            drain,
+            seed,
+        );
+        assert!(
+            zero.min_s >= -1e-9,
+            "zero-on-loss S = {} ({links:?})",
+            zero.min_s
+        );
         let (mut a, mut b) = signals();
-        let csm = run_both_directions(Channel::Csm(CsmConfig::default()), links, (&mut a, &mut b), ticks, drain, seed);
+        let csm = run_both_directions(
+            Channel::Csm(CsmConfig::default()),
+            links,
+            (&mut a, &mut b),
+            ticks,
+            drain,
+            seed,
+        );
         assert!(csm.min_s >= -1e-9, "CSM S = {} ({links:?})", csm.min_s);
         let (mut a, mut b) = signals();
         let wi = run_both_directions(
@@ -120,9 +148,16 @@ fn holding_last_sample_breaks_passivity_under_random_loss() {
             drain,
             seed,
         );
-        assert!(wi.min_s >= -1e-9, "wave integral S = {} ({links:?})", wi.min_s);
+        assert!(
+            wi.min_s >= -1e-9,
+            "wave integral S = {} ({links:?})",
+            wi.min_s
+        );
     }
-    assert!(broken * 4 >= runs * 3, "hold-last broke passivity in only {broken} of {runs} runs");
+    assert!(
+        broken * 4 >= runs * 3,
+        "hold-last broke passivity in only {broken} of {runs} runs"
+    );
 }
 
 #[test]

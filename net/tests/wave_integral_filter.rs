@@ -2,7 +2,9 @@
 
 mod common;
 
-use common::{Channel, LinkConfig, N, Signal, TestLink, at, decode_sums, encode_sums, run_both_directions};
+use common::{
+    Channel, LinkConfig, N, Signal, TestLink, at, decode_sums, encode_sums, run_both_directions,
+};
 use proptest::prelude::*;
 use std::time::Duration;
 use teleop_core::rng::Rng;
@@ -100,7 +102,11 @@ fn packets_whose_energy_decreased_are_rejected_and_counted() {
     forged.e_sum[3] = FixedSum(p.e_sum[3].0 - 5);
     assert!(matches!(
         rx.on_packet(forged.index, &forged.u_sum, &forged.e_sum),
-        Err(PacketRejected::EnergyDecreased { dof: 3, decrease: 5, .. })
+        Err(PacketRejected::EnergyDecreased {
+            dof: 3,
+            decrease: 5,
+            ..
+        })
     ));
     assert!(matches!(
         rx.on_packet(p.index, &p.u_sum, &p.e_sum),
@@ -126,11 +132,7 @@ fn packets_whose_energy_decreased_are_rejected_and_counted() {
 fn config_loads_with_defaults_and_rejects_bad_values_by_name() {
     let c: WaveIntegralConfig = serde_json::from_str(r#"{"tau_f": 0.01}"#).unwrap();
     assert_eq!((c.sample_period, c.tau_f), (1e-3, 0.01));
-    let e = WaveIntegralSender::<N>::new(WaveIntegralConfig {
-        tau_f: -1.0,
-        ..c
-    })
-    .unwrap_err();
+    let e = WaveIntegralSender::<N>::new(WaveIntegralConfig { tau_f: -1.0, ..c }).unwrap_err();
     assert_eq!(e, WaveIntegralConfigError::TauF(-1.0));
     assert!(e.to_string().contains("-1"), "{e}");
     assert!(matches!(

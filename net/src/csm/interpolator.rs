@@ -56,9 +56,9 @@ pub fn interpolate<const N: usize>(
     let tf = t as f64;
     if free > 0 {
         let mut x = [0.0; N];
-        for d in 0..N {
-            let sum = FixedSum::counts_to_value(inc.counts[d]);
-            x[d] = spread(
+        for (d, (xd, &counts)) in x.iter_mut().zip(&inc.counts).enumerate() {
+            let sum = FixedSum::counts_to_value(counts);
+            *xd = spread(
                 sum,
                 sum * sum / tf,
                 free,
@@ -71,11 +71,11 @@ pub fn interpolate<const N: usize>(
         return Interpolated::Squeezed;
     }
     if let Some(back) = ring.back_mut() {
-        for d in 0..N {
-            let inc_sum = FixedSum::counts_to_value(inc.counts[d]);
-            let sum = back[d] + inc_sum;
-            let energy = back[d] * back[d] + inc_sum * inc_sum / tf;
-            back[d] = spread(sum, energy, 1, reservoir.as_deref_mut().map(|r| (r, d)));
+        for (d, (b, &counts)) in back.iter_mut().zip(&inc.counts).enumerate() {
+            let inc_sum = FixedSum::counts_to_value(counts);
+            let sum = *b + inc_sum;
+            let energy = *b * *b + inc_sum * inc_sum / tf;
+            *b = spread(sum, energy, 1, reservoir.as_deref_mut().map(|r| (r, d)));
         }
     }
     Interpolated::Merged

@@ -7,7 +7,7 @@ use super::interpolator::{Interpolated, interpolate};
 use super::mode::{Action, ModeController};
 use super::reservoir::Reservoir;
 use super::subtractor::{PacketRejected, Subtractor};
-use super::{CsmConfig, CsmConfigError};
+use super::{CsmConfig, CsmConfigError, CsmMode};
 use crate::fixed::FixedSum;
 
 /// What a CSM receiver has done so far (for metrics and tests). Integrals are in
@@ -111,9 +111,8 @@ impl<const N: usize> CsmReceiver<N> {
     /// stage itself needs only to be called once per tick).
     pub fn pull(&mut self, _tick: u64) -> [f64; N] {
         let out = self.next_output();
-        for d in 0..N {
-            let c = FixedSum::quantize(out[d]).unwrap_or(0);
-            self.out_sum[d].add_counts(c);
+        for (s, &x) in self.out_sum.iter_mut().zip(&out) {
+            s.add_counts(FixedSum::quantize(x).unwrap_or(0));
         }
         out
     }
@@ -125,7 +124,12 @@ impl<const N: usize> CsmReceiver<N> {
         }
         let m = self.cfg.factor;
         let res = self.cfg.reservoir;
-        match self.mode.decide(self.ring.fill()) {
+        let action = if self.cfg.mode == CsmMode::Fifo {
+            Action::Pass
+        } else {
+            self.mode.decide(self.ring.fill())
+        };
+        match action {
             Action::Compress if self.ring.len() >= 2 => {
                 let k = m.min(self.ring.len());
                 let mut sum = [0.0; N];
@@ -184,13 +188,13 @@ impl<const N: usize> CsmReceiver<N> {
     pub fn report(&self) -> CsmReport<N> {
         let mut buffered = [FixedSum::default(); N];
         for x in self.ring.iter() {
-            for d in 0..N {
-                buffered[d].add_counts(FixedSum::quantize(x[d]).unwrap_or(0));
+            for (b, &v) in buffered.iter_mut().zip(x) {
+                b.add_counts(FixedSum::quantize(v).unwrap_or(0));
             }
         }
         for _ in 0..self.pending_left {
-            for d in 0..N {
-                buffered[d].add_counts(FixedSum::quantize(self.pending[d]).unwrap_or(0));
+            for (b, &v) in buffered.iter_mut().zip(&self.pending) {
+                b.add_counts(FixedSum::quantize(v).unwrap_or(0));
             }
         }
         let zero = FixedSum::default();

@@ -34,6 +34,7 @@ impl<const N: usize> Default for CsmSender<N> {
 /// Rounds one wave sample to the fixed-point grid as a sender lets it into the
 /// channel: non-finite → 0, |u| > [`MAX_WAVE`] → clamped. Returns the counts and
 /// whether the sample had to be changed beyond rounding.
+#[inline]
 pub(crate) fn admit(u: f64) -> (i64, bool) {
     if !u.is_finite() {
         return (0, true);

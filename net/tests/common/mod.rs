@@ -143,7 +143,11 @@ impl TestLink {
             self.lost += 1;
             return;
         }
-        let copies = if self.rng.bernoulli(self.cfg.duplicate) { 2 } else { 1 };
+        let copies = if self.rng.bernoulli(self.cfg.duplicate) {
+            2
+        } else {
+            1
+        };
         for _ in 0..copies {
             let at = now + self.draw_delay();
             self.seq += 1;
@@ -222,12 +226,18 @@ pub fn decode_sample(bytes: &[u8]) -> (u64, [f64; N]) {
 
 /// A bounded random wave signal per DOF.
 #[derive(Debug, Clone)]
+#[allow(clippy::large_enum_variant)]
 pub enum Signal {
     /// Σ of 3 sinusoids per DOF: amplitude, frequency (Hz), phase.
     Sines([[(f64, f64, f64); 3]; N]),
     /// Bursts of bounded white noise (amplitude ≤ `amp`) lasting `on` ticks,
     /// separated by `off` ticks of silence.
-    NoiseBursts { amp: f64, on: u64, off: u64, rng: Rng },
+    NoiseBursts {
+        amp: f64,
+        on: u64,
+        off: u64,
+        rng: Rng,
+    },
 }
 
 impl Signal {
@@ -288,14 +298,23 @@ pub enum Channel {
     WaveIntegral(WaveIntegralConfig),
     /// Plain wave samples; on a tick with no new sample output the last one (hold)
     /// or zero.
-    Plain { hold: bool },
+    Plain {
+        hold: bool,
+    },
 }
 
-/// One direction's ends.
+/// One direction's ends (test-only: the size difference of the variants is moot).
+#[allow(clippy::large_enum_variant)]
 enum Ends {
     Csm(CsmSender<N>, CsmReceiver<N>),
     Wi(WaveIntegralSender<N>, WaveIntegralReceiver<N>),
-    Plain { index: u64, last_index: u64, last: [f64; N], fresh: bool, hold: bool },
+    Plain {
+        index: u64,
+        last_index: u64,
+        last: [f64; N],
+        fresh: bool,
+        hold: bool,
+    },
 }
 
 impl Ends {
@@ -347,7 +366,12 @@ impl Ends {
                 let (i, a, b) = decode_sums(bytes);
                 let _ = rx.on_packet(i, &a, &b);
             }
-            Ends::Plain { last_index, last, fresh, .. } => {
+            Ends::Plain {
+                last_index,
+                last,
+                fresh,
+                ..
+            } => {
                 let (i, u) = decode_sample(bytes);
                 if i > *last_index {
                     *last_index = i;
@@ -362,7 +386,9 @@ impl Ends {
         match self {
             Ends::Csm(_, rx) => rx.pull(k),
             Ends::Wi(_, rx) => rx.tick(),
-            Ends::Plain { last, fresh, hold, .. } => {
+            Ends::Plain {
+                last, fresh, hold, ..
+            } => {
                 let out = if *fresh || *hold { *last } else { [0.0; N] };
                 *fresh = false;
                 out
