@@ -101,7 +101,7 @@ fn holding_last_sample_breaks_passivity_under_random_loss() {
                 Signal::noise_bursts(5.0, 100, 900, !seed),
             )
         };
-        let ticks = 30_000;
+        let ticks = 60_000;
         let drain = 1_000;
         let (mut a, mut b) = signals();
         let hold = run_both_directions(
@@ -154,6 +154,7 @@ fn holding_last_sample_breaks_passivity_under_random_loss() {
             wi.min_s
         );
     }
+    eprintln!("hold-last broke passivity in {broken} of {runs} runs");
     assert!(
         broken * 4 >= runs * 3,
         "hold-last broke passivity in only {broken} of {runs} runs"
