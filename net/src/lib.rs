@@ -13,6 +13,8 @@
 //! sockets or Zenoh sessions (the sites' transport shells).
 
 pub mod csm;
+pub mod emulator;
 pub mod energy;
 pub mod fixed;
 pub mod wave_integral;
+pub mod wire;
