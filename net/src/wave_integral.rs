@@ -21,7 +21,7 @@
 
 use crate::csm::PacketRejected;
 use crate::csm::sender::admit;
-use crate::fixed::FixedSum;
+use crate::fixed::{FixedSum, SCALE};
 use serde::Deserialize;
 use thiserror::Error;
 
@@ -229,12 +229,20 @@ impl<const N: usize> WaveIntegralReceiver<N> {
             if c.unsigned_abs() > du.unsigned_abs() {
                 c = du;
             }
-            // ⌈c²·2⁻³²⌉ ≤ dE  ⇔  |c| ≤ ⌊√(dE·2³²)⌋.
-            let c_max = ((de as u128) << 32).isqrt().min(i64::MAX as u128) as i64;
-            if c.abs() > c_max {
-                c = c.signum() * c_max;
+            let mut e = FixedSum::square_counts_ceil(c);
+            if e > de {
+                // Only after rounding: the largest |c| with ⌈c²·2⁻³²⌉ ≤ dE, i.e.
+                // |c| ≤ ⌊√(dE·2³²)⌋ (a float estimate, corrected exactly).
+                let mut m = ((de as f64) * SCALE).sqrt() as i64;
+                while m > 0 && FixedSum::square_counts_ceil(m) > de {
+                    m -= 1;
+                }
+                while FixedSum::square_counts_ceil(m + 1) <= de {
+                    m += 1;
+                }
+                c = c.signum() * m.min(c.abs());
+                e = FixedSum::square_counts_ceil(c);
             }
-            let e = FixedSum::square_counts_ceil(c);
             self.u_o[d].add_counts(c);
             self.e_o[d].add_counts(e);
             *o = FixedSum::counts_to_value(c);

@@ -36,6 +36,15 @@ pub fn interpolate<const N: usize>(
 ) -> Interpolated {
     let free = ring.free();
     let t = inc.ticks.max(1);
+    if t == 1 && free > 0 {
+        // The usual case, one packet per tick: no division.
+        let mut x = [0.0; N];
+        for (xd, &c) in x.iter_mut().zip(&inc.counts) {
+            *xd = FixedSum::counts_to_value(c);
+        }
+        ring.push_back(x);
+        return Interpolated::Exact;
+    }
     if t <= free as u64 {
         let t_i = t as i64;
         let mut q = [0i64; N];

@@ -1,17 +1,16 @@
-//! Test-only support: a small seeded link model, plain little-endian encodings of
-//! the channel packets, bounded random wave signals, and harnesses that run one
-//! channel in both directions and record S(k) every tick.
-//!
-//! The link model has the API of the crate's link emulator (`send(now, bytes)`,
-//! `poll(now, out) -> Option<usize>`, `next_event()`) so the tests can move to it.
+//! Test-only support: random link settings run on the crate's link emulator, plain
+//! little-endian encodings of the channel packets, bounded random wave signals,
+//! and harnesses that run one channel in both directions and record S(k) every tick.
 #![allow(dead_code)]
 
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
 use std::time::Duration;
 
 use teleop_core::rng::Rng;
 use teleop_net::csm::{CsmConfig, CsmReceiver, CsmSender};
+use teleop_net::emulator::{
+    Chance, DelayConfig, DelayDistribution, DeliveryOrder, LinkConfig as EmuConfig, LinkEmulator,
+    LossConfig, ReorderConfig,
+};
 use teleop_net::energy::{ChannelEnergy, PortEnergy};
 use teleop_net::fixed::FixedSum;
 use teleop_net::wave_integral::{WaveIntegralConfig, WaveIntegralReceiver, WaveIntegralSender};
@@ -33,7 +32,7 @@ pub enum Loss {
     Bursty { p_gb: f64, p_bg: f64 },
 }
 
-/// Settings of the test link.
+/// Settings of a test link (mapped onto the emulator's configuration).
 #[derive(Debug, Clone, Copy)]
 pub struct LinkConfig {
     /// Mean one-way delay.
@@ -44,10 +43,8 @@ pub struct LinkConfig {
     pub loss: Loss,
     /// Probability a packet is delivered twice (independent delays).
     pub duplicate: f64,
-    /// Probability a packet is held back by an extra `reorder_extra`.
+    /// Probability a packet skips the delay (netem `reorder`).
     pub reorder: f64,
-    /// Extra delay of a held-back packet.
-    pub reorder_extra: Duration,
 }
 
 impl LinkConfig {
@@ -59,7 +56,6 @@ impl LinkConfig {
             loss: Loss::None,
             duplicate: 0.0,
             reorder: 0.0,
-            reorder_extra: Duration::ZERO,
         }
     }
 
@@ -86,88 +82,71 @@ impl LinkConfig {
             loss,
             duplicate: 0.2 * rng.uniform(),
             reorder: 0.2 * rng.uniform(),
-            reorder_extra: Duration::from_micros(rng.below(50_001)),
         }
     }
 }
 
-/// A seeded link: delay with jitter, loss, duplication and reordering.
+/// The crate's link emulator with these settings (seeded).
 pub struct TestLink {
-    cfg: LinkConfig,
-    rng: Rng,
-    bad: bool,
-    seq: u64,
-    queue: BinaryHeap<Reverse<(Duration, u64, Vec<u8>)>>,
-    pub sent: u64,
-    pub lost: u64,
+    link: LinkEmulator,
 }
 
 impl TestLink {
     pub fn new(cfg: LinkConfig, seed: u64) -> Self {
+        let mean_ms = cfg.delay.as_secs_f64() * 1e3;
+        let loss = match cfg.loss {
+            Loss::None => LossConfig::None,
+            Loss::Iid(p) => LossConfig::Bernoulli {
+                p,
+                correlation: 0.0,
+            },
+            Loss::Bursty { p_gb, p_bg } => LossConfig::GilbertElliott {
+                p: p_gb,
+                r: Some(p_bg),
+                one_minus_h: 1.0,
+                one_minus_k: 0.0,
+            },
+        };
+        let config = EmuConfig {
+            delay: DelayConfig {
+                mean_ms,
+                jitter_ms: cfg.jitter * mean_ms,
+                correlation: 0.0,
+                distribution: DelayDistribution::Uniform,
+                order: DeliveryOrder::Jitter,
+            },
+            loss,
+            duplicate: Chance {
+                probability: cfg.duplicate,
+                correlation: 0.0,
+            },
+            reorder: ReorderConfig {
+                probability: cfg.reorder,
+                correlation: 0.0,
+                gap: 1,
+            },
+            ..EmuConfig::default()
+        };
         TestLink {
-            cfg,
-            rng: Rng::new(seed),
-            bad: false,
-            seq: 0,
-            queue: BinaryHeap::new(),
-            sent: 0,
-            lost: 0,
+            link: LinkEmulator::new(config, seed).expect("valid emulator settings"),
         }
-    }
-
-    fn draw_delay(&mut self) -> Duration {
-        let base = self.cfg.delay.as_secs_f64();
-        let j = self.cfg.jitter * (2.0 * self.rng.uniform() - 1.0);
-        let mut d = base * (1.0 + j);
-        if self.rng.bernoulli(self.cfg.reorder) {
-            d += self.cfg.reorder_extra.as_secs_f64();
-        }
-        Duration::from_secs_f64(d.max(0.0))
     }
 
     pub fn send(&mut self, now: Duration, bytes: &[u8]) {
-        self.sent += 1;
-        let lost = match self.cfg.loss {
-            Loss::None => false,
-            Loss::Iid(p) => self.rng.bernoulli(p),
-            Loss::Bursty { p_gb, p_bg } => {
-                self.bad = if self.bad {
-                    !self.rng.bernoulli(p_bg)
-                } else {
-                    self.rng.bernoulli(p_gb)
-                };
-                self.bad
-            }
-        };
-        if lost {
-            self.lost += 1;
-            return;
-        }
-        let copies = if self.rng.bernoulli(self.cfg.duplicate) {
-            2
-        } else {
-            1
-        };
-        for _ in 0..copies {
-            let at = now + self.draw_delay();
-            self.seq += 1;
-            self.queue.push(Reverse((at, self.seq, bytes.to_vec())));
-        }
+        self.link.send(now, bytes);
     }
 
     pub fn poll(&mut self, now: Duration, out: &mut [u8]) -> Option<usize> {
-        let due = matches!(self.queue.peek(), Some(Reverse((at, _, _))) if *at <= now);
-        if !due {
-            return None;
-        }
-        let Reverse((_, _, bytes)) = self.queue.pop()?;
-        let n = bytes.len().min(out.len());
-        out[..n].copy_from_slice(&bytes[..n]);
-        Some(n)
+        self.link.poll(now, out)
     }
 
     pub fn next_event(&self) -> Option<Duration> {
-        self.queue.peek().map(|Reverse((at, _, _))| *at)
+        self.link.next_event()
+    }
+
+    /// Datagrams lost so far (all causes).
+    pub fn lost(&self) -> u64 {
+        self.link.stats().lost.total()
     }
 }
 
