@@ -54,9 +54,9 @@ fn run_one_direction(
         }
         outs.push(rx.pull(k));
     }
-    // Then only pull until what is waiting has come out.
+    // After a drain, only pull until what is waiting has come out.
     let mut k = ticks + drain;
-    while rx.occupancy() > 0 && k < ticks + drain + (1 << 17) {
+    while drain > 0 && rx.occupancy() > 0 && k < ticks + drain + (1 << 17) {
         k += 1;
         outs.push(rx.pull(k));
     }
@@ -140,6 +140,30 @@ fn compressor_and_expander_drift_is_measured_and_reservoir_reduces_it() {
 }
 
 #[test]
+fn compander_steers_fill_to_target_and_reports_added_latency() {
+    for mode in [CsmMode::OnOff, CsmMode::Smooth] {
+        for reservoir in [false, true] {
+            let cfg = CsmConfig {
+                mode,
+                reservoir,
+                ..CsmConfig::default()
+            };
+            let link = LinkConfig::constant(Duration::from_millis(30));
+            let (_, rx, _, _) = run_one_direction(cfg, link, 3_000, 0, 1);
+            let r = rx.report();
+            assert!(r.expansions > 0, "{mode:?}: the expander filled the buffer");
+            assert!(
+                (0.25..=0.75).contains(&r.fill),
+                "{mode:?}: fill {} settles between the thresholds",
+                r.fill
+            );
+            assert!((r.added_latency - r.occupancy as f64 * 1e-3).abs() < 1e-12);
+            assert!(r.added_latency >= 0.04, "{mode:?}: ≈ 100 samples waiting");
+        }
+    }
+}
+
+#[test]
 fn stale_and_duplicate_packets_are_counted_and_never_delivered_twice() {
     let mut tx = CsmSender::<N>::new();
     let mut rx = CsmReceiver::<N>::new(fifo(64)).unwrap();
@@ -159,6 +183,7 @@ fn stale_and_duplicate_packets_are_counted_and_never_delivered_twice() {
     assert_eq!(a[0] + b[0], 3.0);
     assert_eq!(c, [0.0; N], "empty buffer outputs zero");
     assert_eq!(rx.report().empty_ticks, 1);
+    assert_eq!(rx.report().ticks_since_packet, 2);
 }
 
 #[test]

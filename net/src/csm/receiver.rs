@@ -46,6 +46,9 @@ pub struct CsmReport<const N: usize = 6> {
     pub drift: [f64; N],
     /// Banked reservoir energy per DOF (squared wave units × ticks).
     pub reservoir: [f64; N],
+    /// Ticks from the last pull that followed an accepted packet to the last pull:
+    /// how stale the newest information is (ticks).
+    pub ticks_since_packet: u64,
 }
 
 /// CSM receiver for `N` DOF: `on_packet` for every datagram, `pull` once a tick.
@@ -64,6 +67,9 @@ pub struct CsmReceiver<const N: usize = 6> {
     squeezes: u64,
     merges: u64,
     empty_ticks: u64,
+    fresh: bool,
+    last_tick: u64,
+    last_packet_tick: u64,
 }
 
 impl<const N: usize> CsmReceiver<N> {
@@ -84,6 +90,9 @@ impl<const N: usize> CsmReceiver<N> {
             squeezes: 0,
             merges: 0,
             empty_ticks: 0,
+            fresh: false,
+            last_tick: 0,
+            last_packet_tick: 0,
         })
     }
 
@@ -103,13 +112,18 @@ impl<const N: usize> CsmReceiver<N> {
             Interpolated::Squeezed => self.squeezes += 1,
             Interpolated::Merged => self.merges += 1,
         }
+        self.fresh = true;
         Ok(())
     }
 
-    /// This tick's output wave u_out per DOF (wave units). `tick` is the receiver's
-    /// tick number, kept for symmetry with the other channel ends (the output
-    /// stage itself needs only to be called once per tick).
-    pub fn pull(&mut self, _tick: u64) -> [f64; N] {
+    /// This tick's output wave u_out per DOF (wave units); call once per tick,
+    /// after the tick's packets. `tick` is the receiver's own tick number, used only
+    /// to report how stale the newest information is.
+    pub fn pull(&mut self, tick: u64) -> [f64; N] {
+        self.last_tick = tick;
+        if std::mem::take(&mut self.fresh) {
+            self.last_packet_tick = tick;
+        }
         let out = self.next_output();
         for (s, &x) in self.out_sum.iter_mut().zip(&out) {
             s.add_counts(FixedSum::quantize(x).unwrap_or(0));
@@ -214,6 +228,7 @@ impl<const N: usize> CsmReceiver<N> {
             buffered: [0.0; N],
             drift: [0.0; N],
             reservoir: *self.reservoir.levels(),
+            ticks_since_packet: self.last_tick.saturating_sub(self.last_packet_tick),
         };
         let sums_in = self.sub.last_sums();
         for d in 0..N {
