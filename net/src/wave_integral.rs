@@ -147,8 +147,10 @@ impl<const N: usize> WaveIntegralSender<N> {
 #[derive(Debug, Clone)]
 pub struct WaveIntegralReceiver<const N: usize = 6> {
     period: f64,
-    /// τ_f / T: the smoothing constant in ticks.
-    tau_ticks: f64,
+    /// max(1, τ_f / T): the smallest τ in ticks.
+    tau_min: f64,
+    /// 1 / `tau_min`.
+    inv_tau_min: f64,
     last_index: u64,
     u_d: [FixedSum; N],
     e_d: [FixedSum; N],
@@ -166,7 +168,8 @@ impl<const N: usize> WaveIntegralReceiver<N> {
         let z = [FixedSum::default(); N];
         Ok(WaveIntegralReceiver {
             period: cfg.sample_period,
-            tau_ticks: cfg.tau_f / cfg.sample_period,
+            tau_min: (cfg.tau_f / cfg.sample_period).max(1.0),
+            inv_tau_min: 1.0 / (cfg.tau_f / cfg.sample_period).max(1.0),
             last_index: 0,
             u_d: z,
             e_d: z,
@@ -222,9 +225,14 @@ impl<const N: usize> WaveIntegralReceiver<N> {
             }
             let duf = FixedSum::counts_to_value(du);
             let def = FixedSum::counts_to_value(de);
-            // τ in ticks: max(T, τ_f, dU²/dE) / T with dU, dE in per-tick units.
-            let tau = (duf * duf / def).max(self.tau_ticks).max(1.0);
-            let mut c = FixedSum::quantize(duf / tau).unwrap_or(0);
+            // τ in ticks: max(T, τ_f, dU²/dE) / T with dU, dE in per-tick units;
+            // u_o = dU/τ, i.e. dE/dU when the energy term dominates, else dU/τ_min.
+            let u_o = if duf * duf > def * self.tau_min {
+                def / duf
+            } else {
+                duf * self.inv_tau_min
+            };
+            let mut c = FixedSum::quantize(u_o).unwrap_or(0);
             // Never overshoot dU, and never spend more than dE (exact, in counts).
             if c.unsigned_abs() > du.unsigned_abs() {
                 c = du;
