@@ -264,3 +264,75 @@ proptest! {
         }
     }
 }
+
+/// Near the five-bar's own singularity (distal links aligned, reachable with
+/// l3 = l4 = 16.5 cm) the undamped Jᵀ grows without bound; the damped one stays
+/// bounded and the state reports it is outside the dexterous workspace.
+#[test]
+fn damped_force_jacobian_stays_bounded_at_the_five_bar_singularity() {
+    let damped = Pantograph::new(PantographGeometry {
+        l3: 16.5,
+        l4: 16.5,
+        ..PantographGeometry::default()
+    })
+    .unwrap();
+    let undamped = Pantograph::new(PantographGeometry {
+        max_damping: 0.0,
+        ..damped.geometry
+    })
+    .unwrap();
+    let half_pi = std::f64::consts::FRAC_PI_2;
+    let mut worst_damped: f64 = 0.0;
+    let mut last_undamped = 0.0;
+    for eps in [1e-1, 1e-2, 1e-3, 1e-4, 1e-6, 1e-8] {
+        // Elbows 2·l1 + 28·cos δ = l3 + l4 − eps apart: the tip nearly on O2–O4.
+        let delta = ((27.0 - eps) / 28.0_f64).acos();
+        let q = [
+            0.0,
+            -half_pi + delta,
+            half_pi - delta,
+            0.0,
+            -half_pi + delta,
+            half_pi - delta,
+            0.0,
+        ];
+        let s = damped.fk_jacobian(&q).unwrap();
+        assert!(!s.dexterous && s.damping > 0.0, "eps {eps}: {s:?}");
+        assert!(s.jt.iter().all(|v| v.is_finite()));
+        worst_damped = worst_damped.max(s.jt.norm());
+        last_undamped = undamped.fk_jacobian(&q).unwrap().jt.norm();
+    }
+    assert!(worst_damped < 100.0, "damped ‖Jᵀ‖ reached {worst_damped}");
+    assert!(last_undamped > 1e4, "undamped ‖Jᵀ‖ only {last_undamped}");
+}
+
+/// The damping is zero inside the dexterous workspace and ramps in continuously
+/// below the threshold: along a line towards the tilt axis it starts at zero and
+/// never jumps.
+#[test]
+fn damping_ramps_in_continuously_at_the_dexterous_boundary() {
+    let p = Pantograph::default();
+    let mut prev: Option<(f64, f64)> = None;
+    let mut crossed = false;
+    for k in 0..=300 {
+        let mut pose = p.home_pose();
+        pose.translation.vector.x -= 14.0 * k as f64 / 300.0;
+        let s = p.fk_jacobian(&p.ik(&pose).unwrap()).unwrap();
+        assert_eq!(s.dexterous, s.damping == 0.0);
+        if let Some((mu, jt)) = prev {
+            assert!(
+                (s.damping - mu).abs() < 1e-3,
+                "damping jumped {mu} → {}",
+                s.damping
+            );
+            assert!(
+                (s.jt.norm() - jt).abs() < 0.2,
+                "‖Jᵀ‖ jumped {jt} → {}",
+                s.jt.norm()
+            );
+        }
+        crossed |= !s.dexterous;
+        prev = Some((s.damping, s.jt.norm()));
+    }
+    assert!(crossed, "the line should leave the dexterous workspace");
+}

@@ -178,8 +178,8 @@ pub(super) fn state(
     })?;
     if !(j_inv.iter().all(|v| v.is_finite()) && jt.iter().all(|v| v.is_finite())) {
         return Err(PantographError::Singular {
-            what: "Jacobian not finite",
-            value: f64::NAN,
+            what: "Jacobian not finite (measure: dexterity index)",
+            value: m,
         });
     }
     Ok(PantographState {
