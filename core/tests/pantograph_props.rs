@@ -336,3 +336,30 @@ fn damping_ramps_in_continuously_at_the_dexterous_boundary() {
     }
     assert!(crossed, "the line should leave the dexterous workspace");
 }
+
+#[test]
+fn geometry_config_fills_defaults_and_rejects_bad_fields() {
+    let g: PantographGeometry = serde_json::from_str(r#"{"l2": 15.0}"#).unwrap();
+    assert_eq!(g.l2, 15.0);
+    assert_eq!(g.l8, PantographGeometry::default().l8);
+    assert!(g.validate().is_ok());
+    assert!(serde_json::from_str::<PantographGeometry>(r#"{"l9": 1.0}"#).is_err());
+    let bad = PantographGeometry {
+        l8: 20.0,
+        ..PantographGeometry::default()
+    };
+    match bad.validate() {
+        Err(e @ PantographError::InvalidGeometry { field: "l8", .. }) => {
+            assert!(e.to_string().contains("l8 = 20"), "{e}")
+        }
+        other => panic!("{other:?}"),
+    }
+    let nan = PantographGeometry {
+        l1: f64::NAN,
+        ..PantographGeometry::default()
+    };
+    assert!(matches!(
+        nan.validate(),
+        Err(PantographError::InvalidGeometry { field: "l1", .. })
+    ));
+}

@@ -5,12 +5,18 @@ use super::{Leg, PantographError, PantographGeometry};
 use crate::kinematics::trig::sin_cos;
 use crate::kinematics::{Pose, dh_transform};
 use nalgebra::{Matrix3, Rotation3, Translation3, Vector3};
-use std::f64::consts::PI;
 
 /// 2-D cross product a × b (the z component), kᵀ(a × b) in the five-bar plane.
 #[inline]
 pub(super) fn cross2(a: [f64; 2], b: [f64; 2]) -> f64 {
     a[0] * b[1] - a[1] * b[0]
+}
+
+/// √(x² + y²) without the overflow guards of `f64::hypot`, which cost more than the
+/// rest of a five-bar closure; lengths here are centimetres, far from overflow.
+#[inline]
+pub(super) fn len2(x: f64, y: f64) -> f64 {
+    (x * x + y * y).sqrt()
 }
 
 /// One five-bar as its pseudo-serial arm (figure 3.3), in the base frame, with its
@@ -63,7 +69,7 @@ pub(super) fn leg(
     let b = [p5[0] + g.l5 * c2, p5[1] + g.l5 * s2];
     // O42 = O12 + (O1 − O4), from O4 to O2 (figure 3.4).
     let o42 = [a[0] - b[0], a[1] - b[1]];
-    let d = o42[0].hypot(o42[1]);
+    let d = len2(o42[0], o42[1]);
     let (min, max) = ((g.l3 - g.l4).abs(), g.l3 + g.l4);
     if !(d > min && d < max) {
         return Err(PantographError::FiveBarOpen {
@@ -77,15 +83,18 @@ pub(super) fn leg(
     }
     let o42h = [o42[0] / d, o42[1] / d];
     let o12h = [c3, s3];
-    // γ1: signed angle from Ô42 to Ô12. atan2(|Ô42 × Ô12|, Ô42·Ô12) equals the
-    // half-angle form 2·atan(‖Ô42 − Ô12‖/‖Ô42 + Ô12‖) of (3.1); the sign is that
-    // of the 2-D cross product, which replaces the printed (3.2).
-    let gamma1 = cross2(o42h, o12h).atan2(o42h[0] * o12h[0] + o42h[1] * o12h[1]);
-    // γ2 by the cosine rule (3.3), in the triangle O2, O4, tip.
+    // γ1: signed angle from Ô42 to Ô12, kept as its cosine and sine: cos γ1 =
+    // Ô42·Ô12 and sin γ1 = Ô42 × Ô12. Its magnitude is the half-angle form
+    // 2·atan(‖Ô42 − Ô12‖/‖Ô42 + Ô12‖) of (3.1); its sign is that of the 2-D cross
+    // product, which replaces the printed (3.2).
+    let (cg1, sg1) = (o42h[0] * o12h[0] + o42h[1] * o12h[1], cross2(o42h, o12h));
+    // γ2 ∈ [0, π] by the cosine rule (3.3), in the triangle O2, O4, tip.
     let cg2 = ((g.l3 * g.l3 + d * d - g.l4 * g.l4) / (2.0 * g.l3 * d)).clamp(-1.0, 1.0);
-    let gamma2 = cg2.acos();
-    let theta3 = PI - gamma1 + gamma2;
-    let (s3t, c3t) = sin_cos(theta3);
+    let sg2 = (1.0 - cg2 * cg2).max(0.0).sqrt();
+    // θ3 = π − γ1 + γ2: cos θ3 = −cos(γ1 − γ2), sin θ3 = sin(γ1 − γ2). Working with
+    // the sines and cosines avoids atan2, acos and a further sin/cos per pantograph.
+    let c3t = -(cg1 * cg2 + sg1 * sg2);
+    let s3t = sg1 * cg2 - cg1 * sg2;
 
     // Table 3.1, rows 1–6.
     let a1 = dh_transform(0.0, 1.0, height, 0.0, -1.0, 0.0);
@@ -174,7 +183,7 @@ pub(super) fn forward(g: &PantographGeometry, q: &[f64; 7]) -> Result<Forward, P
     // same angles as the half-angle forms (3.6), (3.8) with the signs (3.7), (3.9),
     // well conditioned near 0 and π.
     let (vx, vy, vz) = (j8.dot(&x6), j8.dot(&y6), j8.dot(&z6));
-    let c6 = vy.hypot(vz);
+    let c6 = len2(vy, vz);
     if c6 < WRIST_EPS {
         return Err(PantographError::WristSingular {
             what: "|cos q6|",

@@ -2,7 +2,7 @@
 //! active joints. Both tips follow from the pose, each five-bar is two planar
 //! two-link problems (elbows out), and the roll q4 from the handle orientation.
 
-use super::fk::{WRIST_EPS, cross2, leg};
+use super::fk::{WRIST_EPS, cross2, leg, len2};
 use super::{Leg, PantographError, PantographGeometry};
 use crate::kinematics::{Pose, ROTATION_TOLERANCE, wrap_angle};
 use nalgebra::{Matrix3, Vector3};
@@ -28,7 +28,7 @@ fn leg_ik(
     // The tip lies in the plane of frame 2 = Ry(q1) through the tilt axis: its z2
     // component s1·px + c1·pz vanishes, with the tip in front (x2 component r > 0).
     let (px, pz) = (tip.x, tip.z - height);
-    let r = px.hypot(pz);
+    let r = len2(px, pz);
     if r < REACH_EPS {
         return Err(out("tip on the tilt axis"));
     }
@@ -36,7 +36,7 @@ fn leg_ik(
     // In-plane tip from the pivot of l2.
     let (u, v) = (r, tip.y - g.l1);
     // Links l2, l3 from (0, 0): elbow on the outer (+y, counter-clockwise) side.
-    let d = u.hypot(v);
+    let d = len2(u, v);
     if !(d > (g.l2 - g.l3).abs() + REACH_EPS && d < g.l2 + g.l3 - REACH_EPS) {
         return Err(out("beyond the reach of links l2, l3"));
     }
@@ -46,7 +46,7 @@ fn leg_ik(
     let q3 = wrap_angle(v.atan2(u) + alpha);
     // Links l5, l4 from (0, −2 l1): elbow on the outer (−y, clockwise) side.
     let (wx, wy) = (u, v + 2.0 * g.l1);
-    let dw = wx.hypot(wy);
+    let dw = len2(wx, wy);
     if !(dw > (g.l5 - g.l4).abs() + REACH_EPS && dw < g.l5 + g.l4 - REACH_EPS) {
         return Err(out("beyond the reach of links l5, l4"));
     }
@@ -106,7 +106,7 @@ pub(super) fn inverse(g: &PantographGeometry, pose: &Pose) -> Result<[f64; 7], P
     // the forward kinematics takes); |M02, M12| = |cos q5|.
     let top = leg(g, Leg::Top, q1, q2, q3, g.top_height, 1.0)?;
     let mm = top.rot5.transpose() * m;
-    let n = mm[(0, 2)].hypot(mm[(1, 2)]);
+    let n = len2(mm[(0, 2)], mm[(1, 2)]);
     if n < WRIST_EPS {
         return Err(PantographError::WristSingular {
             what: "|cos q5|",

@@ -15,9 +15,11 @@
 //! l4·e(ψ4) and eliminating ψ̇4 with a 2-D cross product against (P − O4) gives
 //! θ̇3 = V1·q̇2 + V2·q̇3 with V1 = kᵀ((O4 − P5) × (P − O4))/Δ,
 //! V2 = −kᵀ((O2 − O1) × (P − O4))/Δ − 1, Δ = kᵀ((P − O2) × (P − O4)); V1 is (3.34)
-//! with the thesis's labels (its Õ5, Õ4, Õ3, Õ2 are P5, O4, P, O2), V2 the same
-//! relation as (3.35) written from the loop closure rather than the special case
-//! θ1 = 0. T7 is applied multiplied through by Δ, q̇2 = (Δ·θ̇3 + (cₐ + Δ)·θ̇2)/c_b,
+//! with the thesis's labels (its Õ5, Õ4, Õ3, Õ2 are P5, O4, P, O2); V2 comes from
+//! the same loop closure instead of the thesis's special case θ1 = 0 behind (3.35)
+//! (whose printed form depends on the unavailable figure 3.11), and is checked,
+//! with the whole chain, against central differences of the inverse kinematics.
+//! T7 is applied multiplied through by Δ, q̇2 = (Δ·θ̇3 + (cₐ + Δ)·θ̇2)/c_b,
 //! which stays finite where the distal links align (Δ → 0); (3.19) as printed has
 //! V1 where 1/V1 belongs.
 //!
