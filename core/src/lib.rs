@@ -16,3 +16,4 @@ pub mod channel;
 pub mod device;
 pub mod kinematics;
 pub mod rng;
+pub mod sim;
