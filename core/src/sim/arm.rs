@@ -112,6 +112,9 @@ pub struct ArmParams {
     /// Tool point in the flange frame 6 (cm). Default (0, 0, 0): the flange, as the
     /// default [`Crs`] kinematics of the controllers.
     pub tool_offset_cm: [f64; 3],
+    /// Inelastic mechanical stops at the joint limits of [`JointLimits::default`].
+    /// Default true.
+    pub hard_stops: bool,
 }
 
 impl Default for ArmParams {
@@ -178,14 +181,18 @@ impl Default for ArmParams {
             encoder_counts_per_rev: 100_000.0,
             substeps: 2,
             tool_offset_cm: [0.0; 3],
+            hard_stops: true,
         }
     }
 }
 
 impl ArmParams {
-    /// The default plant without friction, gravity or compensation: for energy checks.
+    /// The default plant without friction, gravity, compensation, speed limits or
+    /// joint stops: a conservative mechanical system, for energy checks.
     pub fn ideal() -> Self {
         ArmParams {
+            speed_limit_rad_s: [1e3; 6],
+            hard_stops: false,
             viscous_nms_per_rad: [0.0; 6],
             coulomb_nm: [0.0; 6],
             gravity_m_s2: 0.0,
@@ -415,7 +422,9 @@ impl SlaveArm {
             *r = params.gear_ratio[j].powi(2) * params.rotor_inertia_kg_m2[j];
         }
         let mut q = q0.map(finite_or_zero);
-        crs.limits.clamp_into(&mut q);
+        if params.hard_stops {
+            crs.limits.clamp_into(&mut q);
+        }
         SlaveArm {
             d1: geometry.d1 * 0.01,
             a2: geometry.a2 * 0.01,
@@ -455,7 +464,9 @@ impl SlaveArm {
     /// within the joint limits.
     pub fn set_state(&mut self, q: [f64; 6], qd: [f64; 6]) {
         self.q = q.map(finite_or_zero);
-        self.crs.limits.clamp_into(&mut self.q);
+        if self.params.hard_stops {
+            self.crs.limits.clamp_into(&mut self.q);
+        }
         self.qd = qd.map(finite_or_zero);
     }
 
@@ -676,10 +687,10 @@ impl SlaveArm {
             let mut q = self.q[j] + h * v;
             let (lo, hi) = (self.crs.limits.lower[j], self.crs.limits.upper[j]);
             // Inelastic mechanical stop.
-            if q < lo {
+            if p.hard_stops && q < lo {
                 q = lo;
                 v = v.max(0.0);
-            } else if q > hi {
+            } else if p.hard_stops && q > hi {
                 q = hi;
                 v = v.min(0.0);
             }

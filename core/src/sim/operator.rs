@@ -245,7 +245,7 @@ impl OperatorScript {
     /// Experiment 5.1/5.4, the compliant box lid: after start-up, press down at three
     /// places (the centre, 6 cm and 12 cm towards an edge along +x) with a 7 N push
     /// limit (5.1.1), holding each press for 2 s. `depth_cm` is the set-point travel
-    /// of each press (the hand pushes to 7 N or this depth). 28 s.
+    /// of each press (the hand pushes to 7 N or this depth). 24.5 s.
     pub fn compliant_press(depth_cm: f64) -> Self {
         let (mut segments, button_held_s) = Self::startup([0.0, 0.0, 0.0]);
         for k in 0..3 {
@@ -336,9 +336,9 @@ impl OperatorScript {
         }
     }
 
-    /// Experiment 5.3, free motion: after start-up, 10 s of sinusoids of `amplitude_cm`
-    /// on x, y and z at 0.5, 0.3 and 0.4 Hz, then 2 s still. A clutch press (button
-    /// held 1 s) in the middle exercises re-anchoring. 14 s.
+    /// Experiment 5.3, free motion: after start-up, 10 s of a sinusoid of
+    /// `amplitude_cm` along x at 0.5 Hz, then 2 s still, with a clutch press (button
+    /// held 12.5–13 s) while still, to exercise re-anchoring. 14 s.
     pub fn free_sinusoid(amplitude_cm: f64) -> Self {
         let (mut segments, mut button_held_s) = Self::startup([0.0, 0.0, 0.0]);
         segments.push(Segment::Sinusoid {
@@ -347,7 +347,6 @@ impl OperatorScript {
             frequency_hz: 0.5,
         });
         segments.push(Segment::Hold { duration_s: 2.0 });
-        // Clutch exactly at a zero crossing-free stretch: 12.5–13.0 s while still.
         button_held_s.push([12.5, 13.0]);
         OperatorScript {
             segments,
