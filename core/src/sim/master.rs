@@ -38,6 +38,7 @@
 
 use super::{SimError, check_range, finite_or_zero};
 use crate::kinematics::Pose;
+use crate::kinematics::pantograph::Pantograph;
 use nalgebra::{Rotation3, SMatrix, Vector3};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
@@ -53,6 +54,15 @@ pub trait HandleKinematics {
     /// The inverse Jacobian J⁻¹ (3.39) and the force map Jᵀ (3.41) at joints `q`,
     /// or `None` if `q` is not a valid configuration.
     fn jacobians(&self, q: &[f64; 7]) -> Option<(InverseJacobian, InverseJacobian)>;
+}
+
+impl HandleKinematics for Pantograph {
+    fn joints(&self, pose: &Pose) -> Option<[f64; 7]> {
+        self.ik(pose).ok()
+    }
+    fn jacobians(&self, q: &[f64; 7]) -> Option<(InverseJacobian, InverseJacobian)> {
+        self.fk_jacobian(q).ok().map(|s| (s.j_inv, s.jt))
+    }
 }
 
 /// Master device parameters.
@@ -74,9 +84,10 @@ pub struct MasterParams {
     pub moment_limit_nm: [f64; 3],
     /// Encoder counts per joint revolution. Default 1000 (the thesis's 1000 CPR).
     pub encoder_counts_per_rev: f64,
-    /// Half extent of the reachable box about the home position (cm). Default 10.
+    /// Half extent of the reachable box about the home position (cm). Default
+    /// (6, 6, 5): inside the pantograph's dexterous workspace about its home pose.
     pub workspace_half_extent_cm: [f64; 3],
-    /// Largest tilt of the handle from its home orientation (rad). Default 0.8.
+    /// Largest tilt of the handle from its home orientation (rad). Default 0.4.
     pub max_tilt_rad: f64,
 }
 
@@ -90,8 +101,8 @@ impl Default for MasterParams {
             force_limit_n: [2.25, 0.5, 2.6],
             moment_limit_nm: [0.1; 3],
             encoder_counts_per_rev: 1000.0,
-            workspace_half_extent_cm: [10.0; 3],
-            max_tilt_rad: 0.8,
+            workspace_half_extent_cm: [6.0, 6.0, 5.0],
+            max_tilt_rad: 0.4,
         }
     }
 }
@@ -163,7 +174,7 @@ impl MasterParams {
 
 /// The master device: handle state, motors and encoders over kinematics `K`.
 #[derive(Debug, Clone)]
-pub struct MasterDevice<K: HandleKinematics> {
+pub struct MasterDevice<K: HandleKinematics = Pantograph> {
     kin: K,
     params: MasterParams,
     home: Pose,
@@ -173,6 +184,14 @@ pub struct MasterDevice<K: HandleKinematics> {
     j_inv: InverseJacobian,
     tau_limit: [f64; 7],
     steps: u64,
+}
+
+impl MasterDevice<Pantograph> {
+    /// The twin pantograph of the default geometry at rest at `pose0` (its home
+    /// pose, e.g. [`Pantograph::home_pose`]); an error if `pose0` is out of reach.
+    pub fn new(params: MasterParams, pose0: Pose) -> Result<Self, SimError> {
+        Self::with_kinematics(Pantograph::default(), params, pose0)
+    }
 }
 
 impl<K: HandleKinematics> MasterDevice<K> {
@@ -244,8 +263,9 @@ impl<K: HandleKinematics> MasterDevice<K> {
         self.q.map(|x| (x / step).round() * step)
     }
 
-    /// The wrench (N, N·m) motor torques `tau` (N·m) put on the handle after the
-    /// per-joint clamp, W = (J⁻¹)ᵀ τ at the current configuration.
+    /// The wrench (N, N·m) motor torques `tau` (N·m) put on the handle: each torque
+    /// clamped to its joint limit, W = (J⁻¹)ᵀ τ at the current configuration, then
+    /// each component clamped to the force/moment capability of table 5.1.
     pub fn motor_wrench(&self, tau: &[f64; 7]) -> [f64; 6] {
         let mut t = [0.0; 7];
         for j in 0..7 {
@@ -258,7 +278,13 @@ impl<K: HandleKinematics> MasterDevice<K> {
                 s += self.j_inv[(j, k)] * tj;
             }
             // Linear rows of J⁻¹ are rad per cm: N·m per cm = 100 N.
-            *wk = if k < 3 { s * 100.0 } else { s };
+            *wk = if k < 3 {
+                let lim = self.params.force_limit_n[k];
+                (s * 100.0).clamp(-lim, lim)
+            } else {
+                let lim = self.params.moment_limit_nm[k - 3];
+                s.clamp(-lim, lim)
+            };
         }
         w
     }
