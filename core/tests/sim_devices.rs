@@ -37,8 +37,14 @@ fn sensor_bias_and_noise_statistics_match_config() {
         let var = sq[k] / n as f64 - mean * mean;
         let sd = var.sqrt();
         // Mean within 5 standard errors; deviation within 3 %.
-        assert!((mean - cfg.bias[k]).abs() < 5.0 * cfg.noise_std[k] / (n as f64).sqrt(), "axis {k}: mean {mean}");
-        assert!((sd - cfg.noise_std[k]).abs() < 0.03 * cfg.noise_std[k], "axis {k}: sd {sd}");
+        assert!(
+            (mean - cfg.bias[k]).abs() < 5.0 * cfg.noise_std[k] / (n as f64).sqrt(),
+            "axis {k}: mean {mean}"
+        );
+        assert!(
+            (sd - cfg.noise_std[k]).abs() < 0.03 * cfg.noise_std[k],
+            "axis {k}: sd {sd}"
+        );
     }
 }
 
@@ -175,7 +181,11 @@ fn chapter_5_scripts_are_valid_and_have_the_documented_lengths() {
         (OperatorScript::free_sinusoid(3.0), 14.0),
     ] {
         s.validate().unwrap();
-        assert!((s.duration_s() - len).abs() < 1e-9, "{} vs {len}", s.duration_s());
+        assert!(
+            (s.duration_s() - len).abs() < 1e-9,
+            "{} vs {len}",
+            s.duration_s()
+        );
         assert!(s.button(0.5), "start-up button is held at first");
     }
 }
@@ -195,10 +205,9 @@ fn scripts_and_environments_round_trip_through_toml_and_reject_unknown_keys() {
     let text = toml::to_string(&s).unwrap();
     let back: OperatorScript = toml::from_str(&text).unwrap();
     assert_eq!(s, back);
-    let env: EnvironmentConfig = toml::from_str(
-        "kind = \"stiff_surface\"\nstiffness_n_per_m = 50000.0\nfriction = 0.2\n",
-    )
-    .unwrap();
+    let env: EnvironmentConfig =
+        toml::from_str("kind = \"stiff_surface\"\nstiffness_n_per_m = 50000.0\nfriction = 0.2\n")
+            .unwrap();
     match &env {
         EnvironmentConfig::StiffSurface(c) => {
             assert_eq!(c.stiffness_n_per_m, 5e4);
@@ -207,11 +216,18 @@ fn scripts_and_environments_round_trip_through_toml_and_reject_unknown_keys() {
         other => panic!("wrong kind {other:?}"),
     }
     env.validate().unwrap();
-    let bad = toml::from_str::<EnvironmentConfig>("kind = \"box_lid\"\nstiffnes_centre_n_per_m = 3.0\n");
+    let bad =
+        toml::from_str::<EnvironmentConfig>("kind = \"box_lid\"\nstiffnes_centre_n_per_m = 3.0\n");
     assert!(bad.is_err());
-    let bad = toml::from_str::<OperatorScript>("[[segments]]\nkind = \"hold\"\nduration_s = 1.0\ndepth_cm = 2.0\n");
+    let bad = toml::from_str::<OperatorScript>(
+        "[[segments]]\nkind = \"hold\"\nduration_s = 1.0\ndepth_cm = 2.0\n",
+    );
     assert!(bad.is_err());
-    let neg: EnvironmentConfig = toml::from_str("kind = \"box_lid\"\nstiffness_edge_n_per_m = -5.0\n").unwrap();
+    let neg: EnvironmentConfig =
+        toml::from_str("kind = \"box_lid\"\nstiffness_edge_n_per_m = -5.0\n").unwrap();
     let e = neg.validate().unwrap_err().to_string();
-    assert!(e.contains("stiffness_edge_n_per_m") && e.contains("-5"), "{e}");
+    assert!(
+        e.contains("stiffness_edge_n_per_m") && e.contains("-5"),
+        "{e}"
+    );
 }

@@ -41,7 +41,10 @@ fn a_force_at_table_5_1_capability_is_rendered_exactly_through_jt() {
             *t = 0.01 * (0..6).map(|c| st.jt[(j, c)] * force[c]).sum::<f64>();
         }
         for (j, t) in tau.iter().enumerate() {
-            assert!(t.abs() <= m.torque_limits()[j] + 1e-12, "joint {j} over its derived limit");
+            assert!(
+                t.abs() <= m.torque_limits()[j] + 1e-12,
+                "joint {j} over its derived limit"
+            );
         }
         let w = m.motor_wrench(&tau);
         for c in 0..6 {
@@ -108,7 +111,10 @@ fn encoders_are_1000_cpr_and_their_finite_difference_velocity_is_noisy() {
         assert!((c - c.round()).abs() < 1e-6);
     }
     assert!(mean_true.abs() > 0.01, "joint 2 barely moved: {mean_true}");
-    assert!(err_sd > 3.0 * mean_true.abs(), "noise {err_sd} vs rate {mean_true}");
+    assert!(
+        err_sd > 3.0 * mean_true.abs(),
+        "noise {err_sd} vs rate {mean_true}"
+    );
 }
 
 #[test]
@@ -118,7 +124,11 @@ fn handle_stays_in_its_workspace_and_kinematics_stay_valid() {
     let p = MasterParams::default();
     for k in 0..3000 {
         let s = if (k / 500) % 2 == 0 { 1.0 } else { -1.0 };
-        m.step(DT, &[0.0; 7], &[5.0 * s, -4.0 * s, 3.0 * s, 0.05 * s, 0.03, -0.04 * s]);
+        m.step(
+            DT,
+            &[0.0; 7],
+            &[5.0 * s, -4.0 * s, 3.0 * s, 0.05 * s, 0.03, -0.04 * s],
+        );
         let t = m.pose().translation.vector - home;
         for a in 0..3 {
             assert!(t[a].abs() <= p.workspace_half_extent_cm[a] + 1e-9);
@@ -158,6 +168,8 @@ fn unreachable_initial_pose_is_an_error_and_bad_params_are_named() {
         mass_kg: 0.0,
         ..MasterParams::default()
     };
-    let e = MasterDevice::new(p, Pantograph::default().home_pose()).unwrap_err().to_string();
+    let e = MasterDevice::new(p, Pantograph::default().home_pose())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("mass_kg"), "{e}");
 }

@@ -107,7 +107,7 @@ pub struct ArmParams {
     pub gravity_compensation: f64,
     /// Effective encoder counts per joint revolution. Default 100 000.
     pub encoder_counts_per_rev: f64,
-    /// Integrator sub-steps per call of [`SlaveArm::step`] (1…64). Default 2.
+    /// Integrator sub-steps per call of [`SlaveArm::step`] (1…64). Default 1.
     pub substeps: u32,
     /// Tool point in the flange frame 6 (cm). Default (0, 0, 0): the flange, as the
     /// default [`Crs`] kinematics of the controllers.
@@ -179,7 +179,7 @@ impl Default for ArmParams {
             gravity_m_s2: 9.81,
             gravity_compensation: 1.0,
             encoder_counts_per_rev: 100_000.0,
-            substeps: 2,
+            substeps: 1,
             tool_offset_cm: [0.0; 3],
             hard_stops: true,
         }
@@ -748,7 +748,10 @@ mod tests {
             let f = arm.crs.frames(&q);
             for i in 0..6 {
                 assert!((c.axis[i] - f.axis[i]).norm() < 1e-12, "axis {i}");
-                assert!((c.origin[i] * 100.0 - f.origin[i]).norm() < 1e-9, "origin {i}");
+                assert!(
+                    (c.origin[i] * 100.0 - f.origin[i]).norm() < 1e-9,
+                    "origin {i}"
+                );
             }
             assert!((c.tool * 100.0 - f.tool.translation.vector).norm() < 1e-9);
         }
@@ -781,6 +784,9 @@ mod tests {
         }
         let mdot = (arm.mass_matrix(&qp) - arm.mass_matrix(&qm)) / (2.0 * e);
         let rhs = 0.5 * v.dot(&(mdot * v));
-        assert!((lhs - rhs).abs() < 1e-6 * (1.0 + rhs.abs()), "{lhs} vs {rhs}");
+        assert!(
+            (lhs - rhs).abs() < 1e-6 * (1.0 + rhs.abs()),
+            "{lhs} vs {rhs}"
+        );
     }
 }

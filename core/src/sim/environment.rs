@@ -97,7 +97,11 @@ impl PlaneContact {
         let mag = ft.norm();
         if mag > cap {
             // Slip: the anchor trails the tool so the spring alone gives μ F_n.
-            let dir = if mag > 0.0 { ft / mag } else { Vector3::zeros() };
+            let dir = if mag > 0.0 {
+                ft / mag
+            } else {
+                Vector3::zeros()
+            };
             ft = dir * cap;
             let stretch = if self.kt > 0.0 { cap / self.kt } else { 0.0 };
             self.anchor = Some(pt + dir * stretch);
@@ -124,15 +128,33 @@ impl PlaneContact {
 
 fn unit_normal(field: &str, n: &[f64; 3]) -> Result<(), SimError> {
     for (k, &x) in n.iter().enumerate() {
-        check_range(&format!("{field}[{k}]"), x, -1e6, 1e6, "a normal component is finite")?;
+        check_range(
+            &format!("{field}[{k}]"),
+            x,
+            -1e6,
+            1e6,
+            "a normal component is finite",
+        )?;
     }
     let norm = Vector3::from(*n).norm();
-    check_range(field, norm, 1e-9, f64::INFINITY, "the normal must not be the zero vector")
+    check_range(
+        field,
+        norm,
+        1e-9,
+        f64::INFINITY,
+        "the normal must not be the zero vector",
+    )
 }
 
 fn point_ok(field: &str, p: &[f64; 3]) -> Result<(), SimError> {
     for (k, &x) in p.iter().enumerate() {
-        check_range(&format!("{field}[{k}]"), x, -1e4, 1e4, "a point lies within 100 m (cm)")?;
+        check_range(
+            &format!("{field}[{k}]"),
+            x,
+            -1e4,
+            1e4,
+            "a point lies within 100 m (cm)",
+        )?;
     }
     Ok(())
 }
@@ -177,8 +199,20 @@ impl StiffSurfaceConfig {
     pub fn validate(&self) -> Result<(), SimError> {
         point_ok("point_cm", &self.point_cm)?;
         unit_normal("normal", &self.normal)?;
-        check_range("stiffness_n_per_m", self.stiffness_n_per_m, 0.0, 1e8, "a stiffness is finite and ≥ 0")?;
-        check_range("damping_ns_per_m", self.damping_ns_per_m, 0.0, 1e6, "a damping is finite and ≥ 0")?;
+        check_range(
+            "stiffness_n_per_m",
+            self.stiffness_n_per_m,
+            0.0,
+            1e8,
+            "a stiffness is finite and ≥ 0",
+        )?;
+        check_range(
+            "damping_ns_per_m",
+            self.damping_ns_per_m,
+            0.0,
+            1e6,
+            "a damping is finite and ≥ 0",
+        )?;
         check_range("friction", self.friction, 0.0, 10.0, "μ is in [0, 10]")?;
         check_range(
             "stick_stiffness_n_per_m",
@@ -320,8 +354,20 @@ impl BoxLidConfig {
             1e8,
             "a stiffness is finite and ≥ 0",
         )?;
-        check_range("profile_exponent", self.profile_exponent, 0.1, 10.0, "the exponent is in [0.1, 10]")?;
-        check_range("damping_ns_per_m", self.damping_ns_per_m, 0.0, 1e6, "a damping is finite and ≥ 0")?;
+        check_range(
+            "profile_exponent",
+            self.profile_exponent,
+            0.1,
+            10.0,
+            "the exponent is in [0.1, 10]",
+        )?;
+        check_range(
+            "damping_ns_per_m",
+            self.damping_ns_per_m,
+            0.0,
+            1e6,
+            "a damping is finite and ≥ 0",
+        )?;
         check_range("friction", self.friction, 0.0, 10.0, "μ is in [0, 10]")?;
         check_range(
             "stick_stiffness_n_per_m",
@@ -372,7 +418,8 @@ impl BoxLid {
         }
         Some(
             c.stiffness_centre_n_per_m
-                + (c.stiffness_edge_n_per_m - c.stiffness_centre_n_per_m) * s.powf(c.profile_exponent),
+                + (c.stiffness_edge_n_per_m - c.stiffness_centre_n_per_m)
+                    * s.powf(c.profile_exponent),
         )
     }
 
@@ -504,7 +551,11 @@ mod tests {
         assert!((w[2] - 30.0).abs() < 1e-9, "{w:?}");
         assert!(s.in_contact());
         // Leaving fast: damping would pull, the clamp forbids it.
-        let w = s.wrench(&at(40.0, 0.0, 44.999), &[0.0, 0.0, 100.0, 0.0, 0.0, 0.0], 1e-3);
+        let w = s.wrench(
+            &at(40.0, 0.0, 44.999),
+            &[0.0, 0.0, 100.0, 0.0, 0.0, 0.0],
+            1e-3,
+        );
         assert!(w[2] >= 0.0);
         let w = s.wrench(&at(40.0, 0.0, 45.1), &[0.0; 6], 1e-3);
         assert_eq!(w, [0.0; 6]);

@@ -48,7 +48,13 @@ impl FtSensorConfig {
     /// Checks the values; the error names the field.
     pub fn validate(&self) -> Result<(), SimError> {
         for k in 0..6 {
-            check_range(&format!("bias[{k}]"), self.bias[k], -1e4, 1e4, "a bias is finite")?;
+            check_range(
+                &format!("bias[{k}]"),
+                self.bias[k],
+                -1e4,
+                1e4,
+                "a bias is finite",
+            )?;
             check_range(
                 &format!("noise_std[{k}]"),
                 self.noise_std[k],

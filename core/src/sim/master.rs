@@ -89,6 +89,10 @@ pub struct MasterParams {
     pub workspace_half_extent_cm: [f64; 3],
     /// Largest tilt of the handle from its home orientation (rad). Default 0.4.
     pub max_tilt_rad: f64,
+    /// Recompute the motor map J⁻¹ every this many steps (1…1000). Default 5: at
+    /// 1 kHz the 200 Hz of 4.1.1; over 5 ms the map changes by well under 1 % at
+    /// hand speeds, and the inverse kinematics (the encoders) still runs every step.
+    pub jacobian_every_steps: u32,
 }
 
 impl Default for MasterParams {
@@ -103,6 +107,7 @@ impl Default for MasterParams {
             encoder_counts_per_rev: 1000.0,
             workspace_half_extent_cm: [6.0, 6.0, 5.0],
             max_tilt_rad: 0.4,
+            jacobian_every_steps: 5,
         }
     }
 }
@@ -161,6 +166,13 @@ impl MasterParams {
             1.0,
             1e12,
             "counts per revolution are ≥ 1",
+        )?;
+        check_range(
+            "jacobian_every_steps",
+            self.jacobian_every_steps as f64,
+            1.0,
+            1000.0,
+            "the Jacobian period is 1…1000 steps",
         )?;
         check_range(
             "max_tilt_rad",
@@ -346,8 +358,10 @@ impl<K: HandleKinematics> MasterDevice<K> {
             && r.matrix().iter().all(|x| x.is_finite());
         match ok.then(|| self.kin.joints(&candidate)).flatten() {
             Some(q) => {
-                if let Some((j_inv, _)) = self.kin.jacobians(&q) {
-                    self.j_inv = j_inv;
+                if self.steps % u64::from(self.params.jacobian_every_steps.max(1)) == 0 {
+                    if let Some((j_inv, _)) = self.kin.jacobians(&q) {
+                        self.j_inv = j_inv;
+                    }
                 }
                 self.q = q;
                 self.pose = candidate;

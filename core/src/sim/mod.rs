@@ -28,8 +28,8 @@ pub mod operator;
 
 pub use arm::{ArmParams, LinkInertia, SlaveArm};
 pub use environment::{
-    BoxLid, BoxLidConfig, Environment, EnvironmentConfig, EnvironmentKind, FreeSpace,
-    StiffSurface, StiffSurfaceConfig,
+    BoxLid, BoxLidConfig, Environment, EnvironmentConfig, EnvironmentKind, FreeSpace, StiffSurface,
+    StiffSurfaceConfig,
 };
 pub use ft_sensor::{FtSensor, FtSensorConfig};
 pub use master::{HandleKinematics, InverseJacobian, MasterDevice, MasterParams};

@@ -60,8 +60,20 @@ impl Default for HandParams {
 impl HandParams {
     /// Checks the values; the error names the field.
     pub fn validate(&self) -> Result<(), SimError> {
-        check_range("stiffness_n_per_m", self.stiffness_n_per_m, 0.0, 1e5, "a stiffness is finite and ≥ 0")?;
-        check_range("damping_ns_per_m", self.damping_ns_per_m, 0.0, 1e4, "a damping is finite and ≥ 0")?;
+        check_range(
+            "stiffness_n_per_m",
+            self.stiffness_n_per_m,
+            0.0,
+            1e5,
+            "a stiffness is finite and ≥ 0",
+        )?;
+        check_range(
+            "damping_ns_per_m",
+            self.damping_ns_per_m,
+            0.0,
+            1e4,
+            "a damping is finite and ≥ 0",
+        )?;
         check_range(
             "rot_stiffness_nm_per_rad",
             self.rot_stiffness_nm_per_rad,
@@ -76,8 +88,20 @@ impl HandParams {
             1e3,
             "a damping is finite and ≥ 0",
         )?;
-        check_range("max_force_n", self.max_force_n, 0.0, 1e3, "a force limit is finite and ≥ 0")?;
-        check_range("max_torque_nm", self.max_torque_nm, 0.0, 1e2, "a torque limit is finite and ≥ 0")
+        check_range(
+            "max_force_n",
+            self.max_force_n,
+            0.0,
+            1e3,
+            "a force limit is finite and ≥ 0",
+        )?;
+        check_range(
+            "max_torque_nm",
+            self.max_torque_nm,
+            0.0,
+            1e2,
+            "a torque limit is finite and ≥ 0",
+        )
     }
 }
 
@@ -152,10 +176,22 @@ impl Segment {
 
     fn validate(&self, i: usize) -> Result<(), SimError> {
         let f = |name: &str| format!("segments[{i}].{name}");
-        check_range(&f("duration_s"), self.duration_s(), 1e-6, 1e6, "a duration is positive and finite")?;
+        check_range(
+            &f("duration_s"),
+            self.duration_s(),
+            1e-6,
+            1e6,
+            "a duration is positive and finite",
+        )?;
         let vec3 = |name: &str, v: &[f64; 3]| -> Result<(), SimError> {
             for (k, &x) in v.iter().enumerate() {
-                check_range(&format!("segments[{i}].{name}[{k}]"), x, -1e4, 1e4, "a coordinate is finite (cm)")?;
+                check_range(
+                    &format!("segments[{i}].{name}[{k}]"),
+                    x,
+                    -1e4,
+                    1e4,
+                    "a coordinate is finite (cm)",
+                )?;
             }
             Ok(())
         };
@@ -175,18 +211,38 @@ impl Segment {
                     f64::INFINITY,
                     "the press direction must not be zero",
                 )?;
-                check_range(&f("depth_cm"), *depth_cm, 0.0, 1e3, "a depth is finite and ≥ 0")?;
-                check_range(&f("max_force_n"), *max_force_n, 0.0, 1e3, "a force limit is finite and ≥ 0")
+                check_range(
+                    &f("depth_cm"),
+                    *depth_cm,
+                    0.0,
+                    1e3,
+                    "a depth is finite and ≥ 0",
+                )?;
+                check_range(
+                    &f("max_force_n"),
+                    *max_force_n,
+                    0.0,
+                    1e3,
+                    "a force limit is finite and ≥ 0",
+                )
             }
             Segment::Hold { .. } => Ok(()),
-            Segment::Glide { delta_cm, .. } | Segment::Release { delta_cm, .. } => vec3("delta_cm", delta_cm),
+            Segment::Glide { delta_cm, .. } | Segment::Release { delta_cm, .. } => {
+                vec3("delta_cm", delta_cm)
+            }
             Segment::Sinusoid {
                 amplitude_cm,
                 frequency_hz,
                 ..
             } => {
                 vec3("amplitude_cm", amplitude_cm)?;
-                check_range(&f("frequency_hz"), *frequency_hz, 0.0, 1e3, "a frequency is finite and ≥ 0")
+                check_range(
+                    &f("frequency_hz"),
+                    *frequency_hz,
+                    0.0,
+                    1e3,
+                    "a frequency is finite and ≥ 0",
+                )
             }
         }
     }
@@ -209,7 +265,13 @@ impl OperatorScript {
             s.validate(i)?;
         }
         for (i, iv) in self.button_held_s.iter().enumerate() {
-            check_range(&format!("button_held_s[{i}][0]"), iv[0], 0.0, 1e7, "a time is finite and ≥ 0")?;
+            check_range(
+                &format!("button_held_s[{i}][0]"),
+                iv[0],
+                0.0,
+                1e7,
+                "a time is finite and ≥ 0",
+            )?;
             check_range(
                 &format!("button_held_s[{i}][1]"),
                 iv[1],
