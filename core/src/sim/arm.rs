@@ -726,8 +726,8 @@ trait ClampInto {
 
 impl ClampInto for JointLimits {
     fn clamp_into(&self, q: &mut [f64; 6]) {
-        for j in 0..6 {
-            q[j] = q[j].clamp(self.lower[j], self.upper[j]);
+        for (j, x) in q.iter_mut().enumerate() {
+            *x = x.clamp(self.lower[j], self.upper[j]);
         }
     }
 }

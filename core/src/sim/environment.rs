@@ -82,7 +82,7 @@ impl PlaneContact {
     /// Contact force for stiffness `k` (N/cm) and damping `c` (N·s/cm) at this point.
     fn force(&mut self, p: &Vector3<f64>, v: &Vector3<f64>, k: f64, c: f64) -> [f64; 6] {
         let delta = self.depth(p);
-        if !(delta > 0.0) {
+        if delta.is_nan() || delta <= 0.0 {
             self.release();
             return [0.0; 6];
         }
@@ -413,7 +413,7 @@ impl BoxLid {
         let sx = (x - c.centre_cm[0]).abs() / c.half_size_cm[0];
         let sy = (y - c.centre_cm[1]).abs() / c.half_size_cm[1];
         let s = sx.max(sy);
-        if !(s <= 1.0) {
+        if s.is_nan() || s > 1.0 {
             return None;
         }
         Some(
@@ -456,21 +456,16 @@ impl Environment for BoxLid {
 }
 
 /// Which environment a scenario puts at the tool (serde, tagged by `kind`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum EnvironmentConfig {
-    /// Free space (5.3).
+    /// Free space (5.3). The default.
+    #[default]
     FreeSpace,
     /// The compliant box lid (5.1, 5.4).
     BoxLid(BoxLidConfig),
     /// The stiff surface (5.2, 5.5).
     StiffSurface(StiffSurfaceConfig),
-}
-
-impl Default for EnvironmentConfig {
-    fn default() -> Self {
-        EnvironmentConfig::FreeSpace
-    }
 }
 
 impl EnvironmentConfig {

@@ -338,7 +338,7 @@ impl<K: HandleKinematics> MasterDevice<K> {
         }
         let mut r = Rotation3::new(om * dt) * self.pose.rotation;
         self.steps += 1;
-        if self.steps % 64 == 0 {
+        if self.steps.is_multiple_of(64) {
             r.renormalize();
         }
         let tilt = r * self.home.rotation.inverse();
@@ -358,10 +358,11 @@ impl<K: HandleKinematics> MasterDevice<K> {
             && r.matrix().iter().all(|x| x.is_finite());
         match ok.then(|| self.kin.joints(&candidate)).flatten() {
             Some(q) => {
-                if self.steps % u64::from(self.params.jacobian_every_steps.max(1)) == 0 {
-                    if let Some((j_inv, _)) = self.kin.jacobians(&q) {
-                        self.j_inv = j_inv;
-                    }
+                let every = u64::from(self.params.jacobian_every_steps.max(1));
+                if self.steps.is_multiple_of(every)
+                    && let Some((j_inv, _)) = self.kin.jacobians(&q)
+                {
+                    self.j_inv = j_inv;
                 }
                 self.q = q;
                 self.pose = candidate;
