@@ -14,5 +14,9 @@
 
 pub mod channel;
 pub mod device;
+pub mod energy;
+pub mod filter;
 pub mod kinematics;
 pub mod rng;
+pub mod scheme;
+pub mod wave;

@@ -1,0 +1,795 @@
+//! What runs around every scheme, shared by all of them: start-up (thesis 5.6
+//! item 3), clutching, the one latched e-stop (appendix B.1), motion and force
+//! scaling, the multi-rate Jacobians (4.1.1), the joint-velocity filters (4.3), and
+//! the slave's safety, independent of whatever arrives from the channel.
+//!
+//! Master ([`MasterRunner`]):
+//! - waits until the button has been pressed and is then released inside the
+//!   dexterous workspace (5.6 item 3); afterwards the button is the clutch;
+//! - while not following it sends zero (velocities, waves) with `flags.clutch` set
+//!   and applies no torque, so the operator moves freely;
+//! - the Cartesian force displayed is force-scaled, then saturated per axis to the
+//!   device's limits (table 5.1: 2.25, 0.5, 2.6 N) before τ = Jᵀ F.
+//!
+//! Slave ([`SlaveRunner`]):
+//! - averages the F/T reading over the first `bias_time_s` and subtracts it
+//!   afterwards (start-up bias removal); follows only after that and only while the
+//!   master's flags say it follows;
+//! - holds position (joint PD of table 4.1 at the latched hold angle) while not
+//!   following, on stale commands (no sample for `stale_timeout_s`), on non-finite
+//!   input and when e-stopped; on the tick following resumes, the scheme re-anchors
+//!   (KFB: pose offset; PI schemes: integrator reset), so there is no jump;
+//! - table 4.3: a joint at its limit whose torque pushes past it gets the PD hold
+//!   towards the limit instead; joints over their velocity limit get pure damping;
+//!   every torque is saturated and checked finite (a non-finite torque is replaced
+//!   by the hold torque, and by zero if even that is not finite).
+//!
+//! E-stop: either side's local e-stop, or the flag in any received sample, latches
+//! forever; the latched side sets the flag in everything it sends, so the other
+//! side latches one channel delay later. Master torques are then zero and the slave
+//! holds its position (a controlled stop; the hardware e-stop of B.1 also cuts
+//! power).
+
+use nalgebra::{SMatrix, Vector6};
+use serde::{Deserialize, Serialize};
+
+use super::{
+    MasterKinematics, MasterSide, MasterState, Mode, Port, SafetyEvents, SchemeError, SideStatus,
+    SlaveSide, check_all, joint_torque, nonneg, positive,
+};
+use crate::channel::{Flags, Sample};
+use crate::device::{MasterCommand, MasterReading, SlaveCommand, SlaveReading};
+use crate::energy::SI_POWER_WEIGHTS;
+use crate::filter::FilteredDerivative;
+use crate::kinematics::Pose;
+use crate::kinematics::crs::Crs;
+
+/// Settings of the supervisor (shared by all schemes). Defaults in brackets.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SupervisorConfig {
+    /// Master → slave motion scaling on translation [1].
+    pub motion_scale: f64,
+    /// Slave → master force scaling [1].
+    pub force_scale: f64,
+    /// Jacobian recomputation rate (Hz) [200] (4.1.1).
+    pub jacobian_rate_hz: f64,
+    /// Master joint-velocity filter time constant τc (s) [0.025] (4.3).
+    pub master_tau_c: f64,
+    /// Slave joint-velocity filter time constant τc (s) [0.002] (4.1, 4.3).
+    pub slave_tau_c: f64,
+    /// Time over which the F/T bias is averaged at start-up (s) [0.2].
+    pub bias_time_s: f64,
+    /// Slave watchdog: hold after this long without a sample (s) [0.1].
+    pub stale_timeout_s: f64,
+    /// Hold PD proportional gains per joint (N·m/rad) [table 4.1].
+    pub hold_kp: [f64; 6],
+    /// Hold PD derivative gains per joint (N·m·s/rad) [table 4.1].
+    pub hold_kd: [f64; 6],
+    /// Slave joint velocity limits (rad/s) [3 3 3 5 5 5].
+    pub joint_velocity_max: [f64; 6],
+    /// Slave joint torque limits (N·m) [100 100 100 20 20 10].
+    pub joint_torque_max: [f64; 6],
+    /// Margin inside the joint limits at which table 4.3 engages (rad) [0].
+    pub joint_limit_margin: f64,
+    /// Master Cartesian force limits [Fx Fy Fz (N) τx τy τz (N·m)]
+    /// [2.25 0.5 2.6 (table 5.1) 0.2 0.2 0.2].
+    pub master_force_max: [f64; 6],
+    /// Master motor torque limit per joint (N·m) [1].
+    pub master_torque_max: [f64; 7],
+}
+
+impl Default for SupervisorConfig {
+    fn default() -> Self {
+        SupervisorConfig {
+            motion_scale: 1.0,
+            force_scale: 1.0,
+            jacobian_rate_hz: 200.0,
+            master_tau_c: 0.025,
+            slave_tau_c: 0.002,
+            bias_time_s: 0.2,
+            stale_timeout_s: 0.1,
+            hold_kp: super::kfb::TABLE_4_1_KP,
+            hold_kd: super::kfb::TABLE_4_1_KD,
+            joint_velocity_max: [3.0, 3.0, 3.0, 5.0, 5.0, 5.0],
+            joint_torque_max: [100.0, 100.0, 100.0, 20.0, 20.0, 10.0],
+            joint_limit_margin: 0.0,
+            master_force_max: [2.25, 0.5, 2.6, 0.2, 0.2, 0.2],
+            master_torque_max: [1.0; 7],
+        }
+    }
+}
+
+impl SupervisorConfig {
+    /// Checks every field; the error names the field and value.
+    pub fn validate(&self) -> Result<(), SchemeError> {
+        check_all(
+            "supervisor.motion_scale",
+            &[self.motion_scale],
+            positive,
+            "positive",
+        )?;
+        check_all("supervisor.force_scale", &[self.force_scale], nonneg, "≥ 0")?;
+        check_all(
+            "supervisor.jacobian_rate_hz",
+            &[self.jacobian_rate_hz],
+            positive,
+            "positive",
+        )?;
+        check_all(
+            "supervisor.master_tau_c",
+            &[self.master_tau_c],
+            positive,
+            "positive",
+        )?;
+        check_all(
+            "supervisor.slave_tau_c",
+            &[self.slave_tau_c],
+            positive,
+            "positive",
+        )?;
+        check_all("supervisor.bias_time_s", &[self.bias_time_s], nonneg, "≥ 0")?;
+        check_all(
+            "supervisor.stale_timeout_s",
+            &[self.stale_timeout_s],
+            positive,
+            "positive",
+        )?;
+        check_all("supervisor.hold_kp", &self.hold_kp, nonneg, "≥ 0")?;
+        check_all("supervisor.hold_kd", &self.hold_kd, nonneg, "≥ 0")?;
+        check_all(
+            "supervisor.joint_velocity_max",
+            &self.joint_velocity_max,
+            positive,
+            "positive",
+        )?;
+        check_all(
+            "supervisor.joint_torque_max",
+            &self.joint_torque_max,
+            positive,
+            "positive",
+        )?;
+        check_all(
+            "supervisor.joint_limit_margin",
+            &[self.joint_limit_margin],
+            nonneg,
+            "≥ 0",
+        )?;
+        check_all(
+            "supervisor.master_force_max",
+            &self.master_force_max,
+            nonneg,
+            "≥ 0",
+        )?;
+        check_all(
+            "supervisor.master_torque_max",
+            &self.master_torque_max,
+            nonneg,
+            "≥ 0",
+        )?;
+        Ok(())
+    }
+}
+
+/// What a master law sees each tick.
+pub struct MasterContext<'a> {
+    /// Tick index.
+    pub tick: u64,
+    /// Sample period (s).
+    pub dt: f64,
+    /// Joint angles (rad), finite.
+    pub q: &'a [f64; 7],
+    /// Handle velocity ẋ_m = (J⁻¹)⁺ q̇_m (cm/s, rad/s), translation already
+    /// motion-scaled: channel units.
+    pub xdot: Vector6<f64>,
+    /// Motion scale on translation.
+    pub motion_scale: f64,
+    /// The master kinematics (for the pose, KFB).
+    pub kin: &'a dyn MasterKinematics,
+}
+
+/// What a master law returns each tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct MasterOut {
+    /// Force to apply to the handle (N, N·m, base frame) before force scaling.
+    pub handle: Vector6<f64>,
+    /// Value to send.
+    pub value: [f64; 6],
+    /// Energy side value to send (TDPA), else 0.
+    pub energy: f64,
+    /// The channel port this tick.
+    pub port: Port,
+    /// TDPA: energy dissipated so far (J).
+    pub dissipated: f64,
+}
+
+/// A scheme's master-side law. `following` false: send nothing meaningful (zeros),
+/// apply no force, reset what must restart.
+pub trait MasterLaw: Send {
+    /// One tick.
+    fn step(&mut self, ctx: &MasterContext<'_>, rx: Option<&Sample>, following: bool) -> MasterOut;
+}
+
+/// What a slave law sees each tick.
+pub struct SlaveContext<'a> {
+    /// Tick index.
+    pub tick: u64,
+    /// Sample period (s).
+    pub dt: f64,
+    /// Joint angles (rad), finite.
+    pub q: &'a [f64; 6],
+    /// Filtered joint velocities (rad/s), τc of the supervisor (4.1).
+    pub qd: &'a [f64; 6],
+    /// Geometric Jacobian (2.4, 2.5), refreshed at the Jacobian rate (4.1.1).
+    pub jac: &'a nalgebra::Matrix6<f64>,
+    /// Tool pose at the last Jacobian refresh (cm).
+    pub pose: &'a Pose,
+    /// Tool twist ẋ_s = J q̇_s (cm/s, rad/s).
+    pub xdot: Vector6<f64>,
+    /// Bias-removed F/T reading (N, N·m, base frame): the environment's force on the tool.
+    pub wrench: Vector6<f64>,
+    /// The arm model.
+    pub crs: &'a Crs,
+}
+
+/// What a slave law returns each tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SlaveOut {
+    /// Joint torques (N·m) while following; `None`: hold position.
+    pub tau: Option<Vector6<f64>>,
+    /// Value to send.
+    pub value: [f64; 6],
+    /// Energy side value to send (TDPA), else 0.
+    pub energy: f64,
+    /// The channel port this tick.
+    pub port: Port,
+    /// No feasible IK this tick (KFB).
+    pub ik_infeasible: bool,
+    /// See [`SideStatus::tracking_error`].
+    pub tracking_error: [f64; 6],
+    /// TDPA: energy dissipated so far (J).
+    pub dissipated: f64,
+}
+
+/// A scheme's slave-side law. `started`: first tick of following after a hold
+/// (re-anchor here).
+pub trait SlaveLaw: Send {
+    /// One tick.
+    fn step(
+        &mut self,
+        ctx: &SlaveContext<'_>,
+        rx: Option<&Sample>,
+        following: bool,
+        started: bool,
+    ) -> SlaveOut;
+}
+
+fn finite_sample(s: &Sample) -> bool {
+    s.value.iter().all(|v| v.is_finite()) && s.energy.is_finite()
+}
+
+fn ticks(seconds: f64, rate_hz: f64) -> u64 {
+    (seconds * rate_hz).round().max(0.0) as u64
+}
+
+/// A master side: the shared supervisor around a scheme's master law.
+pub struct MasterRunner<K: MasterKinematics, L: MasterLaw> {
+    kin: K,
+    law: L,
+    dt: f64,
+    motion_scale: f64,
+    force_scale: f64,
+    force_max: [f64; 6],
+    torque_max: [f64; 7],
+    jac_every: u64,
+    n: u64,
+    deriv: FilteredDerivative<7>,
+    state: Option<MasterState>,
+    mode: Mode,
+    armed: bool,
+    estop: bool,
+    events: SafetyEvents,
+    port: Port,
+    dissipated: f64,
+}
+
+impl<K: MasterKinematics, L: MasterLaw> MasterRunner<K, L> {
+    /// Wraps `law` with kinematics `kin` at `rate_hz`.
+    pub fn new(kin: K, law: L, cfg: &SupervisorConfig, rate_hz: f64) -> Result<Self, SchemeError> {
+        cfg.validate()?;
+        let dt = 1.0 / rate_hz;
+        Ok(MasterRunner {
+            kin,
+            law,
+            dt,
+            motion_scale: cfg.motion_scale,
+            force_scale: cfg.force_scale,
+            force_max: cfg.master_force_max,
+            torque_max: cfg.master_torque_max,
+            jac_every: ((rate_hz / cfg.jacobian_rate_hz).round() as u64).max(1),
+            n: 0,
+            deriv: FilteredDerivative::new(cfg.master_tau_c, dt)?,
+            state: None,
+            mode: Mode::WaitingForStart,
+            armed: false,
+            estop: false,
+            events: SafetyEvents::default(),
+            port: Port::default(),
+            dissipated: 0.0,
+        })
+    }
+
+    /// The law (for inspection).
+    pub fn law(&self) -> &L {
+        &self.law
+    }
+
+    fn flags(&self, button: bool) -> Flags {
+        Flags {
+            clutch: self.mode != Mode::Following,
+            button,
+            estop: self.estop,
+        }
+    }
+}
+
+impl<K: MasterKinematics, L: MasterLaw> MasterSide for MasterRunner<K, L> {
+    fn step(
+        &mut self,
+        tick: u64,
+        reading: &MasterReading,
+        rx: Option<&Sample>,
+    ) -> (MasterCommand, Sample) {
+        let rx = match rx {
+            Some(s) if !finite_sample(s) => {
+                self.events.non_finite_input += 1;
+                None
+            }
+            other => other,
+        };
+        if reading.estop || rx.is_some_and(|s| s.flags.estop) {
+            self.estop = true;
+        }
+        if self.estop {
+            self.mode = Mode::EStopped;
+        }
+        if reading.q.iter().any(|v| !v.is_finite()) {
+            self.events.non_finite_input += 1;
+            self.port = Port::default();
+            let flags = Flags {
+                clutch: true,
+                ..self.flags(reading.button)
+            };
+            return (
+                MasterCommand::default(),
+                Sample {
+                    flags,
+                    ..Sample::default()
+                },
+            );
+        }
+        let qd = self.deriv.update(&reading.q);
+        if self.state.is_none() || self.n.is_multiple_of(self.jac_every) {
+            match self.kin.state(&reading.q) {
+                Some(s) => self.state = Some(s),
+                None => self.events.kinematics_fault += 1,
+            }
+        }
+        self.n += 1;
+        let dexterous = self.state.is_some_and(|s| s.dexterous);
+        // Start-up and clutch.
+        self.mode = match self.mode {
+            Mode::EStopped => Mode::EStopped,
+            Mode::WaitingForStart => {
+                if reading.button {
+                    self.armed = true;
+                    Mode::WaitingForStart
+                } else if self.armed && dexterous {
+                    Mode::Following
+                } else {
+                    self.armed = false;
+                    Mode::WaitingForStart
+                }
+            }
+            _ if reading.button => Mode::Clutched,
+            _ => Mode::Following,
+        };
+        let following = self.mode == Mode::Following;
+        let mut xdot = Vector6::zeros();
+        if let Some(s) = &self.state {
+            let qdv = SMatrix::<f64, 7, 1>::from_column_slice(&qd);
+            xdot = s.jt.tr_mul(&qdv);
+            for v in xdot.iter_mut().take(3) {
+                *v *= self.motion_scale;
+            }
+        }
+        let ctx = MasterContext {
+            tick,
+            dt: self.dt,
+            q: &reading.q,
+            xdot,
+            motion_scale: self.motion_scale,
+            kin: &self.kin,
+        };
+        let out = self.law.step(&ctx, rx, following);
+        self.port = out.port;
+        self.dissipated = out.dissipated;
+        let mut tau = [0.0; 7];
+        if let (true, Some(s)) = (following, &self.state) {
+            {
+                let mut f = out.handle * self.force_scale;
+                let mut sat = false;
+                for i in 0..6 {
+                    let m = self.force_max[i];
+                    if f[i].abs() > m {
+                        f[i] = f[i].clamp(-m, m);
+                        sat = true;
+                    }
+                }
+                let fw = Vector6::from_fn(|i, _| SI_POWER_WEIGHTS[i] * f[i]);
+                let t = s.jt * fw;
+                for i in 0..7 {
+                    let m = self.torque_max[i];
+                    tau[i] = t[i];
+                    if tau[i].abs() > m {
+                        tau[i] = tau[i].clamp(-m, m);
+                        sat = true;
+                    }
+                }
+                if sat {
+                    self.events.saturated += 1;
+                }
+                if tau.iter().any(|v| !v.is_finite()) {
+                    self.events.non_finite_input += 1;
+                    tau = [0.0; 7];
+                }
+            }
+        }
+        let mut value = out.value;
+        if value.iter().any(|v| !v.is_finite()) {
+            value = [0.0; 6];
+        }
+        let energy = if out.energy.is_finite() {
+            out.energy
+        } else {
+            0.0
+        };
+        (
+            MasterCommand { tau },
+            Sample {
+                value,
+                energy,
+                flags: self.flags(reading.button),
+            },
+        )
+    }
+
+    fn port(&self) -> Port {
+        self.port
+    }
+
+    fn status(&self) -> SideStatus {
+        SideStatus {
+            mode: self.mode,
+            events: self.events,
+            tracking_error: [0.0; 6],
+            dissipated: self.dissipated,
+        }
+    }
+}
+
+/// A slave side: the shared supervisor and safety around a scheme's slave law.
+pub struct SlaveRunner<L: SlaveLaw> {
+    crs: Crs,
+    law: L,
+    dt: f64,
+    kp: [f64; 6],
+    kd: [f64; 6],
+    qd_max: [f64; 6],
+    tau_max: [f64; 6],
+    margin: f64,
+    jac_every: u64,
+    bias_ticks: u64,
+    stale_ticks: u64,
+    n: u64,
+    deriv: FilteredDerivative<6>,
+    jac: nalgebra::Matrix6<f64>,
+    pose: Pose,
+    q_good: Option<[f64; 6]>,
+    q_hold: [f64; 6],
+    bias_sum: Vector6<f64>,
+    bias: Vector6<f64>,
+    since_rx: u64,
+    ever_rx: bool,
+    master_flags: Flags,
+    followed: bool,
+    was_following: bool,
+    mode: Mode,
+    estop: bool,
+    events: SafetyEvents,
+    port: Port,
+    tracking_error: [f64; 6],
+    dissipated: f64,
+}
+
+impl<L: SlaveLaw> SlaveRunner<L> {
+    /// Wraps `law` for the arm `crs` at `rate_hz`.
+    pub fn new(
+        crs: Crs,
+        law: L,
+        cfg: &SupervisorConfig,
+        rate_hz: f64,
+    ) -> Result<Self, SchemeError> {
+        cfg.validate()?;
+        let dt = 1.0 / rate_hz;
+        Ok(SlaveRunner {
+            crs,
+            law,
+            dt,
+            kp: cfg.hold_kp,
+            kd: cfg.hold_kd,
+            qd_max: cfg.joint_velocity_max,
+            tau_max: cfg.joint_torque_max,
+            margin: cfg.joint_limit_margin,
+            jac_every: ((rate_hz / cfg.jacobian_rate_hz).round() as u64).max(1),
+            bias_ticks: ticks(cfg.bias_time_s, rate_hz),
+            stale_ticks: ticks(cfg.stale_timeout_s, rate_hz).max(1),
+            n: 0,
+            deriv: FilteredDerivative::new(cfg.slave_tau_c, dt)?,
+            jac: nalgebra::Matrix6::zeros(),
+            pose: Pose::identity(),
+            q_good: None,
+            q_hold: [0.0; 6],
+            bias_sum: Vector6::zeros(),
+            bias: Vector6::zeros(),
+            since_rx: 0,
+            ever_rx: false,
+            master_flags: Flags::default(),
+            followed: false,
+            was_following: false,
+            mode: Mode::WaitingForStart,
+            estop: false,
+            events: SafetyEvents::default(),
+            port: Port::default(),
+            tracking_error: [0.0; 6],
+            dissipated: 0.0,
+        })
+    }
+
+    /// The law (for inspection).
+    pub fn law(&self) -> &L {
+        &self.law
+    }
+
+    /// The F/T bias removed (N, N·m), once estimated.
+    pub fn bias(&self) -> [f64; 6] {
+        self.bias.into()
+    }
+
+    fn hold_torque(&self, q: &[f64; 6], qd: &[f64; 6]) -> Vector6<f64> {
+        Vector6::from_fn(|j, _| self.kp[j] * (self.q_hold[j] - q[j]) - self.kd[j] * qd[j])
+    }
+}
+
+impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
+    fn step(
+        &mut self,
+        tick: u64,
+        reading: &SlaveReading,
+        rx: Option<&Sample>,
+    ) -> (SlaveCommand, Sample) {
+        let mut bad_input = false;
+        // Joint angles: fall back on the last good reading.
+        let q = if reading.q.iter().all(|v| v.is_finite()) {
+            self.q_good = Some(reading.q);
+            reading.q
+        } else {
+            bad_input = true;
+            match self.q_good {
+                Some(q) => q,
+                None => {
+                    // Nothing to hold to yet: no torque at all.
+                    self.events.non_finite_input += 1;
+                    self.port = Port::default();
+                    let flags = Flags {
+                        clutch: true,
+                        button: false,
+                        estop: self.estop || reading.estop,
+                    };
+                    return (
+                        SlaveCommand::default(),
+                        Sample {
+                            flags,
+                            ..Sample::default()
+                        },
+                    );
+                }
+            }
+        };
+        if self.n == 0 {
+            self.q_hold = q;
+        }
+        let wrench_ok = reading.wrench.iter().all(|v| v.is_finite());
+        bad_input |= !wrench_ok;
+        let rx = match rx {
+            Some(s) if !finite_sample(s) => {
+                bad_input = true;
+                None
+            }
+            other => other,
+        };
+        if bad_input {
+            self.events.non_finite_input += 1;
+        }
+        if reading.estop || rx.is_some_and(|s| s.flags.estop) {
+            self.estop = true;
+        }
+        let qd = self.deriv.update(&q);
+        if self.n.is_multiple_of(self.jac_every) {
+            let (pose, jac) = self.crs.fk_jacobian(&q);
+            self.pose = pose;
+            self.jac = jac;
+        }
+        let xdot = self.jac * Vector6::from_column_slice(&qd);
+        // F/T bias removal over the first bias_ticks.
+        let raw = if wrench_ok {
+            Vector6::from_column_slice(&reading.wrench)
+        } else {
+            Vector6::zeros()
+        };
+        let bias_done = self.n >= self.bias_ticks;
+        if !bias_done {
+            self.bias_sum += raw;
+            if self.n + 1 == self.bias_ticks {
+                self.bias = self.bias_sum / self.bias_ticks as f64;
+            }
+        }
+        let wrench = if bias_done {
+            raw - self.bias
+        } else {
+            Vector6::zeros()
+        };
+        self.n += 1;
+        // Watchdog and the master's flags.
+        match rx {
+            Some(s) => {
+                self.since_rx = 0;
+                self.ever_rx = true;
+                self.master_flags = s.flags;
+            }
+            None => self.since_rx = self.since_rx.saturating_add(1),
+        }
+        let stale = self.since_rx > self.stale_ticks;
+        self.mode = if self.estop {
+            Mode::EStopped
+        } else if !bias_done || !self.ever_rx || (!self.followed && self.master_flags.clutch) {
+            Mode::WaitingForStart
+        } else if self.master_flags.clutch {
+            Mode::Clutched
+        } else if stale || bad_input {
+            if stale {
+                self.events.stale_command += 1;
+            }
+            Mode::Holding
+        } else {
+            Mode::Following
+        };
+        let following = self.mode == Mode::Following;
+        let started = following && !self.was_following;
+        if !following && self.was_following {
+            self.q_hold = q;
+        }
+        self.was_following = following;
+        self.followed |= following;
+        let ctx = SlaveContext {
+            tick,
+            dt: self.dt,
+            q: &q,
+            qd: &qd,
+            jac: &self.jac,
+            pose: &self.pose,
+            xdot,
+            wrench,
+            crs: &self.crs,
+        };
+        let out = self.law.step(&ctx, rx, following, started);
+        if out.ik_infeasible {
+            self.events.ik_infeasible += 1;
+        }
+        self.port = out.port;
+        self.tracking_error = out.tracking_error;
+        self.dissipated = out.dissipated;
+        let hold = self.hold_torque(&q, &qd);
+        let mut tau = match (following, out.tau) {
+            (true, Some(t)) => {
+                let mut t = t;
+                // Table 4.3: at a limit with torque pushing past it, PD to the limit.
+                let mut at_limit = false;
+                for j in 0..6 {
+                    let (lo, hi) = (self.crs.limits.lower[j], self.crs.limits.upper[j]);
+                    if q[j] >= hi - self.margin && t[j] > 0.0 {
+                        t[j] = self.kp[j] * (hi - q[j]) - self.kd[j] * qd[j];
+                        at_limit = true;
+                    } else if q[j] <= lo + self.margin && t[j] < 0.0 {
+                        t[j] = self.kp[j] * (lo - q[j]) - self.kd[j] * qd[j];
+                        at_limit = true;
+                    }
+                }
+                if at_limit {
+                    self.events.joint_limit += 1;
+                }
+                t
+            }
+            _ => hold,
+        };
+        let mut fast = false;
+        for j in 0..6 {
+            if qd[j].abs() > self.qd_max[j] {
+                tau[j] = -self.kd[j] * qd[j];
+                fast = true;
+            }
+        }
+        if fast {
+            self.events.velocity_limit += 1;
+        }
+        if tau.iter().any(|v| !v.is_finite()) {
+            self.events.non_finite_input += 1;
+            tau = if hold.iter().all(|v| v.is_finite()) {
+                hold
+            } else {
+                Vector6::zeros()
+            };
+        }
+        let mut sat = false;
+        let mut out_tau = [0.0; 6];
+        for j in 0..6 {
+            let m = self.tau_max[j];
+            out_tau[j] = tau[j].clamp(-m, m);
+            sat |= tau[j].abs() > m;
+        }
+        if sat {
+            self.events.saturated += 1;
+        }
+        let mut value = out.value;
+        if value.iter().any(|v| !v.is_finite()) {
+            value = [0.0; 6];
+        }
+        let energy = if out.energy.is_finite() {
+            out.energy
+        } else {
+            0.0
+        };
+        let flags = Flags {
+            clutch: !following,
+            button: false,
+            estop: self.estop,
+        };
+        (
+            SlaveCommand { tau: out_tau },
+            Sample {
+                value,
+                energy,
+                flags,
+            },
+        )
+    }
+
+    fn port(&self) -> Port {
+        self.port
+    }
+
+    fn status(&self) -> SideStatus {
+        SideStatus {
+            mode: self.mode,
+            events: self.events,
+            tracking_error: self.tracking_error,
+            dissipated: self.dissipated,
+        }
+    }
+}
+
+/// τ = Jᵀ F (N·m) for the slave; re-exported helper for the laws.
+#[inline]
+pub fn slave_torque(ctx: &SlaveContext<'_>, f: &Vector6<f64>) -> Vector6<f64> {
+    joint_torque(ctx.jac, f)
+}

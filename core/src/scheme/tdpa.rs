@@ -1,0 +1,314 @@
+//! Time-domain passivity approach for the delayed channel (Ryu, Artigas, Preusche;
+//! passivity notes §4), as a fourth scheme on top of PEB.
+//!
+//! Velocity goes forward and force comes back, as in PEB; each side also sends its
+//! cumulative input energy (`Sample::energy`, J). Each port splits the power through
+//! it into a monotone input part and a monotone output part; the passivity observer
+//! checks that the energy leaving at this side never exceeds the energy that
+//! entered at the other side (as last received), and the passivity controller
+//! dissipates any excess in the same tick:
+//!
+//! ```text
+//! master: P = F_md·v_m; P > 0: E_in += T P, else E_out −= T P
+//!         W = E_in^S,remote − E_out; W < 0: α = min(−W / (T max(|v_m|², ε_v)), α_max)
+//!         F_m = F_md + α v_m;  E_out −= α |v_m|² T
+//! slave:  P = F_s·v_md; P > 0: E_out += T P, else E_in −= T P
+//!         W = E_in^M,remote − E_out; W < 0: β = min(−W / (T max(|F_s|², ε_F)), β_max)
+//!         v_sd = v_md − β F_s;  E_out −= β |F_s|² T
+//! ```
+//!
+//! Powers and squared norms use the SI weights of [`crate::energy`] (so energies are
+//! in joules); α and β are scalars acting on all six DOFs. Guards: the floors ε_v, ε_F
+//! before dividing and the caps α_max, β_max. Energies received are cumulative, so
+//! a missing sample keeps the last value (conservative: it can only be smaller than
+//! the truth).
+//!
+//! At the slave the PI force of (4.3) is computed with v_md, the controller turns
+//! v_md into v_sd, and the PI integrates v_sd: the port is (F_s, v_sd), whose power
+//! is exactly what the observer counted.
+
+use nalgebra::Vector6;
+use serde::{Deserialize, Serialize};
+
+use super::peb::{TABLE_4_2_KI, TABLE_4_2_KPI, VelocityPi};
+use super::supervisor::{
+    MasterContext, MasterLaw, MasterOut, SlaveContext, SlaveLaw, SlaveOut, slave_torque,
+};
+use super::{Port, SchemeError, check_all, nonneg, positive};
+use crate::channel::Sample;
+use crate::energy::SI_POWER_WEIGHTS;
+
+/// TDPA parameters. Defaults: PI gains of table 4.2; guards in brackets.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TdpaConfig {
+    /// Slave PI integral gains K_i (4.3).
+    pub ki: [f64; 6],
+    /// Slave PI proportional gains K_pi (4.3).
+    pub kpi: [f64; 6],
+    /// Floor ε_v on the weighted |v|² before dividing (W per N·s/cm, i.e. 0.01·(cm/s)²) [1e-6].
+    pub v2_floor: f64,
+    /// Floor ε_F on the weighted |F|² before dividing (0.01·N²) [1e-6].
+    pub f2_floor: f64,
+    /// Cap on the master damping α (N·s/cm) [100].
+    pub alpha_max: f64,
+    /// Cap on the slave admittance β (cm/(N·s)) [100].
+    pub beta_max: f64,
+}
+
+impl Default for TdpaConfig {
+    fn default() -> Self {
+        TdpaConfig {
+            ki: TABLE_4_2_KI,
+            kpi: TABLE_4_2_KPI,
+            v2_floor: 1e-6,
+            f2_floor: 1e-6,
+            alpha_max: 100.0,
+            beta_max: 100.0,
+        }
+    }
+}
+
+impl TdpaConfig {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), SchemeError> {
+        check_all("tdpa.ki", &self.ki, nonneg, "finite and ≥ 0")?;
+        check_all("tdpa.kpi", &self.kpi, nonneg, "finite and ≥ 0")?;
+        check_all("tdpa.v2_floor", &[self.v2_floor], positive, "positive")?;
+        check_all("tdpa.f2_floor", &[self.f2_floor], positive, "positive")?;
+        check_all("tdpa.alpha_max", &[self.alpha_max], positive, "positive")?;
+        check_all("tdpa.beta_max", &[self.beta_max], positive, "positive")
+    }
+}
+
+fn wdot(a: &Vector6<f64>, b: &Vector6<f64>) -> f64 {
+    (0..6).map(|i| SI_POWER_WEIGHTS[i] * a[i] * b[i]).sum()
+}
+
+/// Passivity observer and controller at the master port (impedance type: adds
+/// damping α v_m to the force). Pure; energies in J.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PassivityMaster {
+    dt: f64,
+    floor: f64,
+    cap: f64,
+    /// Energy that entered the channel here (J, non-decreasing).
+    pub e_in: f64,
+    /// Energy that left the channel here (J, net of what the controller dissipated).
+    pub e_out: f64,
+    /// The slave's input energy as last received (J).
+    pub remote_in: f64,
+    /// Total dissipated by the controller (J).
+    pub dissipated: f64,
+}
+
+impl PassivityMaster {
+    /// At period `dt` (s) with floor ε_v and cap α_max.
+    pub fn new(dt: f64, v2_floor: f64, alpha_max: f64) -> Self {
+        PassivityMaster {
+            dt,
+            floor: v2_floor,
+            cap: alpha_max,
+            e_in: 0.0,
+            e_out: 0.0,
+            remote_in: 0.0,
+            dissipated: 0.0,
+        }
+    }
+
+    /// One tick: the force `f_md` arriving from the channel, the master velocity `v`
+    /// and the remote input energy (if a sample arrived). Returns F_m, the port force.
+    pub fn step(
+        &mut self,
+        f_md: &Vector6<f64>,
+        v: &Vector6<f64>,
+        remote_in: Option<f64>,
+    ) -> Vector6<f64> {
+        if let Some(e) = remote_in.filter(|e| e.is_finite()) {
+            self.remote_in = self.remote_in.max(e);
+        }
+        let p = wdot(f_md, v);
+        if p > 0.0 {
+            self.e_in += self.dt * p;
+        } else {
+            self.e_out -= self.dt * p;
+        }
+        let w = self.remote_in - self.e_out;
+        if w < 0.0 {
+            let v2 = wdot(v, v);
+            let alpha = (-w / (self.dt * v2.max(self.floor))).min(self.cap);
+            let d = alpha * v2 * self.dt;
+            self.e_out -= d;
+            self.dissipated += d;
+            return f_md + v * alpha;
+        }
+        *f_md
+    }
+}
+
+/// Passivity observer and controller at the slave port (admittance type: bends
+/// the velocity command by −β F_s). Pure; energies in J.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PassivitySlave {
+    dt: f64,
+    floor: f64,
+    cap: f64,
+    /// Energy that entered the channel here (J, non-decreasing).
+    pub e_in: f64,
+    /// Energy that left the channel here (J, net of what the controller dissipated).
+    pub e_out: f64,
+    /// The master's input energy as last received (J).
+    pub remote_in: f64,
+    /// Total dissipated by the controller (J).
+    pub dissipated: f64,
+}
+
+impl PassivitySlave {
+    /// At period `dt` (s) with floor ε_F and cap β_max.
+    pub fn new(dt: f64, f2_floor: f64, beta_max: f64) -> Self {
+        PassivitySlave {
+            dt,
+            floor: f2_floor,
+            cap: beta_max,
+            e_in: 0.0,
+            e_out: 0.0,
+            remote_in: 0.0,
+            dissipated: 0.0,
+        }
+    }
+
+    /// One tick: the slave force `f_s`, the velocity `v_md` arriving from the
+    /// channel and the remote input energy. Returns v_sd, the port velocity.
+    pub fn step(
+        &mut self,
+        f_s: &Vector6<f64>,
+        v_md: &Vector6<f64>,
+        remote_in: Option<f64>,
+    ) -> Vector6<f64> {
+        if let Some(e) = remote_in.filter(|e| e.is_finite()) {
+            self.remote_in = self.remote_in.max(e);
+        }
+        let p = wdot(f_s, v_md);
+        if p > 0.0 {
+            self.e_out += self.dt * p;
+        } else {
+            self.e_in -= self.dt * p;
+        }
+        let w = self.remote_in - self.e_out;
+        if w < 0.0 {
+            let f2 = wdot(f_s, f_s);
+            let beta = (-w / (self.dt * f2.max(self.floor))).min(self.cap);
+            let d = beta * f2 * self.dt;
+            self.e_out -= d;
+            self.dissipated += d;
+            return v_md - f_s * beta;
+        }
+        *v_md
+    }
+}
+
+/// TDPA master law.
+#[derive(Debug, Clone)]
+pub struct TdpaMaster {
+    pc: PassivityMaster,
+}
+
+impl TdpaMaster {
+    /// From `cfg` at period `dt` (s).
+    pub fn new(cfg: &TdpaConfig, dt: f64) -> Self {
+        TdpaMaster {
+            pc: PassivityMaster::new(dt, cfg.v2_floor, cfg.alpha_max),
+        }
+    }
+
+    /// The observer/controller state.
+    pub fn passivity(&self) -> &PassivityMaster {
+        &self.pc
+    }
+}
+
+impl MasterLaw for TdpaMaster {
+    fn step(&mut self, ctx: &MasterContext<'_>, rx: Option<&Sample>, following: bool) -> MasterOut {
+        let f_md = rx.map_or(Vector6::zeros(), |s| Vector6::from_column_slice(&s.value));
+        let v = if following {
+            ctx.xdot
+        } else {
+            Vector6::zeros()
+        };
+        let f = if following { f_md } else { Vector6::zeros() };
+        let f_m = self.pc.step(&f, &v, rx.map(|s| s.energy));
+        MasterOut {
+            handle: if following { -f_m } else { Vector6::zeros() },
+            value: v.into(),
+            energy: self.pc.e_in,
+            port: Port {
+                force: f_m.into(),
+                velocity: v.into(),
+            },
+            dissipated: self.pc.dissipated,
+        }
+    }
+}
+
+/// TDPA slave law: PI of (4.3) with the slave passivity controller.
+#[derive(Debug, Clone)]
+pub struct TdpaSlave {
+    pi: VelocityPi,
+    pc: PassivitySlave,
+}
+
+impl TdpaSlave {
+    /// From `cfg` at period `dt` (s).
+    pub fn new(cfg: &TdpaConfig, dt: f64) -> Self {
+        TdpaSlave {
+            pi: VelocityPi::new(&cfg.ki, &cfg.kpi, dt),
+            pc: PassivitySlave::new(dt, cfg.f2_floor, cfg.beta_max),
+        }
+    }
+
+    /// The observer/controller state.
+    pub fn passivity(&self) -> &PassivitySlave {
+        &self.pc
+    }
+}
+
+impl SlaveLaw for TdpaSlave {
+    fn step(
+        &mut self,
+        ctx: &SlaveContext<'_>,
+        rx: Option<&Sample>,
+        following: bool,
+        started: bool,
+    ) -> SlaveOut {
+        let v_md = rx.map_or(Vector6::zeros(), |s| Vector6::from_column_slice(&s.value));
+        let remote = rx.map(|s| s.energy);
+        if !following {
+            // Keep the observer's books (no power flows), send no force.
+            self.pc.step(&Vector6::zeros(), &Vector6::zeros(), remote);
+            return SlaveOut {
+                energy: self.pc.e_in,
+                tracking_error: self.pi.integral.into(),
+                dissipated: self.pc.dissipated,
+                ..SlaveOut::default()
+            };
+        }
+        if started {
+            self.pi.reset();
+        }
+        let f_s = self.pi.peek(&v_md, &ctx.xdot);
+        let v_sd = self.pc.step(&f_s, &v_md, remote);
+        self.pi.commit(&v_sd, &ctx.xdot);
+        SlaveOut {
+            tau: Some(slave_torque(ctx, &f_s)),
+            value: f_s.into(),
+            energy: self.pc.e_in,
+            port: Port {
+                force: f_s.into(),
+                velocity: v_sd.into(),
+            },
+            ik_infeasible: false,
+            tracking_error: self.pi.integral.into(),
+            dissipated: self.pc.dissipated,
+        }
+    }
+}
