@@ -1,0 +1,126 @@
+//! TDPA on a 1-DOF stiff-wall contact at 200 ms one-way delay (test 6 of the
+//! control issue, 1-DOF version; passivity notes §4): the same PI slave, the same
+//! operator and wall, with and without the passivity observer/controller pair.
+//! Uses the schemes' own pieces ([`VelocityPi`], [`PassivityMaster`],
+//! [`PassivitySlave`]) and the plain delay line on the x DOF.
+
+use nalgebra::Vector6;
+use teleop_core::channel::{Channel, DelayLine, Sample};
+use teleop_core::scheme::peb::VelocityPi;
+use teleop_core::scheme::tdpa::{PassivityMaster, PassivitySlave};
+
+const DT: f64 = 1e-3;
+
+struct Run {
+    /// max |F_s| over the last 10 s (N).
+    late_force: f64,
+    /// max |x_s| over the last 10 s (cm).
+    late_pos: f64,
+    /// max |x_s| over the first 10 s (cm).
+    early_pos: f64,
+    finite: bool,
+    min_energy: f64,
+}
+
+fn x6(x: f64) -> Vector6<f64> {
+    Vector6::new(x, 0.0, 0.0, 0.0, 0.0, 0.0)
+}
+
+/// Operator hand (3 N/cm, 0.1 N·s/cm) pulling a 0.5 kg handle towards a reference
+/// that ramps to 4 cm in 2 s and holds; a 2 kg slave under the PI of table 4.2
+/// against a 2·10⁴ N/m wall at 2 cm. Units cm, N, s (mass in N·s²/cm).
+fn simulate(tdpa: bool, seconds: f64) -> Run {
+    let delay = 200;
+    let (m_m, k_h, c_h) = (0.005, 3.0, 0.1);
+    let (m_s, c_s, k_w, c_w, wall) = (0.02, 0.02, 200.0, 0.2, 2.0);
+    let mut fwd = DelayLine::new(delay);
+    let mut back = DelayLine::new(delay);
+    let mut pi = VelocityPi::new(&[30.0; 6], &[0.3; 6], DT);
+    let mut pm = PassivityMaster::new(DT, 1e-6, 100.0);
+    let mut ps = PassivitySlave::new(DT, 1e-6, 100.0);
+    let (mut xm, mut vm, mut xs, mut vs) = (0.0_f64, 0.0_f64, 0.0_f64, 0.0_f64);
+    let mut to_master = Sample::default();
+    let mut energy = 0.0_f64;
+    let mut run = Run {
+        late_force: 0.0,
+        late_pos: 0.0,
+        early_pos: 0.0,
+        finite: true,
+        min_energy: 0.0,
+    };
+    let n = (seconds / DT) as u64;
+    for tick in 0..n {
+        let t = tick as f64 * DT;
+        // Master side.
+        let rx = back.transmit(tick, &to_master);
+        let f_md = x6(rx.map_or(0.0, |s| s.value[0]));
+        let f_m = if tdpa {
+            pm.step(&f_md, &x6(vm), rx.map(|s| s.energy))
+        } else {
+            f_md
+        };
+        let mut s = Sample::default();
+        s.value[0] = vm;
+        s.energy = pm.e_in;
+        let p_in = f_m[0] * vm;
+        // Handle dynamics: hand force minus the displayed force F_m (semi-implicit).
+        let x_ref = 4.0 * (t / 2.0).min(1.0);
+        let f_h = k_h * (x_ref - xm) - c_h * vm;
+        vm += DT * (f_h - f_m[0]) / m_m;
+        xm += DT * vm;
+        // Slave side.
+        let rx = fwd.transmit(tick, &s);
+        let v_md = x6(rx.map_or(0.0, |s| s.value[0]));
+        let f_s = pi.peek(&v_md, &x6(vs));
+        let v_sd = if tdpa {
+            ps.step(&f_s, &v_md, rx.map(|s| s.energy))
+        } else {
+            v_md
+        };
+        pi.commit(&v_sd, &x6(vs));
+        let p_out = f_s[0] * v_sd[0];
+        to_master = Sample::default();
+        to_master.value[0] = f_s[0];
+        to_master.energy = ps.e_in;
+        let f_wall = if xs > wall { k_w * (xs - wall) + c_w * vs } else { 0.0 };
+        vs += DT * (f_s[0] - f_wall.max(0.0) - c_s * vs) / m_s;
+        xs += DT * vs;
+        energy += 0.01 * DT * (p_in - p_out);
+        run.min_energy = run.min_energy.min(energy);
+        if !(xs.is_finite() && vs.is_finite() && f_s[0].is_finite()) {
+            run.finite = false;
+            break;
+        }
+        if t < 10.0 {
+            run.early_pos = run.early_pos.max(xs.abs());
+        }
+        if t >= seconds - 10.0 {
+            run.late_force = run.late_force.max(f_s[0].abs());
+            run.late_pos = run.late_pos.max(xs.abs());
+        }
+    }
+    run
+}
+
+#[test]
+fn tdpa_keeps_stiff_wall_contact_bounded_at_200ms_where_peb_diverges() {
+    let peb = simulate(false, 60.0);
+    let tdpa = simulate(true, 60.0);
+    eprintln!(
+        "PEB: late |F| {:.3e} N, late |x| {:.3e} cm, min E {:.3e} J, finite {}",
+        peb.late_force, peb.late_pos, peb.min_energy, peb.finite
+    );
+    eprintln!(
+        "TDPA: late |F| {:.3e} N, late |x| {:.3e} cm (early {:.3}), min E {:.3e} J",
+        tdpa.late_force, tdpa.late_pos, tdpa.early_pos, tdpa.min_energy
+    );
+    // Plain PEB: the channel generates energy and the contact grows without bound.
+    assert!(peb.min_energy < 0.0);
+    assert!(!peb.finite || peb.late_pos > 10.0 * tdpa.late_pos.max(1.0));
+    // TDPA: bounded; the channel's energy stays ≥ 0 but for the microjoules the
+    // cap on α/β leaves undissipated on ticks where |v| or |F| is tiny.
+    assert!(tdpa.finite);
+    assert!(tdpa.late_pos < 10.0, "slave stays near the wall: {} cm", tdpa.late_pos);
+    assert!(tdpa.late_force < 100.0, "force bounded: {} N", tdpa.late_force);
+    assert!(tdpa.min_energy > -1e-5, "TDPA channel energy {}", tdpa.min_energy);
+}
