@@ -82,7 +82,11 @@ fn simulate(tdpa: bool, seconds: f64) -> Run {
         to_master = Sample::default();
         to_master.value[0] = f_s[0];
         to_master.energy = ps.e_in;
-        let f_wall = if xs > wall { k_w * (xs - wall) + c_w * vs } else { 0.0 };
+        let f_wall = if xs > wall {
+            k_w * (xs - wall) + c_w * vs
+        } else {
+            0.0
+        };
         vs += DT * (f_s[0] - f_wall.max(0.0) - c_s * vs) / m_s;
         xs += DT * vs;
         energy += 0.01 * DT * (p_in - p_out);
@@ -120,7 +124,19 @@ fn tdpa_keeps_stiff_wall_contact_bounded_at_200ms_where_peb_diverges() {
     // TDPA: bounded; the channel's energy stays ≥ 0 but for the microjoules the
     // cap on α/β leaves undissipated on ticks where |v| or |F| is tiny.
     assert!(tdpa.finite);
-    assert!(tdpa.late_pos < 10.0, "slave stays near the wall: {} cm", tdpa.late_pos);
-    assert!(tdpa.late_force < 100.0, "force bounded: {} N", tdpa.late_force);
-    assert!(tdpa.min_energy > -1e-5, "TDPA channel energy {}", tdpa.min_energy);
+    assert!(
+        tdpa.late_pos < 10.0,
+        "slave stays near the wall: {} cm",
+        tdpa.late_pos
+    );
+    assert!(
+        tdpa.late_force < 100.0,
+        "force bounded: {} N",
+        tdpa.late_force
+    );
+    assert!(
+        tdpa.min_energy > -1e-5,
+        "TDPA channel energy {}",
+        tdpa.min_energy
+    );
 }

@@ -9,7 +9,7 @@ use teleop_core::device::{MasterReading, SlaveReading};
 use teleop_core::energy::{ChannelEnergy, WaveEnergy};
 use teleop_core::kinematics::crs::Crs;
 use teleop_core::scheme::wave::{WaveConfig, WaveMatrixConfig};
-use teleop_core::scheme::{build, CartesianMaster, Mode, SchemeConfig, SupervisorConfig};
+use teleop_core::scheme::{CartesianMaster, Mode, SchemeConfig, SupervisorConfig, build};
 use teleop_core::wave::WaveMatrix;
 
 const Q0: [f64; 6] = [0.1, -0.4, 1.0, 0.2, 0.6, 0.3];
@@ -36,12 +36,21 @@ impl ToyArm {
 /// whether the slave followed.
 fn run(scheme: &SchemeConfig, rate_hz: f64, delay_s: f64, seconds: f64) -> (f64, f64, f64, bool) {
     let sup = SupervisorConfig::default();
-    let (mut master, mut slave) =
-        build(scheme, rate_hz, &sup, CartesianMaster::default(), Crs::default()).unwrap();
+    let (mut master, mut slave) = build(
+        scheme,
+        rate_hz,
+        &sup,
+        CartesianMaster::default(),
+        Crs::default(),
+    )
+    .unwrap();
     let dt = 1.0 / rate_hz;
     let d = (delay_s * rate_hz).round() as usize;
     let (mut fwd, mut back) = (DelayLine::new(d), DelayLine::new(d));
-    let mut arm = ToyArm { q: Q0, qd: [0.0; 6] };
+    let mut arm = ToyArm {
+        q: Q0,
+        qd: [0.0; 6],
+    };
     let mut from_slave = Sample::default();
     let mut e = ChannelEnergy::new(dt);
     let mut s = WaveEnergy::new(dt);
@@ -98,14 +107,31 @@ fn port_energy_equals_wave_energy_and_stays_nonnegative() {
         ..WaveMatrixConfig::default()
     });
     for scheme in [&wave, &matrix] {
-        for &(rate, delay) in &[(1000.0, 0.05), (1000.0, 0.0), (5000.0, 0.05), (10000.0, 0.02)] {
+        for &(rate, delay) in &[
+            (1000.0, 0.05),
+            (1000.0, 0.0),
+            (5000.0, 0.05),
+            (10000.0, 0.02),
+        ] {
             let (worst, min_s, max_s, followed) = run(scheme, rate, delay, 2.0);
             assert!(followed, "{} at {rate} Hz never followed", scheme.name());
-            assert!(worst < 1e-9, "{} at {rate} Hz: |E − S| up to {worst:e}", scheme.name());
+            assert!(
+                worst < 1e-9,
+                "{} at {rate} Hz: |E − S| up to {worst:e}",
+                scheme.name()
+            );
             if delay > 0.0 {
-                assert!(max_s > 1e-6, "{} at {rate} Hz: no energy in flight ({max_s:e} J)", scheme.name());
+                assert!(
+                    max_s > 1e-6,
+                    "{} at {rate} Hz: no energy in flight ({max_s:e} J)",
+                    scheme.name()
+                );
             }
-            assert!(min_s > -1e-12, "{} at {rate} Hz: S(k) reached {min_s:e}", scheme.name());
+            assert!(
+                min_s > -1e-12,
+                "{} at {rate} Hz: S(k) reached {min_s:e}",
+                scheme.name()
+            );
         }
     }
 }
