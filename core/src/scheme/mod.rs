@@ -32,6 +32,7 @@ use crate::device::{MasterCommand, MasterReading, SlaveCommand, SlaveReading};
 use crate::energy::SI_POWER_WEIGHTS;
 use crate::filter::FilterError;
 use crate::kinematics::crs::Crs;
+use crate::kinematics::pantograph::Pantograph;
 use crate::kinematics::{Pose, rotation_from_ypr, yaw_pitch_roll};
 use crate::wave::WaveError;
 
@@ -152,6 +153,23 @@ pub struct MasterState {
     pub jt: SMatrix<f64, 7, 6>,
     /// Inside the dexterous workspace.
     pub dexterous: bool,
+}
+
+/// The twin pantograph of chapter 3. Its Jᵀ maps [N, N·cm] to N·cm, which is the
+/// same as mapping [0.01·N, N·m] to N·m, the weighting [`joint_torque`] uses.
+impl MasterKinematics for Pantograph {
+    fn pose(&self, q: &[f64; 7]) -> Option<Pose> {
+        self.fk(q).ok()
+    }
+
+    fn state(&self, q: &[f64; 7]) -> Option<MasterState> {
+        self.fk_jacobian(q).ok().map(|s| MasterState {
+            pose: s.pose,
+            j_inv: s.j_inv,
+            jt: s.jt,
+            dexterous: s.dexterous,
+        })
+    }
 }
 
 /// An ideal Cartesian master: q1 q2 q3 are x y z (cm), q1b q2b q3b are yaw, pitch,

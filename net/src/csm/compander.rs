@@ -58,7 +58,12 @@ pub fn compress<const N: usize>(
 ) -> [f64; N] {
     let mut out = [0.0; N];
     for d in 0..N {
-        out[d] = spread(sum[d], energy[d], 1, reservoir.as_deref_mut().map(|r| (r, d)));
+        out[d] = spread(
+            sum[d],
+            energy[d],
+            1,
+            reservoir.as_deref_mut().map(|r| (r, d)),
+        );
     }
     out
 }

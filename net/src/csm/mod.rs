@@ -124,7 +124,9 @@ pub enum CsmConfigError {
         max: usize,
     },
     /// The fill thresholds are not ordered 0 ≤ low < target < high ≤ 1.
-    #[error("CSM thresholds must satisfy 0 <= low < target < high <= 1, got low={low} target={target} high={high}")]
+    #[error(
+        "CSM thresholds must satisfy 0 <= low < target < high <= 1, got low={low} target={target} high={high}"
+    )]
     Thresholds {
         /// Configured low threshold.
         low: f64,

@@ -1,0 +1,117 @@
+//! No allocation per tick: every scheme's master side (twin pantograph kinematics)
+//! and slave side (CRS kinematics), with the supervisor, run thousands of ticks
+//! through start-up, following, clutching, stale samples and NaN input under a
+//! counting global allocator that must count zero.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use teleop_core::channel::{Channel, DelayLine, Sample};
+use teleop_core::device::{MasterReading, SlaveReading};
+use teleop_core::kinematics::crs::Crs;
+use teleop_core::kinematics::pantograph::Pantograph;
+use teleop_core::scheme::kfb::KfbConfig;
+use teleop_core::scheme::peb::PebConfig;
+use teleop_core::scheme::tdpa::TdpaConfig;
+use teleop_core::scheme::wave::{WaveConfig, WaveMatrixConfig};
+use teleop_core::scheme::{Mode, SchemeConfig, SupervisorConfig, build};
+
+struct Counting;
+
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn scheme_ticks_allocate_nothing() {
+    let panto = Pantograph::default();
+    let home = panto.home_pose();
+    let n = 3000usize;
+    // Master readings prepared up front: a small circle around home.
+    let readings: Vec<MasterReading> = (0..n)
+        .map(|k| {
+            let t = k as f64 * 1e-3;
+            let mut p = home;
+            p.translation.vector.x += 1.0 * (2.0 * t).sin();
+            p.translation.vector.y += 1.0 * (2.0 * t).cos() - 1.0;
+            let mut q = panto.ik(&p).expect("home circle reachable");
+            if k == 2000 {
+                q[0] = f64::NAN;
+            }
+            MasterReading {
+                q,
+                button: k < 20 || (1500..1600).contains(&k),
+                estop: false,
+            }
+        })
+        .collect();
+    let schemes = [
+        SchemeConfig::Kfb(KfbConfig::default()),
+        SchemeConfig::Peb(PebConfig::default()),
+        SchemeConfig::Wave(WaveConfig::default()),
+        SchemeConfig::WaveMatrix(WaveMatrixConfig::default()),
+        SchemeConfig::Tdpa(TdpaConfig::default()),
+    ];
+    let q_slave = [0.1, -0.4, 1.0, 0.2, 0.6, 0.3];
+    for scheme in &schemes {
+        let (mut m, mut s) = build(
+            scheme,
+            1000.0,
+            &SupervisorConfig::default(),
+            panto,
+            Crs::default(),
+        )
+        .unwrap();
+        let (mut fwd, mut back) = (DelayLine::new(30), DelayLine::new(30));
+        let mut from_slave = Sample::default();
+        let mut q = q_slave;
+        let (mut m_followed, mut s_followed) = (false, false);
+        let before = ALLOCS.load(Ordering::Relaxed);
+        for (k, r) in readings.iter().enumerate() {
+            let tick = k as u64;
+            let rx_m = back.transmit(tick, &from_slave);
+            let (_, to_slave) = m.step(tick, r, rx_m.as_ref());
+            // Stale stretch: nothing reaches the slave for 200 ticks.
+            let rx_s = fwd
+                .transmit(tick, &to_slave)
+                .filter(|_| !(2200..2400).contains(&k));
+            let sr = SlaveReading {
+                q,
+                wrench: [0.1, 0.0, -0.2, 0.0, 0.0, 0.0],
+                estop: false,
+            };
+            let (c, out) = s.step(tick, &sr, rx_s.as_ref());
+            from_slave = out;
+            for j in 0..6 {
+                q[j] += 1e-5 * c.tau[j].clamp(-10.0, 10.0);
+            }
+            std::hint::black_box((m.port(), s.port()));
+            m_followed |= m.status().mode == Mode::Following;
+            s_followed |= s.status().mode == Mode::Following;
+        }
+        let after = ALLOCS.load(Ordering::Relaxed);
+        assert!(m_followed && s_followed, "{} never followed", scheme.name());
+        assert_eq!(
+            after - before,
+            0,
+            "{} allocated {} times in {n} ticks",
+            scheme.name(),
+            after - before
+        );
+    }
+}
