@@ -12,4 +12,12 @@
 //! Units everywhere: centimetres, radians, newtons, newton-metres, seconds; ticks are
 //! integers. Both manipulators share the base frame of the CRS A465 (thesis 3.2).
 
+pub mod channel;
+pub mod device;
+pub mod energy;
+pub mod filter;
+pub mod kinematics;
 pub mod rng;
+pub mod sim;
+pub mod scheme;
+pub mod wave;
