@@ -18,6 +18,6 @@ pub mod energy;
 pub mod filter;
 pub mod kinematics;
 pub mod rng;
-pub mod sim;
 pub mod scheme;
+pub mod sim;
 pub mod wave;
