@@ -109,12 +109,18 @@ impl JointLimits {
     /// `current`, or `None` if no representative fits.
     pub fn fit(&self, j: usize, theta: f64, current: f64) -> Option<f64> {
         let (lo, hi) = (self.lower[j], self.upper[j]);
-        // Representative nearest to `current`, then step by 2π towards the range.
+        const SLACK: f64 = 1e-12;
+        // The representative nearest to `current`; if it is outside the range, the
+        // nearest one inside lies one or two turns towards the range.
+        let base = theta + TAU * super::trig::round_small((current - theta) / TAU);
+        if base >= lo - SLACK && base <= hi + SLACK {
+            return Some(base.clamp(lo, hi));
+        }
+        let step = if base < lo { TAU } else { -TAU };
         let mut best: Option<f64> = None;
-        let base = theta + TAU * ((current - theta) / TAU).round();
-        for k in -2..=2 {
-            let c = base + TAU * k as f64;
-            if c >= lo - 1e-12 && c <= hi + 1e-12 {
+        for k in 1..=2 {
+            let c = base + step * k as f64;
+            if c >= lo - SLACK && c <= hi + SLACK {
                 let c = c.clamp(lo, hi);
                 if best.is_none_or(|b| (c - current).abs() < (b - current).abs()) {
                     best = Some(c);

@@ -126,11 +126,18 @@ pub fn pose_to_rows(p: &Pose) -> [[f64; 4]; 4] {
     ]
 }
 
-/// Wraps an angle (rad) into (−π, π].
+/// Wraps an angle (rad) into (−π, π]. Non-finite input gives NaN.
 #[inline]
 pub fn wrap_angle(a: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
-    let mut x = a % TAU;
+    if !a.is_finite() {
+        return f64::NAN;
+    }
+    let mut x = if a.abs() < 1e12 {
+        a - TAU * trig::round_small(a / TAU)
+    } else {
+        a % TAU
+    };
     if x <= -PI {
         x += TAU;
     } else if x > PI {

@@ -43,13 +43,22 @@ fn kernel(x: f64) -> (f64, f64) {
     (s, c)
 }
 
+/// Round to nearest (ties to even) for |x| < 2⁵¹, without a library call: adding and
+/// subtracting 1.5·2⁵² leaves the integer part in the mantissa. `f64::round` is a
+/// function call on baseline x86-64 (no SSE4.1), several times dearer.
+#[inline(always)]
+pub fn round_small(x: f64) -> f64 {
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    (x + MAGIC) - MAGIC
+}
+
 /// (sin x, cos x) for an angle in radians; non-finite input gives NaN like `f64::sin_cos`.
 #[inline]
 pub fn sin_cos(x: f64) -> (f64, f64) {
     if x.is_nan() || x.abs() >= 1_048_576.0 {
         return x.sin_cos();
     }
-    let n = (x * FRAC_2_PI).round();
+    let n = round_small(x * FRAC_2_PI);
     let r = ((x - n * PIO2_1) - n * PIO2_2) - n * PIO2_3;
     let (s, c) = kernel(r);
     match (n as i64) & 3 {
@@ -75,6 +84,10 @@ mod tests {
         }
         assert!(worst < 1e-15, "worst absolute error {worst:e}");
         assert!(sin_cos(f64::NAN).0.is_nan());
+        for x in [0.5, 1.5, 2.5, -0.5, -2.4, 3.6, 1e6 + 0.3] {
+            let r = round_small(x);
+            assert!((r - x).abs() <= 0.5 && r.fract() == 0.0, "{x} → {r}");
+        }
         let big = 1e7_f64;
         assert_eq!(sin_cos(big), big.sin_cos());
     }
