@@ -164,6 +164,50 @@ fn compander_steers_fill_to_target_and_reports_added_latency() {
 }
 
 #[test]
+fn overflow_is_squeezed_or_merged_passively_and_counted() {
+    for reservoir in [false, true] {
+        let cfg = CsmConfig {
+            buffer_len: 8,
+            reservoir,
+            ..CsmConfig::default()
+        };
+        let mut tx = CsmSender::<1>::new();
+        let mut rx = CsmReceiver::<1>::new(cfg).unwrap();
+        let mut rng = Rng::new(21);
+        let mut e_in = 0.0;
+        let mut e_out = 0.0;
+        let mut k = 0;
+        for burst in [100u64, 3, 50] {
+            // `burst` samples, one packet at the end: t̃ = burst.
+            for _ in 0..burst {
+                let mut u = [0.0];
+                tx.push(&[4.0 * rng.uniform() - 1.0], Some(&mut u));
+                e_in += u[0] * u[0];
+            }
+            let p = tx.packet();
+            rx.on_packet(p.index, &p.sums).unwrap();
+            if burst == 100 {
+                continue; // the next packet finds the buffer full
+            }
+            k += 1;
+            let v = rx.pull(k)[0];
+            e_out += v * v;
+            assert!(e_out <= e_in + 1e-12, "energy out {e_out} > in {e_in}");
+        }
+        while rx.occupancy() > 0 {
+            k += 1;
+            let v = rx.pull(k)[0];
+            e_out += v * v;
+            assert!(e_out <= e_in + 1e-12, "energy out {e_out} > in {e_in}");
+        }
+        let r = rx.report();
+        assert!(r.squeezes >= 2, "{r:?}");
+        assert!(r.merges >= 1, "{r:?}");
+        assert!(r.drift[0].abs() > 0.0, "squeezing costs integral");
+    }
+}
+
+#[test]
 fn stale_and_duplicate_packets_are_counted_and_never_delivered_twice() {
     let mut tx = CsmSender::<N>::new();
     let mut rx = CsmReceiver::<N>::new(fifo(64)).unwrap();
