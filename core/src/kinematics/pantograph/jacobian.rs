@@ -193,3 +193,75 @@ pub(super) fn state(
         damping,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::{Pantograph, fk};
+    use super::*;
+    use nalgebra::{SMatrix, Vector3};
+
+    type M9x6 = SMatrix<f64, 9, 6>;
+    type M9 = SMatrix<f64, 9, 9>;
+    type M7x9 = SMatrix<f64, 7, 9>;
+
+    /// The block-wise evaluation equals the literal product T6·T4·T2·T1 (3.39)
+    /// with every matrix built in full as printed (T7 with 1/V1, see module docs).
+    #[test]
+    fn blockwise_chain_equals_full_product_t6_t4_t2_t1() {
+        let p = Pantograph::default();
+        let mut pose = p.home_pose();
+        pose.translation.vector += Vector3::new(2.0, -3.0, 1.5);
+        pose.rotation = nalgebra::Rotation3::from_euler_angles(0.2, -0.1, 0.25) * pose.rotation;
+        let q = p.ik(&pose).unwrap();
+        let g = &p.geometry;
+        let f = fk::forward(g, &q).unwrap();
+        let s = skew(&f.j8);
+        let eye = Matrix3::identity();
+        // T1 (3.14).
+        let mut t1 = M9x6::zeros();
+        t1.fixed_view_mut::<3, 3>(0, 0).copy_from(&eye);
+        t1.fixed_view_mut::<3, 3>(0, 3).copy_from(&(s * g.l8));
+        t1.fixed_view_mut::<3, 3>(3, 0).copy_from(&eye);
+        t1.fixed_view_mut::<3, 3>(3, 3)
+            .copy_from(&(s * -(g.tip_separation - g.l8)));
+        t1.fixed_view_mut::<3, 3>(6, 3).copy_from(&eye);
+        // T2 (3.15) with T3 (3.16).
+        let t3 = |l: &LegFrames| {
+            let r1 = l.tip - l.o1;
+            let r3 = l.tip - l.elbow;
+            Matrix3::from_columns(&[l.k1.cross(&r1), l.k4.cross(&r1), l.k4.cross(&r3)])
+                .try_inverse()
+                .unwrap()
+        };
+        let mut t2 = M9::zeros();
+        t2.fixed_view_mut::<3, 3>(0, 0).copy_from(&t3(&f.top));
+        t2.fixed_view_mut::<3, 3>(3, 3).copy_from(&t3(&f.bottom));
+        t2.fixed_view_mut::<3, 3>(6, 6).copy_from(&eye);
+        // T4 (3.17) with T5 = [k1 k4 k4].
+        let t5 = Matrix3::from_columns(&[f.top.k1, f.top.k4, f.top.k4]);
+        let mut t4 = M9::identity();
+        t4.fixed_view_mut::<3, 3>(6, 0).copy_from(&(-t5));
+        // T6 with T7 (3.36) from V1, V2 (3.34, 3.35) and iᵀT8 (3.37, 3.38).
+        let t7 = |l: &LegFrames| {
+            let pb = [l.p[0] - l.b[0], l.p[1] - l.b[1]];
+            let delta = cross2([l.p[0] - l.a[0], l.p[1] - l.a[1]], pb);
+            let v1 = cross2([l.b[0] - l.p5[0], l.b[1] - l.p5[1]], pb) / delta;
+            let v2 = -cross2(l.a, pb) / delta - 1.0;
+            Matrix3::new(1.0, 0.0, 0.0, 0.0, -v2 / v1, 1.0 / v1, 0.0, 1.0, 0.0)
+        };
+        let t8 = Matrix3::from_columns(&[f.k5, f.k6, f.k7])
+            .try_inverse()
+            .unwrap();
+        let mut t6 = M7x9::zeros();
+        t6.fixed_view_mut::<3, 3>(0, 0).copy_from(&t7(&f.top));
+        t6.fixed_view_mut::<3, 3>(3, 3).copy_from(&t7(&f.bottom));
+        t6.fixed_view_mut::<1, 3>(6, 6).copy_from(&t8.row(0));
+        let full = t6 * t4 * t2 * t1;
+        let st = state(g, &f).unwrap();
+        assert!(
+            (full - st.j_inv).norm() < 1e-12 * full.norm(),
+            "full {full} blockwise {}",
+            st.j_inv
+        );
+    }
+}
