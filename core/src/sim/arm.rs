@@ -357,6 +357,9 @@ pub struct SlaveArm {
     crs: Crs,
     q: [f64; 6],
     qd: [f64; 6],
+    /// Tool pose (cm) and twist (cm/s, rad/s) of the current state, cached.
+    tool: Pose,
+    twist: [f64; 6],
     /// Link masses and COMs in their DH frames (m), precomputed from `params`.
     com_local: [Vector3<f64>; 6],
     inertia_local: [Vector3<f64>; 6],
@@ -425,7 +428,9 @@ impl SlaveArm {
         if params.hard_stops {
             crs.limits.clamp_into(&mut q);
         }
-        SlaveArm {
+        let mut arm = SlaveArm {
+            tool: Pose::identity(),
+            twist: [0.0; 6],
             d1: geometry.d1 * 0.01,
             a2: geometry.a2 * 0.01,
             d4: geometry.d4 * 0.01,
@@ -437,7 +442,17 @@ impl SlaveArm {
             com_local,
             inertia_local,
             rotor,
-        }
+        };
+        arm.update_tool();
+        arm
+    }
+
+    /// Refreshes the cached tool pose and twist from (q, q̇) by the [`Crs`] model.
+    fn update_tool(&mut self) {
+        let f = self.crs.frames(&self.q);
+        let j = Crs::jacobian_from_frames(&f);
+        self.tool = f.tool;
+        self.twist = (j * Vector6::from(self.qd)).into();
     }
 
     /// The plant parameters.
@@ -468,6 +483,7 @@ impl SlaveArm {
             self.crs.limits.clamp_into(&mut self.q);
         }
         self.qd = qd.map(finite_or_zero);
+        self.update_tool();
     }
 
     /// Encoder readings (rad): the joint angles quantized to
@@ -479,14 +495,12 @@ impl SlaveArm {
 
     /// Tool pose ⁰T₆·tool (cm) by the [`Crs`] forward kinematics (2.1).
     pub fn tool_pose(&self) -> Pose {
-        self.crs.fk(&self.q)
+        self.tool
     }
 
     /// Tool twist J(q) q̇: [vx vy vz] (cm/s), [ωx ωy ωz] (rad/s), base frame.
     pub fn tool_twist(&self) -> [f64; 6] {
-        let j = self.crs.jacobian(&self.q);
-        let v = j * Vector6::from(self.qd);
-        v.into()
+        self.twist
     }
 
     /// Kinematic chain of `q` in metres.
@@ -651,6 +665,7 @@ impl SlaveArm {
         for _ in 0..n {
             self.substep(h, &tau_m, &w, g_eff);
         }
+        self.update_tool();
     }
 
     fn substep(&mut self, h: f64, tau_m: &[f64; 6], w: &[f64; 6], g_eff: f64) {
