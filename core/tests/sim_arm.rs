@@ -434,3 +434,59 @@ fn invalid_parameters_are_named_in_the_error() {
         "{e}"
     );
 }
+
+/// Table 4.2 PI gains per DOF [x y z φ θ ψ]: velocities in cm/s and rad/s; forces
+/// in N and moments read as N·cm (the reading under which τ = Jᵀ F with the cm
+/// Jacobian is 0.01·Jᵀ F on every row).
+const KI: [f64; 6] = [30.0, 30.0, 30.0, 5000.0, 2500.0, 2500.0];
+const KPI: [f64; 6] = [0.3, 0.3, 0.3, 200.0, 100.0, 100.0];
+
+#[test]
+fn peb_cartesian_pi_at_table_4_2_gains_holds_a_pose_after_a_push() {
+    for q0 in [
+        [0.0, 0.2, 0.9, 0.0, 1.1, 0.0],
+        [0.4, -0.2, 1.2, 0.3, 0.7, -0.4],
+    ] {
+        let mut arm = SlaveArm::new(ArmParams::default(), q0);
+        let x0 = arm.tool_pose().translation.vector;
+        let mut prev = arm.encoders();
+        let mut rate = [0.0; 6];
+        // ∫(ẋ_sd − ẋ_s) with ẋ_sd = 0: the controller's position error (cm, rad).
+        let mut integral = [0.0; 6];
+        let mut max_dev = 0.0_f64;
+        for k in 0..6000 {
+            let enc = arm.encoders();
+            for j in 0..6 {
+                rate[j] = (TAU_C * rate[j] + (enc[j] - prev[j])) / (TAU_C + DT);
+            }
+            prev = enc;
+            let jac = arm.kinematics().jacobian(&enc);
+            let xdot = jac * nalgebra::Vector6::from(rate);
+            let mut f = nalgebra::Vector6::zeros();
+            for a in 0..6 {
+                integral[a] -= xdot[a] * DT;
+                f[a] = KI[a] * integral[a] - KPI[a] * xdot[a];
+            }
+            let tau: [f64; 6] = (jac.transpose() * f * 0.01).into();
+            // A 10 N sideways push on the tool for the first 0.2 s.
+            let push = if k < 200 {
+                [0.0, 10.0, 0.0, 0.0, 0.0, 0.0]
+            } else {
+                [0.0; 6]
+            };
+            arm.step(DT, &tau, &push);
+            max_dev = max_dev.max((arm.tool_pose().translation.vector - x0).norm());
+            assert!(arm.q().iter().all(|x| x.is_finite()));
+        }
+        let dev = (arm.tool_pose().translation.vector - x0).norm();
+        assert!(
+            max_dev > 0.05,
+            "the push did not move the tool ({max_dev} cm)"
+        );
+        assert!(max_dev < 2.0, "excursion {max_dev} cm");
+        // Back near the start (the PEB drift of the filtered-velocity integral aside)
+        // and at rest.
+        assert!(dev < 0.1, "ended {dev} cm from the held pose");
+        assert!(arm.qd().iter().all(|v| v.abs() < 1e-2), "{:?}", arm.qd());
+    }
+}

@@ -53,8 +53,11 @@
 //! = 1` therefore assumes the drive cancels the model's gravity torque (a
 //! counterbalance or the controller's feed-forward); set it to 0 for the bare arm.
 //! With it, the table 4.1 gains hold and track poses stably at 1 kHz (test
-//! `pd_hold_at_thesis_gains_is_stable_and_converges`), and so do the PEB gains of
-//! table 4.2 through τ = Jᵀ F.
+//! `pd_hold_at_thesis_gains_is_stable_and_converges`), and so does the PEB
+//! Cartesian PI of table 4.2 through τ = Jᵀ F when its rotational gains are read
+//! with moments in N·cm (test `peb_cartesian_pi_at_table_4_2_gains_holds_a_pose_after_a_push`;
+//! read as N·m, K_pi = 200 N·m·s/rad on a ≈ 0.1 kg·m² wrist would be at the edge of
+//! explicit stability at 1 kHz).
 
 use super::{SimError, check_range, finite_or_zero};
 use crate::kinematics::Pose;
