@@ -490,3 +490,25 @@ fn peb_cartesian_pi_at_table_4_2_gains_holds_a_pose_after_a_push() {
         assert!(arm.qd().iter().all(|v| v.abs() < 1e-2), "{:?}", arm.qd());
     }
 }
+
+#[test]
+fn torque_limits_give_about_the_published_accelerations() {
+    // Published: ≈ 4π rad/s² (joints 1–3), ≈ 25 rad/s² (4–6); at the ready pose
+    // with the forearm horizontal, the limit torque over the joint's inertia.
+    let arm = SlaveArm::new(ArmParams::default(), [0.0; 6]);
+    let m = arm.mass_matrix(&[0.0, 0.0, 0.0, 0.0, 0.5, 0.0]);
+    let lim = arm.params().torque_limit_nm;
+    for j in 0..6 {
+        let a = lim[j] / m[(j, j)];
+        let published = if j < 3 {
+            4.0 * std::f64::consts::PI
+        } else {
+            25.0
+        };
+        assert!(
+            a > 0.5 * published && a < 2.5 * published,
+            "joint {}: {a} rad/s²",
+            j + 1
+        );
+    }
+}

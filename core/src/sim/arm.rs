@@ -44,8 +44,10 @@
 //! about its centre of mass. Rotor inertias 3·10⁻⁵ kg·m² (joints 1–3) and
 //! 1·10⁻⁵ kg·m² (4–6) reflect as 0.3 and 0.1 kg·m² through 1:100 gears, the same
 //! order as the links themselves, as is typical of a 1:100 geared arm. Torque limits
-//! (30, 40, 30, 8, 8, 5 N·m) give ≈ 4π rad/s² on joints 1–3 and ≈ 25–50 rad/s² on
-//! 4–6 at the default inertias.
+//! (20, 35, 20, 4, 4, 3 N·m) over the joint inertias at the ready pose (1.03, 1.94,
+//! 0.99, 0.11, 0.14, 0.10 kg·m²) give 18–20 rad/s² on joints 1–3 and 28–36 rad/s²
+//! on 4–6: about 1.5× the published 4π and 25 rad/s², a margin for the torque that
+//! contact and friction take (test `torque_limits_give_about_the_published_accelerations`).
 //!
 //! **Gravity compensation.** At the upright ready pose the forearm and wrist load
 //! joints 2 and 3 with ≈ 19.5 N·m; the thesis's plain PD (4.1) with Kp = 143 N·m/rad
@@ -99,7 +101,7 @@ pub struct ArmParams {
     /// Speed v_s (rad/s) of the tanh smoothing of Coulomb friction. Default 0.02.
     pub coulomb_smoothing_rad_s: f64,
     /// Motor torque limits at the joint (N·m); commands are clamped to ±limit.
-    /// Default 30, 40, 30, 8, 8, 5.
+    /// Default 20, 35, 20, 4, 4, 3.
     pub torque_limit_nm: [f64; 6],
     /// Joint speed limits (rad/s). Default 180 °/s (joints 1–3), 172 °/s (4–6).
     pub speed_limit_rad_s: [f64; 6],
@@ -177,7 +179,7 @@ impl Default for ArmParams {
             viscous_nms_per_rad: [4.0, 4.0, 3.0, 0.5, 0.5, 0.3],
             coulomb_nm: [2.0, 2.0, 1.5, 0.3, 0.3, 0.2],
             coulomb_smoothing_rad_s: 0.02,
-            torque_limit_nm: [30.0, 40.0, 30.0, 8.0, 8.0, 5.0],
+            torque_limit_nm: [20.0, 35.0, 20.0, 4.0, 4.0, 3.0],
             speed_limit_rad_s: [d180, d180, d180, d172, d172, d172],
             gravity_m_s2: 9.81,
             gravity_compensation: 1.0,
