@@ -44,8 +44,10 @@
 //! about its centre of mass. Rotor inertias 3·10⁻⁵ kg·m² (joints 1–3) and
 //! 1·10⁻⁵ kg·m² (4–6) reflect as 0.3 and 0.1 kg·m² through 1:100 gears, the same
 //! order as the links themselves, as is typical of a 1:100 geared arm. Torque limits
-//! (30, 40, 30, 8, 8, 5 N·m) give ≈ 4π rad/s² on joints 1–3 and ≈ 25–50 rad/s² on
-//! 4–6 at the default inertias.
+//! (20, 35, 20, 4, 4, 3 N·m) over the joint inertias at the ready pose (1.03, 1.94,
+//! 0.99, 0.11, 0.14, 0.10 kg·m²) give 18–20 rad/s² on joints 1–3 and 28–36 rad/s²
+//! on 4–6: about 1.5× the published 4π and 25 rad/s², a margin for the torque that
+//! contact and friction take (test `torque_limits_give_about_the_published_accelerations`).
 //!
 //! **Gravity compensation.** At the upright ready pose the forearm and wrist load
 //! joints 2 and 3 with ≈ 19.5 N·m; the thesis's plain PD (4.1) with Kp = 143 N·m/rad
@@ -53,8 +55,11 @@
 //! = 1` therefore assumes the drive cancels the model's gravity torque (a
 //! counterbalance or the controller's feed-forward); set it to 0 for the bare arm.
 //! With it, the table 4.1 gains hold and track poses stably at 1 kHz (test
-//! `pd_hold_at_thesis_gains_is_stable_and_converges`), and so do the PEB gains of
-//! table 4.2 through τ = Jᵀ F.
+//! `pd_hold_at_thesis_gains_is_stable_and_converges`), and so does the PEB
+//! Cartesian PI of table 4.2 through τ = Jᵀ F when its rotational gains are read
+//! with moments in N·cm (test `peb_cartesian_pi_at_table_4_2_gains_holds_a_pose_after_a_push`;
+//! read as N·m, K_pi = 200 N·m·s/rad on a ≈ 0.1 kg·m² wrist would be at the edge of
+//! explicit stability at 1 kHz).
 
 use super::{SimError, check_range, finite_or_zero};
 use crate::kinematics::Pose;
@@ -96,7 +101,7 @@ pub struct ArmParams {
     /// Speed v_s (rad/s) of the tanh smoothing of Coulomb friction. Default 0.02.
     pub coulomb_smoothing_rad_s: f64,
     /// Motor torque limits at the joint (N·m); commands are clamped to ±limit.
-    /// Default 30, 40, 30, 8, 8, 5.
+    /// Default 20, 35, 20, 4, 4, 3.
     pub torque_limit_nm: [f64; 6],
     /// Joint speed limits (rad/s). Default 180 °/s (joints 1–3), 172 °/s (4–6).
     pub speed_limit_rad_s: [f64; 6],
@@ -174,7 +179,7 @@ impl Default for ArmParams {
             viscous_nms_per_rad: [4.0, 4.0, 3.0, 0.5, 0.5, 0.3],
             coulomb_nm: [2.0, 2.0, 1.5, 0.3, 0.3, 0.2],
             coulomb_smoothing_rad_s: 0.02,
-            torque_limit_nm: [30.0, 40.0, 30.0, 8.0, 8.0, 5.0],
+            torque_limit_nm: [20.0, 35.0, 20.0, 4.0, 4.0, 3.0],
             speed_limit_rad_s: [d180, d180, d180, d172, d172, d172],
             gravity_m_s2: 9.81,
             gravity_compensation: 1.0,
@@ -357,6 +362,9 @@ pub struct SlaveArm {
     crs: Crs,
     q: [f64; 6],
     qd: [f64; 6],
+    /// Tool pose (cm) and twist (cm/s, rad/s) of the current state, cached.
+    tool: Pose,
+    twist: [f64; 6],
     /// Link masses and COMs in their DH frames (m), precomputed from `params`.
     com_local: [Vector3<f64>; 6],
     inertia_local: [Vector3<f64>; 6],
@@ -425,7 +433,9 @@ impl SlaveArm {
         if params.hard_stops {
             crs.limits.clamp_into(&mut q);
         }
-        SlaveArm {
+        let mut arm = SlaveArm {
+            tool: Pose::identity(),
+            twist: [0.0; 6],
             d1: geometry.d1 * 0.01,
             a2: geometry.a2 * 0.01,
             d4: geometry.d4 * 0.01,
@@ -437,7 +447,17 @@ impl SlaveArm {
             com_local,
             inertia_local,
             rotor,
-        }
+        };
+        arm.update_tool();
+        arm
+    }
+
+    /// Refreshes the cached tool pose and twist from (q, q̇) by the [`Crs`] model.
+    fn update_tool(&mut self) {
+        let f = self.crs.frames(&self.q);
+        let j = Crs::jacobian_from_frames(&f);
+        self.tool = f.tool;
+        self.twist = (j * Vector6::from(self.qd)).into();
     }
 
     /// The plant parameters.
@@ -468,6 +488,7 @@ impl SlaveArm {
             self.crs.limits.clamp_into(&mut self.q);
         }
         self.qd = qd.map(finite_or_zero);
+        self.update_tool();
     }
 
     /// Encoder readings (rad): the joint angles quantized to
@@ -479,14 +500,12 @@ impl SlaveArm {
 
     /// Tool pose ⁰T₆·tool (cm) by the [`Crs`] forward kinematics (2.1).
     pub fn tool_pose(&self) -> Pose {
-        self.crs.fk(&self.q)
+        self.tool
     }
 
     /// Tool twist J(q) q̇: [vx vy vz] (cm/s), [ωx ωy ωz] (rad/s), base frame.
     pub fn tool_twist(&self) -> [f64; 6] {
-        let j = self.crs.jacobian(&self.q);
-        let v = j * Vector6::from(self.qd);
-        v.into()
+        self.twist
     }
 
     /// Kinematic chain of `q` in metres.
@@ -651,6 +670,7 @@ impl SlaveArm {
         for _ in 0..n {
             self.substep(h, &tau_m, &w, g_eff);
         }
+        self.update_tool();
     }
 
     fn substep(&mut self, h: f64, tau_m: &[f64; 6], w: &[f64; 6], g_eff: f64) {
