@@ -97,8 +97,8 @@ fn scheme_ticks_allocate_nothing() {
             };
             let (c, out) = s.step(tick, &sr, rx_s.as_ref());
             from_slave = out;
-            for j in 0..6 {
-                q[j] += 1e-5 * c.tau[j].clamp(-10.0, 10.0);
+            for (qj, t) in q.iter_mut().zip(c.tau) {
+                *qj += 1e-5 * t.clamp(-10.0, 10.0);
             }
             std::hint::black_box((m.port(), s.port()));
             m_followed |= m.status().mode == Mode::Following;

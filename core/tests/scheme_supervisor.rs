@@ -371,3 +371,36 @@ fn ft_bias_is_averaged_at_start_up_and_removed() {
     }
     assert!((out.value[2] - 4.0).abs() < 1e-12 && out.value[0].abs() < 1e-12);
 }
+
+#[test]
+fn kfb_unreachable_pose_holds_the_last_feasible_target_and_reports() {
+    let mut s = following_slave(&SchemeConfig::Kfb(KfbConfig::default()), Q0);
+    // The first pose anchored at Q0's tool pose; 200 cm further is out of reach.
+    let mut far = [0.0; 6];
+    far[0] = 200.0;
+    let mut tau = [1.0; 6];
+    for tick in 50..60 {
+        let (c, _) = s.step(tick, &sr(Q0), Some(&cmd(far)));
+        tau = c.tau;
+    }
+    assert!(s.status().events.ik_infeasible >= 10);
+    assert_eq!(s.status().mode, Mode::Following);
+    assert!(norm(&tau) < 1e-6, "no motion commanded: {tau:?}");
+}
+
+#[test]
+fn joint_faster_than_its_limit_is_damped_and_reported() {
+    let mut s = following_slave(&SchemeConfig::Peb(PebConfig::default()), Q0);
+    let mut q = Q0;
+    let mut last = [0.0; 6];
+    for tick in 50..80 {
+        q[3] += 0.01; // 10 rad/s on joint 4 (limit 5 rad/s)
+        let (c, _) = s.step(tick, &sr(q), Some(&cmd([0.0; 6])));
+        last = c.tau;
+    }
+    assert!(s.status().events.velocity_limit > 0);
+    assert!(
+        last[3] < 0.0 && last.iter().all(|t| t.is_finite()),
+        "{last:?}"
+    );
+}

@@ -12,6 +12,12 @@
 //! τ = K_p (q_sd − q_s) − K_d q̇_s with q̇_s the filtered derivative s/(τc s+1),
 //! τc = 2 ms (the supervisor's slave filter). The bias-removed F/T reading goes back.
 //!
+//! Multi-rate (4.1.1): the closed-form IK runs on the slow-loop ticks, when the
+//! Jacobian is refreshed (200 Hz), or every tick with `ik_every_tick`; on the fast
+//! ticks between, q_sd follows the target to first order, q_sd += J⁻¹ Δx (Δx the
+//! target's change since the last tick: translation and rotation vector), clamped
+//! to the joint limits, and the next IK re-synchronizes it exactly.
+//!
 //! Ports (for E(k)): master (−F_env received, ẋ_m sent), slave (−F_env, ẋ_s): the
 //! force the slave exerts on the environment and the tool's velocity.
 
@@ -36,6 +42,8 @@ pub struct KfbConfig {
     pub kp: [f64; 6],
     /// Joint PD derivative gains K_d (N·m·s/rad) (4.1).
     pub kd: [f64; 6],
+    /// Solve the IK on every fast tick instead of at the Jacobian rate [false].
+    pub ik_every_tick: bool,
 }
 
 impl Default for KfbConfig {
@@ -43,6 +51,7 @@ impl Default for KfbConfig {
         KfbConfig {
             kp: TABLE_4_1_KP,
             kd: TABLE_4_1_KD,
+            ik_every_tick: false,
         }
     }
 }
@@ -107,6 +116,8 @@ pub struct KfbSlave {
     offset_r: Rotation3<f64>,
     q_sd: [f64; 6],
     target: Option<Pose>,
+    ik_every_tick: bool,
+    synced: bool,
 }
 
 impl KfbSlave {
@@ -119,6 +130,8 @@ impl KfbSlave {
             offset_r: Rotation3::identity(),
             q_sd: [0.0; 6],
             target: None,
+            ik_every_tick: cfg.ik_every_tick,
+            synced: false,
         }
     }
 
@@ -167,10 +180,31 @@ impl SlaveLaw for KfbSlave {
                 (xm.translation.vector + self.offset_p).into(),
                 self.offset_r * xm.rotation,
             );
-            self.target = Some(target);
-            match ctx.crs.ik_least_motion(&target, ctx.q) {
-                Ok(q) => self.q_sd = q,
-                Err(_) => infeasible = true,
+            let previous = self.target.replace(target);
+            if started || ctx.jac_fresh || self.ik_every_tick || !self.synced {
+                match ctx.crs.ik_least_motion(&target, ctx.q) {
+                    Ok(q) => {
+                        self.q_sd = q;
+                        self.synced = true;
+                    }
+                    Err(_) => {
+                        infeasible = true;
+                        self.synced = false;
+                    }
+                }
+            } else if let Some(prev) = previous {
+                // First order between IK solutions: J Δq = Δx.
+                let dp = target.translation.vector - prev.translation.vector;
+                let dr = (target.rotation * prev.rotation.inverse()).scaled_axis();
+                let dx = Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z);
+                if let Some(dq) = ctx.jac.lu().solve(&dx) {
+                    if dq.iter().all(|v| v.is_finite()) {
+                        let lim = &ctx.crs.limits;
+                        for j in 0..6 {
+                            self.q_sd[j] = (self.q_sd[j] + dq[j]).clamp(lim.lower[j], lim.upper[j]);
+                        }
+                    }
+                }
             }
         }
         let mut tau = Vector6::zeros();

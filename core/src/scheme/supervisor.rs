@@ -224,6 +224,8 @@ pub struct SlaveContext<'a> {
     pub jac: &'a nalgebra::Matrix6<f64>,
     /// Tool pose at the last Jacobian refresh (cm).
     pub pose: &'a Pose,
+    /// The Jacobian and pose were recomputed this tick (slow-loop tick, 4.1.1).
+    pub jac_fresh: bool,
     /// Tool twist ẋ_s = J q̇_s (cm/s, rad/s).
     pub xdot: Vector6<f64>,
     /// Bias-removed F/T reading (N, N·m, base frame): the environment's force on the tool.
@@ -625,7 +627,8 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
             self.estop = true;
         }
         let qd = self.deriv.update(&q);
-        if self.n.is_multiple_of(self.jac_every) {
+        let jac_fresh = self.n.is_multiple_of(self.jac_every);
+        if jac_fresh {
             let (pose, jac) = self.crs.fk_jacobian(&q);
             self.pose = pose;
             self.jac = jac;
@@ -688,6 +691,7 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
             qd: &qd,
             jac: &self.jac,
             pose: &self.pose,
+            jac_fresh,
             xdot,
             wrench,
             crs: &self.crs,
