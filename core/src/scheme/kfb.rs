@@ -197,12 +197,11 @@ impl SlaveLaw for KfbSlave {
                 let dp = target.translation.vector - prev.translation.vector;
                 let dr = (target.rotation * prev.rotation.inverse()).scaled_axis();
                 let dx = Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z);
-                if let Some(dq) = ctx.jac.lu().solve(&dx) {
-                    if dq.iter().all(|v| v.is_finite()) {
-                        let lim = &ctx.crs.limits;
-                        for j in 0..6 {
-                            self.q_sd[j] = (self.q_sd[j] + dq[j]).clamp(lim.lower[j], lim.upper[j]);
-                        }
+                let dq = ctx.jac.lu().solve(&dx);
+                if let Some(dq) = dq.filter(|d| d.iter().all(|v| v.is_finite())) {
+                    let lim = &ctx.crs.limits;
+                    for j in 0..6 {
+                        self.q_sd[j] = (self.q_sd[j] + dq[j]).clamp(lim.lower[j], lim.upper[j]);
                     }
                 }
             }
