@@ -48,7 +48,12 @@ fn crs_fk_jacobian_and_ik_allocate_nothing() {
         acc += crs.ik_least_motion(&target, &qq).unwrap()[1];
     }
     let after = ALLOCS.load(Ordering::SeqCst);
+    // The counter does see this thread's allocations.
+    let probe = std::hint::black_box(vec![1u8; 16]);
+    let probed = ALLOCS.load(Ordering::SeqCst);
     COUNTING.with(|c| c.set(false));
+    assert_eq!(probe.len(), 16);
+    assert!(probed > after, "the counting allocator missed an allocation");
     assert!(acc.is_finite());
     assert_eq!(
         after - before,
