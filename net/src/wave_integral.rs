@@ -17,6 +17,10 @@
 //! integers. With in-order lossless delivery and τ_f = 0 the output is the input
 //! (as rounded to 2⁻³² by the sender).
 //!
+//! On the wire the `WaveIntegral` payload's U and E fields carry
+//! [`WaveIntegralSums::u_sum`] and [`WaveIntegralSums::e_sum`] as they are (counts of
+//! Σu and Σu²); the sample period is part of the scheme's parameters.
+//!
 //! Units: u in wave units, T and τ_f in seconds, indices in ticks.
 
 use crate::csm::PacketRejected;
