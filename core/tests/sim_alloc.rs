@@ -2,7 +2,7 @@
 //! master + operator, counted by a global allocator over many steps.
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 use teleop_core::kinematics::pantograph::Pantograph;
 use teleop_core::rng::Rng;
 use teleop_core::sim::{
@@ -11,18 +11,31 @@ use teleop_core::sim::{
 };
 
 struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    // Per thread, so the test harness's own threads never count.
+    static ALLOCS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn allocs() -> usize {
+    ALLOCS.with(Cell::get)
+}
+
+fn count() {
+    // `try_with`: the thread-local may be gone while a thread shuts down.
+    let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -54,7 +67,7 @@ fn simulation_steps_allocate_nothing() {
     // Warm-up outside the count (the operator plans its script at the grasp).
     let _ = op.wrench(0.0, &master.pose(), &master.twist());
 
-    let before = ALLOCS.load(Ordering::Relaxed);
+    let before = allocs();
     let mut sink = 0.0;
     for k in 0..3000 {
         let t = k as f64 * dt;
@@ -69,7 +82,7 @@ fn simulation_steps_allocate_nothing() {
         master.step(dt, &[0.01; 7], &hand);
         sink += master.encoders()[0] + op.button(t) as u8 as f64;
     }
-    let after = ALLOCS.load(Ordering::Relaxed);
+    let after = allocs();
     assert!(sink.is_finite());
     assert_eq!(
         after - before,
