@@ -54,9 +54,9 @@ fn run_one_direction(
         }
         outs.push(rx.pull(k));
     }
-    // Then only pull until what is waiting has come out.
+    // After a drain, only pull until what is waiting has come out.
     let mut k = ticks + drain;
-    while rx.occupancy() > 0 && k < ticks + drain + (1 << 17) {
+    while drain > 0 && rx.occupancy() > 0 && k < ticks + drain + (1 << 17) {
         k += 1;
         outs.push(rx.pull(k));
     }
@@ -140,6 +140,74 @@ fn compressor_and_expander_drift_is_measured_and_reservoir_reduces_it() {
 }
 
 #[test]
+fn compander_steers_fill_to_target_and_reports_added_latency() {
+    for mode in [CsmMode::OnOff, CsmMode::Smooth] {
+        for reservoir in [false, true] {
+            let cfg = CsmConfig {
+                mode,
+                reservoir,
+                ..CsmConfig::default()
+            };
+            let link = LinkConfig::constant(Duration::from_millis(30));
+            let (_, rx, _, _) = run_one_direction(cfg, link, 3_000, 0, 1);
+            let r = rx.report();
+            assert!(r.expansions > 0, "{mode:?}: the expander filled the buffer");
+            assert!(
+                (0.25..=0.75).contains(&r.fill),
+                "{mode:?}: fill {} settles between the thresholds",
+                r.fill
+            );
+            assert!((r.added_latency - r.occupancy as f64 * 1e-3).abs() < 1e-12);
+            assert!(r.added_latency >= 0.04, "{mode:?}: ≈ 100 samples waiting");
+        }
+    }
+}
+
+#[test]
+fn overflow_is_squeezed_or_merged_passively_and_counted() {
+    for reservoir in [false, true] {
+        let cfg = CsmConfig {
+            buffer_len: 8,
+            reservoir,
+            ..CsmConfig::default()
+        };
+        let mut tx = CsmSender::<1>::new();
+        let mut rx = CsmReceiver::<1>::new(cfg).unwrap();
+        let mut rng = Rng::new(21);
+        let mut e_in = 0.0;
+        let mut e_out = 0.0;
+        let mut k = 0;
+        for burst in [100u64, 3, 50] {
+            // `burst` samples, one packet at the end: t̃ = burst.
+            for _ in 0..burst {
+                let mut u = [0.0];
+                tx.push(&[4.0 * rng.uniform() - 1.0], Some(&mut u));
+                e_in += u[0] * u[0];
+            }
+            let p = tx.packet();
+            rx.on_packet(p.index, &p.sums).unwrap();
+            if burst == 100 {
+                continue; // the next packet finds the buffer full
+            }
+            k += 1;
+            let v = rx.pull(k)[0];
+            e_out += v * v;
+            assert!(e_out <= e_in + 1e-12, "energy out {e_out} > in {e_in}");
+        }
+        while rx.occupancy() > 0 {
+            k += 1;
+            let v = rx.pull(k)[0];
+            e_out += v * v;
+            assert!(e_out <= e_in + 1e-12, "energy out {e_out} > in {e_in}");
+        }
+        let r = rx.report();
+        assert!(r.squeezes >= 2, "{r:?}");
+        assert!(r.merges >= 1, "{r:?}");
+        assert!(r.drift[0].abs() > 0.0, "squeezing costs integral");
+    }
+}
+
+#[test]
 fn stale_and_duplicate_packets_are_counted_and_never_delivered_twice() {
     let mut tx = CsmSender::<N>::new();
     let mut rx = CsmReceiver::<N>::new(fifo(64)).unwrap();
@@ -159,6 +227,7 @@ fn stale_and_duplicate_packets_are_counted_and_never_delivered_twice() {
     assert_eq!(a[0] + b[0], 3.0);
     assert_eq!(c, [0.0; N], "empty buffer outputs zero");
     assert_eq!(rx.report().empty_ticks, 1);
+    assert_eq!(rx.report().ticks_since_packet, 2);
 }
 
 #[test]
