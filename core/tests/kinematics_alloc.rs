@@ -53,7 +53,10 @@ fn crs_fk_jacobian_and_ik_allocate_nothing() {
     let probed = ALLOCS.load(Ordering::SeqCst);
     COUNTING.with(|c| c.set(false));
     assert_eq!(probe.len(), 16);
-    assert!(probed > after, "the counting allocator missed an allocation");
+    assert!(
+        probed > after,
+        "the counting allocator missed an allocation"
+    );
     assert!(acc.is_finite());
     assert_eq!(
         after - before,

@@ -4,6 +4,7 @@
 //! counting global allocator that must count zero.
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use teleop_core::channel::{Channel, DelayLine, Sample};
@@ -20,16 +21,28 @@ struct Counting;
 
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    // Only the thread under test counts: the test harness's threads allocate on
+    // their own schedule.
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
+fn count() {
+    if COUNTING.with(Cell::get) {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -81,6 +94,7 @@ fn scheme_ticks_allocate_nothing() {
         let mut from_slave = Sample::default();
         let mut q = q_slave;
         let (mut m_followed, mut s_followed) = (false, false);
+        COUNTING.with(|c| c.set(true));
         let before = ALLOCS.load(Ordering::Relaxed);
         for (k, r) in readings.iter().enumerate() {
             let tick = k as u64;
@@ -105,6 +119,14 @@ fn scheme_ticks_allocate_nothing() {
             s_followed |= s.status().mode == Mode::Following;
         }
         let after = ALLOCS.load(Ordering::Relaxed);
+        // The counter does see this thread's allocations.
+        let probe = std::hint::black_box(vec![0u8; 8]);
+        let probed = ALLOCS.load(Ordering::Relaxed);
+        COUNTING.with(|c| c.set(false));
+        assert!(
+            probe.len() == 8 && probed > after,
+            "the counter missed an allocation"
+        );
         assert!(m_followed && s_followed, "{} never followed", scheme.name());
         assert_eq!(
             after - before,
