@@ -30,7 +30,7 @@
 //! upper arm vertical and forearm horizontal), i.e. the identity mapping; a site
 //! whose controller counts from other zeros sets `JointLimits` accordingly.
 
-use super::trig::sin_cos;
+use super::trig::{sin_cos, sin_cos_n};
 use super::{Pose, wrap_angle};
 use nalgebra::{Matrix3, Matrix6, Rotation3, Translation3, Vector3};
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
@@ -365,14 +365,14 @@ impl Crs {
     #[inline]
     pub fn frames(&self, q: &[f64; 6]) -> CrsFrames {
         let g = &self.geometry;
-        let (s1, c1) = sin_cos(q[0]);
+        let (s, c) = sin_cos_n(q);
+        let (s1, c1) = (s[0], c[0]);
         // θ2 − π/2: sin = −cos q2, cos = sin q2.
-        let (sq2, cq2) = sin_cos(q[1]);
-        let (s2, c2) = (-cq2, sq2);
-        let (s3, c3) = sin_cos(q[2]);
-        let (s4, c4) = sin_cos(q[3]);
-        let (s5, c5) = sin_cos(q[4]);
-        let (s6, c6) = sin_cos(q[5]);
+        let (s2, c2) = (-c[1], s[1]);
+        let (s3, c3) = (s[2], c[2]);
+        let (s4, c4) = (s[3], c[3]);
+        let (s5, c5) = (s[4], c[4]);
+        let (s6, c6) = (s[5], c[5]);
 
         // R_{0,i} = R_{0,i−1}·Rot(A_i), with the sparsity of α ∈ {0, ±π/2} used
         // column by column (see `twist_step`): about a third of a full 3×3 product.

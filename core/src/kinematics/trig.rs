@@ -5,7 +5,7 @@
 //! together. Joint angles are small (|q| ≲ 2π), so a simple reduction by π/2 in
 //! three parts (Cody–Waite) followed by Taylor polynomials of high enough degree on
 //! [−π/4, π/4] gives results within a few ulp of the correctly rounded value, at a
-//! fraction of the cost. Arguments beyond ±2²⁰ rad fall back to the standard library.
+//! fraction of the cost; [`sin_cos_n`] does several angles in SIMD lanes. Arguments beyond ±2²⁰ rad fall back to the standard library.
 
 use std::f64::consts::FRAC_2_PI;
 
@@ -18,7 +18,8 @@ const PIO2_3: f64 = 2.022_266_248_795_951e-21; // the rest
 #[inline(always)]
 fn kernel(x: f64) -> (f64, f64) {
     let z = x * x;
-    // sin x = x (1 − z/3! + z²/5! − …), to x¹⁹ (truncation < 1e-19 on |x| ≤ π/4).
+    // sin x = x (1 − z/3! + z²/5! − …), to x¹⁵: the first omitted term is below
+    // (π/4)¹⁷/17! ≈ 4.6e-17, under half an ulp of sin on [π/8, π/4].
     let s = x
         * (1.0
             + z * (-1.0 / 6.0
@@ -27,9 +28,8 @@ fn kernel(x: f64) -> (f64, f64) {
                         + z * (1.0 / 362_880.0
                             + z * (-1.0 / 39_916_800.0
                                 + z * (1.0 / 6_227_020_800.0
-                                    + z * (-1.0 / 1_307_674_368_000.0
-                                        + z * (1.0 / 355_687_428_096_000.0)))))))));
-    // cos x = 1 − z/2! + z²/4! − …, to x¹⁸.
+                                    + z * (-1.0 / 1_307_674_368_000.0))))))));
+    // cos x = 1 − z/2! + z²/4! − …, to x¹⁶ (first omitted term < 2e-18).
     let c = 1.0
         + z * (-0.5
             + z * (1.0 / 24.0
@@ -38,8 +38,7 @@ fn kernel(x: f64) -> (f64, f64) {
                         + z * (-1.0 / 3_628_800.0
                             + z * (1.0 / 479_001_600.0
                                 + z * (-1.0 / 87_178_291_200.0
-                                    + z * (1.0 / 20_922_789_888_000.0
-                                        + z * (-1.0 / 6_402_373_705_728_000.0)))))))));
+                                    + z * (1.0 / 20_922_789_888_000.0))))))));
     (s, c)
 }
 
@@ -69,6 +68,45 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     }
 }
 
+/// sin and cos of several angles at once (rad), each |x| < 2²⁰ (larger or
+/// non-finite entries fall back to [`sin_cos`] one by one). The reduction and the
+/// polynomials run in lockstep over the array, which the compiler turns into SIMD
+/// lanes: six joint angles cost little more than two scalar calls.
+#[inline]
+pub fn sin_cos_n<const N: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]) {
+    if x.iter().any(|v| v.is_nan() || v.abs() >= 1_048_576.0) {
+        let mut s = [0.0; N];
+        let mut c = [0.0; N];
+        for i in 0..N {
+            (s[i], c[i]) = sin_cos(x[i]);
+        }
+        return (s, c);
+    }
+    let mut n = [0.0; N];
+    let mut r = [0.0; N];
+    for i in 0..N {
+        n[i] = round_small(x[i] * FRAC_2_PI);
+        r[i] = ((x[i] - n[i] * PIO2_1) - n[i] * PIO2_2) - n[i] * PIO2_3;
+    }
+    let mut ks = [0.0; N];
+    let mut kc = [0.0; N];
+    for i in 0..N {
+        (ks[i], kc[i]) = kernel(r[i]);
+    }
+    let mut s = [0.0; N];
+    let mut c = [0.0; N];
+    for i in 0..N {
+        let q = (n[i] as i64) & 3;
+        // Quadrant selection as arithmetic so the loop stays branch-free.
+        let swap = (q & 1) as f64;
+        let sin_sign = if q >= 2 { -1.0 } else { 1.0 };
+        let cos_sign = if q == 1 || q == 2 { -1.0 } else { 1.0 };
+        s[i] = sin_sign * (ks[i] * (1.0 - swap) + kc[i] * swap);
+        c[i] = cos_sign * (kc[i] * (1.0 - swap) + ks[i] * swap);
+    }
+    (s, c)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -88,6 +126,13 @@ mod tests {
             let r = round_small(x);
             assert!((r - x).abs() <= 0.5 && r.fract() == 0.0, "{x} → {r}");
         }
+        let xs = [0.3, -2.0, 7.5, -11.0, 1.5707963, 3.14159];
+        let (s6, c6) = sin_cos_n(&xs);
+        for i in 0..6 {
+            assert_eq!((s6[i], c6[i]), sin_cos(xs[i]));
+        }
+        let (s2, _) = sin_cos_n(&[1e9, 0.5]);
+        assert_eq!(s2[0], 1e9_f64.sin());
         let big = 1e7_f64;
         assert_eq!(sin_cos(big), big.sin_cos());
     }
