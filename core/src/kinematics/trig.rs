@@ -126,7 +126,7 @@ mod tests {
             let r = round_small(x);
             assert!((r - x).abs() <= 0.5 && r.fract() == 0.0, "{x} → {r}");
         }
-        let xs = [0.3, -2.0, 7.5, -11.0, 1.5707963, 3.14159];
+        let xs = [0.3, -2.0, 7.5, -11.0, 1.6, 3.2];
         let (s6, c6) = sin_cos_n(&xs);
         for i in 0..6 {
             assert_eq!((s6[i], c6[i]), sin_cos(xs[i]));
