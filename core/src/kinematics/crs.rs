@@ -484,14 +484,22 @@ impl Crs {
         let extended = dd.abs() > 1.0 - EXT_EPS;
         // At full extension (or fold) snap ρ to 0 (or π): acos loses half the digits
         // near ±1, while the snapped pose is within ~1e-12 cm of the target.
-        let acos_d = if extended {
-            if dd > 0.0 { 0.0 } else { PI }
+        let (acos_d, sin_acos_d) = if extended {
+            (if dd > 0.0 { 0.0 } else { PI }, 0.0)
         } else {
-            dd.acos()
+            (dd.acos(), (1.0 - dd * dd).sqrt())
         };
+        let cos_rho = if extended { dd.signum() } else { dd };
 
-        // Waist: on the axis (r ≈ 0) keep the current θ1.
-        let theta1_front = if r < 1e-9 { cur[0] } else { pc.y.atan2(pc.x) };
+        // Waist: on the axis (r ≈ 0) keep the current θ1. Sines and cosines of the
+        // branch angles come from the geometry itself, not from trigonometry.
+        let (theta1_front, s1_front, c1_front) = if r < 1e-9 {
+            let (s, c) = sin_cos(cur[0]);
+            (cur[0], s, c)
+        } else {
+            (pc.y.atan2(pc.x), pc.y / r, pc.x / r)
+        };
+        let reach = dist2.sqrt();
 
         let mut out = IkSolutions {
             solutions: [IkSolution {
@@ -506,11 +514,10 @@ impl Crs {
         };
 
         for waist in [Waist::Front, Waist::Back] {
-            let (theta1, x1) = match waist {
-                Waist::Front => (theta1_front, r),
-                Waist::Back => (theta1_front + PI, -r),
+            let (theta1, x1, s1, c1) = match waist {
+                Waist::Front => (theta1_front, r, s1_front, c1_front),
+                Waist::Back => (theta1_front + PI, -r, -s1_front, -c1_front),
             };
-            let (s1, c1) = sin_cos(theta1);
             // Planar arm in the plane of frame 1 (derived from table 2.1):
             //   X1 = a2 sin q2 + d4 cos(q2+q3),  h = a2 cos q2 − d4 sin(q2+q3).
             // As a standard two-link arm with absolute angles β2 = π/2 − q2,
@@ -518,13 +525,19 @@ impl Crs {
             let branches: &[f64] = if extended { &[1.0] } else { &[1.0, -1.0] };
             for &sign in branches {
                 let rho = sign * acos_d;
-                let (srho, crho) = sin_cos(rho);
-                let beta2 = h.atan2(x1) - (d4 * srho).atan2(a2 + d4 * crho);
-                let theta2 = FRAC_PI_2 - beta2;
+                let (srho, crho) = (sign * sin_acos_d, cos_rho);
+                // β2 = atan2(h, X1) − atan2(d4 sin ρ, a2 + d4 cos ρ), as the rotation
+                // of the unit vector towards the wrist centre by minus the elbow's angle.
+                let (vx, vy) = (a2 + d4 * crho, d4 * srho);
+                let lv = (vx * vx + vy * vy).sqrt();
+                let cb2 = (x1 * vx + h * vy) / (reach * lv);
+                let sb2 = (h * vx - x1 * vy) / (reach * lv);
+                // θ2 = π/2 − β2: sin θ2 = cos β2, cos θ2 = sin β2.
+                let (sq2, cq2) = (cb2, sb2);
+                let theta2 = sq2.atan2(cq2);
                 let theta3 = -rho - FRAC_PI_2;
                 // Elbow label: elbow above the shoulder→wrist line, in the vertical
                 // plane with the horizontal axis pointing towards the wrist centre.
-                let (sq2, cq2) = sin_cos(theta2);
                 let (ex, eh) = (a2 * sq2, a2 * cq2);
                 let toward = if waist == Waist::Front { ex } else { -ex };
                 let elbow = if extended || r * eh - h * toward >= 0.0 {
@@ -535,7 +548,8 @@ impl Crs {
 
                 // R03 from θ1…θ3, then U = R03ᵀ·Rd = R36 = Rz(q4)·Ry(−q5)·Rz(q6)
                 // for this DH table (α4 = π/2, α5 = −π/2).
-                let (s3, c3) = sin_cos(theta3);
+                // θ3 = −ρ − π/2: sin θ3 = −cos ρ, cos θ3 = −sin ρ.
+                let (s3, c3) = (-crho, -srho);
                 let (s2, c2) = (-cq2, sq2);
                 let r1 = twist_step(&Matrix3::identity(), s1, c1, Twist::MinusHalfPi);
                 let r02 = twist_step(&r1, s2, c2, Twist::Zero);
@@ -570,7 +584,7 @@ impl Crs {
                     // θ6 from Rz(θ6) = Ry(−θ5)ᵀ·Rz(θ4)ᵀ·U rather than from the third
                     // row alone, so that near θ5 = 0 the error of θ4 is compensated
                     // and the composite rotation stays exact.
-                    let (s4, c4) = sin_cos(q4);
+                    let (s4, c4) = (-u[(1, 2)] / s5, -u[(0, 2)] / s5);
                     let m00 = c5 * (c4 * u[(0, 0)] + s4 * u[(1, 0)]) + s5 * u[(2, 0)];
                     let m10 = -s4 * u[(0, 0)] + c4 * u[(1, 0)];
                     let q6 = m10.atan2(m00);
