@@ -30,7 +30,7 @@
 //! upper arm vertical and forearm horizontal), i.e. the identity mapping; a site
 //! whose controller counts from other zeros sets `JointLimits` accordingly.
 
-use super::trig::{sin_cos, sin_cos_n};
+use super::trig::{atan2, sin_cos, sin_cos_n};
 use super::{Pose, wrap_angle};
 use nalgebra::{Matrix3, Matrix6, Rotation3, Translation3, Vector3};
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
@@ -497,7 +497,7 @@ impl Crs {
             let (s, c) = sin_cos(cur[0]);
             (cur[0], s, c)
         } else {
-            (pc.y.atan2(pc.x), pc.y / r, pc.x / r)
+            (atan2(pc.y, pc.x), pc.y / r, pc.x / r)
         };
         let reach = dist2.sqrt();
 
@@ -534,7 +534,7 @@ impl Crs {
                 let sb2 = (h * vx - x1 * vy) / (reach * lv);
                 // θ2 = π/2 − β2: sin θ2 = cos β2, cos θ2 = sin β2.
                 let (sq2, cq2) = (cb2, sb2);
-                let theta2 = sq2.atan2(cq2);
+                let theta2 = atan2(sq2, cq2);
                 let theta3 = -rho - FRAC_PI_2;
                 // Elbow label: elbow above the shoulder→wrist line, in the vertical
                 // plane with the horizontal axis pointing towards the wrist centre.
@@ -562,10 +562,10 @@ impl Crs {
                 if s5 < 1e-12 {
                     // θ5 = 0: R36 = Rz(q4+q6). θ5 = π: R36 = Rz(q4−q6)·Ry(−π).
                     let (q4, q5, q6) = if c5 > 0.0 {
-                        let sum = u[(1, 0)].atan2(u[(0, 0)]);
+                        let sum = atan2(u[(1, 0)], u[(0, 0)]);
                         (sum / 2.0, 0.0, sum / 2.0)
                     } else {
-                        let diff = (-u[(1, 0)]).atan2(-u[(0, 0)]);
+                        let diff = atan2(-u[(1, 0)], -u[(0, 0)]);
                         (diff / 2.0, PI, -diff / 2.0)
                     };
                     self.push(
@@ -579,15 +579,15 @@ impl Crs {
                     );
                 } else {
                     // q5 > 0: c4 s5 = −U02, s4 s5 = −U12, s5 c6 = U20, s5 s6 = −U21.
-                    let q5 = s5.atan2(c5);
-                    let q4 = (-u[(1, 2)]).atan2(-u[(0, 2)]);
+                    let q5 = atan2(s5, c5);
+                    let q4 = atan2(-u[(1, 2)], -u[(0, 2)]);
                     // θ6 from Rz(θ6) = Ry(−θ5)ᵀ·Rz(θ4)ᵀ·U rather than from the third
                     // row alone, so that near θ5 = 0 the error of θ4 is compensated
                     // and the composite rotation stays exact.
                     let (s4, c4) = (-u[(1, 2)] / s5, -u[(0, 2)] / s5);
                     let m00 = c5 * (c4 * u[(0, 0)] + s4 * u[(1, 0)]) + s5 * u[(2, 0)];
                     let m10 = -s4 * u[(0, 0)] + c4 * u[(1, 0)];
-                    let q6 = m10.atan2(m00);
+                    let q6 = atan2(m10, m00);
                     self.push(
                         &mut out,
                         arm,

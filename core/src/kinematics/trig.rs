@@ -107,9 +107,87 @@ pub fn sin_cos_n<const N: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]) {
     (s, c)
 }
 
+/// tan(kπ/16), k = 0…4: centres of the argument reduction of [`atan2`].
+const TAN_K_PI_16: [f64; 5] = [
+    0.0,
+    0.198_912_367_379_658,
+    0.414_213_562_373_095_03,
+    0.668_178_637_919_298_9,
+    1.0,
+];
+
+/// atan of t ∈ [0, 1] (rad): t is moved to the nearest centre c = tan(kπ/16) by
+/// atan t = kπ/16 + atan((t − c)/(1 + t·c)), leaving |z| ≤ tan(π/32) ≈ 0.0985, where
+/// the Taylor series to z¹⁵ is exact to below 1e-17.
+#[inline(always)]
+fn atan_unit(t: f64) -> f64 {
+    // k = how many of the midpoints tan((2j+1)π/32) lie below t.
+    let ki = (t > 0.098_491_403_357_164_25) as usize
+        + (t > 0.303_346_683_607_342_4) as usize
+        + (t > 0.534_511_135_950_791_6) as usize
+        + (t > 0.820_678_790_828_660_3) as usize;
+    let k = ki as f64;
+    let c = TAN_K_PI_16[ki];
+    let z = (t - c) / (1.0 + t * c);
+    let w = z * z;
+    let series = z
+        * (1.0
+            + w * (-1.0 / 3.0
+                + w * (1.0 / 5.0
+                    + w * (-1.0 / 7.0
+                        + w * (1.0 / 9.0
+                            + w * (-1.0 / 11.0 + w * (1.0 / 13.0 + w * (-1.0 / 15.0))))))));
+    // atan(fl(tan(kπ/16))) differs from kπ/16 by well under 1e-16.
+    k * (std::f64::consts::PI / 16.0) + series
+}
+
+/// Four-quadrant arctangent of y/x (rad, in [−π, π]) for finite arguments, several
+/// times cheaper than the platform's; within 1e-15 of `f64::atan2`. Non-finite
+/// arguments and (0, 0) are passed to `f64::atan2`.
+#[inline]
+pub fn atan2(y: f64, x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    if !(ax.is_finite() && ay.is_finite()) || (ax == 0.0 && ay == 0.0) {
+        return y.atan2(x);
+    }
+    // First octant angle, then unfold by symmetry.
+    let a = if ay <= ax {
+        atan_unit(ay / ax)
+    } else {
+        FRAC_PI_2 - atan_unit(ax / ay)
+    };
+    let a = if x < 0.0 { PI - a } else { a };
+    if y < 0.0 || (y == 0.0 && y.is_sign_negative()) {
+        -a
+    } else {
+        a
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn atan2_matches_std_in_every_quadrant() {
+        let mut worst: f64 = 0.0;
+        for i in 0..20_000 {
+            let t = i as f64 * 0.000_314_159_3 * 1.000_7;
+            for r in [1e-9, 0.3, 1.0, 70.0] {
+                let (y, x) = (r * t.sin(), r * t.cos());
+                for (yy, xx) in [(y, x), (-y, x), (y, -x), (-y, -x)] {
+                    worst = worst.max((atan2(yy, xx) - yy.atan2(xx)).abs());
+                }
+            }
+        }
+        assert!(worst < 1e-15, "worst error {worst:e}");
+        assert_eq!(atan2(0.0, -1.0), std::f64::consts::PI);
+        assert_eq!(atan2(-0.0, -1.0), -std::f64::consts::PI);
+        assert_eq!(atan2(0.0, 0.0), 0.0);
+        assert!(atan2(f64::NAN, 1.0).is_nan());
+        assert_eq!(atan2(1.0, f64::INFINITY), 0.0);
+    }
 
     #[test]
     fn sin_cos_matches_std_within_a_few_ulp() {
