@@ -1,0 +1,2 @@
+//! Lab benches (filled in with the runner).
+fn main() {}
