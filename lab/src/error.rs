@@ -106,9 +106,7 @@ impl LabError {
     /// The location of a scenario error, if this is one.
     pub fn location(&self) -> Option<&Location> {
         match self {
-            LabError::Parse { location, .. } | LabError::Invalid { location, .. } => {
-                Some(location)
-            }
+            LabError::Parse { location, .. } | LabError::Invalid { location, .. } => Some(location),
             _ => None,
         }
     }

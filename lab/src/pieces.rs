@@ -20,14 +20,25 @@ pub type EnvironmentSection = toml::Table;
 /// `[operator]`: the scripted operator.
 pub type OperatorSection = toml::Table;
 /// `[channel.csm]`: CSM parameters.
-pub type CsmSection = teleop_net::csm::CsmConfig;
+pub type CsmSection = toml::Table;
 /// `[channel.wave_integral]`: wave-integral parameters.
-pub type WaveIntegralSection = teleop_net::wave_integral::WaveIntegralConfig;
+pub type WaveIntegralSection = toml::Table;
 /// `[link.emulator]`: link emulator parameters.
-pub type EmulatorSection = toml::Table;
+pub type EmulatorSection = teleop_net::emulator::LinkConfig;
 
 /// Runs every piece's own validation on its section; on failure returns the dotted
 /// key path of the section (or field) and the piece's message.
 pub fn validate(_s: &Scenario) -> Result<(), (String, String)> {
     Ok(())
+}
+
+/// Builds the composed loop of a validated scenario and the facts its summary needs.
+pub fn build(
+    s: &Scenario,
+) -> Result<(Box<dyn crate::runner::Rig>, crate::output::summary::RunInfo), crate::LabError> {
+    Err(crate::LabError::Build {
+        scenario: s.name.clone(),
+        what: "scheme",
+        message: "the simulated devices and schemes are not available in this build".into(),
+    })
 }

@@ -296,11 +296,16 @@ impl Scenario {
                 ),
             ));
         }
-        if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= MAX_DURATION_S)
+        if !(self.duration_s.is_finite()
+            && self.duration_s > 0.0
+            && self.duration_s <= MAX_DURATION_S)
         {
             return Err(fail(
                 "duration_s",
-                format!("duration_s must be in (0, {MAX_DURATION_S}] s, got {}", self.duration_s),
+                format!(
+                    "duration_s must be in (0, {MAX_DURATION_S}] s, got {}",
+                    self.duration_s
+                ),
             ));
         }
         if !(self.rate_hz.is_finite() && (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&self.rate_hz)) {
@@ -355,7 +360,9 @@ impl Scenario {
                 ),
             ));
         }
-        if !(a.sustained_fraction.is_finite() && a.sustained_fraction > 0.0 && a.sustained_fraction <= 1.0)
+        if !(a.sustained_fraction.is_finite()
+            && a.sustained_fraction > 0.0
+            && a.sustained_fraction <= 1.0)
         {
             return Err(fail(
                 "analysis.sustained_fraction",
@@ -378,7 +385,10 @@ impl Scenario {
         if !(l.delay_ms.is_finite() && (0.0..=MAX_DELAY_MS).contains(&l.delay_ms)) {
             return Err(fail(
                 "link.delay_ms",
-                format!("link.delay_ms must be in [0, {MAX_DELAY_MS}] ms, got {}", l.delay_ms),
+                format!(
+                    "link.delay_ms must be in [0, {MAX_DELAY_MS}] ms, got {}",
+                    l.delay_ms
+                ),
             ));
         }
         let emulated = l.profile.is_some() || l.emulator.is_some();
@@ -401,7 +411,10 @@ impl Scenario {
         if c.csm.is_some() && c.kind != ChannelKind::Csm {
             return Err(fail(
                 "channel.csm",
-                format!("channel.csm is given but channel.kind = {:?}", c.kind.as_str()),
+                format!(
+                    "channel.csm is given but channel.kind = {:?}",
+                    c.kind.as_str()
+                ),
             ));
         }
         if c.wave_integral.is_some() && c.kind != ChannelKind::WaveIntegral {
@@ -443,7 +456,10 @@ pub fn line_column(source: &str, at: usize) -> (usize, usize) {
     let at = at.min(source.len());
     let before = &source.as_bytes()[..at];
     let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
-    let line_start = before.iter().rposition(|&b| b == b'\n').map_or(0, |p| p + 1);
+    let line_start = before
+        .iter()
+        .rposition(|&b| b == b'\n')
+        .map_or(0, |p| p + 1);
     let column = source
         .get(line_start..at)
         .map_or(at - line_start, |s| s.chars().count())
@@ -464,34 +480,37 @@ pub fn key_path_at(source: &str, at: usize) -> String {
 
 fn find_in_table(table: &DeTable<'_>, at: usize, path: &mut Vec<String>) -> bool {
     for (k, v) in table.iter() {
-        let in_key = k.span().contains(&at);
-        let in_value = v.span().contains(&at) || (v.span().end == at && at > v.span().start);
-        if in_key || in_value {
-            path.push(k.get_ref().to_string());
-            if in_value {
-                find_in_value(v.get_ref(), at, path);
-            }
+        path.push(k.get_ref().to_string());
+        if k.span().contains(&at) {
             return true;
         }
+        // A table's own span may cover only its header, so look inside regardless.
+        if find_in_value(v.get_ref(), at, path) {
+            return true;
+        }
+        let sp = v.span();
+        if sp.contains(&at) || (sp.end == at && at > sp.start) {
+            return true;
+        }
+        path.pop();
     }
     false
 }
 
-fn find_in_value(value: &DeValue<'_>, at: usize, path: &mut Vec<String>) {
+fn find_in_value(value: &DeValue<'_>, at: usize, path: &mut Vec<String>) -> bool {
     match value {
-        DeValue::Table(t) => {
-            find_in_table(t, at, path);
-        }
+        DeValue::Table(t) => find_in_table(t, at, path),
         DeValue::Array(a) => {
             for (i, item) in a.iter().enumerate() {
-                if item.span().contains(&at) {
-                    path.push(i.to_string());
-                    find_in_value(item.get_ref(), at, path);
-                    return;
+                path.push(i.to_string());
+                if find_in_value(item.get_ref(), at, path) || item.span().contains(&at) {
+                    return true;
                 }
+                path.pop();
             }
+            false
         }
-        _ => {}
+        _ => false,
     }
 }
 

@@ -1,0 +1,39 @@
+//! The Markdown table comparing runs: one row per scenario, grouped by experiment.
+
+use super::summary::Summary;
+use std::fmt::Write;
+
+/// The table as Markdown (header, then rows in the order given).
+pub fn markdown(summaries: &[Summary]) -> String {
+    let mut s = String::new();
+    s.push_str("| experiment | scenario | scheme | channel | link | RMSE ctrl (cm) | RMSE FK (cm) | max F (N) | force RMSE (N) | min E (J) | oscillating | stable | felt k / theory (N/m) |\n");
+    s.push_str("|---|---|---|---|---|---:|---:|---:|---:|---:|---|---|---|\n");
+    for m in summaries {
+        let felt = m.felt_stiffness.map_or("—".to_string(), |f| {
+            format!("{:.0} / {:.0}", f.measured_n_per_m, f.theory_n_per_m)
+        });
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {:.3} | {:.3} | {:.2} | {:.2} | {:.3e} | {} | {} | {} |",
+            if m.experiment.is_empty() {
+                "—"
+            } else {
+                &m.experiment
+            },
+            m.scenario,
+            m.scheme,
+            m.channel,
+            m.link,
+            m.rmse_controller.position_norm(),
+            m.rmse_fk.position_norm(),
+            m.max_contact_force_n,
+            m.force_rmse_n,
+            m.min_channel_energy_j,
+            if m.oscillating { "**yes**" } else { "no" },
+            if m.stable { "yes" } else { "**no**" },
+            felt,
+        );
+    }
+    s.push_str("\nRMSE columns are the norms of the per-axis x y z RMSE (summary.json has every axis, cm and rad). min E < 0: the channel generated energy at some tick.\n");
+    s
+}
