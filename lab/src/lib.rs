@@ -65,6 +65,7 @@
 //! `positions.svg`, `errors.svg`, `forces.svg`, `energy.svg`.
 
 pub mod error;
+pub mod link;
 pub mod metrics;
 pub mod output;
 pub mod pieces;

@@ -20,9 +20,9 @@ pub type EnvironmentSection = toml::Table;
 /// `[operator]`: the scripted operator.
 pub type OperatorSection = toml::Table;
 /// `[channel.csm]`: CSM parameters.
-pub type CsmSection = toml::Table;
+pub type CsmSection = teleop_net::csm::CsmConfig;
 /// `[channel.wave_integral]`: wave-integral parameters.
-pub type WaveIntegralSection = toml::Table;
+pub type WaveIntegralSection = teleop_net::wave_integral::WaveIntegralConfig;
 /// `[link.emulator]`: link emulator parameters.
 pub type EmulatorSection = teleop_net::emulator::LinkConfig;
 
