@@ -146,7 +146,7 @@ pub fn run_one(
     progress: bool,
 ) -> Result<(Summary, record::Recording), LabError> {
     let s = &l.scenario;
-    let (mut rig, info) = pieces::build(s)?;
+    let (mut rig, mut info) = pieces::build(s)?;
     let name = s.name.clone();
     let mut report = |f: f64| {
         eprintln!("  {name}: {:>3.0} %", f * 100.0);
@@ -162,6 +162,7 @@ pub fn run_one(
             None
         },
     );
+    info.link_stats = rig.link_summary();
     let summary = output::summary::summarize(s, &info, &rec);
     let dir = out.join(&s.name);
     std::fs::create_dir_all(&dir).map_err(|source| LabError::Write {

@@ -44,6 +44,9 @@ pub struct Scenario {
     pub rate_hz: f64,
     /// The control scheme and its parameters (teleop-core's scheme configuration).
     pub scheme: pieces::SchemeSection,
+    /// What runs around every scheme: start-up, clutch, scaling, safety limits.
+    #[serde(default)]
+    pub supervisor: pieces::SupervisorSection,
     /// The simulated devices.
     #[serde(default)]
     pub devices: Devices,
