@@ -21,7 +21,7 @@
 
 use crate::csm::PacketRejected;
 use crate::csm::sender::admit;
-use crate::fixed::FixedSum;
+use crate::fixed::{FixedSum, SCALE};
 use serde::Deserialize;
 use thiserror::Error;
 
@@ -147,8 +147,10 @@ impl<const N: usize> WaveIntegralSender<N> {
 #[derive(Debug, Clone)]
 pub struct WaveIntegralReceiver<const N: usize = 6> {
     period: f64,
-    /// τ_f / T: the smoothing constant in ticks.
-    tau_ticks: f64,
+    /// max(1, τ_f / T): the smallest τ in ticks.
+    tau_min: f64,
+    /// 1 / `tau_min`.
+    inv_tau_min: f64,
     last_index: u64,
     u_d: [FixedSum; N],
     e_d: [FixedSum; N],
@@ -166,7 +168,8 @@ impl<const N: usize> WaveIntegralReceiver<N> {
         let z = [FixedSum::default(); N];
         Ok(WaveIntegralReceiver {
             period: cfg.sample_period,
-            tau_ticks: cfg.tau_f / cfg.sample_period,
+            tau_min: (cfg.tau_f / cfg.sample_period).max(1.0),
+            inv_tau_min: 1.0 / (cfg.tau_f / cfg.sample_period).max(1.0),
             last_index: 0,
             u_d: z,
             e_d: z,
@@ -193,8 +196,8 @@ impl<const N: usize> WaveIntegralReceiver<N> {
                 last: self.last_index,
             });
         }
-        for d in 0..N {
-            let inc = e_sum[d].counts_since(self.e_d[d]);
+        for (d, (new, old)) in e_sum.iter().zip(&self.e_d).enumerate() {
+            let inc = new.counts_since(*old);
             if inc < 0 {
                 self.invalid += 1;
                 return Err(PacketRejected::EnergyDecreased {
@@ -222,19 +225,32 @@ impl<const N: usize> WaveIntegralReceiver<N> {
             }
             let duf = FixedSum::counts_to_value(du);
             let def = FixedSum::counts_to_value(de);
-            // τ in ticks: max(T, τ_f, dU²/dE) / T with dU, dE in per-tick units.
-            let tau = (duf * duf / def).max(self.tau_ticks).max(1.0);
-            let mut c = FixedSum::quantize(duf / tau).unwrap_or(0);
+            // τ in ticks: max(T, τ_f, dU²/dE) / T with dU, dE in per-tick units;
+            // u_o = dU/τ, i.e. dE/dU when the energy term dominates, else dU/τ_min.
+            let u_o = if duf * duf > def * self.tau_min {
+                def / duf
+            } else {
+                duf * self.inv_tau_min
+            };
+            let mut c = FixedSum::quantize(u_o).unwrap_or(0);
             // Never overshoot dU, and never spend more than dE (exact, in counts).
             if c.unsigned_abs() > du.unsigned_abs() {
                 c = du;
             }
-            // ⌈c²·2⁻³²⌉ ≤ dE  ⇔  |c| ≤ ⌊√(dE·2³²)⌋.
-            let c_max = ((de as u128) << 32).isqrt().min(i64::MAX as u128) as i64;
-            if c.abs() > c_max {
-                c = c.signum() * c_max;
+            let mut e = FixedSum::square_counts_ceil(c);
+            if e > de {
+                // Only after rounding: the largest |c| with ⌈c²·2⁻³²⌉ ≤ dE, i.e.
+                // |c| ≤ ⌊√(dE·2³²)⌋ (a float estimate, corrected exactly).
+                let mut m = ((de as f64) * SCALE).sqrt() as i64;
+                while m > 0 && FixedSum::square_counts_ceil(m) > de {
+                    m -= 1;
+                }
+                while FixedSum::square_counts_ceil(m + 1) <= de {
+                    m += 1;
+                }
+                c = c.signum() * m.min(c.abs());
+                e = FixedSum::square_counts_ceil(c);
             }
-            let e = FixedSum::square_counts_ceil(c);
             self.u_o[d].add_counts(c);
             self.e_o[d].add_counts(e);
             *o = FixedSum::counts_to_value(c);
