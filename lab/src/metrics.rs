@@ -79,12 +79,13 @@ pub struct Oscillation {
     pub oscillating_windows: usize,
     /// Largest window RMS amplitude of the detrended signal (signal units).
     pub max_amplitude: f64,
-    /// Mean window amplitude of the last quarter over that of the first quarter.
+    /// Mean window amplitude of the last quarter over that of the first quarter
+    /// (the latter floored at the amplitude threshold).
     pub growth: f64,
     /// A sustained limit cycle: the oscillating fraction reached the threshold.
     pub sustained: bool,
     /// Growing: the amplitude more than doubled from the first to the last quarter
-    /// and the last quarter oscillates.
+    /// and at least half the last quarter's windows oscillate.
     pub growing: bool,
 }
 
@@ -102,6 +103,20 @@ impl Oscillation {
 /// a hysteresis band of a quarter of the amplitude threshold) are counted.
 pub fn detect_oscillation(
     x: &[f64],
+    rate_hz: f64,
+    start: usize,
+    cfg: &AnalysisSection,
+    amplitude_threshold: f64,
+) -> Oscillation {
+    detect_oscillation_masked(x, None, rate_hz, start, cfg, amplitude_threshold)
+}
+
+/// [`detect_oscillation`] counting only the windows in which at least half the rows
+/// are `active` (e.g. in contact, for the contact force): the sustained fraction and
+/// the growth are judged over those windows alone.
+pub fn detect_oscillation_masked(
+    x: &[f64],
+    active: Option<&[bool]>,
     rate_hz: f64,
     start: usize,
     cfg: &AnalysisSection,
@@ -130,8 +145,19 @@ pub fn detect_oscillation(
     let min_crossings = (2.0 * cfg.min_frequency_hz * cfg.window_s).floor() as usize;
     let band = 0.25 * amplitude_threshold;
     let mut amps = Vec::new();
+    let mut flags = Vec::new();
     let mut oscillating_windows = 0;
-    for win in detrended.chunks_exact(w) {
+    for (wi, win) in detrended.chunks_exact(w).enumerate() {
+        if let Some(mask) = active {
+            let lo = start + wi * w;
+            let on = mask[lo..(lo + w).min(mask.len())]
+                .iter()
+                .filter(|&&a| a)
+                .count();
+            if 2 * on < w {
+                continue;
+            }
+        }
         let rms = (win.iter().map(|v| v * v).sum::<f64>() / win.len() as f64).sqrt();
         let mut sign = 0i8;
         let mut crossings = 0usize;
@@ -150,10 +176,12 @@ pub fn detect_oscillation(
                 sign = s;
             }
         }
-        if rms >= amplitude_threshold && crossings >= min_crossings {
+        let osc = rms >= amplitude_threshold && crossings >= min_crossings;
+        if osc {
             oscillating_windows += 1;
         }
         amps.push(if rms.is_finite() { rms } else { f64::MAX });
+        flags.push(osc);
     }
     let windows = amps.len();
     if windows == 0 {
@@ -162,16 +190,13 @@ pub fn detect_oscillation(
     let q = (windows / 4).max(1);
     let first = amps[..q].iter().sum::<f64>() / q as f64;
     let last = amps[windows - q..].iter().sum::<f64>() / q as f64;
-    let growth = if first > 0.0 {
-        last / first
-    } else if last > 0.0 {
-        f64::MAX
-    } else {
-        1.0
-    };
+    // Growth is measured against the first quarter's amplitude floored at the
+    // threshold, so a signal that starts at rest does not count as growing.
+    let growth = last / first.max(amplitude_threshold);
+    let last_oscillating = flags[windows - q..].iter().filter(|&&f| f).count();
     let max_amplitude = amps.iter().copied().fold(0.0, f64::max);
     let sustained = oscillating_windows as f64 >= cfg.sustained_fraction * windows as f64;
-    let growing = windows >= 4 && growth > 2.0 && last >= amplitude_threshold;
+    let growing = windows >= 4 && growth > 2.0 && 2 * last_oscillating >= q;
     Oscillation {
         windows,
         oscillating_windows,
@@ -185,8 +210,9 @@ pub fn detect_oscillation(
 /// The stiffness the operator feels, measured beside the wave theory.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct FeltStiffness {
-    /// Measured: −slope of the displayed normal force against the master's
-    /// position along the normal over the contact rows (N/m).
+    /// Measured: −slope of the displayed normal force (divided by the force
+    /// scaling) against the master's position along the normal over the contact
+    /// rows (N/m).
     pub measured_n_per_m: f64,
     /// The environment's stiffness k (N/m).
     pub environment_n_per_m: f64,

@@ -8,11 +8,11 @@
 //! of every piece and nothing else; [`validate`] runs each piece's own `validate()`
 //! and maps its field name to the scenario's key path.
 
+use crate::LabError;
 use crate::link::{EmulatedChannel, LabChannel, PlainPayload, constant_delay};
 use crate::output::summary::{LinkSummary, RunInfo};
 use crate::runner::{Rig, TickOut};
 use crate::scenario::{ChannelKind, Scenario};
-use crate::LabError;
 use serde::Deserialize;
 use teleop_core::channel::{Channel, DelayLine, Sample};
 use teleop_core::device::{MasterReading, SlaveReading};
@@ -215,7 +215,9 @@ pub fn validate(s: &Scenario) -> Result<(), (String, String)> {
         .validate()
         .map_err(|e| sim("devices.arm.params", e))?;
     if let Some(q0) = s.devices.arm.q0
-        && let Some(v) = q0.iter().find(|v| !v.is_finite() || v.abs() > 2.0 * std::f64::consts::PI)
+        && let Some(v) = q0
+            .iter()
+            .find(|v| !v.is_finite() || v.abs() > 2.0 * std::f64::consts::PI)
     {
         return Err((
             "devices.arm.q0".into(),
@@ -231,7 +233,9 @@ pub fn validate(s: &Scenario) -> Result<(), (String, String)> {
         .sensor
         .validate()
         .map_err(|e| sim("devices.sensor", e))?;
-    s.environment.validate().map_err(|e| sim("environment", e))?;
+    s.environment
+        .validate()
+        .map_err(|e| sim("environment", e))?;
     let o = &s.operator;
     for (key, v) in [
         ("operator.depth_cm", o.depth_cm),
@@ -245,7 +249,10 @@ pub fn validate(s: &Scenario) -> Result<(), (String, String)> {
     o.script()
         .validate()
         .map_err(|e| sim("operator.script", e))?;
-    let wave = matches!(s.scheme, SchemeConfig::Wave(_) | SchemeConfig::WaveMatrix(_));
+    let wave = matches!(
+        s.scheme,
+        SchemeConfig::Wave(_) | SchemeConfig::WaveMatrix(_)
+    );
     if s.channel.kind != ChannelKind::Plain && !wave {
         return Err((
             "channel.kind".into(),
@@ -394,8 +401,8 @@ impl Rig for TeleopRig {
             .energy
             .update(&self.master_side.port(), &self.slave_side.port());
         let s_status = self.slave_side.status();
-        let following = s_status.mode == Mode::Following
-            && self.master_side.status().mode == Mode::Following;
+        let following =
+            s_status.mode == Mode::Following && self.master_side.status().mode == Mode::Following;
         if following && !self.following {
             // Re-anchor the FK error where the supervisor re-anchors the scheme.
             (self.anchor_master, self.anchor_slave) = self.raw_poses();
@@ -472,11 +479,8 @@ pub fn build(s: &Scenario) -> Result<(Box<TeleopRig>, RunInfo), LabError> {
         .environment
         .build()
         .map_err(|e| fail("environment", e.to_string()))?;
-    let sensor = FtSensor::try_new(
-        s.devices.sensor.clone(),
-        Rng::fork(s.seed, stream::SENSOR),
-    )
-    .map_err(|e| fail("sensor", e.to_string()))?;
+    let sensor = FtSensor::try_new(s.devices.sensor.clone(), Rng::fork(s.seed, stream::SENSOR))
+        .map_err(|e| fail("sensor", e.to_string()))?;
     let operator = Operator::try_new(s.operator.script(), s.operator.hand.clone())
         .map_err(|e| fail("operator", e.to_string()))?;
     let (fwd_payload, back_payload) = payloads(&s.scheme);

@@ -2,8 +2,8 @@
 
 use crate::error::LabError;
 use crate::metrics::{
-    self, FeltStiffness, Oscillation, PerAxis, detect_oscillation, felt_stiffness_fit,
-    oscillation_signals, wave_felt_stiffness,
+    self, FeltStiffness, Oscillation, PerAxis, detect_oscillation, detect_oscillation_masked,
+    felt_stiffness_fit, oscillation_signals, wave_felt_stiffness,
 };
 use crate::record::Recording;
 use crate::scenario::Scenario;
@@ -106,8 +106,10 @@ pub fn summarize(s: &Scenario, info: &RunInfo, rec: &Recording) -> Summary {
     let rate_rows = s.output.decimate_hz;
     let start = (s.analysis.start_s * rate_rows).round() as usize;
     let (force, err) = oscillation_signals(&rec.rows);
-    let oscillation_force = detect_oscillation(
+    let contact: Vec<bool> = rec.rows.iter().map(|r| r.contact).collect();
+    let oscillation_force = detect_oscillation_masked(
         &force,
+        Some(&contact),
         rate_rows,
         start,
         &s.analysis,
@@ -163,7 +165,7 @@ pub fn summarize(s: &Scenario, info: &RunInfo, rec: &Recording) -> Summary {
     ) {
         (Some(b), Some(k)) => {
             felt_stiffness_fit(&rec.rows, info.normal_axis).map(|(m, n)| FeltStiffness {
-                measured_n_per_m: m,
+                measured_n_per_m: m / info.force_scale,
                 environment_n_per_m: k,
                 theory_n_per_m: wave_felt_stiffness(k, info.delay_s, b),
                 rows: n,
