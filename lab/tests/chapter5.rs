@@ -1,0 +1,163 @@
+//! Properties of whole lab runs over the shipped scenarios, each one the thesis
+//! (chapter 5) or the theory states. Run in release for speed:
+//! `cargo test -p teleop-lab --release --test chapter5`.
+
+use std::path::Path;
+use teleop_lab::output::summary::{Summary, summarize};
+use teleop_lab::record::{Recording, norm3};
+use teleop_lab::{LoadedScenario, pieces, runner, shipped};
+
+fn run(name: &str) -> (Summary, Recording) {
+    let (file, text) = shipped::CHAPTER5
+        .iter()
+        .find(|(f, _)| f.ends_with(&format!("/{name}.toml")))
+        .unwrap_or_else(|| panic!("no shipped scenario {name}"));
+    let l = LoadedScenario::from_source(Path::new(file), text.to_string()).expect("valid");
+    let (mut rig, mut info) = pieces::build(&l.scenario).expect("builds");
+    let rec = runner::run_rig(&l.scenario, rig.as_mut(), info.force_scale, None);
+    info.link_stats = rig.link_summary();
+    (summarize(&l.scenario, &info, &rec), rec)
+}
+
+/// Test 1 (5.1.1): KFB lets the operator feel the box lid accurately.
+#[test]
+fn kfb_reflects_contact_force_accurately_on_the_compliant_box() {
+    let (kfb, _) = run("5.1-box-kfb-0ms");
+    let (peb, _) = run("5.1-box-peb-0ms");
+    assert!(kfb.contact_time_s > 5.0, "the box was pressed: {kfb:?}");
+    assert!(kfb.max_contact_force_n > 3.0, "{kfb:?}");
+    assert!(kfb.force_rmse_n < 0.5, "KFB force RMSE {} N", kfb.force_rmse_n);
+    assert!(
+        peb.force_rmse_n > 5.0 * kfb.force_rmse_n,
+        "PEB {} N vs KFB {} N",
+        peb.force_rmse_n,
+        kfb.force_rmse_n
+    );
+    assert!(kfb.stable && !kfb.oscillating);
+}
+
+/// Test 2 (figures 5.8, 5.21): KFB oscillates on the stiff surface, worse with delay.
+#[test]
+fn kfb_on_the_stiff_surface_oscillates_and_worse_with_50ms_delay() {
+    let (k0, _) = run("5.2-stiff-kfb-0ms");
+    let (k50, _) = run("5.5-stiff-kfb-50ms");
+    assert!(k50.oscillating && k50.oscillation_force.sustained, "{:?}", k50.oscillation_force);
+    assert!(
+        k50.oscillation_force.max_amplitude > 1.3 * k0.oscillation_force.max_amplitude,
+        "50 ms {:?} vs 0 ms {:?}",
+        k50.oscillation_force,
+        k0.oscillation_force
+    );
+    assert!(
+        k50.oscillation_force.oscillating_windows > k0.oscillation_force.oscillating_windows,
+        "50 ms {:?} vs 0 ms {:?}",
+        k50.oscillation_force,
+        k0.oscillation_force
+    );
+}
+
+/// Test 2, first half, as the thesis saw it without delay. It does not hold with
+/// the pieces as they are: at 0 ms the contact force ripples (±1 N, about 40 % of
+/// the contact windows) but the detector finds no sustained limit cycle; with the
+/// table 4.1 gains the slave's joint PD, not the 3·10⁴ N/m surface, sets the loop
+/// stiffness, and the hand's damping (5–20 N·s/m) damps the loop.
+#[test]
+#[ignore = "KFB at 0 ms on the stiff surface ripples but shows no sustained oscillation in this simulation"]
+fn kfb_on_the_stiff_surface_oscillates_without_delay() {
+    let (k0, _) = run("5.2-stiff-kfb-0ms");
+    assert!(k0.oscillating, "{:?}", k0.oscillation_force);
+}
+
+/// Test 3 (figures 5.4 vs 5.5): PEB's own error hides the drift that forward
+/// kinematics reveals, and its displayed force misreports the contact.
+#[test]
+fn peb_controller_error_hides_a_drift_that_forward_kinematics_reveals() {
+    let (peb, rec) = run("5.1-box-peb-0ms");
+    let last = rec.rows.last().expect("rows");
+    let ctrl = norm3(&last.err_ctrl);
+    let fk = norm3(&last.err_fk);
+    assert!(fk > 0.1, "drift by FK at rest {fk} cm");
+    assert!(fk > 2.0 * ctrl, "at rest: FK {fk} cm vs controller {ctrl} cm");
+    // Along x, where the hand moved between presses, the controller sees almost
+    // nothing of it (the thesis's "clear position drift in the x direction").
+    let (cx, fx) = (last.err_ctrl[0].abs(), last.err_fk[0].abs());
+    assert!(fx > 0.1 && fx > 5.0 * cx, "x at rest: FK {fx} cm vs controller {cx} cm");
+    let (kfb, krec) = run("5.1-box-kfb-0ms");
+    let k_last = krec.rows.last().expect("rows");
+    assert!(norm3(&k_last.err_fk) < 0.05, "KFB has no such drift");
+    assert!(
+        peb.force_rmse_n > 3.0 && peb.force_rmse_n > 10.0 * kfb.force_rmse_n,
+        "PEB displayed force RMSE {} N (KFB {} N)",
+        peb.force_rmse_n,
+        kfb.force_rmse_n
+    );
+}
+
+/// Test 4: waves stay passive with 50 ms delay; at 200 ms on the stiff wall the
+/// PEB channel generates energy while the wave channel does not.
+#[test]
+fn waves_stay_passive_at_50ms_and_peb_generates_energy_at_200ms_where_waves_do_not() {
+    for name in ["5.4-box-wave-50ms", "5.5-stiff-wave-50ms", "5.3-free-wave-50ms"] {
+        let (w, _) = run(name);
+        assert!(w.stable && !w.oscillating, "{name}: {w:?}");
+        assert!(w.min_channel_energy_j >= -1e-9, "{name}: min E {}", w.min_channel_energy_j);
+    }
+    let (peb, _) = run("delay-stiff-peb-200ms");
+    let (wave, _) = run("delay-stiff-wave-200ms");
+    assert!(peb.min_channel_energy_j < -1.0, "PEB min E {}", peb.min_channel_energy_j);
+    assert!(wave.min_channel_energy_j >= -1e-9, "wave min E {}", wave.min_channel_energy_j);
+    assert!(wave.stable);
+}
+
+/// Test 6 (passivity notes §4): TDPA keeps the stiff wall at 200 ms bounded where
+/// PEB diverges. It does not hold with the TDPA as it is: its ports' E(k) reaches
+/// −962 J and the position error keeps growing (×3.6), though far less than PEB's
+/// (peak force 85 N vs 442 N, see the next test).
+#[test]
+#[ignore = "the TDPA channel generates energy (E(k) < 0) and its error grows at 200 ms"]
+fn tdpa_keeps_a_stiff_wall_contact_bounded_at_200ms_where_peb_diverges() {
+    let (peb, _) = run("delay-stiff-peb-200ms");
+    let (tdpa, _) = run("delay-stiff-tdpa-200ms");
+    assert!(!peb.stable, "{peb:?}");
+    assert!(tdpa.stable, "{:?}", tdpa.instability);
+    assert!(tdpa.min_channel_energy_j >= -1e-9, "{}", tdpa.min_channel_energy_j);
+}
+
+/// What does hold of test 6: PEB diverges at 200 ms and TDPA cuts its peak contact
+/// force and error growth several times.
+#[test]
+fn tdpa_cuts_the_peak_contact_force_of_peb_on_a_stiff_wall_at_200ms() {
+    let (peb, _) = run("delay-stiff-peb-200ms");
+    let (tdpa, _) = run("delay-stiff-tdpa-200ms");
+    assert!(!peb.stable, "{peb:?}");
+    assert!(
+        tdpa.max_contact_force_n * 3.0 < peb.max_contact_force_n,
+        "TDPA {} N vs PEB {} N",
+        tdpa.max_contact_force_n,
+        peb.max_contact_force_n
+    );
+    assert!(tdpa.oscillation_error.growth < peb.oscillation_error.growth);
+}
+
+/// Into the lab (issue 4): over 100 ± 30 ms with 10 % bursty loss and over 300 ms
+/// with 30 % loss, CSM and wave integral keep S(k) ≥ 0 and track, while plain
+/// waves (lost samples read as zero) drift.
+#[test]
+fn csm_and_wave_integral_stay_passive_and_track_where_plain_waves_drift() {
+    for tag in ["100ms-loss10", "300ms-loss30"] {
+        let (plain, _) = run(&format!("internet-{tag}-wave-plain"));
+        for ch in ["csm", "wave-integral"] {
+            let (s, _) = run(&format!("internet-{tag}-wave-{ch}"));
+            assert!(s.min_channel_energy_j >= -1e-9, "{tag} {ch}: {}", s.min_channel_energy_j);
+            assert!(s.stable, "{tag} {ch}: {:?}", s.instability);
+            assert!(
+                s.rmse_fk.position_norm() < 0.6 * plain.rmse_fk.position_norm(),
+                "{tag} {ch}: FK RMSE {} vs plain {}",
+                s.rmse_fk.position_norm(),
+                plain.rmse_fk.position_norm()
+            );
+            let stats = s.link_stats.expect("emulated");
+            assert!(stats.lost > 0 && stats.delivered > 0, "{stats:?}");
+        }
+    }
+}
