@@ -26,7 +26,11 @@ fn kfb_reflects_contact_force_accurately_on_the_compliant_box() {
     let (peb, _) = run("5.1-box-peb-0ms");
     assert!(kfb.contact_time_s > 5.0, "the box was pressed: {kfb:?}");
     assert!(kfb.max_contact_force_n > 3.0, "{kfb:?}");
-    assert!(kfb.force_rmse_n < 0.5, "KFB force RMSE {} N", kfb.force_rmse_n);
+    assert!(
+        kfb.force_rmse_n < 0.5,
+        "KFB force RMSE {} N",
+        kfb.force_rmse_n
+    );
     assert!(
         peb.force_rmse_n > 5.0 * kfb.force_rmse_n,
         "PEB {} N vs KFB {} N",
@@ -41,7 +45,11 @@ fn kfb_reflects_contact_force_accurately_on_the_compliant_box() {
 fn kfb_on_the_stiff_surface_oscillates_and_worse_with_50ms_delay() {
     let (k0, _) = run("5.2-stiff-kfb-0ms");
     let (k50, _) = run("5.5-stiff-kfb-50ms");
-    assert!(k50.oscillating && k50.oscillation_force.sustained, "{:?}", k50.oscillation_force);
+    assert!(
+        k50.oscillating && k50.oscillation_force.sustained,
+        "{:?}",
+        k50.oscillation_force
+    );
     assert!(
         k50.oscillation_force.max_amplitude > 1.3 * k0.oscillation_force.max_amplitude,
         "50 ms {:?} vs 0 ms {:?}",
@@ -77,11 +85,17 @@ fn peb_controller_error_hides_a_drift_that_forward_kinematics_reveals() {
     let ctrl = norm3(&last.err_ctrl);
     let fk = norm3(&last.err_fk);
     assert!(fk > 0.1, "drift by FK at rest {fk} cm");
-    assert!(fk > 2.0 * ctrl, "at rest: FK {fk} cm vs controller {ctrl} cm");
+    assert!(
+        fk > 2.0 * ctrl,
+        "at rest: FK {fk} cm vs controller {ctrl} cm"
+    );
     // Along x, where the hand moved between presses, the controller sees almost
     // nothing of it (the thesis's "clear position drift in the x direction").
     let (cx, fx) = (last.err_ctrl[0].abs(), last.err_fk[0].abs());
-    assert!(fx > 0.1 && fx > 5.0 * cx, "x at rest: FK {fx} cm vs controller {cx} cm");
+    assert!(
+        fx > 0.1 && fx > 5.0 * cx,
+        "x at rest: FK {fx} cm vs controller {cx} cm"
+    );
     let (kfb, krec) = run("5.1-box-kfb-0ms");
     let k_last = krec.rows.last().expect("rows");
     assert!(norm3(&k_last.err_fk) < 0.05, "KFB has no such drift");
@@ -97,15 +111,31 @@ fn peb_controller_error_hides_a_drift_that_forward_kinematics_reveals() {
 /// PEB channel generates energy while the wave channel does not.
 #[test]
 fn waves_stay_passive_at_50ms_and_peb_generates_energy_at_200ms_where_waves_do_not() {
-    for name in ["5.4-box-wave-50ms", "5.5-stiff-wave-50ms", "5.3-free-wave-50ms"] {
+    for name in [
+        "5.4-box-wave-50ms",
+        "5.5-stiff-wave-50ms",
+        "5.3-free-wave-50ms",
+    ] {
         let (w, _) = run(name);
         assert!(w.stable && !w.oscillating, "{name}: {w:?}");
-        assert!(w.min_channel_energy_j >= -1e-9, "{name}: min E {}", w.min_channel_energy_j);
+        assert!(
+            w.min_channel_energy_j >= -1e-9,
+            "{name}: min E {}",
+            w.min_channel_energy_j
+        );
     }
     let (peb, _) = run("delay-stiff-peb-200ms");
     let (wave, _) = run("delay-stiff-wave-200ms");
-    assert!(peb.min_channel_energy_j < -1.0, "PEB min E {}", peb.min_channel_energy_j);
-    assert!(wave.min_channel_energy_j >= -1e-9, "wave min E {}", wave.min_channel_energy_j);
+    assert!(
+        peb.min_channel_energy_j < -1.0,
+        "PEB min E {}",
+        peb.min_channel_energy_j
+    );
+    assert!(
+        wave.min_channel_energy_j >= -1e-9,
+        "wave min E {}",
+        wave.min_channel_energy_j
+    );
     assert!(wave.stable);
 }
 
@@ -120,7 +150,11 @@ fn tdpa_keeps_a_stiff_wall_contact_bounded_at_200ms_where_peb_diverges() {
     let (tdpa, _) = run("delay-stiff-tdpa-200ms");
     assert!(!peb.stable, "{peb:?}");
     assert!(tdpa.stable, "{:?}", tdpa.instability);
-    assert!(tdpa.min_channel_energy_j >= -1e-9, "{}", tdpa.min_channel_energy_j);
+    assert!(
+        tdpa.min_channel_energy_j >= -1e-9,
+        "{}",
+        tdpa.min_channel_energy_j
+    );
 }
 
 /// What does hold of test 6: PEB diverges at 200 ms and TDPA cuts its peak contact
@@ -148,7 +182,11 @@ fn csm_and_wave_integral_stay_passive_and_track_where_plain_waves_drift() {
         let (plain, _) = run(&format!("internet-{tag}-wave-plain"));
         for ch in ["csm", "wave-integral"] {
             let (s, _) = run(&format!("internet-{tag}-wave-{ch}"));
-            assert!(s.min_channel_energy_j >= -1e-9, "{tag} {ch}: {}", s.min_channel_energy_j);
+            assert!(
+                s.min_channel_energy_j >= -1e-9,
+                "{tag} {ch}: {}",
+                s.min_channel_energy_j
+            );
             assert!(s.stable, "{tag} {ch}: {:?}", s.instability);
             assert!(
                 s.rmse_fk.position_norm() < 0.6 * plain.rmse_fk.position_norm(),

@@ -1,0 +1,87 @@
+//! The composed loop allocates nothing per tick once built: every scheme, over the
+//! constant-delay line and over the emulated link with CSM and wave integrals.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use teleop_lab::record::Recording;
+use teleop_lab::runner::{Rig, TickOut, make_row};
+use teleop_lab::{LoadedScenario, pieces};
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn scenario(scheme: &str, env: &str, channel: &str, link: &str) -> LoadedScenario {
+    let text = format!(
+        "name = \"alloc\"\nduration_s = 4.0\n[scheme]\nkind = \"{scheme}\"\n{env}\n[operator]\npreset = \"stiff-press\"\n[channel]\nkind = \"{channel}\"\n[link]\n{link}\n"
+    );
+    LoadedScenario::from_source(Path::new("alloc.toml"), text).expect("valid")
+}
+
+#[test]
+fn the_composed_loop_allocates_nothing_per_tick() {
+    let stiff = "[environment]\nkind = \"stiff_surface\"\npoint_cm = [35.0, 0.0, 33.86]";
+    let cases = [
+        scenario("kfb", stiff, "plain", "delay_ms = 0"),
+        scenario("peb", stiff, "plain", "delay_ms = 50"),
+        scenario("wave", stiff, "plain", "delay_ms = 50"),
+        scenario("tdpa", stiff, "plain", "delay_ms = 200"),
+        scenario("kfb", stiff, "plain", "profile = \"lossy-ci\""),
+        scenario("wave", stiff, "csm", "profile = \"lossy-ci\""),
+        scenario("wave", stiff, "wave-integral", "profile = \"lossy-ci\""),
+    ];
+    for l in &cases {
+        let s = &l.scenario;
+        let (mut rig, _info) = pieces::build(s).expect("builds");
+        let ticks = s.ticks();
+        let per_row = s.ticks_per_row();
+        let mut rec = Recording::with_capacity((ticks / per_row + 1) as usize);
+        let mut out = TickOut::default();
+        let before = ALLOCS.load(Ordering::Relaxed);
+        for k in 0..ticks {
+            rig.step(k, &mut out);
+            let t = k as f64 * s.period();
+            rec.account_tick(
+                k,
+                t,
+                &out.err_ctrl,
+                &out.f_env,
+                &out.f_display,
+                out.energy_j,
+                out.contact,
+                out.following,
+                1.0,
+            );
+            if k % per_row == 0 {
+                let (m, sl) = rig.fk_poses();
+                rec.push_row(k, make_row(t, &m, &sl, &out));
+            }
+        }
+        let n = ALLOCS.load(Ordering::Relaxed) - before;
+        assert_eq!(
+            n,
+            0,
+            "{} over {}: {n} allocations in {ticks} ticks",
+            s.scheme.name(),
+            s.channel.kind.as_str()
+        );
+        assert_eq!(rec.rows.len() as u64, ticks / per_row);
+    }
+}
