@@ -26,6 +26,21 @@ enum Command {
         #[arg(value_enum)]
         op: kin::Op,
     },
+    /// Lab: run scenarios in virtual time (no argument: the chapter 5 set), print
+    /// the comparison table and write it with plots and per-run folders.
+    Lab {
+        /// Scenario files (TOML); none: the shipped chapter 5 set.
+        scenarios: Vec<std::path::PathBuf>,
+        /// Output folder.
+        #[arg(long, default_value = "lab-out")]
+        out: std::path::PathBuf,
+        /// Override every scenario's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// No progress on stderr.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// In-process speed figures, one JSON line per figure.
     Bench {
         /// What to time.
@@ -44,6 +59,19 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Kin { device, op } => kin::run(device, op),
+        Command::Lab {
+            scenarios,
+            out,
+            seed,
+            quiet,
+        } => teleop_lab::run(&teleop_lab::LabRequest {
+            scenarios,
+            out,
+            seed,
+            progress: !quiet,
+        })
+        .map(|r| println!("{}\nwritten to {}", r.table, r.out.display()))
+        .map_err(Into::into),
         Command::Bench { what } => match what {
             BenchWhat::Kin => bench::kin(),
         },
