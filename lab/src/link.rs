@@ -42,8 +42,8 @@ enum Block {
         receiver: Box<CsmReceiver<6>>,
     },
     WaveIntegral {
-        sender: WaveIntegralSender<6>,
-        receiver: WaveIntegralReceiver<6>,
+        sender: Box<WaveIntegralSender<6>>,
+        receiver: Box<WaveIntegralReceiver<6>>,
     },
 }
 
@@ -93,8 +93,8 @@ impl EmulatedChannel {
                     ..wave_integral
                 };
                 Block::WaveIntegral {
-                    sender: WaveIntegralSender::new(cfg).map_err(|e| e.to_string())?,
-                    receiver: WaveIntegralReceiver::new(cfg).map_err(|e| e.to_string())?,
+                    sender: Box::new(WaveIntegralSender::new(cfg).map_err(|e| e.to_string())?),
+                    receiver: Box::new(WaveIntegralReceiver::new(cfg).map_err(|e| e.to_string())?),
                 }
             }
         };
