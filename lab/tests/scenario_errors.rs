@@ -111,3 +111,32 @@ fn nothing_runs_when_one_file_of_a_request_is_bad() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn errors_inside_the_pieces_sections_name_their_keys() {
+    // Unknown key inside an embedded, tagged section.
+    let (loc, msg) = located(&GOOD.replace("kind = \"kfb\"", "kind = \"kfb\"\nkpp = [1.0]"));
+    assert!(loc.key.starts_with("scheme"), "{msg}");
+    assert!(loc.line >= 5, "{msg}");
+    assert!(msg.contains("kpp"), "{msg}");
+    // Wrong type inside a piece's section.
+    let text =
+        format!("{GOOD}\n[environment]\nkind = \"stiff_surface\"\nstiffness_n_per_m = \"hard\"\n");
+    let (loc, msg) = located(&text);
+    assert!(loc.key.starts_with("environment"), "{msg}");
+    assert!(loc.line >= 11, "{msg}");
+    // An impossible value the piece's own validate() refuses: named by its key path.
+    let text = GOOD.replace(
+        "kind = \"kfb\"",
+        "kind = \"kfb\"\nkp = [1.0, 1.0, -3.0, 1.0, 1.0, 1.0]",
+    );
+    let (loc, msg) = located(&text);
+    assert_eq!((loc.key.as_str(), loc.line), ("scheme.kp", 7), "{msg}");
+    assert!(msg.contains("-3"), "{msg}");
+    // A channel that cannot carry the scheme's samples.
+    let (loc, msg) = located(&format!("{GOOD}\n[channel]\nkind = \"csm\"\n"));
+    assert_eq!(loc.key, "channel.kind", "{msg}");
+    // An unknown emulator profile.
+    let (loc, msg) = located(&GOOD.replace("delay_ms = 50", "profile = \"moon\""));
+    assert_eq!((loc.key.as_str(), loc.line), ("link.profile", 9), "{msg}");
+}
