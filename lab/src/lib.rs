@@ -178,7 +178,7 @@ pub fn run_one(
     }
     output::summary::write_file(&dir.join("summary.json"), &summary)?;
     if s.output.plots {
-        output::plot::write_all(&dir, &s.name, &rec.rows)?;
+        output::plot::write_all(&dir, &s.name, &rec.rows, info.force_scale)?;
     }
     Ok((summary, rec))
 }

@@ -116,7 +116,9 @@ const AXIS_TITLES: [&str; 6] = [
 const FORCE_TITLES: [&str; 3] = ["Fx (N)", "Fy (N)", "Fz (N)"];
 
 /// Writes `positions.svg`, `errors.svg`, `forces.svg` and `energy.svg` into `dir`.
-pub fn write_all(dir: &Path, name: &str, rows: &[Row]) -> Result<(), LabError> {
+/// The displayed force is drawn divided by the scheme's `force_scale`, on the
+/// environment's scale.
+pub fn write_all(dir: &Path, name: &str, rows: &[Row], force_scale: f64) -> Result<(), LabError> {
     let positions: Vec<Panel> = (0..6)
         .map(|a| Panel {
             title: AXIS_TITLES[a].to_string(),
@@ -152,7 +154,9 @@ pub fn write_all(dir: &Path, name: &str, rows: &[Row]) -> Result<(), LabError> {
             title: FORCE_TITLES[a].to_string(),
             series: vec![
                 series(rows, "environment", ORANGE_S, |r| r.f_env[a]),
-                series(rows, "displayed", BLUE_M, |r| r.f_display[a]),
+                series(rows, "displayed ÷ force scale", BLUE_M, |r| {
+                    r.f_display[a] / force_scale
+                }),
             ],
         })
         .collect();
