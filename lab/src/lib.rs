@@ -52,7 +52,7 @@
 //! | `[devices.arm]`, `[devices.master]`, `[devices.sensor]` | simulated devices (teleop-core) |
 //! | `[environment]` | `kind = "free_space" \| "box_lid" \| "stiff_surface"` and its parameters |
 //! | `[operator]` | a scripted motion (`preset` or `script`) and the hand impedance |
-//! | `[channel]` | `kind = "plain" \| "csm" \| "wave-integral"`, `[channel.csm]`, `[channel.wave_integral]` |
+//! | `[channel]` | `kind = "plain" \| "plain-hold" \| "csm" \| "wave-integral"`, `[channel.csm]`, `[channel.wave_integral]` |
 //! | `[link]` | `delay_ms` (constant), or `profile = "…"` / `[link.emulator]` (teleop-net's emulator) |
 //! | `[analysis]` | oscillation and stability thresholds |
 //! | `[output]` | `decimate_hz`, `csv`, `plots` |

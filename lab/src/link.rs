@@ -37,6 +37,7 @@ pub enum PlainPayload {
 #[derive(Debug)]
 enum Block {
     Plain(PlainPayload),
+    PlainHold(PlainPayload, Option<Sample>),
     Csm {
         sender: CsmSender<6>,
         receiver: Box<CsmReceiver<6>>,
@@ -77,6 +78,7 @@ impl EmulatedChannel {
         let emu = LinkEmulator::new(link, seed).map_err(|e| e.to_string())?;
         let block = match kind {
             ChannelKind::Plain => Block::Plain(payload),
+            ChannelKind::PlainHold => Block::PlainHold(payload, None),
             ChannelKind::Csm => Block::Csm {
                 sender: CsmSender::new(),
                 receiver: Box::new(
@@ -125,7 +127,7 @@ impl EmulatedChannel {
     fn payload(&mut self, sample: &Sample) -> Payload {
         let v = sample.value;
         match &mut self.block {
-            Block::Plain(p) => match p {
+            Block::Plain(p) | Block::PlainHold(p, _) => match p {
                 PlainPayload::Pose => Payload::Sample {
                     quantity: Quantity::Pose,
                     values: v,
@@ -224,7 +226,7 @@ impl Channel for EmulatedChannel {
                 (Block::WaveIntegral { receiver, .. }, Payload::WaveIntegral { u, e }) => {
                     receiver.on_packet(index, &u, &e).is_ok()
                 }
-                (Block::Plain(_), payload) if index > self.last_index => {
+                (Block::Plain(_) | Block::PlainHold(..), payload) if index > self.last_index => {
                     let (value, energy) = match payload {
                         Payload::Sample { values, .. } | Payload::Wave(values) => (values, 0.0),
                         Payload::Tdpa { value, energy } => (value, energy[0]),
@@ -251,6 +253,12 @@ impl Channel for EmulatedChannel {
         let flags = self.last_flags;
         match &mut self.block {
             Block::Plain(_) => newest,
+            Block::PlainHold(_, last) => {
+                if newest.is_some() {
+                    *last = newest;
+                }
+                *last
+            }
             Block::Csm { receiver, .. } => Some(Sample {
                 value: receiver.pull(tick),
                 energy: 0.0,

@@ -253,7 +253,7 @@ pub fn validate(s: &Scenario) -> Result<(), (String, String)> {
         s.scheme,
         SchemeConfig::Wave(_) | SchemeConfig::WaveMatrix(_)
     );
-    if s.channel.kind != ChannelKind::Plain && !wave {
+    if !matches!(s.channel.kind, ChannelKind::Plain | ChannelKind::PlainHold) && !wave {
         return Err((
             "channel.kind".into(),
             format!(
@@ -490,6 +490,7 @@ pub fn build(s: &Scenario) -> Result<(Box<TeleopRig>, RunInfo), LabError> {
         }
         (None, Some(c)) => Some(c.clone()),
         (None, None) if s.channel.kind != ChannelKind::Plain => {
+            // CSM, wave integral and the hold control need the packet path.
             Some(constant_delay(s.link.delay_ms))
         }
         (None, None) => None,

@@ -99,6 +99,10 @@ pub enum ChannelKind {
     /// The plain stream: every sample as it is, delayed (and lost) by the link.
     #[default]
     Plain,
+    /// The plain stream, but a tick without a new packet repeats the last one: the
+    /// naive loss handling, kept as the negative control (passivity notes §1:
+    /// holding delivers the same energy twice).
+    PlainHold,
     /// Communication Signal Management (thesis fig. 1.9) on the waves; wave schemes only.
     Csm,
     /// Wave integrals with the energy filter (thesis fig. 1.8b); wave schemes only.
@@ -110,6 +114,7 @@ impl ChannelKind {
     pub fn as_str(self) -> &'static str {
         match self {
             ChannelKind::Plain => "plain",
+            ChannelKind::PlainHold => "plain-hold",
             ChannelKind::Csm => "csm",
             ChannelKind::WaveIntegral => "wave-integral",
         }
@@ -120,7 +125,7 @@ impl ChannelKind {
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ChannelSection {
-    /// `plain` (default), `csm` or `wave-integral`.
+    /// `plain` (default), `plain-hold`, `csm` or `wave-integral`.
     #[serde(default)]
     pub kind: ChannelKind,
     /// Parameters of the CSM (teleop-net's CSM configuration); only with `kind = "csm"`.

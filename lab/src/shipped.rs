@@ -94,6 +94,10 @@ pub const CHAPTER5: &[(&str, &str)] = &[
         include_str!("../../scenarios/internet-100ms-loss10-wave-plain.toml"),
     ),
     (
+        "scenarios/internet-100ms-loss10-wave-plain-hold.toml",
+        include_str!("../../scenarios/internet-100ms-loss10-wave-plain-hold.toml"),
+    ),
+    (
         "scenarios/internet-100ms-loss10-wave-csm.toml",
         include_str!("../../scenarios/internet-100ms-loss10-wave-csm.toml"),
     ),
@@ -104,6 +108,10 @@ pub const CHAPTER5: &[(&str, &str)] = &[
     (
         "scenarios/internet-300ms-loss30-wave-plain.toml",
         include_str!("../../scenarios/internet-300ms-loss30-wave-plain.toml"),
+    ),
+    (
+        "scenarios/internet-300ms-loss30-wave-plain-hold.toml",
+        include_str!("../../scenarios/internet-300ms-loss30-wave-plain-hold.toml"),
     ),
     (
         "scenarios/internet-300ms-loss30-wave-csm.toml",

@@ -175,9 +175,13 @@ fn tdpa_cuts_the_peak_contact_force_of_peb_on_a_stiff_wall_at_200ms() {
 
 /// Into the lab (issue 4): over 100 ± 30 ms with 10 % bursty loss and over 300 ms
 /// with 30 % loss, CSM and wave integral keep S(k) ≥ 0 and track, while plain
-/// waves (lost samples read as zero) drift.
+/// waves (lost samples read as zero) drift, and plain waves that hold the last
+/// sample on loss generate energy (at 100 ± 30 ms; at a constant 300 ms the energy
+/// in flight covers what holding repeats, so it stays ≥ 0 there).
 #[test]
 fn csm_and_wave_integral_stay_passive_and_track_where_plain_waves_drift() {
+    let (hold, _) = run("internet-100ms-loss10-wave-plain-hold");
+    assert!(hold.min_channel_energy_j < -1e-3, "hold min E {}", hold.min_channel_energy_j);
     for tag in ["100ms-loss10", "300ms-loss30"] {
         let (plain, _) = run(&format!("internet-{tag}-wave-plain"));
         for ch in ["csm", "wave-integral"] {
