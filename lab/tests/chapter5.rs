@@ -181,7 +181,11 @@ fn tdpa_cuts_the_peak_contact_force_of_peb_on_a_stiff_wall_at_200ms() {
 #[test]
 fn csm_and_wave_integral_stay_passive_and_track_where_plain_waves_drift() {
     let (hold, _) = run("internet-100ms-loss10-wave-plain-hold");
-    assert!(hold.min_channel_energy_j < -1e-3, "hold min E {}", hold.min_channel_energy_j);
+    assert!(
+        hold.min_channel_energy_j < -1e-3,
+        "hold min E {}",
+        hold.min_channel_energy_j
+    );
     for tag in ["100ms-loss10", "300ms-loss30"] {
         let (plain, _) = run(&format!("internet-{tag}-wave-plain"));
         for ch in ["csm", "wave-integral"] {
