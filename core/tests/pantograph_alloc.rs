@@ -1,22 +1,10 @@
 //! The pantograph kinematics allocate nothing: FK, FK+Jacobian (J⁻¹ and the damped
 //! Jᵀ) and IK, checked with a counting global allocator.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use teleop_core::kinematics::pantograph::Pantograph;
 
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
+mod common;
+use common::{Counting, allocations};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -30,7 +18,7 @@ fn pantograph_fk_jacobian_and_ik_allocate_nothing() {
     let mut far = home;
     far.translation.vector.x -= 13.0; // tips 7 cm from the tilt axes
     let q_far = p.ik(&far).unwrap();
-    let before = ALLOCS.load(Ordering::SeqCst);
+    let before = allocations();
     let mut acc = 0.0;
     let mut damped = 0;
     for k in 0..1000 {
@@ -49,7 +37,7 @@ fn pantograph_fk_jacobian_and_ik_allocate_nothing() {
         bad[2] = f64::NAN;
         acc += f64::from(u8::from(p.fk_jacobian(&bad).is_err()));
     }
-    let after = ALLOCS.load(Ordering::SeqCst);
+    let after = allocations();
     assert!(acc.is_finite());
     assert_eq!(
         damped, 1000,

@@ -3,10 +3,6 @@
 //! through start-up, following, clutching, stale samples and NaN input under a
 //! counting global allocator that must count zero.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use teleop_core::channel::{Channel, DelayLine, Sample};
 use teleop_core::device::{MasterReading, SlaveReading};
 use teleop_core::kinematics::crs::Crs;
@@ -17,35 +13,8 @@ use teleop_core::scheme::tdpa::TdpaConfig;
 use teleop_core::scheme::wave::{WaveConfig, WaveMatrixConfig};
 use teleop_core::scheme::{Mode, SchemeConfig, SupervisorConfig, build};
 
-struct Counting;
-
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    // Only the thread under test counts: the test harness's threads allocate on
-    // their own schedule.
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-fn count() {
-    if COUNTING.with(Cell::get) {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+mod common;
+use common::{Counting, allocations};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -94,8 +63,7 @@ fn scheme_ticks_allocate_nothing() {
         let mut from_slave = Sample::default();
         let mut q = q_slave;
         let (mut m_followed, mut s_followed) = (false, false);
-        COUNTING.with(|c| c.set(true));
-        let before = ALLOCS.load(Ordering::Relaxed);
+        let before = allocations();
         for (k, r) in readings.iter().enumerate() {
             let tick = k as u64;
             let rx_m = back.transmit(tick, &from_slave);
@@ -118,11 +86,10 @@ fn scheme_ticks_allocate_nothing() {
             m_followed |= m.status().mode == Mode::Following;
             s_followed |= s.status().mode == Mode::Following;
         }
-        let after = ALLOCS.load(Ordering::Relaxed);
+        let after = allocations();
         // The counter does see this thread's allocations.
         let probe = std::hint::black_box(vec![0u8; 8]);
-        let probed = ALLOCS.load(Ordering::Relaxed);
-        COUNTING.with(|c| c.set(false));
+        let probed = allocations();
         assert!(
             probe.len() == 8 && probed > after,
             "the counter missed an allocation"

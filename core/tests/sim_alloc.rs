@@ -1,8 +1,6 @@
 //! The simulation's per-step path allocates nothing: arm + environment + sensor and
 //! master + operator, counted by a global allocator over many steps.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use teleop_core::kinematics::pantograph::Pantograph;
 use teleop_core::rng::Rng;
 use teleop_core::sim::{
@@ -10,35 +8,8 @@ use teleop_core::sim::{
     MasterDevice, MasterParams, Operator, OperatorScript, SlaveArm, StiffSurfaceConfig,
 };
 
-struct Counting;
-
-thread_local! {
-    // Per thread, so the test harness's own threads never count.
-    static ALLOCS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn allocs() -> usize {
-    ALLOCS.with(Cell::get)
-}
-
-fn count() {
-    // `try_with`: the thread-local may be gone while a thread shuts down.
-    let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+mod common;
+use common::{Counting, allocations};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -67,7 +38,7 @@ fn simulation_steps_allocate_nothing() {
     // Warm-up outside the count (the operator plans its script at the grasp).
     let _ = op.wrench(0.0, &master.pose(), &master.twist());
 
-    let before = allocs();
+    let before = allocations();
     let mut sink = 0.0;
     for k in 0..3000 {
         let t = k as f64 * dt;
@@ -82,7 +53,7 @@ fn simulation_steps_allocate_nothing() {
         master.step(dt, &[0.01; 7], &hand);
         sink += master.encoders()[0] + op.button(t) as u8 as f64;
     }
-    let after = allocs();
+    let after = allocations();
     assert!(sink.is_finite());
     assert_eq!(
         after - before,
