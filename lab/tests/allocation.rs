@@ -1,29 +1,16 @@
 //! The composed loop allocates nothing per tick once built: every scheme, over the
 //! constant-delay line and over the emulated link with CSM and wave integrals.
 
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::Path;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use teleop_lab::record::Recording;
 use teleop_lab::runner::{Rig, TickOut, make_row};
 use teleop_lab::{LoadedScenario, pieces};
 
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.realloc(p, l, n) }
-    }
-}
+// The per-thread counting allocator of teleop-core's allocation tests: the test
+// harness's own threads allocate on their own schedule and must not count.
+#[path = "../../core/tests/common/mod.rs"]
+mod common;
+use common::{Counting, allocations};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -54,7 +41,7 @@ fn the_composed_loop_allocates_nothing_per_tick() {
         let per_row = s.ticks_per_row();
         let mut rec = Recording::with_capacity((ticks / per_row + 1) as usize);
         let mut out = TickOut::default();
-        let before = ALLOCS.load(Ordering::Relaxed);
+        let before = allocations();
         for k in 0..ticks {
             rig.step(k, &mut out);
             let t = k as f64 * s.period();
@@ -74,7 +61,13 @@ fn the_composed_loop_allocates_nothing_per_tick() {
                 rec.push_row(k, make_row(t, &m, &sl, &out));
             }
         }
-        let n = ALLOCS.load(Ordering::Relaxed) - before;
+        let n = allocations() - before;
+        // The counter does see this thread's allocations.
+        let probe = std::hint::black_box(vec![0u8; 8]);
+        assert!(
+            probe.len() == 8 && allocations() > before + n,
+            "the counter missed an allocation"
+        );
         assert_eq!(
             n,
             0,
