@@ -40,7 +40,16 @@ fn kfb_reflects_contact_force_accurately_on_the_compliant_box() {
     assert!(kfb.stable && !kfb.oscillating);
 }
 
-/// Test 2 (figures 5.8, 5.21): KFB oscillates on the stiff surface, worse with delay.
+/// Share of the analysed contact windows that oscillate.
+fn oscillating_share(s: &Summary) -> f64 {
+    let o = &s.oscillation_force;
+    o.oscillating_windows as f64 / (o.windows.max(1) as f64)
+}
+
+/// Test 2 (figures 5.8, 5.21): KFB oscillates on the stiff surface, worse with delay:
+/// a larger force oscillation, a harder peak contact, and at least as large a share
+/// of oscillating windows (with 50 ms the tool bounces off the surface more, so
+/// fewer windows are in contact: the share, not the count, compares the two).
 #[test]
 fn kfb_on_the_stiff_surface_oscillates_and_worse_with_50ms_delay() {
     let (k0, _) = run("5.2-stiff-kfb-0ms");
@@ -57,23 +66,58 @@ fn kfb_on_the_stiff_surface_oscillates_and_worse_with_50ms_delay() {
         k0.oscillation_force
     );
     assert!(
-        k50.oscillation_force.oscillating_windows > k0.oscillation_force.oscillating_windows,
+        k50.max_contact_force_n > 1.5 * k0.max_contact_force_n,
+        "peak contact 50 ms {} N vs 0 ms {} N",
+        k50.max_contact_force_n,
+        k0.max_contact_force_n
+    );
+    assert!(
+        oscillating_share(&k50) >= oscillating_share(&k0),
         "50 ms {:?} vs 0 ms {:?}",
         k50.oscillation_force,
         k0.oscillation_force
     );
 }
 
-/// Test 2, first half, as the thesis saw it without delay. It does not hold with
-/// the pieces as they are: at 0 ms the contact force ripples (±1 N, about 40 % of
-/// the contact windows) but the detector finds no sustained limit cycle; with the
-/// table 4.1 gains the slave's joint PD, not the 3·10⁴ N/m surface, sets the loop
-/// stiffness, and the hand's damping (5–20 N·s/m) damps the loop.
+/// Test 2, first half, as the thesis saw it without delay (5.2.1): the contact
+/// force, displayed unscaled and saturated at the master's 2.6 N, pushes the
+/// lightly held handle back off the surface and the tool bounces — a sustained
+/// oscillation in every contact window. The felt stiffness (the slave's servo,
+/// ≈ 10³ N/m) exceeds the hand's (10² N/m), which is what makes the loop bounce.
 #[test]
-#[ignore = "KFB at 0 ms on the stiff surface ripples but shows no sustained oscillation in this simulation"]
 fn kfb_on_the_stiff_surface_oscillates_without_delay() {
     let (k0, _) = run("5.2-stiff-kfb-0ms");
-    assert!(k0.oscillating, "{:?}", k0.oscillation_force);
+    assert!(
+        k0.oscillating && k0.oscillation_force.sustained,
+        "{:?}",
+        k0.oscillation_force
+    );
+    assert!(oscillating_share(&k0) > 0.8, "{:?}", k0.oscillation_force);
+    assert!(k0.stable, "bounded without delay: {k0:?}");
+}
+
+/// The oscillation without delay is the loop's, not the hand's or the detector's:
+/// the same hand on the same surface, with the displayed force scaled by 1/4 (felt
+/// stiffness ≈ 250 N/m instead of ≈ 1000 N/m), holds the contact without a
+/// sustained oscillation.
+#[test]
+fn kfb_on_the_stiff_surface_does_not_oscillate_with_a_quarter_of_the_loop_gain() {
+    let (file, text) = shipped::CHAPTER5
+        .iter()
+        .find(|(f, _)| f.ends_with("/5.2-stiff-kfb-0ms.toml"))
+        .expect("shipped 5.2 KFB scenario");
+    assert!(
+        text.contains("force_scale = 1.0"),
+        "the scenario reflects unscaled"
+    );
+    let quarter = text.replace("force_scale = 1.0", "force_scale = 0.25");
+    let l = LoadedScenario::from_source(Path::new(file), quarter).expect("valid");
+    let (mut rig, info) = pieces::build(&l.scenario).expect("builds");
+    let rec = runner::run_rig(&l.scenario, rig.as_mut(), info.force_scale, None);
+    let s = summarize(&l.scenario, &info, &rec);
+    assert!(s.contact_time_s > 5.0, "the surface was pressed: {s:?}");
+    assert!(!s.oscillation_force.sustained, "{:?}", s.oscillation_force);
+    assert!(s.stable);
 }
 
 /// Test 3 (figures 5.4 vs 5.5): PEB's own error hides the drift that forward
