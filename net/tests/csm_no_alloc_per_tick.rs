@@ -2,31 +2,16 @@
 //! sender + receiver + energy filter, and the energy observer, under a counting
 //! global allocator.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicU64, Ordering};
-
 use teleop_core::rng::Rng;
 use teleop_net::csm::{CsmConfig, CsmMode, CsmReceiver, CsmSender};
 use teleop_net::energy::{ChannelEnergy, PortEnergy};
 use teleop_net::wave_integral::{WaveIntegralConfig, WaveIntegralReceiver, WaveIntegralSender};
 
-struct Counting;
-
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+// The per-thread counting allocator of teleop-core's allocation tests: the test
+// harness's own threads allocate on their own schedule and must not count.
+#[path = "../../core/tests/common/mod.rs"]
+mod common;
+use common::{Counting, allocations};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -61,7 +46,7 @@ fn channel_ticks_allocate_nothing_after_construction() {
     // Delayed, lossy, bursty delivery from a small fixed array (no queues).
     let mut held = [csm_tx.packet(); 8];
     let mut held_wi = [wi_tx.packet(); 8];
-    let before = ALLOCS.load(Ordering::Relaxed);
+    let before = allocations() as u64;
     let mut sink = 0.0;
     for k in 1..=50_000u64 {
         let mut u = [0.0; 6];
@@ -89,7 +74,7 @@ fn channel_ticks_allocate_nothing_after_construction() {
         ps.record(&[0.0; 6], &v);
         sink += obs.observe(&pm, &ps);
     }
-    let after = ALLOCS.load(Ordering::Relaxed);
+    let after = allocations() as u64;
     assert!(sink.is_finite());
     assert!(receivers.iter().all(|r| r.accepted() > 0));
     assert_eq!(after - before, 0, "allocations during 50 000 ticks");
