@@ -81,6 +81,37 @@ impl TdpaConfig {
     }
 }
 
+/// The passivity controller's gain (α at the master, β at the slave) for a deficit
+/// `w` < 0 (J), this tick's port outflow as a power `p_out` ≤ 0 (W, the part of the
+/// observed power that left the channel), the weighted squared norm `n2` of the
+/// signal the gain multiplies (|v|² or |F|²) and period `dt` (s):
+///
+/// ```text
+/// g = max( min(−W / (T max(n2, ε)), g_max),  min(−W / (T n2), −p_out / n2) )
+/// ```
+///
+/// The first term is the guarded rule (floor ε, cap g_max). The second is what the
+/// cap must never remove: the gain that makes this tick's port power zero
+/// (−p_out/n2), itself never more than what clears the deficit (−W/(T n2)). Its
+/// correction is bounded by the other port variable (|g v| ≤ |F_md| at the master by
+/// Cauchy–Schwarz, |g F| ≤ |v_md| at the slave), so it needs no cap; with it the
+/// deficit can never carry over from one tick to the next (the observed energy
+/// before this tick's outflow was ≥ 0, so −W ≤ −p_out T). A fixed cap alone lets
+/// the port keep emitting whenever |F|/|v| exceeds it, as the 6-DOF rows do (tens
+/// of N·m against a few mrad/s at the master).
+fn gain(w: f64, p_out: f64, n2: f64, dt: f64, floor: f64, cap: f64) -> f64 {
+    let guarded = (-w / (dt * n2.max(floor))).min(cap);
+    if n2 > 0.0 {
+        let exact = -w / (dt * n2);
+        let stop = -p_out / n2;
+        let g = exact.min(stop);
+        if g.is_finite() {
+            return guarded.max(g);
+        }
+    }
+    guarded
+}
+
 fn wdot(a: &Vector6<f64>, b: &Vector6<f64>) -> f64 {
     (0..6).map(|i| SI_POWER_WEIGHTS[i] * a[i] * b[i]).sum()
 }
@@ -136,7 +167,7 @@ impl PassivityMaster {
         let w = self.remote_in - self.e_out;
         if w < 0.0 {
             let v2 = wdot(v, v);
-            let alpha = (-w / (self.dt * v2.max(self.floor))).min(self.cap);
+            let alpha = gain(w, p.min(0.0), v2, self.dt, self.floor, self.cap);
             let d = alpha * v2 * self.dt;
             self.e_out -= d;
             self.dissipated += d;
@@ -197,7 +228,7 @@ impl PassivitySlave {
         let w = self.remote_in - self.e_out;
         if w < 0.0 {
             let f2 = wdot(f_s, f_s);
-            let beta = (-w / (self.dt * f2.max(self.floor))).min(self.cap);
+            let beta = gain(w, -p.max(0.0), f2, self.dt, self.floor, self.cap);
             let d = beta * f2 * self.dt;
             self.e_out -= d;
             self.dissipated += d;
