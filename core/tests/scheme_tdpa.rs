@@ -140,3 +140,47 @@ fn tdpa_keeps_stiff_wall_contact_bounded_at_200ms_where_peb_diverges() {
         tdpa.min_energy
     );
 }
+
+proptest::proptest! {
+    /// The 6-DOF observer/controller pair keeps the two-port's energy
+    /// E(k) = T Σ (F_m·v_m − F_s·v_sd) ≥ 0 at every tick whatever the port signals,
+    /// even with caps far below what large orientation forces against small
+    /// velocities need (the situation of the full lab's master).
+    #[test]
+    fn ports_never_generate_energy_even_with_tiny_caps(
+        seed in 0u64..1_000,
+        delay in 1usize..300,
+        cap in 1e-4f64..10.0,
+        f_scale in 0.1f64..500.0,
+        v_scale in 1e-4f64..50.0,
+    ) {
+        let mut rng = teleop_core::rng::Rng::new(seed);
+        let mut fwd = DelayLine::new(delay);
+        let mut back = DelayLine::new(delay);
+        let mut pm = PassivityMaster::new(DT, 1e-6, cap);
+        let mut ps = PassivitySlave::new(DT, 1e-6, cap);
+        let mut to_master = Sample::default();
+        let mut energy = 0.0_f64;
+        let w = teleop_core::energy::SI_POWER_WEIGHTS;
+        for tick in 0..2_000u64 {
+            let rx = back.transmit(tick, &to_master);
+            let f_md = rx.map_or(Vector6::zeros(), |s| Vector6::from_column_slice(&s.value));
+            let v_m = Vector6::from_fn(|_, _| v_scale * rng.normal());
+            let f_m = pm.step(&f_md, &v_m, rx.map(|s| s.energy));
+            let mut s = Sample::default();
+            s.value = v_m.into();
+            s.energy = pm.e_in;
+            let rx = fwd.transmit(tick, &s);
+            let v_md = rx.map_or(Vector6::zeros(), |s| Vector6::from_column_slice(&s.value));
+            let f_s = Vector6::from_fn(|_, _| f_scale * rng.normal());
+            let v_sd = ps.step(&f_s, &v_md, rx.map(|s| s.energy));
+            to_master = Sample::default();
+            to_master.value = f_s.into();
+            to_master.energy = ps.e_in;
+            let p: f64 = (0..6).map(|i| w[i] * (f_m[i] * v_m[i] - f_s[i] * v_sd[i])).sum();
+            energy += DT * p;
+            let scale = 1e-9 * (1.0 + pm.e_in + ps.e_in);
+            proptest::prop_assert!(energy >= -scale, "tick {tick}: E = {energy} J");
+        }
+    }
+}

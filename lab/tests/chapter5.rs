@@ -140,11 +140,10 @@ fn waves_stay_passive_at_50ms_and_peb_generates_energy_at_200ms_where_waves_do_n
 }
 
 /// Test 6 (passivity notes §4): TDPA keeps the stiff wall at 200 ms bounded where
-/// PEB diverges. It does not hold with the TDPA as it is: its ports' E(k) reaches
-/// −962 J and the position error keeps growing (×3.6), though far less than PEB's
-/// (peak force 85 N vs 442 N, see the next test).
+/// PEB diverges, and its ports' E(k) never goes below zero (to rounding): the
+/// passivity controller's gain is never capped below what stops the port's
+/// outflow (see `tdpa::gain`).
 #[test]
-#[ignore = "the TDPA channel generates energy (E(k) < 0) and its error grows at 200 ms"]
 fn tdpa_keeps_a_stiff_wall_contact_bounded_at_200ms_where_peb_diverges() {
     let (peb, _) = run("delay-stiff-peb-200ms");
     let (tdpa, _) = run("delay-stiff-tdpa-200ms");
@@ -157,15 +156,17 @@ fn tdpa_keeps_a_stiff_wall_contact_bounded_at_200ms_where_peb_diverges() {
     );
 }
 
-/// What does hold of test 6: PEB diverges at 200 ms and TDPA cuts its peak contact
-/// force and error growth several times.
+/// Beside test 6: PEB diverges at 200 ms and TDPA at least halves its peak contact
+/// force (204 N vs 442 N) and grows its error less. The TDPA peak comes from the
+/// slave bouncing on the wall under its own PI while the channel has no energy to
+/// give (the passivity controller bounds the channel, not the slave's local loop).
 #[test]
 fn tdpa_cuts_the_peak_contact_force_of_peb_on_a_stiff_wall_at_200ms() {
     let (peb, _) = run("delay-stiff-peb-200ms");
     let (tdpa, _) = run("delay-stiff-tdpa-200ms");
     assert!(!peb.stable, "{peb:?}");
     assert!(
-        tdpa.max_contact_force_n * 3.0 < peb.max_contact_force_n,
+        tdpa.max_contact_force_n * 2.0 < peb.max_contact_force_n,
         "TDPA {} N vs PEB {} N",
         tdpa.max_contact_force_n,
         peb.max_contact_force_n

@@ -10,16 +10,23 @@
 //!
 //! ```text
 //! master: P = F_md·v_m; P > 0: E_in += T P, else E_out −= T P
-//!         W = E_in^S,remote − E_out; W < 0: α = min(−W / (T max(|v_m|², ε_v)), α_max)
+//!         W = E_in^S,remote − E_out; W < 0: α = gain(W, min(P, 0), |v_m|²)
 //!         F_m = F_md + α v_m;  E_out −= α |v_m|² T
 //! slave:  P = F_s·v_md; P > 0: E_out += T P, else E_in −= T P
-//!         W = E_in^M,remote − E_out; W < 0: β = min(−W / (T max(|F_s|², ε_F)), β_max)
+//!         W = E_in^M,remote − E_out; W < 0: β = gain(W, −max(P, 0), |F_s|²)
 //!         v_sd = v_md − β F_s;  E_out −= β |F_s|² T
+//! gain(W, p_out, n²) = max( min(−W / (T max(n², ε)), g_max),  min(−W / (T n²), −p_out / n²) )
 //! ```
 //!
 //! Powers and squared norms use the SI weights of [`crate::energy`] (so energies are
 //! in joules); α and β are scalars acting on all six DOFs. Guards: the floors ε_v, ε_F
-//! before dividing and the caps α_max, β_max. Energies received are cumulative, so
+//! before dividing and the caps α_max, β_max; but a cap never removes the gain that
+//! stops this tick's outflow at the port (the second term, whose correction is no
+//! larger than the other port variable). Without that term the cap let the 6-DOF
+//! ports keep emitting whenever |F|/|v| exceeded it (tens of N·m of orientation
+//! force against mrad/s at the master) and E(k) ran to −962 J at 200 ms on the stiff
+//! wall. With it the observed energy never carries a deficit from one tick to the
+//! next, so E(k) = E_in^M − E_out^S + E_in^S − E_out^M ≥ 0. Energies received are cumulative, so
 //! a missing sample keeps the last value (conservative: it can only be smaller than
 //! the truth).
 //!
