@@ -167,16 +167,20 @@ proptest::proptest! {
             let f_md = rx.map_or(Vector6::zeros(), |s| Vector6::from_column_slice(&s.value));
             let v_m = Vector6::from_fn(|_, _| v_scale * rng.normal());
             let f_m = pm.step(&f_md, &v_m, rx.map(|s| s.energy));
-            let mut s = Sample::default();
-            s.value = v_m.into();
-            s.energy = pm.e_in;
+            let s = Sample {
+                value: v_m.into(),
+                energy: pm.e_in,
+                ..Sample::default()
+            };
             let rx = fwd.transmit(tick, &s);
             let v_md = rx.map_or(Vector6::zeros(), |s| Vector6::from_column_slice(&s.value));
             let f_s = Vector6::from_fn(|_, _| f_scale * rng.normal());
             let v_sd = ps.step(&f_s, &v_md, rx.map(|s| s.energy));
-            to_master = Sample::default();
-            to_master.value = f_s.into();
-            to_master.energy = ps.e_in;
+            to_master = Sample {
+                value: f_s.into(),
+                energy: ps.e_in,
+                ..Sample::default()
+            };
             let p: f64 = (0..6).map(|i| w[i] * (f_m[i] * v_m[i] - f_s[i] * v_sd[i])).sum();
             energy += DT * p;
             let scale = 1e-9 * (1.0 + pm.e_in + ps.e_in);
