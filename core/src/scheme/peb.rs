@@ -23,9 +23,20 @@ use super::{Port, SchemeError, check_all, nonneg};
 use crate::channel::Sample;
 
 /// Table 4.2 integral gains K_i per DOF x y z φ θ ψ (N/cm, N·m/rad).
-pub const TABLE_4_2_KI: [f64; 6] = [30.0, 30.0, 30.0, 5000.0, 2500.0, 2500.0];
-/// Table 4.2 proportional gains K_pi per DOF (N·s/cm, N·m·s/rad).
-pub const TABLE_4_2_KPI: [f64; 6] = [0.3, 0.3, 0.3, 200.0, 100.0, 100.0];
+///
+/// Table 4.2 prints 30 30 30 5000 2500 2500 and says only that velocities are in
+/// cm/s and rad/s. With lengths in cm the thesis's moments are read here in N·cm
+/// (as its forces per cm are), so the rotational entries are 5000 and 2500
+/// N·cm/rad = 50 and 25 N·m/rad. That reading is the physical one: 50 N·m/rad is the
+/// linear 30 N/cm = 3000 N/m acting at a 13 cm lever (3000 × 0.13² ≈ 50), about the
+/// A465's wrist-to-tool distance, while 5000 N·m/rad would turn one encoder count of
+/// orientation error into newton-metres, beyond the wrist's torque limits, and made
+/// PEB without delay oscillate with growing force on the compliant box lid (5.1),
+/// where the thesis saw it stable but drifting.
+pub const TABLE_4_2_KI: [f64; 6] = [30.0, 30.0, 30.0, 50.0, 25.0, 25.0];
+/// Table 4.2 proportional gains K_pi per DOF (N·s/cm, N·m·s/rad): the printed
+/// 200 100 100 read in N·cm·s/rad as for [`TABLE_4_2_KI`].
+pub const TABLE_4_2_KPI: [f64; 6] = [0.3, 0.3, 0.3, 2.0, 1.0, 1.0];
 
 /// PEB parameters. Defaults: table 4.2.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
