@@ -153,7 +153,10 @@ fn waves_stay_passive_at_50ms_and_peb_generates_energy_at_200ms_where_waves_do_n
 /// Test 6 (passivity notes §4): TDPA keeps the stiff wall at 200 ms bounded where
 /// PEB diverges, and its ports' E(k) never goes below zero (to rounding): the
 /// passivity controller's gain is never capped below what stops the port's
-/// outflow (see `tdpa::gain`).
+/// outflow (see `tdpa::gain`). In this 6-DOF run the price is TDPA's known position
+/// drift: energy-starved, the slave stops about 0.1 cm short of the wall while the
+/// master presses 1.5 cm in, so the contact itself is shown by the 1-DOF test
+/// `core/tests/scheme_tdpa.rs`.
 #[test]
 fn tdpa_keeps_a_stiff_wall_contact_bounded_at_200ms_where_peb_diverges() {
     let (peb, _) = run("delay-stiff-peb-200ms");
@@ -167,10 +170,9 @@ fn tdpa_keeps_a_stiff_wall_contact_bounded_at_200ms_where_peb_diverges() {
     );
 }
 
-/// Beside test 6: PEB diverges at 200 ms and TDPA at least halves its peak contact
-/// force (204 N vs 442 N) and grows its error less. The TDPA peak comes from the
-/// slave bouncing on the wall under its own PI while the channel has no energy to
-/// give (the passivity controller bounds the channel, not the slave's local loop).
+/// Beside test 6: PEB diverges at 200 ms (136 N peak contact force, growing
+/// oscillation) while TDPA stays well under half its peak force and grows its error
+/// less (TDPA, drifting, does not reach the wall: 0 N).
 #[test]
 fn tdpa_cuts_the_peak_contact_force_of_peb_on_a_stiff_wall_at_200ms() {
     let (peb, _) = run("delay-stiff-peb-200ms");
