@@ -94,11 +94,13 @@ fn write_sums(p: &mut [u8], v: &[FixedSum; MAX_DOF], dof: usize) {
 /// all-finite case is one branch-free pass; the position is searched only on error.
 #[inline(always)]
 fn check_finite(dof: usize, v: &[f64; MAX_DOF], field: &'static str) -> Result<(), WireError> {
-    let mut all_finite = true;
+    // x − x is 0 for finite x and NaN for NaN/∞: one sum of those, over the entries
+    // in use, is 0 exactly when all are finite (SIMD-friendly, no branch per entry).
+    let mut acc = 0.0;
     for (i, x) in v.iter().enumerate() {
-        all_finite &= i >= dof || x.is_finite();
+        acc += if i < dof { x - x } else { 0.0 };
     }
-    if all_finite {
+    if acc == 0.0 {
         return Ok(());
     }
     Err(first_non_finite(dof, v, field))
