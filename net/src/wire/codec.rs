@@ -93,6 +93,7 @@ fn write_sums(p: &mut [u8], v: &[FixedSum; MAX_DOF], dof: usize) {
 /// `NonFinite` at the first NaN/∞ among the first `dof` entries of `v`. The common
 /// all-finite case is one branch-free pass; the position is searched only on error.
 #[inline(always)]
+#[allow(clippy::eq_op)] // x − x is the point: it is NaN exactly for non-finite x.
 fn check_finite(dof: usize, v: &[f64; MAX_DOF], field: &'static str) -> Result<(), WireError> {
     // x − x is 0 for finite x and NaN for NaN/∞: one sum of those, over the entries
     // in use, is 0 exactly when all are finite (SIMD-friendly, no branch per entry).
