@@ -28,8 +28,8 @@ pub enum PlainPayload {
     Force,
     /// A wave variable (wave schemes).
     Wave,
-    /// A value and the sender's cumulative input energy (TDPA; the sides account
-    /// energy as one scalar, carried in DOF 0's energy slot).
+    /// A value and the sender's cumulative input energy (TDPA; one scalar per
+    /// port, as the wire carries it).
     Tdpa,
 }
 
@@ -141,11 +141,10 @@ impl EmulatedChannel {
                     values: v,
                 },
                 PlainPayload::Wave => Payload::Wave(v),
-                PlainPayload::Tdpa => {
-                    let mut energy = [0.0; 6];
-                    energy[0] = sample.energy;
-                    Payload::Tdpa { value: v, energy }
-                }
+                PlainPayload::Tdpa => Payload::Tdpa {
+                    value: v,
+                    energy: sample.energy,
+                },
             },
             Block::Csm { sender, .. } => Payload::CsmSums(sender.push(&v, None).sums),
             Block::WaveIntegral { sender, .. } => {
@@ -229,7 +228,7 @@ impl Channel for EmulatedChannel {
                 (Block::Plain(_) | Block::PlainHold(..), payload) if index > self.last_index => {
                     let (value, energy) = match payload {
                         Payload::Sample { values, .. } | Payload::Wave(values) => (values, 0.0),
-                        Payload::Tdpa { value, energy } => (value, energy[0]),
+                        Payload::Tdpa { value, energy } => (value, energy),
                         _ => ([0.0; 6], 0.0),
                     };
                     newest = Some(Sample {

@@ -1,4 +1,4 @@
-//! Speed of the wire codec: encode + decode of the largest control packets.
+//! Speed of the wire codec: encode + decode of the 6-DOF control packets.
 //!
 //! Run: `cargo bench -p teleop-net --bench wire -- --warm-up-time 1 --measurement-time 3`
 //!
@@ -87,12 +87,12 @@ fn wire<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
     bench_pair(
         c,
         prefix,
-        "Tdpa 6 DOF (144 B)",
+        "Tdpa 6 DOF (104 B)",
         Packet {
             header: header(),
             payload: Payload::Tdpa {
                 value: [0.25, -1.5, 3.0, 0.0, 1e-3, 42.0],
-                energy: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
+                energy: 21.0,
             },
         },
     );

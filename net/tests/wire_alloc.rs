@@ -62,7 +62,7 @@ fn payloads(k: u64) -> [Payload; 8] {
         },
         Payload::Tdpa {
             value: [x; 6],
-            energy: [x * x; 6],
+            energy: x * x,
         },
         Payload::Heartbeat,
         Payload::EStop(EStopReason::WATCHDOG),

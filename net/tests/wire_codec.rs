@@ -39,7 +39,7 @@ fn payload() -> impl Strategy<Value = Payload> {
         f64s().prop_map(Payload::Wave),
         sums().prop_map(Payload::CsmSums),
         (sums(), sums()).prop_map(|(u, e)| Payload::WaveIntegral { u, e }),
-        (f64s(), f64s()).prop_map(|(value, energy)| Payload::Tdpa { value, energy }),
+        (f64s(), finite()).prop_map(|(value, energy)| Payload::Tdpa { value, energy }),
         Just(Payload::Heartbeat),
         any::<u16>().prop_map(|r| Payload::EStop(EStopReason(r))),
         (any::<u8>(), any::<u16>(), any::<u64>()).prop_map(|(scheme, protocol, params_hash)| {
@@ -75,7 +75,7 @@ fn mask(payload: Payload, dof: usize) -> Payload {
         },
         Payload::Tdpa { value, energy } => Payload::Tdpa {
             value: f(value, dof),
-            energy: f(energy, dof),
+            energy,
         },
         other => other,
     }
@@ -265,7 +265,7 @@ fn layout_matches_the_documented_table_byte_for_byte() {
     let b = encoded(&p);
     let mut want = Vec::new();
     want.extend_from_slice(b"TLOP");
-    want.extend_from_slice(&[1, 0x05, 0b1101, 2]);
+    want.extend_from_slice(&[2, 0x05, 0b1101, 2]);
     want.extend_from_slice(&[8, 7, 6, 5, 4, 3, 2, 1]);
     want.extend_from_slice(&[0x18, 0x17, 0x16, 0x15, 0x14, 0x13, 0x12, 0x11]);
     want.extend_from_slice(&[0x28, 0x27, 0x26, 0x25, 0x24, 0x23, 0x22, 0x21]);
@@ -289,7 +289,7 @@ fn encoded_sizes_match_the_documented_table() {
         (Wave, 56, 96),
         (CsmSums, 56, 96),
         (WaveIntegral, 64, 144),
-        (Tdpa, 64, 144),
+        (Tdpa, 64, 104),
         (Heartbeat, 48, 48),
         (EStop, 50, 50),
         (Hello, 59, 59),
@@ -341,10 +341,13 @@ fn foreign_magic_is_rejected() {
 
 #[test]
 fn other_wire_version_is_unsupported() {
-    let mut b = encoded(&wave_packet());
-    b[4] = 2;
-    reseal(&mut b);
-    assert_eq!(decode(&b), Err(WireError::UnsupportedVersion(2)));
+    // 1 is the previous layout (n energies in Tdpa), refused as such.
+    for version in [0u8, 1, 3, 255] {
+        let mut b = encoded(&wave_packet());
+        b[4] = version;
+        reseal(&mut b);
+        assert_eq!(decode(&b), Err(WireError::UnsupportedVersion(version)));
+    }
 }
 
 #[test]
@@ -442,7 +445,7 @@ fn nan_and_infinity_in_any_f64_field_are_rejected_with_their_place() {
     for x in bad {
         for dof in 0..3usize {
             // field name, payload, byte offset of the poisoned value
-            let cases: [(&str, Payload, usize); 4] = [
+            let cases: [(&str, Payload, usize); 3] = [
                 (
                     "values",
                     Payload::Sample {
@@ -456,17 +459,9 @@ fn nan_and_infinity_in_any_f64_field_are_rejected_with_their_place() {
                     "tdpa value",
                     Payload::Tdpa {
                         value: [0.5; 6],
-                        energy: [0.5; 6],
+                        energy: 0.5,
                     },
                     HEADER_LEN + 8 * dof,
-                ),
-                (
-                    "tdpa energy",
-                    Payload::Tdpa {
-                        value: [0.5; 6],
-                        energy: [0.5; 6],
-                    },
-                    HEADER_LEN + 8 * 3 + 8 * dof,
                 ),
             ];
             for (field, payload, at) in cases {
@@ -483,6 +478,33 @@ fn nan_and_infinity_in_any_f64_field_are_rejected_with_their_place() {
                 );
             }
         }
+        // The one port energy follows the 3 values; a poisoned value before it is
+        // reported first.
+        let tdpa = Payload::Tdpa {
+            value: [0.5; 6],
+            energy: 0.5,
+        };
+        let mut b = encoded(&sample_packet(3, tdpa));
+        b[HEADER_LEN + 24..HEADER_LEN + 32].copy_from_slice(&x.to_le_bytes());
+        reseal(&mut b);
+        assert_eq!(
+            decode(&b),
+            Err(WireError::NonFinite {
+                field: "tdpa energy",
+                dof: 0
+            }),
+            "tdpa energy value {x}"
+        );
+        b[HEADER_LEN + 8..HEADER_LEN + 16].copy_from_slice(&x.to_le_bytes());
+        reseal(&mut b);
+        assert_eq!(
+            decode(&b),
+            Err(WireError::NonFinite {
+                field: "tdpa value",
+                dof: 1
+            }),
+            "tdpa value and energy {x}"
+        );
     }
 }
 
@@ -505,14 +527,14 @@ fn encode_refuses_non_finite_values_in_use() {
         3,
         Payload::Tdpa {
             value: [1.0; 6],
-            energy: [1.0, f64::INFINITY, 1.0, 1.0, 1.0, 1.0],
+            energy: f64::INFINITY,
         },
     );
     assert_eq!(
         encode(&p, &mut buf),
         Err(WireError::NonFinite {
             field: "tdpa energy",
-            dof: 1
+            dof: 0
         })
     );
 }

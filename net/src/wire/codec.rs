@@ -107,6 +107,19 @@ fn check_finite(dof: usize, v: &[f64; MAX_DOF], field: &'static str) -> Result<(
     Err(first_non_finite(dof, v, field))
 }
 
+/// The TDPA port energy if finite, else `NonFinite` ("tdpa energy", DOF 0).
+#[inline(always)]
+fn check_energy(e: f64) -> Result<f64, WireError> {
+    if e.is_finite() {
+        Ok(e)
+    } else {
+        Err(WireError::NonFinite {
+            field: "tdpa energy",
+            dof: 0,
+        })
+    }
+}
+
 #[cold]
 #[inline(never)]
 fn first_non_finite(dof: usize, v: &[f64; MAX_DOF], field: &'static str) -> WireError {
@@ -139,7 +152,7 @@ pub fn encode(packet: &Packet, buf: &mut [u8]) -> Result<usize, WireError> {
         Payload::Wave(w) => check_finite(dof, w, "wave")?,
         Payload::Tdpa { value, energy } => {
             check_finite(dof, value, "tdpa value")?;
-            check_finite(dof, energy, "tdpa energy")?;
+            check_energy(*energy)?;
         }
         _ => {}
     }
@@ -165,11 +178,13 @@ pub fn encode(packet: &Packet, buf: &mut [u8]) -> Result<usize, WireError> {
     let got = buf.len();
     let short = WireError::BufferTooSmall { need: len, got };
     let (out, _) = buf.split_at_mut_checked(len).ok_or(short)?;
-    put(out, OFF_MAGIC, MAGIC);
+    // Whole 8-byte words where the CRC reads 8-byte words (see `checksum_parts`).
+    let [m0, m1, m2, m3] = MAGIC;
+    let kind = packet.kind().code();
     put(
         out,
-        OFF_VERSION,
-        [WIRE_VERSION, packet.kind().code(), flags, h.dof],
+        OFF_MAGIC,
+        [m0, m1, m2, m3, WIRE_VERSION, kind, flags, h.dof],
     );
     put(out, OFF_SESSION, h.session.to_le_bytes());
     put(out, OFF_INDEX, h.index.to_le_bytes());
@@ -178,8 +193,8 @@ pub fn encode(packet: &Packet, buf: &mut [u8]) -> Result<usize, WireError> {
     put(out, OFF_ECHO_HELD_US, echo.held_us.to_le_bytes());
     let (body, crc_out) = out.split_at_mut_checked(len - CRC_LEN).ok_or(short)?;
     let (_, p) = body.split_at_mut_checked(PAYLOAD).ok_or(short)?;
-    // Split of a two-array payload (WaveIntegral, Tdpa): always in range, as the
-    // payload is 16·dof bytes long for these kinds.
+    // Split after the first array (WaveIntegral, Tdpa): always in range, as the
+    // payload is 16·dof or 8·dof + 8 bytes long for these kinds.
     let at = (8 * dof).min(p.len());
     match &packet.payload {
         Payload::Sample { values, .. } => write_f64s(p, values, dof),
@@ -193,7 +208,7 @@ pub fn encode(packet: &Packet, buf: &mut [u8]) -> Result<usize, WireError> {
         Payload::Tdpa { value, energy } => {
             let (first, second) = p.split_at_mut(at);
             write_f64s(first, value, dof);
-            write_f64s(second, energy, dof);
+            put(second, 0, energy.to_le_bytes());
         }
         Payload::Heartbeat => {}
         Payload::EStop(r) => put(p, 0, r.0.to_le_bytes()),
@@ -203,7 +218,8 @@ pub fn encode(packet: &Packet, buf: &mut [u8]) -> Result<usize, WireError> {
             put(p, 3, hello.params_hash.to_le_bytes());
         }
     }
-    let crc = crc32c::checksum(body);
+    let (head, p) = body.split_at(PAYLOAD.min(body.len()));
+    let crc = crc32c::checksum_parts(head, p);
     put(crc_out, 0, crc.to_le_bytes());
     Ok(len)
 }
@@ -258,7 +274,8 @@ pub fn decode(bytes: &[u8]) -> Result<Packet, WireError> {
     };
     let (body, crc_in) = bytes.split_at_checked(expected - CRC_LEN).ok_or(short)?;
     let stored = u32::from_le_bytes(arr(crc_in, 0));
-    let computed = crc32c::checksum(body);
+    let (head, payload) = body.split_at(PAYLOAD.min(body.len()));
+    let computed = crc32c::checksum_parts(head, payload);
     if stored != computed {
         return Err(WireError::BadCrc {
             expected: stored,
@@ -306,7 +323,7 @@ pub fn decode(bytes: &[u8]) -> Result<Packet, WireError> {
         },
         Kind::Tdpa => Payload::Tdpa {
             value: read_f64s(p, d, "tdpa value")?,
-            energy: read_f64s(second, d, "tdpa energy")?,
+            energy: check_energy(f64::from_le_bytes(arr(second, 0)))?,
         },
         Kind::Heartbeat => Payload::Heartbeat,
         Kind::EStop => Payload::EStop(EStopReason(u16::from_le_bytes(arr(p, 0)))),

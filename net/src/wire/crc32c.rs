@@ -65,35 +65,60 @@ const fn build_tables() -> [[u32; 256]; 8] {
 /// CRC-32C of `bytes`, using the hardware instruction where the CPU has one.
 #[inline]
 pub fn checksum(bytes: &[u8]) -> u32 {
+    checksum_parts(bytes, &[])
+}
+
+/// CRC-32C of `head` followed by `tail` (the same value as [`checksum`] of the two
+/// concatenated), using the hardware instruction where the CPU has one.
+///
+/// Each part is stepped in whole 8-byte words from its own start, then one 4-byte
+/// word, then single bytes. The codec passes the 44-byte header and the payload as
+/// the two parts: the header is five words and one 4-byte word, and every payload
+/// word is read back exactly as the encoder stored it, so each load is forwarded
+/// from one store instead of waiting for two (a store-forwarding stall per word).
+#[inline]
+pub fn checksum_parts(head: &[u8], tail: &[u8]) -> u32 {
     #[cfg(target_arch = "x86_64")]
     {
         if std::is_x86_feature_detected!("sse4.2") {
             // SAFETY: the CPU supports SSE4.2, checked just above.
-            return unsafe { checksum_sse42(bytes) };
+            return unsafe { checksum_sse42(head, tail) };
         }
     }
-    checksum_portable(bytes)
+    !update_portable(update_portable(!0, head), tail)
 }
 
 /// CRC-32C of `bytes` by slicing-by-8 tables, on any CPU.
 pub fn checksum_portable(bytes: &[u8]) -> u32 {
-    let mut crc = !0u32;
-    let mut chunks = bytes.chunks_exact(8);
-    for c in &mut chunks {
-        let lo = crc ^ u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-        crc = TABLES[7][(lo & 0xFF) as usize]
-            ^ TABLES[6][((lo >> 8) & 0xFF) as usize]
-            ^ TABLES[5][((lo >> 16) & 0xFF) as usize]
-            ^ TABLES[4][(lo >> 24) as usize]
-            ^ TABLES[3][c[4] as usize]
-            ^ TABLES[2][c[5] as usize]
-            ^ TABLES[1][c[6] as usize]
-            ^ TABLES[0][c[7] as usize];
+    !update_portable(!0, bytes)
+}
+
+/// One slicing-by-8 step: the state after feeding the 8 bytes of `word` (little
+/// endian) to state `crc`.
+#[inline(always)]
+fn step8_portable(crc: u32, word: u64) -> u32 {
+    let lo = crc ^ word as u32;
+    let hi = (word >> 32) as u32;
+    TABLES[7][(lo & 0xFF) as usize]
+        ^ TABLES[6][((lo >> 8) & 0xFF) as usize]
+        ^ TABLES[5][((lo >> 16) & 0xFF) as usize]
+        ^ TABLES[4][(lo >> 24) as usize]
+        ^ TABLES[3][(hi & 0xFF) as usize]
+        ^ TABLES[2][((hi >> 8) & 0xFF) as usize]
+        ^ TABLES[1][((hi >> 16) & 0xFF) as usize]
+        ^ TABLES[0][(hi >> 24) as usize]
+}
+
+/// The state after feeding `bytes` to state `crc` (no initial or final XOR).
+fn update_portable(mut crc: u32, bytes: &[u8]) -> u32 {
+    let (words, rest) = bytes.as_chunks::<8>();
+    for w in words {
+        crc = step8_portable(crc, u64::from_le_bytes(*w));
     }
-    for &b in chunks.remainder() {
+    for &b in rest {
         crc = (crc >> 8) ^ TABLES[0][((crc ^ b as u32) & 0xFF) as usize];
     }
-    !crc
+    crc
 }
 
 /// CRC-32C of `bytes` one bit at a time: the definition, for tests only.
@@ -112,25 +137,37 @@ pub fn checksum_bitwise(bytes: &[u8]) -> u32 {
     !crc
 }
 
-/// CRC-32C with the SSE4.2 `crc32` instruction, eight bytes at a time.
+/// CRC-32C of `head` then `tail` with the SSE4.2 `crc32` instruction: eight bytes
+/// per instruction, then one 4-byte and single-byte steps for the rest of each part
+/// (a packet's 44-byte header ends in a 4-byte word: one instruction, not four).
 ///
 /// # Safety
 /// The CPU must support SSE4.2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "sse4.2")]
-unsafe fn checksum_sse42(bytes: &[u8]) -> u32 {
-    use std::arch::x86_64::{_mm_crc32_u8, _mm_crc32_u64};
-    let mut crc = !0u64;
-    let mut chunks = bytes.chunks_exact(8);
-    for c in &mut chunks {
-        let word = u64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]);
-        crc = _mm_crc32_u64(crc, word);
-    }
-    let mut crc = crc as u32;
-    for &b in chunks.remainder() {
-        crc = _mm_crc32_u8(crc, b);
-    }
-    !crc
+unsafe fn checksum_sse42(head: &[u8], tail: &[u8]) -> u32 {
+    use std::arch::x86_64::{_mm_crc32_u8, _mm_crc32_u32, _mm_crc32_u64};
+    // A closure has this function's SSE4.2: the intrinsics are safe and inline.
+    let update = |crc: u32, bytes: &[u8]| -> u32 {
+        let (words, rest) = bytes.as_chunks::<8>();
+        let mut c = crc as u64;
+        for w in words {
+            c = _mm_crc32_u64(c, u64::from_le_bytes(*w));
+        }
+        let mut c = c as u32;
+        let rest = match rest.split_first_chunk::<4>() {
+            Some((w, r)) => {
+                c = _mm_crc32_u32(c, u32::from_le_bytes(*w));
+                r
+            }
+            None => rest,
+        };
+        for &b in rest {
+            c = _mm_crc32_u8(c, b);
+        }
+        c
+    };
+    !update(update(!0, head), tail)
 }
 
 #[cfg(test)]
@@ -170,6 +207,10 @@ mod tests {
             let want = checksum_bitwise(&data[..n]);
             assert_eq!(checksum_portable(&data[..n]), want, "portable, len {n}");
             assert_eq!(checksum(&data[..n]), want, "dispatch, len {n}");
+            for at in [0, 1, 3, 4, 7, 8, 44, n / 2, n] {
+                let (a, b) = data[..n].split_at(at.min(n));
+                assert_eq!(checksum_parts(a, b), want, "parts, len {n} split {at}");
+            }
         }
     }
 }

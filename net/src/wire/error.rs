@@ -67,7 +67,7 @@ pub enum WireError {
     NonFinite {
         /// Which field: "values", "wave", "tdpa value" or "tdpa energy".
         field: &'static str,
-        /// Zero-based DOF index.
+        /// Zero-based DOF index (0 for the scalar "tdpa energy").
         dof: u8,
     },
     /// Encode only: the output buffer is shorter than the packet.

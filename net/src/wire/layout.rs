@@ -8,7 +8,9 @@ use super::packet::Kind;
 /// Magic bytes at offset 0: ASCII `"TLOP"`.
 pub const MAGIC: [u8; 4] = *b"TLOP";
 /// Wire layout version this codec reads and writes (offset 4).
-pub const WIRE_VERSION: u8 = 1;
+/// Version 2 changed the Tdpa payload from n value + n energy words to n value
+/// words + one port energy; version 1 packets are refused as `UnsupportedVersion`.
+pub const WIRE_VERSION: u8 = 2;
 /// Largest number of degrees of freedom a packet carries.
 pub const MAX_DOF: usize = 6;
 
@@ -57,7 +59,7 @@ pub const FLAGS_KNOWN: u8 = FLAG_CLUTCH | FLAG_BUTTON | FLAG_ESTOP | FLAG_ECHO;
 
 /// Shortest valid packet: a header and a CRC (a heartbeat).
 pub const MIN_PACKET_LEN: usize = HEADER_LEN + CRC_LEN;
-/// Longest valid packet (a 6-DOF `WaveIntegral` or `Tdpa`): 144 bytes. Receive
+/// Longest valid packet (a 6-DOF `WaveIntegral`): 144 bytes. Receive
 /// buffers of this size hold any packet; anything longer is `Oversized`.
 pub const MAX_PACKET_LEN: usize = max_len();
 

@@ -10,7 +10,7 @@
 //! | offset | size | field        | meaning |
 //! |-------:|-----:|--------------|---------|
 //! | 0      | 4    | magic        | ASCII `"TLOP"` (`54 4C 4F 50`) |
-//! | 4      | 1    | version      | wire layout version, [`WIRE_VERSION`] = 1 |
+//! | 4      | 1    | version      | wire layout version, [`WIRE_VERSION`] = 2 |
 //! | 5      | 1    | kind         | payload kind, table below |
 //! | 6      | 1    | flags        | bit 0 clutch engaged, bit 1 button pressed, bit 2 e-stop (latched), bit 3 echo valid; bits 4–7 must be 0 |
 //! | 7      | 1    | dof          | number of degrees of freedom n, 1..=6 |
@@ -36,7 +36,7 @@
 //! | 0x04 | Wave            | 8n  | n × f64 wave variables u or v (√W), thesis (1.6)–(1.7) |
 //! | 0x05 | CsmSums         | 8n  | n × i64 CSM running sums Σu(k), fixed point 2⁻³² (thesis fig. 1.9, (1.12)) |
 //! | 0x06 | WaveIntegral    | 16n | n × i64 U(k), then n × i64 E(k), fixed point 2⁻³² (thesis (1.11)) |
-//! | 0x07 | Tdpa            | 16n | n × f64 value (velocity or force), then n × f64 cumulative input energy E_in (J) |
+//! | 0x07 | Tdpa            | 8n + 8 | n × f64 value (velocity or force), then one f64 cumulative input energy E_in of the sender's port (J), passivity notes §4 |
 //! | 0x08 | Heartbeat       | 0   | none |
 //! | 0x09 | EStop           | 2   | u16 reason code ([`EStopReason`]; unknown codes are carried, not refused) |
 //! | 0x0A | Hello           | 11  | u8 scheme id, u16 protocol version ([`PROTOCOL_VERSION`]), u64 parameter hash ([`ParamsHasher`]) |
@@ -46,7 +46,8 @@
 //! | kind                          | n = 1 | n = 6 |
 //! |-------------------------------|------:|------:|
 //! | Sample*, Wave, CsmSums        | 56    | 96    |
-//! | WaveIntegral, Tdpa            | 64    | 144   |
+//! | WaveIntegral                  | 64    | 144   |
+//! | Tdpa                          | 64    | 104   |
 //! | Heartbeat                     | 48    | 48    |
 //! | EStop                         | 50    | 50    |
 //! | Hello                         | 59    | 59    |
@@ -81,6 +82,18 @@
 //! - **CRC-32C** on every packet, checked after the structural fields (see
 //!   [`decode`] for the order); it catches every single-bit and every burst error up
 //!   to 32 bits, which the tests assert for single-bit flips.
+//! - **One TDPA energy per port** (version 2): the passivity observer of
+//!   passivity notes §4 accounts the power F·v of the whole n-DOF port, one inner
+//!   product, so each side has one cumulative input energy E_in and the far side's
+//!   controller compares its own output energy against that one number (one α or
+//!   β for all DOFs). Version 1 carried n energies, of which a scheme fills one and
+//!   sends zeros in the rest: bytes on every packet that mean nothing, and a field a
+//!   receiver could misread as per-DOF accounting. A per-DOF TDPA would be a
+//!   different scheme and would get its own kind.
+//! - **The version was bumped** (1 → 2) for that change, although nothing is
+//!   released: a version 1 peer is told `UnsupportedVersion` on every packet,
+//!   rather than `Truncated` or `BadLength` on Tdpa packets depending on n (at
+//!   n = 1 the two layouts coincide).
 //! - A packet is at most 144 bytes, far below any path MTU: no fragmentation.
 
 pub mod codec;

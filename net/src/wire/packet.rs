@@ -23,7 +23,8 @@ pub enum Kind {
     CsmSums = 0x05,
     /// Wave integrals U(k) = T Σu and energies E(k) = T Σu², per DOF (thesis (1.11)).
     WaveIntegral = 0x06,
-    /// TDPA: a value (velocity or force) and the sender's cumulative input energy, per DOF.
+    /// TDPA: a value (velocity or force) per DOF and the sender's port's cumulative
+    /// input energy E_in, one scalar (passivity notes §4).
     Tdpa = 0x07,
     /// Keep-alive with no payload; carries flags and the RTT echo.
     Heartbeat = 0x08,
@@ -75,7 +76,8 @@ impl Kind {
         match self {
             Kind::SamplePose | Kind::SampleVelocity | Kind::SampleForce => 8 * dof,
             Kind::Wave | Kind::CsmSums => 8 * dof,
-            Kind::WaveIntegral | Kind::Tdpa => 16 * dof,
+            Kind::WaveIntegral => 16 * dof,
+            Kind::Tdpa => 8 * dof + 8,
             Kind::Heartbeat => 0,
             Kind::EStop => layout::ESTOP_PAYLOAD_LEN,
             Kind::Hello => layout::HELLO_PAYLOAD_LEN,
@@ -208,12 +210,13 @@ pub enum Payload {
         /// for the receiver's energy filter to refuse, the codec carries it as is.
         e: [FixedSum; MAX_DOF],
     },
-    /// TDPA (passivity notes §4) per DOF.
+    /// TDPA (passivity notes §4): the port's value per DOF and its input energy.
     Tdpa {
         /// Velocity (cm/s, rad/s) from the master or force (N, N·m) from the slave.
         value: [f64; MAX_DOF],
-        /// The sender's cumulative input energy E_in per DOF, J.
-        energy: [f64; MAX_DOF],
+        /// The sender's cumulative input energy E_in of its whole n-DOF port, J: one
+        /// scalar, as the power F·v of the port is one inner product over the DOFs.
+        energy: f64,
     },
     /// No payload.
     Heartbeat,
