@@ -17,7 +17,7 @@
 //! the redundant tests); nothing allocates.
 //! The encoding is canonical: a byte string that decodes re-encodes to itself.
 
-use super::crc32c;
+use super::crc32c::{self, Engine};
 use super::error::WireError;
 use super::layout::*;
 use super::packet::{EStopReason, Echo, Flags, Header, Hello, Kind, Packet, Payload, Quantity};
@@ -135,6 +135,23 @@ fn first_non_finite(dof: usize, v: &[f64; MAX_DOF], field: &'static str) -> Wire
 /// are ignored. Errors: `DofOutOfRange` (dof not in 1..=6), `NonFinite` (NaN/∞ in an
 /// f64 field in use), `BufferTooSmall`. On error `buf` may be partly written.
 pub fn encode(packet: &Packet, buf: &mut [u8]) -> Result<usize, WireError> {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(hw) = crc32c::Sse42::detect() {
+        // SAFETY: `hw` exists only if the CPU supports SSE4.2.
+        return unsafe { encode_sse42(hw, packet, buf) };
+    }
+    encode_with(crc32c::Portable, packet, buf)
+}
+
+/// [`encode`] compiled for SSE4.2, with the `crc32` instruction inline.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "sse4.2")]
+fn encode_sse42(hw: crc32c::Sse42, packet: &Packet, buf: &mut [u8]) -> Result<usize, WireError> {
+    encode_with(hw, packet, buf)
+}
+
+#[inline(always)]
+fn encode_with<C: Engine>(engine: C, packet: &Packet, buf: &mut [u8]) -> Result<usize, WireError> {
     let h = &packet.header;
     if h.dof == 0 || h.dof as usize > MAX_DOF {
         return Err(WireError::DofOutOfRange(h.dof));
@@ -219,7 +236,7 @@ pub fn encode(packet: &Packet, buf: &mut [u8]) -> Result<usize, WireError> {
         }
     }
     let (head, p) = body.split_at(PAYLOAD.min(body.len()));
-    let crc = crc32c::checksum_parts(head, p);
+    let crc = engine.checksum_parts(head, p);
     put(crc_out, 0, crc.to_le_bytes());
     Ok(len)
 }
@@ -228,6 +245,23 @@ pub fn encode(packet: &Packet, buf: &mut [u8]) -> Result<usize, WireError> {
 /// gives a packet or a [`WireError`]; never panics, never allocates. See the module
 /// docs for the order of the checks.
 pub fn decode(bytes: &[u8]) -> Result<Packet, WireError> {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(hw) = crc32c::Sse42::detect() {
+        // SAFETY: `hw` exists only if the CPU supports SSE4.2.
+        return unsafe { decode_sse42(hw, bytes) };
+    }
+    decode_with(crc32c::Portable, bytes)
+}
+
+/// [`decode`] compiled for SSE4.2, with the `crc32` instruction inline.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "sse4.2")]
+fn decode_sse42(hw: crc32c::Sse42, bytes: &[u8]) -> Result<Packet, WireError> {
+    decode_with(hw, bytes)
+}
+
+#[inline(always)]
+fn decode_with<C: Engine>(engine: C, bytes: &[u8]) -> Result<Packet, WireError> {
     let got = bytes.len();
     if got > MAX_PACKET_LEN {
         return Err(WireError::Oversized {
@@ -275,7 +309,7 @@ pub fn decode(bytes: &[u8]) -> Result<Packet, WireError> {
     let (body, crc_in) = bytes.split_at_checked(expected - CRC_LEN).ok_or(short)?;
     let stored = u32::from_le_bytes(arr(crc_in, 0));
     let (head, payload) = body.split_at(PAYLOAD.min(body.len()));
-    let computed = crc32c::checksum_parts(head, payload);
+    let computed = engine.checksum_parts(head, payload);
     if stored != computed {
         return Err(WireError::BadCrc {
             expected: stored,

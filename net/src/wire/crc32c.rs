@@ -88,6 +88,79 @@ pub fn checksum_parts(head: &[u8], tail: &[u8]) -> u32 {
     !update_portable(update_portable(!0, head), tail)
 }
 
+/// How the codec computes a packet's CRC, chosen once per `encode` or `decode`
+/// call, so that the whole codec path is compiled for the hardware CRC and the
+/// CRC is inlined into it (no call, no second feature test).
+pub(crate) trait Engine: Copy {
+    /// CRC-32C of `head` followed by `tail`, as [`checksum_parts`].
+    fn checksum_parts(self, head: &[u8], tail: &[u8]) -> u32;
+}
+
+/// The slicing-by-8 tables, on any CPU.
+#[derive(Clone, Copy)]
+pub(crate) struct Portable;
+
+impl Engine for Portable {
+    #[inline(always)]
+    fn checksum_parts(self, head: &[u8], tail: &[u8]) -> u32 {
+        !update_portable(update_portable(!0, head), tail)
+    }
+}
+
+/// The SSE4.2 `crc32` instruction. A value of this type exists only on a CPU that
+/// has SSE4.2 ([`Sse42::detect`]): it is the proof that the instruction may run.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+pub(crate) struct Sse42(());
+
+#[cfg(target_arch = "x86_64")]
+impl Sse42 {
+    /// `Some` if and only if the CPU supports SSE4.2 (detected once, cached by `std`).
+    #[inline(always)]
+    pub(crate) fn detect() -> Option<Sse42> {
+        std::is_x86_feature_detected!("sse4.2").then_some(Sse42(()))
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Engine for Sse42 {
+    #[inline(always)]
+    fn checksum_parts(self, head: &[u8], tail: &[u8]) -> u32 {
+        // SAFETY: a `Sse42` value exists only if the CPU supports SSE4.2.
+        unsafe { !update_sse42(update_sse42(!0, head), tail) }
+    }
+}
+
+/// The state after feeding `bytes` to state `crc` with the `crc32` instruction:
+/// 8-byte words, then one 4-byte word if 4 or more bytes remain, then bytes.
+/// Inlined into callers compiled with SSE4.2 (where the intrinsics inline too).
+///
+/// # Safety
+/// The CPU must support SSE4.2.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn update_sse42(crc: u32, bytes: &[u8]) -> u32 {
+    use std::arch::x86_64::{_mm_crc32_u8, _mm_crc32_u32, _mm_crc32_u64};
+    let (words, rest) = bytes.as_chunks::<8>();
+    let mut c = crc as u64;
+    for w in words {
+        // SAFETY (all three intrinsics): the caller guarantees SSE4.2.
+        c = unsafe { _mm_crc32_u64(c, u64::from_le_bytes(*w)) };
+    }
+    let mut c = c as u32;
+    let rest = match rest.split_first_chunk::<4>() {
+        Some((w, r)) => {
+            c = unsafe { _mm_crc32_u32(c, u32::from_le_bytes(*w)) };
+            r
+        }
+        None => rest,
+    };
+    for &b in rest {
+        c = unsafe { _mm_crc32_u8(c, b) };
+    }
+    c
+}
+
 /// CRC-32C of `bytes` by slicing-by-8 tables, on any CPU.
 pub fn checksum_portable(bytes: &[u8]) -> u32 {
     !update_portable(!0, bytes)
@@ -146,28 +219,8 @@ pub fn checksum_bitwise(bytes: &[u8]) -> u32 {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "sse4.2")]
 unsafe fn checksum_sse42(head: &[u8], tail: &[u8]) -> u32 {
-    use std::arch::x86_64::{_mm_crc32_u8, _mm_crc32_u32, _mm_crc32_u64};
-    // A closure has this function's SSE4.2: the intrinsics are safe and inline.
-    let update = |crc: u32, bytes: &[u8]| -> u32 {
-        let (words, rest) = bytes.as_chunks::<8>();
-        let mut c = crc as u64;
-        for w in words {
-            c = _mm_crc32_u64(c, u64::from_le_bytes(*w));
-        }
-        let mut c = c as u32;
-        let rest = match rest.split_first_chunk::<4>() {
-            Some((w, r)) => {
-                c = _mm_crc32_u32(c, u32::from_le_bytes(*w));
-                r
-            }
-            None => rest,
-        };
-        for &b in rest {
-            c = _mm_crc32_u8(c, b);
-        }
-        c
-    };
-    !update(update(!0, head), tail)
+    // SAFETY: the caller guarantees SSE4.2.
+    unsafe { !update_sse42(update_sse42(!0, head), tail) }
 }
 
 #[cfg(test)]
