@@ -78,11 +78,25 @@ fn holding_last_sample_delivers_a_lost_stretch_twice_but_csm_does_not() {
 }
 
 /// Over the same kind of random links (delay ≤ 500 ms, jitter, 10–50 % iid or
-/// bursty loss, reordering, duplication) and broadband burst signals, holding the
-/// last sample drives S(k) below zero in most runs; replacing a lost sample by zero,
-/// the CSM and the wave integral never do.
+/// bursty loss, reordering, duplication) and broadband burst signals: replacing a
+/// missing sample by zero, the CSM and the wave integral keep S(k) ≥ −1e-9 at every
+/// tick; holding the last sample does not, and exactly when it must not.
+///
+/// When it must break: the hold channel and the zero-on-missing channel see the same
+/// deliveries (same links, seeds and packets) and differ only on ticks without a
+/// fresh sample (lost, late, or overtaken by a newer one), where the hold outputs
+/// the held value again. So at every tick S_hold(k) = S_zero(k) − H(k), with H(k)
+/// the energy (T/2)·|held|² the holds have output so far: energy that entered the
+/// channel once and left it again. S_zero(k) ≥ 0 is what the link has swallowed or
+/// holds in flight, so the hold breaks passivity exactly in the runs where the
+/// repeated energy H(k) outruns it at some tick. Asserted per run: the identity at
+/// every tick, H > 0 (the hold did repeat energy in every run), and min S_hold < 0
+/// if and only if H(k) > S_zero(k) at some tick, and then at the tick where
+/// H − S_zero is largest. (Of the 16 seeded runs here, 15 break; in the other one,
+/// seed 1001, little was lost (4.9 % and 0.03 % iid) and the packets that jitter
+/// made stale swallowed more energy than the holds repeated, at every tick.)
 #[test]
-fn holding_last_sample_breaks_passivity_under_random_loss() {
+fn holding_last_sample_breaks_passivity_exactly_when_the_repeats_outrun_what_was_lost() {
     let runs = 16;
     let mut broken = 0;
     for seed in 0..runs {
@@ -112,9 +126,6 @@ fn holding_last_sample_breaks_passivity_under_random_loss() {
             drain,
             seed,
         );
-        if hold.min_s < -1e-9 {
-            broken += 1;
-        }
         let (mut a, mut b) = signals();
         let zero = run_both_directions(
             Channel::Plain { hold: false },
@@ -129,6 +140,36 @@ fn holding_last_sample_breaks_passivity_under_random_loss() {
             "zero-on-loss S = {} ({links:?})",
             zero.min_s
         );
+        assert_eq!(zero.held_energy, 0.0);
+        // The identity S_hold = S_zero − H at every tick (rounding: sums of ~300 J).
+        let tol = 1e-9 * (1.0 + hold.energy_in);
+        let mut outrun = (f64::NEG_INFINITY, 0usize);
+        for (k, (&(s_hold, h), &(s_zero, _))) in hold.trace.iter().zip(&zero.trace).enumerate() {
+            assert!(
+                (s_hold - (s_zero - h)).abs() <= tol,
+                "seed {seed} tick {}: S_hold {s_hold} ≠ S_zero {s_zero} − H {h}",
+                k + 1
+            );
+            if h - s_zero > outrun.0 {
+                outrun = (h - s_zero, k);
+            }
+        }
+        assert!(
+            hold.held_energy > 0.0,
+            "seed {seed}: the hold never repeated energy ({links:?})"
+        );
+        let breaks = hold.min_s < -1e-9;
+        assert_eq!(
+            breaks,
+            outrun.0 > 1e-9,
+            "seed {seed}: min S_hold {} vs largest H − S_zero {} ({links:?})",
+            hold.min_s,
+            outrun.0
+        );
+        if breaks {
+            broken += 1;
+            assert!(hold.trace[outrun.1].0 < -1e-9, "seed {seed}");
+        }
         let (mut a, mut b) = signals();
         let csm = run_both_directions(
             Channel::Csm(CsmConfig::default()),
@@ -155,10 +196,8 @@ fn holding_last_sample_breaks_passivity_under_random_loss() {
         );
     }
     eprintln!("hold-last broke passivity in {broken} of {runs} runs");
-    assert!(
-        broken * 4 >= runs * 3,
-        "hold-last broke passivity in only {broken} of {runs} runs"
-    );
+    // Not vacuous: the criterion did fire (15 of these 16 seeds).
+    assert!(broken > 0, "hold-last broke passivity in no run");
 }
 
 #[test]

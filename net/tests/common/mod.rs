@@ -293,6 +293,8 @@ enum Ends {
         last: [f64; N],
         fresh: bool,
         hold: bool,
+        /// Energy (T/2)·|v|² output on ticks without a fresh sample (hold only).
+        held_energy: f64,
     },
 }
 
@@ -310,6 +312,7 @@ impl Ends {
                 last: [0.0; N],
                 fresh: false,
                 hold,
+                held_energy: 0.0,
             },
         }
     }
@@ -366,12 +369,27 @@ impl Ends {
             Ends::Csm(_, rx) => rx.pull(k),
             Ends::Wi(_, rx) => rx.tick(),
             Ends::Plain {
-                last, fresh, hold, ..
+                last,
+                fresh,
+                hold,
+                held_energy,
+                ..
             } => {
                 let out = if *fresh || *hold { *last } else { [0.0; N] };
+                if !*fresh && *hold {
+                    *held_energy += 0.5 * T * out.iter().map(|x| x * x).sum::<f64>();
+                }
                 *fresh = false;
                 out
             }
+        }
+    }
+
+    /// Plain hold only: energy output on ticks without a fresh sample, J.
+    fn held_energy(&self) -> f64 {
+        match self {
+            Ends::Plain { held_energy, .. } => *held_energy,
+            _ => 0.0,
         }
     }
 
@@ -391,7 +409,7 @@ impl Ends {
 }
 
 /// Result of a two-direction run.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct RunResult {
     /// Smallest S(k) seen.
     pub min_s: f64,
@@ -403,6 +421,11 @@ pub struct RunResult {
     pub energy_bound_held: bool,
     /// Energy put into the channel by both ends.
     pub energy_in: f64,
+    /// Plain hold only: energy both receivers output on ticks without a fresh
+    /// sample (the held value repeated), J; 0 for the other channels.
+    pub held_energy: f64,
+    /// Per tick k = 1, 2, …: (S(k), held energy so far H(k)).
+    pub trace: Vec<(f64, f64)>,
 }
 
 /// Runs `ticks` ticks of a channel in both directions over two links (seeded
@@ -426,6 +449,7 @@ pub fn run_both_directions(
     let mut buf = Vec::with_capacity(256);
     let mut rx_buf = [0u8; 256];
     let mut bound = true;
+    let mut trace = Vec::with_capacity((ticks + drain) as usize);
     for k in 1..=ticks + drain {
         let now = at(k);
         let (um, us) = if k <= ticks {
@@ -447,7 +471,8 @@ pub fn run_both_directions(
         let vm = back.output(k);
         pm.record(&um_in, &vm);
         ps.record(&us_in, &vs);
-        obs.observe(&pm, &ps);
+        let s = obs.observe(&pm, &ps);
+        trace.push((s, fwd.held_energy() + back.held_energy()));
         bound &= fwd.energy_bound_holds() && back.energy_bound_holds();
     }
     RunResult {
@@ -456,5 +481,7 @@ pub fn run_both_directions(
         final_s: obs.last(),
         energy_bound_held: bound,
         energy_in: pm.into_channel() + ps.into_channel(),
+        held_energy: fwd.held_energy() + back.held_energy(),
+        trace,
     }
 }
