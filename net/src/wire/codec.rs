@@ -48,26 +48,56 @@ fn put<const N: usize>(b: &mut [u8], at: usize, bytes: [u8; N]) {
     }
 }
 
+/// Bytes of a full 6-DOF array of 8-byte words.
+const BLOCK: usize = 8 * MAX_DOF;
+
+/// Reads `dof` 8-byte words from the start of `p`, converted by `f` (`zero`
+/// beyond). A 6-DOF array, the common case, is read as one fixed-size block: six
+/// unrolled loads, no per-word test; fewer DOFs word by word.
+#[inline(always)]
+fn read_words<T: Copy>(p: &[u8], dof: usize, zero: T, f: impl Fn([u8; 8]) -> T) -> [T; MAX_DOF] {
+    if dof == MAX_DOF
+        && let Some(block) = p.first_chunk::<BLOCK>()
+    {
+        return core::array::from_fn(|i| f(arr(block, 8 * i)));
+    }
+    let mut out = [zero; MAX_DOF];
+    let (words, _) = p.as_chunks::<8>();
+    for (slot, w) in out.iter_mut().zip(words.iter().take(dof)) {
+        *slot = f(*w);
+    }
+    out
+}
+
+/// Writes the first `dof` entries of `v`, converted by `f`, as 8-byte words to the
+/// start of `p` (a 6-DOF array as one fixed-size block, as [`read_words`]).
+#[inline(always)]
+fn write_words<T: Copy>(p: &mut [u8], v: &[T; MAX_DOF], dof: usize, f: impl Fn(T) -> [u8; 8]) {
+    if dof == MAX_DOF
+        && let Some(block) = p.first_chunk_mut::<BLOCK>()
+    {
+        for (i, x) in v.iter().enumerate() {
+            put(block, 8 * i, f(*x));
+        }
+        return;
+    }
+    let (chunks, _) = p.as_chunks_mut::<8>();
+    for (c, x) in chunks.iter_mut().zip(v.iter().take(dof)) {
+        *c = f(*x);
+    }
+}
+
 /// Reads `dof` little-endian i64 sums from the start of `p` (zeros beyond).
 #[inline(always)]
 fn read_sums(p: &[u8], dof: usize) -> [FixedSum; MAX_DOF] {
-    let mut out = [FixedSum(0); MAX_DOF];
-    let (words, _) = p.as_chunks::<8>();
-    for (slot, w) in out.iter_mut().zip(words.iter().take(dof)) {
-        *slot = FixedSum(i64::from_le_bytes(*w));
-    }
-    out
+    read_words(p, dof, FixedSum(0), |w| FixedSum(i64::from_le_bytes(w)))
 }
 
 /// Reads `dof` little-endian f64 values from the start of `p` (zeros beyond);
 /// `NonFinite` at the first NaN/∞.
 #[inline(always)]
 fn read_f64s(p: &[u8], dof: usize, field: &'static str) -> Result<[f64; MAX_DOF], WireError> {
-    let mut out = [0.0; MAX_DOF];
-    let (words, _) = p.as_chunks::<8>();
-    for (slot, w) in out.iter_mut().zip(words.iter().take(dof)) {
-        *slot = f64::from_le_bytes(*w);
-    }
+    let out = read_words(p, dof, 0.0, f64::from_le_bytes);
     check_finite(dof, &out, field)?;
     Ok(out)
 }
@@ -75,19 +105,13 @@ fn read_f64s(p: &[u8], dof: usize, field: &'static str) -> Result<[f64; MAX_DOF]
 /// Writes the first `dof` entries of `v` as little-endian words to the start of `p`.
 #[inline(always)]
 fn write_f64s(p: &mut [u8], v: &[f64; MAX_DOF], dof: usize) {
-    let (chunks, _) = p.as_chunks_mut::<8>();
-    for (c, x) in chunks.iter_mut().zip(v.iter().take(dof)) {
-        *c = x.to_le_bytes();
-    }
+    write_words(p, v, dof, f64::to_le_bytes);
 }
 
 /// Writes the first `dof` sums of `v` as little-endian words to the start of `p`.
 #[inline(always)]
 fn write_sums(p: &mut [u8], v: &[FixedSum; MAX_DOF], dof: usize) {
-    let (chunks, _) = p.as_chunks_mut::<8>();
-    for (c, x) in chunks.iter_mut().zip(v.iter().take(dof)) {
-        *c = x.0.to_le_bytes();
-    }
+    write_words(p, v, dof, |x| x.0.to_le_bytes());
 }
 
 /// `NonFinite` at the first NaN/∞ among the first `dof` entries of `v`. The common
@@ -382,4 +406,77 @@ fn decode_with<C: Engine>(engine: C, bytes: &[u8]) -> Result<Packet, WireError> 
         },
         payload,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One packet of every kind for `dof` DOFs, with distinct values per entry.
+    fn packets(dof: u8) -> [Packet; 8] {
+        let f: [f64; MAX_DOF] = core::array::from_fn(|i| i as f64 * 1.25 - 3.0);
+        let s: [FixedSum; MAX_DOF] = core::array::from_fn(|i| FixedSum(i as i64 * -7 + 3));
+        let header = Header {
+            flags: Flags {
+                clutch: true,
+                button: false,
+                estop: true,
+            },
+            dof,
+            session: 9,
+            index: 10,
+            sent_us: 11,
+            echo: Some(Echo {
+                index: 12,
+                held_us: 13,
+            }),
+        };
+        let mut masked_f = f;
+        let mut masked_s = s;
+        masked_f[dof as usize..].fill(0.0);
+        masked_s[dof as usize..].fill(FixedSum(0));
+        [
+            Payload::Sample {
+                quantity: Quantity::Force,
+                values: masked_f,
+            },
+            Payload::Wave(masked_f),
+            Payload::CsmSums(masked_s),
+            Payload::WaveIntegral {
+                u: masked_s,
+                e: masked_s,
+            },
+            Payload::Tdpa {
+                value: masked_f,
+                energy: 2.5,
+            },
+            Payload::Heartbeat,
+            Payload::EStop(EStopReason::LIMIT),
+            Payload::Hello(Hello {
+                scheme: 1,
+                protocol: 2,
+                params_hash: 3,
+            }),
+        ]
+        .map(|payload| Packet { header, payload })
+    }
+
+    #[test]
+    fn portable_and_dispatched_codec_paths_give_the_same_bytes_and_packets() {
+        for dof in 1..=MAX_DOF as u8 {
+            for p in packets(dof) {
+                let mut a = [0u8; MAX_PACKET_LEN];
+                let mut b = [0u8; MAX_PACKET_LEN];
+                let n = encode(&p, &mut a).unwrap();
+                let m = encode_with(crc32c::Portable, &p, &mut b).unwrap();
+                assert_eq!(a[..n], b[..m], "{:?} dof {dof}", p.kind());
+                assert_eq!(decode_with(crc32c::Portable, &a[..n]), Ok(p));
+                assert_eq!(decode(&b[..m]), Ok(p));
+                // A flipped payload or CRC bit fails on both paths alike.
+                a[n - 1] ^= 0x10;
+                assert_eq!(decode_with(crc32c::Portable, &a[..n]), decode(&a[..n]));
+                assert!(matches!(decode(&a[..n]), Err(WireError::BadCrc { .. })));
+            }
+        }
+    }
 }
