@@ -17,13 +17,22 @@
 //! identical results:
 //! - portable slicing-by-8 (eight 256-entry tables, 8 KiB, eight bytes per step),
 //! - on x86-64 with SSE4.2 (detected at run time, then cached by `std`), the `crc32`
-//!   instruction, eight bytes per instruction: 27 ns for 140 bytes against 83 ns for
-//!   the portable path on the project machine (see `BENCHMARKS.md`).
+//!   instruction, eight bytes per instruction, the last 4 bytes of a part in one
+//!   more: 24 ns for 140 bytes against 83 ns for the portable path on the project
+//!   machine (see `BENCHMARKS.md`).
+//!
+//! The codec does not call [`checksum`]: it picks an `Engine` once per `encode` or
+//! `decode` call (a value of the SSE4.2 engine proves the feature), so that the whole codec path
+//! is compiled with SSE4.2 and the `crc32` steps are inline in it; and it feeds the
+//! header and the payload as two parts ([`checksum_parts`]), so that every word
+//! the CRC loads is one the encoder stored whole.
 //!
 //! Not done: running three `crc32` streams in parallel and joining them with a
 //! carry-less multiplication. It was tried and was slower on the project machine
 //! (AMD Zen 1, where `crc32` has a throughput of one per three cycles, equal to its
-//! latency, so there is no parallelism to win on packets of at most 140 bytes).
+//! latency, so there is no parallelism to win on packets of at most 140 bytes;
+//! two and three independent `crc32` chains measured 1.8× and 2.6× the time of
+//! one).
 
 /// The reflected Castagnoli polynomial (0x1EDC6F41 bit-reversed).
 pub const POLY_REFLECTED: u32 = 0x82F6_3B78;
