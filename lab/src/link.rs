@@ -343,6 +343,32 @@ mod tests {
     }
 
     #[test]
+    fn tdpa_value_and_port_energy_arrive_intact_over_the_wire() {
+        let mut emu = EmulatedChannel::new(
+            constant_delay(4.0),
+            7,
+            1e-3,
+            ChannelKind::Plain,
+            PlainPayload::Tdpa,
+            CsmConfig::default(),
+            WaveIntegralConfig::default(),
+        )
+        .unwrap();
+        let mut line = DelayLine::new(4);
+        for k in 0..50u64 {
+            let s = Sample {
+                value: core::array::from_fn(|i| k as f64 - i as f64 * 0.25),
+                energy: 0.125 * k as f64,
+                ..Sample::default()
+            };
+            let a = emu.transmit(k, &s).map(|s| (s.value, s.energy));
+            let b = line.transmit(k, &s).map(|s| (s.value, s.energy));
+            assert_eq!(a, b, "tick {k}");
+        }
+        assert_eq!(emu.rejected(), 0);
+    }
+
+    #[test]
     fn csm_over_a_lossless_link_keeps_the_integral() {
         let mut ch = EmulatedChannel::new(
             constant_delay(3.0),
