@@ -188,3 +188,187 @@ proptest::proptest! {
         }
     }
 }
+
+/// Result of a 1-DOF free-motion run.
+struct Free {
+    /// |x_md − x_sd| at the end (cm): the slave command's drift from the master's
+    /// delayed position, the observer's own `drift`.
+    drift: f64,
+    /// |x_m(t − T_d) − x_s| at the end (cm): the drift by position.
+    position_gap: f64,
+    /// Worst E_out − E_in,remote over both ports and all ticks (J; ≤ 0: passive).
+    worst_overdraw: f64,
+    /// min over ticks of the two-port energy E(k) (J).
+    min_energy: f64,
+    /// Net energy the drift correction let out (J; < 0 when it absorbed more).
+    correction_energy: f64,
+}
+
+/// Free motion, 1 DOF (x), 100 ms one-way delay: the hand (3 N/cm, 0.1 N·s/cm)
+/// moves a 0.5 kg handle 3 cm out and back twice in 8 s (a 0.25 Hz cosine) and
+/// holds for 7 s; a 2 kg slave with viscous friction (2 N·s/m) under the PI of
+/// table 4.2. With the delay the slave's outflow at the start of each stroke comes
+/// before the master's matching input arrives, so the passivity controller bends
+/// v_sd and the command drifts from the master's delayed position.
+fn free_motion(compensate: bool) -> Free {
+    let delay = 100;
+    let (m_m, k_h, c_h) = (0.005, 3.0, 0.1);
+    let (m_s, c_s) = (0.02, 0.02);
+    let mut fwd = DelayLine::new(delay);
+    let mut back = DelayLine::new(delay);
+    let mut pi = VelocityPi::new(&[30.0; 6], &[0.3; 6], DT);
+    let mut pm = PassivityMaster::new(DT, 1e-6, 100.0);
+    let mut ps = PassivitySlave::new(DT, 1e-6, 100.0);
+    if compensate {
+        ps = ps
+            .with_drift_compensation(3.0, 0.1)
+            .with_rotation_first(true);
+    }
+    let (mut xm, mut vm, mut xs, mut vs) = (0.0_f64, 0.0_f64, 0.0_f64, 0.0_f64);
+    let mut history = vec![0.0_f64; delay + 1];
+    let mut to_master = Sample::default();
+    let (mut energy, mut min_energy, mut worst) = (0.0_f64, 0.0_f64, f64::NEG_INFINITY);
+    let n = 15_000u64;
+    for tick in 0..n {
+        let t = tick as f64 * DT;
+        let rx = back.transmit(tick, &to_master);
+        let f_md = x6(rx.map_or(0.0, |s| s.value[0]));
+        let f_m = pm.step(&f_md, &x6(vm), rx.map(|s| s.energy));
+        let mut s = Sample::default();
+        s.value[0] = vm;
+        s.energy = pm.e_in;
+        let p_in = f_m[0] * vm;
+        let x_ref = if t < 8.0 {
+            1.5 * (1.0 - (2.0 * std::f64::consts::PI * 0.25 * t).cos())
+        } else {
+            0.0
+        };
+        let f_h = k_h * (x_ref - xm) - c_h * vm;
+        vm += DT * (f_h - f_m[0]) / m_m;
+        xm += DT * vm;
+        history[(tick as usize) % (delay + 1)] = xm;
+        let rx = fwd.transmit(tick, &s);
+        let v_md = x6(rx.map_or(0.0, |s| s.value[0]));
+        let f_s = pi.peek(&v_md, &x6(vs));
+        let v_sd = ps.step(&f_s, &v_md, rx.map(|s| s.energy));
+        pi.commit(&v_sd, &x6(vs));
+        let p_out = f_s[0] * v_sd[0];
+        to_master = Sample::default();
+        to_master.value[0] = f_s[0];
+        to_master.energy = ps.e_in;
+        vs += DT * (f_s[0] - c_s * vs) / m_s;
+        xs += DT * vs;
+        energy += 0.01 * DT * (p_in - p_out);
+        min_energy = min_energy.min(energy);
+        worst = worst
+            .max(ps.e_out - ps.remote_in)
+            .max(pm.e_out - pm.remote_in);
+    }
+    // x_m one delay ago (the master's position as the slave can know it).
+    let xm_delayed = history[((n as usize) - delay) % (delay + 1)];
+    Free {
+        drift: ps.drift[0].abs(),
+        position_gap: (xm_delayed - xs).abs(),
+        worst_overdraw: worst,
+        min_energy,
+        correction_energy: ps.correction_energy,
+    }
+}
+
+#[test]
+fn drift_compensation_shrinks_the_free_motion_drift_and_never_overdraws_the_budget() {
+    let plain = free_motion(false);
+    let comp = free_motion(true);
+    eprintln!(
+        "plain: drift {:.4} cm, gap {:.4} cm, worst overdraw {:.2e} J, min E {:.2e} J",
+        plain.drift, plain.position_gap, plain.worst_overdraw, plain.min_energy
+    );
+    eprintln!(
+        "compensated: drift {:.4} cm, gap {:.4} cm, worst overdraw {:.2e} J, min E {:.2e} J, correction {:.3e} J",
+        comp.drift, comp.position_gap, comp.worst_overdraw, comp.min_energy, comp.correction_energy
+    );
+    // Without compensation the passivity controller leaves a steady drift.
+    assert!(plain.drift > 0.05, "plain drift {} cm", plain.drift);
+    assert!(
+        plain.position_gap > 0.05,
+        "plain gap {} cm",
+        plain.position_gap
+    );
+    // With it the drift (and the slave's actual gap) shrinks at least fourfold.
+    assert!(
+        comp.drift < 0.25 * plain.drift,
+        "drift {} vs {} cm",
+        comp.drift,
+        plain.drift
+    );
+    assert!(
+        comp.position_gap < 0.25 * plain.position_gap,
+        "gap {} vs {} cm",
+        comp.position_gap,
+        plain.position_gap
+    );
+    // The correction acted (here it absorbed more than it emitted: it mostly slowed
+    // the slave's overshoot), and never beyond the budget: at every tick
+    // E_out ≤ E_in,remote at both ports, so E(k) ≥ 0.
+    assert!(comp.correction_energy != 0.0, "{}", comp.correction_energy);
+    assert!(
+        comp.worst_overdraw <= 1e-12,
+        "overdraw {} J",
+        comp.worst_overdraw
+    );
+    assert!(comp.min_energy >= -1e-9, "min E {} J", comp.min_energy);
+}
+
+proptest::proptest! {
+    /// With the drift compensation (any gain, any share, orientation cut on or off)
+    /// every port still never lets out more than entered at the other side, and the
+    /// two-port's energy E(k) stays ≥ 0 at every tick, whatever the port signals.
+    #[test]
+    fn drift_compensated_ports_never_overdraw_their_budget(
+        seed in 0u64..1_000,
+        delay in 1usize..300,
+        gain in 0.0f64..2_000.0,
+        fraction in 0.0f64..1.0,
+        rotation_first in proptest::bool::ANY,
+        f_scale in 0.1f64..500.0,
+        v_scale in 1e-4f64..50.0,
+    ) {
+        let mut rng = teleop_core::rng::Rng::new(seed);
+        let mut fwd = DelayLine::new(delay);
+        let mut back = DelayLine::new(delay);
+        let mut pm = PassivityMaster::new(DT, 1e-6, 100.0);
+        let mut ps = PassivitySlave::new(DT, 1e-6, 100.0)
+            .with_drift_compensation(gain, fraction)
+            .with_rotation_first(rotation_first);
+        let mut to_master = Sample::default();
+        let mut energy = 0.0_f64;
+        let w = teleop_core::energy::SI_POWER_WEIGHTS;
+        for tick in 0..2_000u64 {
+            let rx = back.transmit(tick, &to_master);
+            let f_md = rx.map_or(Vector6::zeros(), |s| Vector6::from_column_slice(&s.value));
+            let v_m = Vector6::from_fn(|_, _| v_scale * rng.normal());
+            let f_m = pm.step(&f_md, &v_m, rx.map(|s| s.energy));
+            let s = Sample {
+                value: v_m.into(),
+                energy: pm.e_in,
+                ..Sample::default()
+            };
+            let rx = fwd.transmit(tick, &s);
+            let v_md = rx.map_or(Vector6::zeros(), |s| Vector6::from_column_slice(&s.value));
+            let f_s = Vector6::from_fn(|_, _| f_scale * rng.normal());
+            let v_sd = ps.step(&f_s, &v_md, rx.map(|s| s.energy));
+            proptest::prop_assert!(v_sd.iter().all(|x| x.is_finite()));
+            to_master = Sample {
+                value: f_s.into(),
+                energy: ps.e_in,
+                ..Sample::default()
+            };
+            let p: f64 = (0..6).map(|i| w[i] * (f_m[i] * v_m[i] - f_s[i] * v_sd[i])).sum();
+            energy += DT * p;
+            let scale = 1e-9 * (1.0 + pm.e_in + ps.e_in);
+            proptest::prop_assert!(energy >= -scale, "tick {tick}: E = {energy} J");
+            proptest::prop_assert!(ps.e_out <= ps.remote_in + scale, "tick {tick}: slave overdraw");
+            proptest::prop_assert!(pm.e_out <= pm.remote_in + scale, "tick {tick}: master overdraw");
+        }
+    }
+}

@@ -581,4 +581,58 @@ mod tests {
         let l = locate_key(Path::new("f.toml"), s, "output.decimate_hz");
         assert_eq!(l.line, 0);
     }
+
+    const TDPA: &str = "name = \"t\"\nduration_s = 1.0\n\n[scheme]\nkind = \"tdpa\"\ndrift_gain = 3.0\ndrift_fraction = 0.1\nrotation_first = true\n";
+
+    fn tdpa_error(text: &str) -> (Location, String) {
+        let file = Path::new("scenarios/t.toml");
+        let e = Scenario::from_toml(file, text)
+            .and_then(|s| s.validate(file, text).map(|()| s))
+            .expect_err("refused");
+        (e.location().expect("located").clone(), e.to_string())
+    }
+
+    #[test]
+    fn tdpa_drift_keys_are_accepted() {
+        let file = Path::new("scenarios/t.toml");
+        let s = Scenario::from_toml(file, TDPA).expect("parses");
+        s.validate(file, TDPA).expect("valid");
+        match &s.scheme {
+            teleop_core::scheme::SchemeConfig::Tdpa(c) => {
+                assert_eq!(
+                    (c.drift_gain, c.drift_fraction, c.rotation_first),
+                    (3.0, 0.1, true)
+                );
+            }
+            other => panic!("not tdpa: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn tdpa_drift_keys_refuse_impossible_value_wrong_type_and_typo_with_line_and_key() {
+        let (loc, msg) = tdpa_error(&TDPA.replace("drift_fraction = 0.1", "drift_fraction = 1.5"));
+        assert_eq!(
+            (loc.line, loc.key.as_str()),
+            (7, "scheme.drift_fraction"),
+            "{msg}"
+        );
+        assert!(
+            msg.contains("scenarios/t.toml:7:") && msg.contains("1.5"),
+            "{msg}"
+        );
+        let (loc, msg) = tdpa_error(&TDPA.replace("drift_gain = 3.0", "drift_gain = -1.0"));
+        assert_eq!(
+            (loc.line, loc.key.as_str()),
+            (6, "scheme.drift_gain"),
+            "{msg}"
+        );
+        let (loc, msg) = tdpa_error(&TDPA.replace("drift_gain = 3.0", "drift_gain = \"fast\""));
+        assert_eq!(loc.line, 6, "{msg}");
+        assert!(loc.key.starts_with("scheme"), "{msg}");
+        assert!(msg.contains("scenarios/t.toml:6:"), "{msg}");
+        let (loc, msg) = tdpa_error(&TDPA.replace("drift_gain = 3.0", "drift_gian = 3.0"));
+        assert!(msg.contains("drift_gian"), "{msg}");
+        assert!(loc.line == 4 || loc.line == 6, "{msg}");
+        assert!(loc.key.starts_with("scheme"), "{msg}");
+    }
 }

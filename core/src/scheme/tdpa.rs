@@ -61,6 +61,17 @@ pub struct TdpaConfig {
     pub alpha_max: f64,
     /// Cap on the slave admittance β (cm/(N·s)) [100].
     pub beta_max: f64,
+    /// Drift compensation gain k_dc (1/s): the slave's correction velocity is
+    /// k_dc·d, d = ∫(v_md − v_sd) the drift of its command from the master's delayed
+    /// position; 0 turns the compensation off; used as min(k_dc, 1/T) [3].
+    pub drift_gain: f64,
+    /// Share ρ of the surplus energy the drift correction may spend in one tick, in
+    /// (0, 1] [0.1].
+    pub drift_fraction: f64,
+    /// When the slave port would emit more than its budget, cut the orientation
+    /// rows' outflow first (down to zero at most) before the admittance β bends all
+    /// six rows [true].
+    pub rotation_first: bool,
 }
 
 impl Default for TdpaConfig {
@@ -72,6 +83,9 @@ impl Default for TdpaConfig {
             f2_floor: 1e-6,
             alpha_max: 100.0,
             beta_max: 100.0,
+            drift_gain: 3.0,
+            drift_fraction: 0.1,
+            rotation_first: true,
         }
     }
 }
@@ -84,7 +98,19 @@ impl TdpaConfig {
         check_all("tdpa.v2_floor", &[self.v2_floor], positive, "positive")?;
         check_all("tdpa.f2_floor", &[self.f2_floor], positive, "positive")?;
         check_all("tdpa.alpha_max", &[self.alpha_max], positive, "positive")?;
-        check_all("tdpa.beta_max", &[self.beta_max], positive, "positive")
+        check_all("tdpa.beta_max", &[self.beta_max], positive, "positive")?;
+        check_all(
+            "tdpa.drift_gain",
+            &[self.drift_gain],
+            nonneg,
+            "finite and ≥ 0",
+        )?;
+        check_all(
+            "tdpa.drift_fraction",
+            &[self.drift_fraction],
+            |v| v.is_finite() && v > 0.0 && v <= 1.0,
+            "in (0, 1]",
+        )
     }
 }
 
@@ -120,7 +146,12 @@ fn gain(w: f64, p_out: f64, n2: f64, dt: f64, floor: f64, cap: f64) -> f64 {
 }
 
 fn wdot(a: &Vector6<f64>, b: &Vector6<f64>) -> f64 {
-    (0..6).map(|i| SI_POWER_WEIGHTS[i] * a[i] * b[i]).sum()
+    wdot_rows(a, b, 0..6)
+}
+
+/// The weighted product over the rows `rows` only (0..3 translation, 3..6 orientation).
+fn wdot_rows(a: &Vector6<f64>, b: &Vector6<f64>, rows: std::ops::Range<usize>) -> f64 {
+    rows.map(|i| SI_POWER_WEIGHTS[i] * a[i] * b[i]).sum()
 }
 
 /// Passivity observer and controller at the master port (impedance type: adds
@@ -185,34 +216,102 @@ impl PassivityMaster {
 }
 
 /// Passivity observer and controller at the slave port (admittance type: bends
-/// the velocity command by −β F_s). Pure; energies in J.
+/// the velocity command by −β F_s), with the drift compensation. Pure; energies in J.
+///
+/// Drift compensation (passivity notes §4: "compensate with surplus energy"). The
+/// slave integrates what it received and what it commanded, so it knows the drift
+/// of its command x_sd = ∫v_sd from the master's delayed position x_md = ∫v_md:
+/// d = ∫(v_md − v_sd) (cm, rad), exactly what the controller's −βF_s (and lost
+/// samples read as zero) took away. Per tick, with budget B = E_in^M,remote − E_out
+/// (J, before this tick) and the flow claimed ahead of the correction
+/// p_0 = F_s·v_md (the translation rows only when `rotation_first`):
+///
+/// ```text
+/// W = B − T max(p_0, 0)                          surplus left for the correction
+/// W > 0:  c = k_dc d;  p_c = F_s·c
+///         s = min(1, ρ W / (T p_c)) if p_c > 0, else 1
+///         v = v_md + s c                         (T s p_c ≤ ρ W: at most a share ρ)
+/// rotation_first and T F_s·v > B: cut the orientation rows by γ F_r,
+///         γ = min(F_s·v − B/T, F_r·v_r) / |F_r|²  (only while F_r·v_r > 0)
+/// book P = F_s·v (P > 0: E_out += T P, else E_in −= T P); W = E_in^M,remote − E_out
+/// W < 0:  β as before on all rows:  v_sd = v − β F_s,  E_out −= β |F_s|² T
+/// d += T (v_md − v_sd)
+/// ```
+///
+/// The correction's energy is part of the port power F_s·v_sd that the observer
+/// books, so E_out ≤ E_in^M,remote holds at every tick by the same argument as
+/// without it. The orientation cut moves each orientation row by no more than its
+/// velocity (|γ F_r| ≤ F_r·v_r/|F_r| ≤ |v_r|), so it needs no cap. Without the cut
+/// the master's encoder-quantized orientation rates, amplified by the orientation
+/// PI, claim the whole budget every tick and β bends the translation too: the drift
+/// then never finds a surplus to be corrected with.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PassivitySlave {
     dt: f64,
     floor: f64,
     cap: f64,
+    drift_gain: f64,
+    drift_fraction: f64,
+    rotation_first: bool,
     /// Energy that entered the channel here (J, non-decreasing).
     pub e_in: f64,
     /// Energy that left the channel here (J, net of what the controller dissipated).
     pub e_out: f64,
     /// The master's input energy as last received (J).
     pub remote_in: f64,
-    /// Total dissipated by the controller (J).
+    /// Total dissipated by the controller (J), the orientation cut included.
     pub dissipated: f64,
+    /// Drift d = ∫(v_md − v_sd) of the slave's command from the master's delayed
+    /// position since the last reset (cm, rad).
+    pub drift: Vector6<f64>,
+    /// Net energy the drift correction let out of the channel so far (J; negative
+    /// when its corrections absorbed more than they emitted).
+    pub correction_energy: f64,
 }
 
 impl PassivitySlave {
-    /// At period `dt` (s) with floor ε_F and cap β_max.
+    /// At period `dt` (s) with floor ε_F and cap β_max; no drift compensation and no
+    /// orientation cut (the plain controller of passivity notes §4).
     pub fn new(dt: f64, f2_floor: f64, beta_max: f64) -> Self {
         PassivitySlave {
             dt,
             floor: f2_floor,
             cap: beta_max,
+            drift_gain: 0.0,
+            drift_fraction: 1.0,
+            rotation_first: false,
             e_in: 0.0,
             e_out: 0.0,
             remote_in: 0.0,
             dissipated: 0.0,
+            drift: Vector6::zeros(),
+            correction_energy: 0.0,
         }
+    }
+
+    /// With drift compensation of gain `gain` (1/s, used as min(gain, 1/T); 0 or a
+    /// non-finite value turns it off) spending at most the share `fraction` (clamped
+    /// to [0, 1]) of the surplus per tick.
+    pub fn with_drift_compensation(mut self, gain: f64, fraction: f64) -> Self {
+        let gain = if gain.is_finite() { gain.max(0.0) } else { 0.0 };
+        self.drift_gain = gain.min(1.0 / self.dt);
+        self.drift_fraction = if fraction.is_finite() {
+            fraction.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        self
+    }
+
+    /// With (or without) the orientation rows' outflow cut first.
+    pub fn with_rotation_first(mut self, on: bool) -> Self {
+        self.rotation_first = on;
+        self
+    }
+
+    /// Zeroes the drift (start of following: the command is re-anchored).
+    pub fn reset_drift(&mut self) {
+        self.drift = Vector6::zeros();
     }
 
     /// One tick: the slave force `f_s`, the velocity `v_md` arriving from the
@@ -226,12 +325,51 @@ impl PassivitySlave {
         if let Some(e) = remote_in.filter(|e| e.is_finite()) {
             self.remote_in = self.remote_in.max(e);
         }
-        let p = wdot(f_s, v_md);
+        let budget = self.remote_in - self.e_out;
+        let mut v = *v_md;
+        let mut correction = 0.0;
+        if self.drift_gain > 0.0 && budget > 0.0 {
+            let p0 = if self.rotation_first {
+                wdot_rows(f_s, v_md, 0..3)
+            } else {
+                wdot(f_s, v_md)
+            };
+            let surplus = budget - self.dt * p0.max(0.0);
+            if surplus > 0.0 {
+                let c = self.drift * self.drift_gain;
+                let p_c = wdot(f_s, &c);
+                let s = if p_c > 0.0 {
+                    (self.drift_fraction * surplus / (self.dt * p_c)).min(1.0)
+                } else {
+                    1.0
+                };
+                if s.is_finite() && c.iter().all(|x| x.is_finite()) {
+                    v += c * s;
+                    correction = self.dt * s * p_c;
+                }
+            }
+        }
+        if self.rotation_first {
+            let excess = wdot(f_s, &v) - budget / self.dt;
+            let p_r = wdot_rows(f_s, &v, 3..6);
+            let f2_r = wdot_rows(f_s, f_s, 3..6);
+            if excess > 0.0 && p_r > 0.0 && f2_r > 0.0 {
+                let g = excess.min(p_r) / f2_r;
+                if g.is_finite() {
+                    for i in 3..6 {
+                        v[i] -= g * f_s[i];
+                    }
+                    self.dissipated += self.dt * g * f2_r;
+                }
+            }
+        }
+        let p = wdot(f_s, &v);
         if p > 0.0 {
             self.e_out += self.dt * p;
         } else {
             self.e_in -= self.dt * p;
         }
+        self.correction_energy += correction;
         let w = self.remote_in - self.e_out;
         if w < 0.0 {
             let f2 = wdot(f_s, f_s);
@@ -239,9 +377,10 @@ impl PassivitySlave {
             let d = beta * f2 * self.dt;
             self.e_out -= d;
             self.dissipated += d;
-            return v_md - f_s * beta;
+            v -= f_s * beta;
         }
-        *v_md
+        self.drift += (v_md - v) * self.dt;
+        v
     }
 }
 
@@ -300,7 +439,9 @@ impl TdpaSlave {
     pub fn new(cfg: &TdpaConfig, dt: f64) -> Self {
         TdpaSlave {
             pi: VelocityPi::new(&cfg.ki, &cfg.kpi, dt),
-            pc: PassivitySlave::new(dt, cfg.f2_floor, cfg.beta_max),
+            pc: PassivitySlave::new(dt, cfg.f2_floor, cfg.beta_max)
+                .with_drift_compensation(cfg.drift_gain, cfg.drift_fraction)
+                .with_rotation_first(cfg.rotation_first),
         }
     }
 
@@ -321,7 +462,9 @@ impl SlaveLaw for TdpaSlave {
         let v_md = rx.map_or(Vector6::zeros(), |s| Vector6::from_column_slice(&s.value));
         let remote = rx.map(|s| s.energy);
         if !following {
-            // Keep the observer's books (no power flows), send no force.
+            // Keep the observer's books (no power flows), send no force; the
+            // command is re-anchored when following resumes, so is the drift.
+            self.pc.reset_drift();
             self.pc.step(&Vector6::zeros(), &Vector6::zeros(), remote);
             return SlaveOut {
                 energy: self.pc.e_in,
@@ -332,6 +475,7 @@ impl SlaveLaw for TdpaSlave {
         }
         if started {
             self.pi.reset();
+            self.pc.reset_drift();
         }
         let f_s = self.pi.peek(&v_md, &ctx.xdot);
         let v_sd = self.pc.step(&f_s, &v_md, remote);
