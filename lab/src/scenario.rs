@@ -267,6 +267,11 @@ impl Scenario {
             let key = span
                 .map(|s| key_path_at(source, s.start))
                 .unwrap_or_default();
+            if key == "scheme"
+                && let Some(inner) = scheme_error(file, source)
+            {
+                return inner;
+            }
             let message = e.message().lines().next().unwrap_or("").trim().to_string();
             LabError::Parse {
                 location: Location {
@@ -459,6 +464,64 @@ impl Scenario {
     }
 }
 
+/// `[scheme]` is an internally tagged enum (`kind` beside the scheme's fields), so
+/// the parser reports errors inside it at the table, without the field. This
+/// re-reads the table's entries but `kind` as the named scheme's configuration, in
+/// a copy of `source` where everything else is blanked (byte offsets kept), so the
+/// error gets the field's line, column and key (`scheme.drift_gain`).
+fn scheme_error(file: &Path, source: &str) -> Option<LabError> {
+    use teleop_core::scheme::{kfb, peb, tdpa, wave};
+    fn probe<T: serde::de::DeserializeOwned>(text: &str) -> Option<toml::de::Error> {
+        toml::from_str::<T>(text).err()
+    }
+    let doc = DeTable::parse(source).ok()?;
+    let (_, table) = doc
+        .get_ref()
+        .iter()
+        .find(|(k, _)| k.get_ref() == "scheme")?;
+    let table = table.get_ref().as_table()?;
+    let mut kind = None;
+    let mut text: Vec<u8> = source
+        .bytes()
+        .map(|b| if b == b'\n' { b } else { b' ' })
+        .collect();
+    for (k, v) in table.iter() {
+        if k.get_ref() == "kind" {
+            kind = v.get_ref().as_str().map(str::to_string);
+            continue;
+        }
+        let range = k.span().start..v.span().end;
+        let original = source.as_bytes().get(range.clone())?;
+        text.get_mut(range)?.copy_from_slice(original);
+    }
+    let text = String::from_utf8(text).ok()?;
+    let e = match kind.as_deref()? {
+        "kfb" => probe::<kfb::KfbConfig>(&text),
+        "peb" => probe::<peb::PebConfig>(&text),
+        "wave" => probe::<wave::WaveConfig>(&text),
+        "wave_matrix" => probe::<wave::WaveMatrixConfig>(&text),
+        "tdpa" => probe::<tdpa::TdpaConfig>(&text),
+        _ => None,
+    }?;
+    let span = e.span()?;
+    let (line, column) = line_column(source, span.start);
+    let inner = key_path_at(&text, span.start);
+    let key = if inner.is_empty() {
+        "scheme".to_string()
+    } else {
+        format!("scheme.{inner}")
+    };
+    Some(LabError::Parse {
+        location: Location {
+            file: file.to_path_buf(),
+            line,
+            column,
+            key,
+        },
+        message: e.message().lines().next().unwrap_or("").trim().to_string(),
+    })
+}
+
 /// 1-based line and column (in characters) of byte offset `at` in `source`.
 pub fn line_column(source: &str, at: usize) -> (usize, usize) {
     let at = at.min(source.len());
@@ -582,7 +645,7 @@ mod tests {
         assert_eq!(l.line, 0);
     }
 
-    const TDPA: &str = "name = \"t\"\nduration_s = 1.0\n\n[scheme]\nkind = \"tdpa\"\ndrift_gain = 3.0\ndrift_fraction = 0.1\nrotation_first = true\n";
+    const TDPA: &str = "name = \"t\"\nduration_s = 2.0\n\n[scheme]\nkind = \"tdpa\"\ndrift_gain = 3.0\ndrift_fraction = 0.1\nrotation_first = true\n";
 
     fn tdpa_error(text: &str) -> (Location, String) {
         let file = Path::new("scenarios/t.toml");
@@ -627,12 +690,27 @@ mod tests {
             "{msg}"
         );
         let (loc, msg) = tdpa_error(&TDPA.replace("drift_gain = 3.0", "drift_gain = \"fast\""));
-        assert_eq!(loc.line, 6, "{msg}");
-        assert!(loc.key.starts_with("scheme"), "{msg}");
-        assert!(msg.contains("scenarios/t.toml:6:"), "{msg}");
+        assert_eq!(
+            (loc.line, loc.key.as_str()),
+            (6, "scheme.drift_gain"),
+            "{msg}"
+        );
+        assert!(
+            msg.contains("scenarios/t.toml:6:") && msg.contains("fast"),
+            "{msg}"
+        );
+        let (loc, msg) = tdpa_error(&TDPA.replace("rotation_first = true", "rotation_first = 1"));
+        assert_eq!(
+            (loc.line, loc.key.as_str()),
+            (8, "scheme.rotation_first"),
+            "{msg}"
+        );
         let (loc, msg) = tdpa_error(&TDPA.replace("drift_gain = 3.0", "drift_gian = 3.0"));
+        assert_eq!(
+            (loc.line, loc.key.as_str()),
+            (6, "scheme.drift_gian"),
+            "{msg}"
+        );
         assert!(msg.contains("drift_gian"), "{msg}");
-        assert!(loc.line == 4 || loc.line == 6, "{msg}");
-        assert!(loc.key.starts_with("scheme"), "{msg}");
     }
 }

@@ -194,29 +194,144 @@ fn waves_stay_passive_at_50ms_and_peb_generates_energy_at_200ms_where_waves_do_n
     assert!(wave.stable);
 }
 
-/// Test 6 (passivity notes §4): TDPA keeps the stiff wall at 200 ms bounded where
-/// PEB diverges, and its ports' E(k) never goes below zero (to rounding): the
-/// passivity controller's gain is never capped below what stops the port's
-/// outflow (see `tdpa::gain`). In this 6-DOF run the price is TDPA's known position
-/// drift: energy-starved, the slave stops about 0.1 cm short of the wall while the
-/// master presses 1.5 cm in, so the contact itself is shown by the 1-DOF test
-/// `core/tests/scheme_tdpa.rs`.
+/// Longest run of consecutive recorded rows in contact, as a duration (s).
+fn longest_contact_s(rec: &Recording) -> f64 {
+    let (mut best, mut run, mut start) = (0.0_f64, false, 0.0_f64);
+    for r in &rec.rows {
+        if r.contact && !run {
+            start = r.t;
+        }
+        run = r.contact;
+        if run {
+            best = best.max(r.t - start);
+        }
+    }
+    best
+}
+
+/// Test 6 (passivity notes §4): at 200 ms one-way delay on the stiff wall
+/// (3·10⁴ N/m), TDPA makes the contact and keeps it bounded where PEB diverges.
+///
+/// TDPA: the slave reaches the wall (its tool goes below the surface plane) and
+/// presses it, with a clearly non-zero force, for over a second in all and over
+/// 0.3 s at a stretch; forces and positions stay bounded and the run is judged
+/// stable (finite, within the bounds, no growing oscillation); the ports' E(k)
+/// never goes below zero (to rounding). Without the drift compensation and the
+/// orientation-first cut (the plain controller of passivity notes §4) the same
+/// run never touches the wall: the passivity controller's drift leaves the slave
+/// short of it. PEB: the channel generates energy and the run diverges.
 #[test]
-fn tdpa_keeps_a_stiff_wall_contact_bounded_at_200ms_where_peb_diverges() {
+fn tdpa_makes_and_keeps_a_stiff_wall_contact_bounded_at_200ms_where_peb_diverges() {
     let (peb, _) = run("delay-stiff-peb-200ms");
-    let (tdpa, _) = run("delay-stiff-tdpa-200ms");
-    assert!(!peb.stable, "{peb:?}");
+    let (tdpa, rec) = run("delay-stiff-tdpa-200ms");
+    let wall_z = 33.86;
+    let lowest = rec
+        .rows
+        .iter()
+        .filter(|r| r.following)
+        .map(|r| r.slave[2])
+        .fold(f64::INFINITY, f64::min);
+    let longest = longest_contact_s(&rec);
+    eprintln!(
+        "TDPA 200 ms: max F {:.2} N, contact {:.2} s (longest {:.2} s), lowest tool z {:.3} cm, min E {:.3e} J, stable {}, oscillating {}",
+        tdpa.max_contact_force_n,
+        tdpa.contact_time_s,
+        longest,
+        lowest,
+        tdpa.min_channel_energy_j,
+        tdpa.stable,
+        tdpa.oscillating
+    );
+    eprintln!(
+        "PEB 200 ms: max F {:.2} N, min E {:.3e} J, stable {}, {:?}",
+        peb.max_contact_force_n, peb.min_channel_energy_j, peb.stable, peb.instability
+    );
+    // Contact made and kept.
+    assert!(
+        lowest < wall_z,
+        "the tool reached the wall: lowest z {lowest} cm"
+    );
+    assert!(
+        tdpa.max_contact_force_n > 5.0,
+        "contact force {} N",
+        tdpa.max_contact_force_n
+    );
+    assert!(
+        tdpa.contact_time_s > 1.0,
+        "in contact {} s",
+        tdpa.contact_time_s
+    );
+    assert!(longest > 0.3, "longest contact {longest} s");
+    // Bounded: force, positions, no growing oscillation; passive at every tick.
     assert!(tdpa.stable, "{:?}", tdpa.instability);
+    assert!(
+        tdpa.max_contact_force_n < 50.0,
+        "force bounded: {} N",
+        tdpa.max_contact_force_n
+    );
+    let worst_fk = rec
+        .rows
+        .iter()
+        .map(|r| norm3(&r.err_fk))
+        .fold(0.0_f64, f64::max);
+    assert!(worst_fk < 5.0, "positions bounded: FK error {worst_fk} cm");
+    assert!(
+        !tdpa.oscillation_force.growing && !tdpa.oscillation_error.growing,
+        "{:?} {:?}",
+        tdpa.oscillation_force,
+        tdpa.oscillation_error
+    );
     assert!(
         tdpa.min_channel_energy_j >= -1e-9,
         "{}",
         tdpa.min_channel_energy_j
     );
+    // PEB on the same wall: the channel generates energy and the run diverges.
+    assert!(
+        peb.min_channel_energy_j < -1.0,
+        "PEB min E {}",
+        peb.min_channel_energy_j
+    );
+    assert!(!peb.stable, "{peb:?}");
+    assert!(
+        peb.max_contact_force_n > 2.0 * tdpa.max_contact_force_n,
+        "PEB {} N vs TDPA {} N",
+        peb.max_contact_force_n,
+        tdpa.max_contact_force_n
+    );
+}
+
+/// Beside test 6: the same TDPA run with the drift compensation and the
+/// orientation-first cut turned off (`drift_gain = 0`, `rotation_first = false`)
+/// never touches the wall, though passive: what makes the contact is the
+/// compensation, not the scenario.
+#[test]
+fn tdpa_without_drift_compensation_stops_short_of_the_stiff_wall_at_200ms() {
+    let (file, text) = shipped::CHAPTER5
+        .iter()
+        .find(|(f, _)| f.ends_with("/delay-stiff-tdpa-200ms.toml"))
+        .expect("shipped scenario");
+    assert!(text.contains("drift_gain = 3.0") && text.contains("rotation_first = true"));
+    let plain = text
+        .replace("drift_gain = 3.0", "drift_gain = 0.0")
+        .replace("rotation_first = true", "rotation_first = false");
+    let l = LoadedScenario::from_source(Path::new(file), plain).expect("valid");
+    let (mut rig, info) = pieces::build(&l.scenario).expect("builds");
+    let rec = runner::run_rig(&l.scenario, rig.as_mut(), info.force_scale, None);
+    let s = summarize(&l.scenario, &info, &rec);
+    assert!(
+        s.min_channel_energy_j >= -1e-9,
+        "{}",
+        s.min_channel_energy_j
+    );
+    assert_eq!(s.contact_time_s, 0.0, "no contact: {s:?}");
+    let (with, _) = run("delay-stiff-tdpa-200ms");
+    assert!(with.contact_time_s > 1.0);
 }
 
 /// Beside test 6: PEB diverges at 200 ms (136 N peak contact force, growing
 /// oscillation) while TDPA stays well under half its peak force and grows its error
-/// less (TDPA, drifting, does not reach the wall: 0 N).
+/// less.
 #[test]
 fn tdpa_cuts_the_peak_contact_force_of_peb_on_a_stiff_wall_at_200ms() {
     let (peb, _) = run("delay-stiff-peb-200ms");
