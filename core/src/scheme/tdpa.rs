@@ -33,6 +33,20 @@
 //! At the slave the PI force of (4.3) is computed with v_md, the controller turns
 //! v_md into v_sd, and the PI integrates v_sd: the port is (F_s, v_sd), whose power
 //! is exactly what the observer counted.
+//!
+//! Drift compensation (passivity notes §4, after Coelho 2019: "compensate with
+//! surplus energy"; [`PassivitySlave`] gives the equations). Every −βF_s the slave
+//! controller takes off v_md moves the slave's command x_sd = ∫v_sd away from the
+//! master's delayed position x_md = ∫v_md for good. The slave integrates both, so it
+//! knows the drift d = x_md − x_sd without anything more on the wire (the sample
+//! still carries v_m and one energy). While the budget has a surplus it adds
+//! k_dc·d to its command, scaled so that the correction's own energy is at most a
+//! share ρ of the surplus; that energy is part of the port power the observer
+//! books, so the channel stays passive by construction. Over budget, the
+//! orientation rows' outflow is cut first (`rotation_first`), so that the
+//! orientation PI, driven by the master's quantized orientation rates, does not
+//! take the budget the translation needs. Parameters: [`TdpaConfig::drift_gain`],
+//! [`TdpaConfig::drift_fraction`], [`TdpaConfig::rotation_first`].
 
 use nalgebra::Vector6;
 use serde::{Deserialize, Serialize};
