@@ -645,7 +645,7 @@ mod tests {
         assert_eq!(l.line, 0);
     }
 
-    const TDPA: &str = "name = \"t\"\nduration_s = 2.0\n\n[scheme]\nkind = \"tdpa\"\ndrift_gain = 3.0\ndrift_fraction = 0.1\nrotation_first = true\n";
+    const TDPA: &str = "name = \"t\"\nduration_s = 2.0\n\n[scheme]\nkind = \"tdpa\"\ndrift_gain = 3.0\ndrift_fraction = 0.1\nrotation_first = true\nvelocity_tau_s = 0.2\n";
 
     fn tdpa_error(text: &str) -> (Location, String) {
         let file = Path::new("scenarios/t.toml");
@@ -703,6 +703,12 @@ mod tests {
         assert_eq!(
             (loc.line, loc.key.as_str()),
             (8, "scheme.rotation_first"),
+            "{msg}"
+        );
+        let (loc, msg) = tdpa_error(&TDPA.replace("velocity_tau_s = 0.2", "velocity_tau_s = 5.0"));
+        assert_eq!(
+            (loc.line, loc.key.as_str()),
+            (9, "scheme.velocity_tau_s"),
             "{msg}"
         );
         let (loc, msg) = tdpa_error(&TDPA.replace("drift_gain = 3.0", "drift_gian = 3.0"));

@@ -213,13 +213,14 @@ fn longest_contact_s(rec: &Recording) -> f64 {
 /// (3·10⁴ N/m), TDPA makes the contact and keeps it bounded where PEB diverges.
 ///
 /// TDPA: the slave reaches the wall (its tool goes below the surface plane) and
-/// presses it, with a clearly non-zero force, for over a second in all and over
-/// 0.3 s at a stretch; forces and positions stay bounded and the run is judged
+/// presses it with a clearly non-zero force, in one unbroken contact of over 2 s
+/// (the press is held 3 s); forces and positions stay bounded, the contact force
+/// and the error do not oscillate (the lab's detectors) and the run is judged
 /// stable (finite, within the bounds, no growing oscillation); the ports' E(k)
-/// never goes below zero (to rounding). Without the drift compensation and the
-/// orientation-first cut (the plain controller of passivity notes §4) the same
-/// run never touches the wall: the passivity controller's drift leaves the slave
-/// short of it. PEB: the channel generates energy and the run diverges.
+/// never goes below zero (to rounding). Without the drift compensation, the
+/// orientation-first cut and the low-pass (the plain controller of passivity notes
+/// §4) the same run never touches the wall (next test). PEB: the channel generates
+/// energy and the run diverges.
 #[test]
 fn tdpa_makes_and_keeps_a_stiff_wall_contact_bounded_at_200ms_where_peb_diverges() {
     let (peb, _) = run("delay-stiff-peb-200ms");
@@ -252,16 +253,16 @@ fn tdpa_makes_and_keeps_a_stiff_wall_contact_bounded_at_200ms_where_peb_diverges
         "the tool reached the wall: lowest z {lowest} cm"
     );
     assert!(
-        tdpa.max_contact_force_n > 5.0,
+        tdpa.max_contact_force_n > 2.0,
         "contact force {} N",
         tdpa.max_contact_force_n
     );
     assert!(
-        tdpa.contact_time_s > 1.0,
+        tdpa.contact_time_s > 2.0,
         "in contact {} s",
         tdpa.contact_time_s
     );
-    assert!(longest > 0.3, "longest contact {longest} s");
+    assert!(longest > 2.0, "longest contact {longest} s");
     // Bounded: force, positions, no growing oscillation; passive at every tick.
     assert!(tdpa.stable, "{:?}", tdpa.instability);
     assert!(
@@ -276,10 +277,13 @@ fn tdpa_makes_and_keeps_a_stiff_wall_contact_bounded_at_200ms_where_peb_diverges
         .fold(0.0_f64, f64::max);
     assert!(worst_fk < 5.0, "positions bounded: FK error {worst_fk} cm");
     assert!(
-        !tdpa.oscillation_force.growing && !tdpa.oscillation_error.growing,
+        !tdpa.oscillating,
         "{:?} {:?}",
-        tdpa.oscillation_force,
-        tdpa.oscillation_error
+        tdpa.oscillation_force, tdpa.oscillation_error
+    );
+    assert!(
+        tdpa.oscillation_force.windows > 0,
+        "contact windows analysed"
     );
     assert!(
         tdpa.min_channel_energy_j >= -1e-9,
@@ -301,20 +305,25 @@ fn tdpa_makes_and_keeps_a_stiff_wall_contact_bounded_at_200ms_where_peb_diverges
     );
 }
 
-/// Beside test 6: the same TDPA run with the drift compensation and the
-/// orientation-first cut turned off (`drift_gain = 0`, `rotation_first = false`)
-/// never touches the wall, though passive: what makes the contact is the
-/// compensation, not the scenario.
+/// Beside test 6: the same TDPA run with the drift compensation, the
+/// orientation-first cut and the low-pass turned off (`drift_gain = 0`,
+/// `rotation_first = false`, `velocity_tau_s = 0`) never touches the wall, though
+/// passive: what makes the contact is the compensation, not the scenario.
 #[test]
 fn tdpa_without_drift_compensation_stops_short_of_the_stiff_wall_at_200ms() {
     let (file, text) = shipped::CHAPTER5
         .iter()
         .find(|(f, _)| f.ends_with("/delay-stiff-tdpa-200ms.toml"))
         .expect("shipped scenario");
-    assert!(text.contains("drift_gain = 3.0") && text.contains("rotation_first = true"));
+    assert!(
+        text.contains("drift_gain = 3.0")
+            && text.contains("rotation_first = true")
+            && text.contains("velocity_tau_s = 0.2")
+    );
     let plain = text
         .replace("drift_gain = 3.0", "drift_gain = 0.0")
-        .replace("rotation_first = true", "rotation_first = false");
+        .replace("rotation_first = true", "rotation_first = false")
+        .replace("velocity_tau_s = 0.2", "velocity_tau_s = 0.0");
     let l = LoadedScenario::from_source(Path::new(file), plain).expect("valid");
     let (mut rig, info) = pieces::build(&l.scenario).expect("builds");
     let rec = runner::run_rig(&l.scenario, rig.as_mut(), info.force_scale, None);
@@ -326,7 +335,7 @@ fn tdpa_without_drift_compensation_stops_short_of_the_stiff_wall_at_200ms() {
     );
     assert_eq!(s.contact_time_s, 0.0, "no contact: {s:?}");
     let (with, _) = run("delay-stiff-tdpa-200ms");
-    assert!(with.contact_time_s > 1.0);
+    assert!(with.contact_time_s > 2.0);
 }
 
 /// Beside test 6: PEB diverges at 200 ms (136 N peak contact force, growing

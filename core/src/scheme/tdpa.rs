@@ -45,8 +45,11 @@
 //! books, so the channel stays passive by construction. Over budget, the
 //! orientation rows' outflow is cut first (`rotation_first`), so that the
 //! orientation PI, driven by the master's quantized orientation rates, does not
-//! take the budget the translation needs. Parameters: [`TdpaConfig::drift_gain`],
-//! [`TdpaConfig::drift_fraction`], [`TdpaConfig::rotation_first`].
+//! take the budget the translation needs. The received velocity is low-passed
+//! first ([`TdpaConfig::velocity_tau_s`]): against a stiff wall the controller
+//! otherwise ratchets the slave off it on the master's velocity noise. Parameters:
+//! [`TdpaConfig::drift_gain`], [`TdpaConfig::drift_fraction`],
+//! [`TdpaConfig::rotation_first`], [`TdpaConfig::velocity_tau_s`].
 
 use nalgebra::Vector6;
 use serde::{Deserialize, Serialize};
@@ -86,6 +89,16 @@ pub struct TdpaConfig {
     /// rows' outflow first (down to zero at most) before the admittance β bends all
     /// six rows [true].
     pub rotation_first: bool,
+    /// Time constant τ_v (s) of a first-order low-pass on the velocity the slave
+    /// receives, v̄ += T/(τ_v + T)·(v_md − v̄) (backward Euler, unit DC gain, so the
+    /// position it integrates to is kept), before the PI and the passivity
+    /// controller; 0 turns it off; at most 1 s [0.2]. The master's velocity from its
+    /// 1000-CPR encoders is noisy; the admittance controller blocks the emitting
+    /// half of that noise and lets the other half through, which ratchets the
+    /// slave off a stiff wall it presses (at 200 ms: contact lost and regained
+    /// every ≈ 0.5 s). The filter sits on the slave's side of its port, whose power
+    /// the observer books as it is, so passivity does not depend on it.
+    pub velocity_tau_s: f64,
 }
 
 impl Default for TdpaConfig {
@@ -100,6 +113,7 @@ impl Default for TdpaConfig {
             drift_gain: 3.0,
             drift_fraction: 0.1,
             rotation_first: true,
+            velocity_tau_s: 0.2,
         }
     }
 }
@@ -124,6 +138,12 @@ impl TdpaConfig {
             &[self.drift_fraction],
             |v| v.is_finite() && v > 0.0 && v <= 1.0,
             "in (0, 1]",
+        )?;
+        check_all(
+            "tdpa.velocity_tau_s",
+            &[self.velocity_tau_s],
+            |v| v.is_finite() && (0.0..=1.0).contains(&v),
+            "in [0, 1] s",
         )
     }
 }
@@ -441,11 +461,16 @@ impl MasterLaw for TdpaMaster {
     }
 }
 
-/// TDPA slave law: PI of (4.3) with the slave passivity controller.
+/// TDPA slave law: the received velocity low-passed (τ_v), the PI of (4.3) and the
+/// slave passivity controller with drift compensation.
 #[derive(Debug, Clone)]
 pub struct TdpaSlave {
     pi: VelocityPi,
     pc: PassivitySlave,
+    /// Low-pass coefficient T/(τ_v + T) (1: no filter).
+    lp: f64,
+    /// The filtered received velocity v̄ (cm/s, rad/s).
+    v_lp: Vector6<f64>,
 }
 
 impl TdpaSlave {
@@ -456,6 +481,8 @@ impl TdpaSlave {
             pc: PassivitySlave::new(dt, cfg.f2_floor, cfg.beta_max)
                 .with_drift_compensation(cfg.drift_gain, cfg.drift_fraction)
                 .with_rotation_first(cfg.rotation_first),
+            lp: dt / (cfg.velocity_tau_s.max(0.0) + dt),
+            v_lp: Vector6::zeros(),
         }
     }
 
@@ -473,9 +500,10 @@ impl SlaveLaw for TdpaSlave {
         following: bool,
         started: bool,
     ) -> SlaveOut {
-        let v_md = rx.map_or(Vector6::zeros(), |s| Vector6::from_column_slice(&s.value));
+        let v_rx = rx.map_or(Vector6::zeros(), |s| Vector6::from_column_slice(&s.value));
         let remote = rx.map(|s| s.energy);
         if !following {
+            self.v_lp = Vector6::zeros();
             // Keep the observer's books (no power flows), send no force; the
             // command is re-anchored when following resumes, so is the drift.
             self.pc.reset_drift();
@@ -491,6 +519,8 @@ impl SlaveLaw for TdpaSlave {
             self.pi.reset();
             self.pc.reset_drift();
         }
+        self.v_lp += (v_rx - self.v_lp) * self.lp;
+        let v_md = self.v_lp;
         let f_s = self.pi.peek(&v_md, &ctx.xdot);
         let v_sd = self.pc.step(&f_s, &v_md, remote);
         self.pi.commit(&v_sd, &ctx.xdot);
