@@ -308,9 +308,10 @@ fn tdpa_makes_and_keeps_a_stiff_wall_contact_bounded_at_200ms_where_peb_diverges
 /// Beside test 6: the same TDPA run with the drift compensation, the
 /// orientation-first cut and the low-pass turned off (`drift_gain = 0`,
 /// `rotation_first = false`, `velocity_tau_s = 0`) never touches the wall, though
-/// passive: what makes the contact is the compensation, not the scenario.
+/// passive: what makes the contact is the compensation, not the scenario. With
+/// only the drift compensation off the contact is made but breaks sooner.
 #[test]
-fn tdpa_without_drift_compensation_stops_short_of_the_stiff_wall_at_200ms() {
+fn tdpa_without_drift_compensation_stops_short_of_or_loses_the_stiff_wall_at_200ms() {
     let (file, text) = shipped::CHAPTER5
         .iter()
         .find(|(f, _)| f.ends_with("/delay-stiff-tdpa-200ms.toml"))
@@ -334,8 +335,26 @@ fn tdpa_without_drift_compensation_stops_short_of_the_stiff_wall_at_200ms() {
         s.min_channel_energy_j
     );
     assert_eq!(s.contact_time_s, 0.0, "no contact: {s:?}");
-    let (with, _) = run("delay-stiff-tdpa-200ms");
+    let (with, with_rec) = run("delay-stiff-tdpa-200ms");
     assert!(with.contact_time_s > 2.0);
+    // The drift compensation alone off (the cut and the low-pass kept): the
+    // contact breaks; with it the press is one unbroken contact at least 0.5 s longer.
+    let no_drift = text.replace("drift_gain = 3.0", "drift_gain = 0.0");
+    let l = LoadedScenario::from_source(Path::new(file), no_drift).expect("valid");
+    let (mut rig, info) = pieces::build(&l.scenario).expect("builds");
+    let rec = runner::run_rig(&l.scenario, rig.as_mut(), info.force_scale, None);
+    let s = summarize(&l.scenario, &info, &rec);
+    let (without_s, with_s) = (longest_contact_s(&rec), longest_contact_s(&with_rec));
+    eprintln!("longest contact: without drift compensation {without_s:.2} s, with {with_s:.2} s");
+    assert!(
+        s.min_channel_energy_j >= -1e-9,
+        "{}",
+        s.min_channel_energy_j
+    );
+    assert!(
+        with_s > without_s + 0.5,
+        "longest contact with {with_s} s vs without {without_s} s"
+    );
 }
 
 /// Beside test 6: PEB diverges at 200 ms (136 N peak contact force, growing
