@@ -92,7 +92,8 @@ pub struct TdpaConfig {
     /// Time constant τ_v (s) of a first-order low-pass on the velocity the slave
     /// receives, v̄ += T/(τ_v + T)·(v_md − v̄) (backward Euler, unit DC gain, so the
     /// position it integrates to is kept), before the PI and the passivity
-    /// controller; 0 turns it off; at most 1 s [0.2]. The master's velocity from its
+    /// controller; 0 turns it off; at most 1 s [0: off, as it delays every command;
+    /// the lab's TDPA scenarios set 0.2]. The master's velocity from its
     /// 1000-CPR encoders is noisy; the admittance controller blocks the emitting
     /// half of that noise and lets the other half through, which ratchets the
     /// slave off a stiff wall it presses (at 200 ms: contact lost and regained
@@ -113,7 +114,7 @@ impl Default for TdpaConfig {
             drift_gain: 3.0,
             drift_fraction: 0.1,
             rotation_first: true,
-            velocity_tau_s: 0.2,
+            velocity_tau_s: 0.0,
         }
     }
 }
