@@ -415,6 +415,10 @@ impl PassivitySlave {
             v -= f_s * beta;
         }
         self.drift += (v_md - v) * self.dt;
+        if !self.drift.iter().all(|x| x.is_finite()) {
+            // Non-finite input must not poison the correction of later ticks.
+            self.drift = Vector6::zeros();
+        }
         v
     }
 }
@@ -521,6 +525,9 @@ impl SlaveLaw for TdpaSlave {
             self.pc.reset_drift();
         }
         self.v_lp += (v_rx - self.v_lp) * self.lp;
+        if !self.v_lp.iter().all(|x| x.is_finite()) {
+            self.v_lp = Vector6::zeros();
+        }
         let v_md = self.v_lp;
         let f_s = self.pi.peek(&v_md, &ctx.xdot);
         let v_sd = self.pc.step(&f_s, &v_md, remote);
