@@ -1,14 +1,17 @@
 //! The supervisor around every scheme: start-up (5.6 item 3), clutch re-anchoring
-//! with no jump, the latched e-stop on both sides (B.1), F/T bias removal, and the
-//! slave's safety against NaN input, stale commands and joint limits (table 4.3).
+//! with no jump (KFB's pose offset, and the velocity schemes' hold and restart),
+//! the latched e-stop on both sides (B.1), motion and force scaling (outside the
+//! channel, so a passive channel stays passive), F/T bias removal, and the slave's
+//! safety against NaN input, stale commands and joint limits (table 4.3).
 
 use teleop_core::channel::{Channel, DelayLine, Flags, Sample};
-use teleop_core::device::{MasterReading, SlaveReading};
+use teleop_core::device::{MasterCommand, MasterReading, SlaveCommand, SlaveReading};
+use teleop_core::energy::{ChannelEnergy, SI_POWER_WEIGHTS, WaveEnergy};
 use teleop_core::kinematics::crs::Crs;
 use teleop_core::scheme::kfb::KfbConfig;
 use teleop_core::scheme::peb::PebConfig;
 use teleop_core::scheme::tdpa::TdpaConfig;
-use teleop_core::scheme::wave::WaveConfig;
+use teleop_core::scheme::wave::{WaveConfig, WaveMatrixConfig};
 use teleop_core::scheme::{
     BoxedMaster, BoxedSlave, CartesianMaster, Mode, SchemeConfig, SupervisorConfig, build,
 };
@@ -100,20 +103,100 @@ fn following_starts_only_on_button_release_inside_the_dexterous_workspace() {
     }
 }
 
-/// A toy joint-space arm, well damped: q̈ = (τ − c q̇)/I, semi-implicit Euler.
+/// A toy joint-space arm, well damped: q̈ = (τ − c q̇ − k (q − q0))/I,
+/// semi-implicit Euler; `k` (N·m/rad) is a joint-space spring to Q0 standing in
+/// for an environment that resists the motion (0: free motion).
 struct ToyArm {
     q: [f64; 6],
     qd: [f64; 6],
+    k: f64,
 }
 
 impl ToyArm {
+    fn new(k: f64) -> Self {
+        ToyArm {
+            q: Q0,
+            qd: [0.0; 6],
+            k,
+        }
+    }
+
     fn step(&mut self, dt: f64, tau: &[f64; 6]) {
         let inertia = [0.2, 0.2, 0.1, 0.01, 0.01, 0.005];
         let damping = [5.0, 5.0, 5.0, 0.3, 0.3, 0.2];
         for j in 0..6 {
-            self.qd[j] += dt * (tau[j] - damping[j] * self.qd[j]) / inertia[j];
+            let spring = if j < 3 {
+                self.k * (self.q[j] - Q0[j])
+            } else {
+                0.0
+            };
+            self.qd[j] += dt * (tau[j] - damping[j] * self.qd[j] - spring) / inertia[j];
             self.q[j] += dt * self.qd[j];
         }
+    }
+}
+
+/// The whole loop at 1 kHz: both sides of a scheme, a delay line each way and the
+/// toy arm.
+struct Loop {
+    m: BoxedMaster,
+    s: BoxedSlave,
+    fwd: DelayLine,
+    back: DelayLine,
+    arm: ToyArm,
+    from_slave: Sample,
+    tick: u64,
+}
+
+/// What one tick of [`Loop`] produced.
+struct Tick {
+    mc: MasterCommand,
+    sc: SlaveCommand,
+    to_slave: Sample,
+    rx_m: Option<Sample>,
+    rx_s: Option<Sample>,
+}
+
+impl Loop {
+    fn new(scheme: &SchemeConfig, sup: &SupervisorConfig, delay: usize, k: f64) -> Self {
+        let (m, s) = sides(scheme, sup);
+        Loop {
+            m,
+            s,
+            fwd: DelayLine::new(delay),
+            back: DelayLine::new(delay),
+            arm: ToyArm::new(k),
+            from_slave: Sample::default(),
+            tick: 0,
+        }
+    }
+
+    fn step(&mut self, q: [f64; 7], button: bool) -> Tick {
+        let tick = self.tick;
+        self.tick += 1;
+        let reading = MasterReading {
+            q,
+            button,
+            estop: false,
+        };
+        let rx_m = self.back.transmit(tick, &self.from_slave);
+        let (mc, to_slave) = self.m.step(tick, &reading, rx_m.as_ref());
+        let rx_s = self.fwd.transmit(tick, &to_slave);
+        let (sc, out) = self.s.step(tick, &sr(self.arm.q), rx_s.as_ref());
+        self.from_slave = out;
+        self.arm.step(1e-3, &sc.tau);
+        Tick {
+            mc,
+            sc,
+            to_slave,
+            rx_m,
+            rx_s,
+        }
+    }
+
+    /// The tool position by forward kinematics (cm).
+    fn tool(&self) -> nalgebra::Vector3<f64> {
+        Crs::default().fk(&self.arm.q).translation.vector
     }
 }
 
@@ -129,10 +212,7 @@ fn kfb_clutch_reanchors_without_a_jump() {
     let (mut m, mut s) = sides(&SchemeConfig::Kfb(KfbConfig::default()), &sup);
     let (mut fwd, mut back) = (DelayLine::new(5), DelayLine::new(5));
     let crs = Crs::default();
-    let mut arm = ToyArm {
-        q: Q0,
-        qd: [0.0; 6],
-    };
+    let mut arm = ToyArm::new(0.0);
     let mut from_slave = Sample::default();
     let mut x = 0.0;
     let mut max_tau_at_release = 0.0_f64;
@@ -403,4 +483,383 @@ fn joint_faster_than_its_limit_is_damped_and_reported() {
         last[3] < 0.0 && last.iter().all(|t| t.is_finite()),
         "{last:?}"
     );
+}
+
+/// The schemes that send velocities forward (PEB, waves one-per-DOF and matrix,
+/// TDPA), with the table 4.4 wave impedances' filters.
+fn velocity_schemes() -> Vec<SchemeConfig> {
+    vec![
+        SchemeConfig::Peb(PebConfig::default()),
+        SchemeConfig::Wave(WaveConfig::default()),
+        SchemeConfig::WaveMatrix(WaveMatrixConfig::default()),
+        SchemeConfig::Tdpa(TdpaConfig::default()),
+    ]
+}
+
+/// The master's joint vector with the handle at (x, y, 0) cm, no rotation.
+fn at(x: f64, y: f64) -> [f64; 7] {
+    let mut q = [0.0; 7];
+    q[0] = x;
+    q[1] = y;
+    q
+}
+
+/// Velocity schemes with a delay of 5 ticks over a toy arm. Re-anchoring a
+/// velocity command means: while clutched the slave holds (in place to 0.02 cm)
+/// and the master sends nothing that moves it (zero velocity or wave, clutch flag
+/// set) however fast it moves; on release no stale motion comes out (the slave
+/// stays within 0.02 cm of where it held while the master rests, and the torque
+/// does not step by more than 0.05 N·m from one tick to the next across the
+/// release); afterwards the slave follows the master's motion from the new anchor
+/// (3 cm more, not the 10 cm moved while clutched).
+#[test]
+fn velocity_schemes_clutch_holds_the_slave_and_reanchors_without_a_jump() {
+    let sup = SupervisorConfig {
+        bias_time_s: 0.0,
+        ..SupervisorConfig::default()
+    };
+    for scheme in velocity_schemes() {
+        let name = scheme.name();
+        let mut lp = Loop::new(&scheme, &sup, 5, 0.0);
+        let start = lp.tool();
+        let mut held = start;
+        let mut x = 0.0;
+        let mut prev_tau = [0.0; 6];
+        let mut max_step_at_release = 0.0_f64;
+        let mut max_drift_after_release = 0.0_f64;
+        let mut resumed_at = None;
+        for tick in 0..4000u64 {
+            let (button, dx) = match tick {
+                0..=9 => (true, 0.0),
+                10..=499 => (false, 0.0),
+                500..=999 => (false, 3.0 / 500.0),
+                1000..=1999 => (true, if tick < 1500 { 10.0 / 500.0 } else { 0.0 }),
+                2000..=2499 => (false, 0.0),
+                2500..=2999 => (false, 3.0 / 500.0),
+                _ => (false, 0.0),
+            };
+            x += dx;
+            let t = lp.step(at(x, 0.0), button);
+            let mode = lp.s.status().mode;
+            if (1000..2000).contains(&tick) {
+                // The master's motion while clutched never enters the channel.
+                assert!(t.to_slave.flags.clutch, "{name}");
+                assert!(
+                    t.to_slave.value.iter().all(|v| *v == 0.0),
+                    "{name}: clutched master sent {:?}",
+                    t.to_slave.value
+                );
+            }
+            if (1200..2000).contains(&tick) {
+                assert_eq!(mode, Mode::Clutched, "{name}");
+                assert!(
+                    (lp.tool() - held).norm() < 0.02,
+                    "{name}: slave moved {} cm while clutched",
+                    (lp.tool() - held).norm()
+                );
+            }
+            if tick == 1199 {
+                held = lp.tool();
+                assert!(
+                    (2.0..3.2).contains(&(held - start).x),
+                    "{name}: slave at {} cm before the clutch",
+                    (held - start).x
+                );
+            }
+            if (1990..2100).contains(&tick) {
+                let step = (0..6)
+                    .map(|j| (t.sc.tau[j] - prev_tau[j]).abs())
+                    .fold(0.0, f64::max);
+                max_step_at_release = max_step_at_release.max(step);
+            }
+            if mode == Mode::Following && tick > 1500 && resumed_at.is_none() {
+                resumed_at = Some(tick);
+            }
+            if (2000..2500).contains(&tick) {
+                max_drift_after_release = max_drift_after_release.max((lp.tool() - held).norm());
+            }
+            prev_tau = t.sc.tau;
+        }
+        let resumed = resumed_at.expect("following resumed after the clutch");
+        assert!(
+            (2000..2020).contains(&resumed),
+            "{name}: resumed at tick {resumed}"
+        );
+        assert!(
+            max_step_at_release < 0.05,
+            "{name}: torque step {max_step_at_release} N·m across the release"
+        );
+        assert!(
+            max_drift_after_release < 0.02,
+            "{name}: slave jumped {max_drift_after_release} cm after release"
+        );
+        let p = lp.tool();
+        assert!(
+            ((p - held).x - 3.0).abs() < 0.15,
+            "{name}: slave moved {} cm after release (3 expected, 13 if replayed)",
+            (p - held).x
+        );
+        assert!((p - held).yz().norm() < 0.1, "{name}");
+    }
+}
+
+/// Every scheme, 5 ticks of delay, with motion scale 2 and 0.5: the master moves
+/// (3, 1, 0) cm and rests; the slave's displacement is the scaled master
+/// displacement to 3 % (+ 0.02 cm; TDPA 5 %, see below), translation only (the
+/// orientation is not scaled and stays put). KFB, PEB and the waves land within
+/// 10⁻⁴ cm.
+#[test]
+fn motion_scale_scales_the_slave_displacement_for_every_scheme() {
+    let mut schemes = all_schemes();
+    schemes.push(SchemeConfig::WaveMatrix(WaveMatrixConfig::default()));
+    for scheme in schemes {
+        for scale in [2.0, 0.5] {
+            let name = scheme.name();
+            let sup = SupervisorConfig {
+                bias_time_s: 0.0,
+                motion_scale: scale,
+                ..SupervisorConfig::default()
+            };
+            let mut lp = Loop::new(&scheme, &sup, 5, 0.0);
+            let crs = Crs::default();
+            let mut start = None;
+            let (mut x, mut y) = (0.0, 0.0);
+            for tick in 0..3000u64 {
+                if (500..1000).contains(&tick) {
+                    x += 3.0 / 500.0;
+                    y += 1.0 / 500.0;
+                }
+                lp.step(at(x, y), tick < 10);
+                if tick == 499 {
+                    assert_eq!(lp.s.status().mode, Mode::Following, "{name}");
+                    start = Some(crs.fk(&lp.arm.q));
+                }
+            }
+            let start = start.unwrap();
+            let end = crs.fk(&lp.arm.q);
+            let d = end.translation.vector - start.translation.vector;
+            let want = nalgebra::Vector3::new(3.0, 1.0, 0.0) * scale;
+            // TDPA's passivity controller bends the velocity command whenever the
+            // slave's output energy runs ahead of the master's input as last
+            // received (a round trip behind): its known position drift, 3.5 % here.
+            let tol = if matches!(scheme, SchemeConfig::Tdpa(_)) {
+                0.05
+            } else {
+                0.03
+            };
+            assert!(
+                (d - want).norm() < tol * want.norm() + 0.02,
+                "{name} × {scale}: slave moved {d:?} cm, want {want:?}"
+            );
+            let turned = (end.rotation.matrix() - start.rotation.matrix()).norm();
+            // TDPA's α, β are scalars on all six DOFs: its drift turns the tool too.
+            let tol_r = if matches!(scheme, SchemeConfig::Tdpa(_)) {
+                0.03
+            } else {
+                5e-3
+            };
+            assert!(
+                turned < tol_r,
+                "{name} × {scale}: orientation changed by {turned} (‖ΔR‖)"
+            );
+        }
+    }
+}
+
+/// A master side brought to following at the origin and then fed `rx`.
+fn master_torques(
+    scheme: &SchemeConfig,
+    force_scale: f64,
+    rx: &[Sample],
+) -> Vec<(MasterCommand, Sample, [f64; 12])> {
+    let sup = SupervisorConfig {
+        force_scale,
+        ..SupervisorConfig::default()
+    };
+    let (mut m, _) = sides(scheme, &sup);
+    for tick in 0..20 {
+        m.step(tick, &mr(0.0, tick < 10), None);
+    }
+    assert_eq!(m.status().mode, Mode::Following);
+    let out: Vec<_> = rx
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            // The handle moves a little, so velocity-dependent laws have work to do.
+            let x = 0.0005 * i as f64;
+            let (c, out) = m.step(20 + i as u64, &mr(x, false), Some(s));
+            let p = m.port();
+            let mut port = [0.0; 12];
+            port[..6].copy_from_slice(&p.force);
+            port[6..].copy_from_slice(&p.velocity);
+            (c, out, port)
+        })
+        .collect();
+    // In the linear range: nothing saturated, so the comparison is exact.
+    assert_eq!(
+        m.status().events.saturated,
+        0,
+        "{}: {:?}",
+        scheme.name(),
+        out.iter().map(|o| o.0.tau).collect::<Vec<_>>()
+    );
+    out
+}
+
+/// Every scheme, force scale 0.5 and 2: the torque the master applies is exactly
+/// s × the torque at scale 1 (inside the device's limits), while what the master
+/// sends and its channel port are untouched by s: force scaling sits outside the
+/// channel, between the channel's force and the handle, so it cannot make the
+/// channel generate energy. For KFB and PEB the displayed force is also checked
+/// against the received one: τ = s·w∘F_env (KFB), τ = −s·w∘F_s (PEB), with w the
+/// SI weights of the ideal Cartesian master's Jᵀ.
+#[test]
+fn force_scale_multiplies_the_displayed_force_and_leaves_the_channel_alone() {
+    let rx: Vec<Sample> = (0..30)
+        .map(|i| {
+            let a = 1.0 + 0.02 * i as f64;
+            cmd([
+                0.25 * a,
+                -0.05 * a,
+                -0.25 * a,
+                0.0004 * a,
+                -0.0002 * a,
+                0.0002 * a,
+            ])
+        })
+        .collect();
+    let mut schemes = all_schemes();
+    schemes.push(SchemeConfig::WaveMatrix(WaveMatrixConfig::default()));
+    for scheme in &schemes {
+        let name = scheme.name();
+        let unit = master_torques(scheme, 1.0, &rx);
+        assert!(
+            unit.iter().any(|(c, _, _)| norm(&c.tau) > 1e-4),
+            "{name}: nothing displayed"
+        );
+        for s in [0.5, 2.0] {
+            let scaled = master_torques(scheme, s, &rx);
+            for (k, ((c1, o1, p1), (cs, os, ps))) in unit.iter().zip(&scaled).enumerate() {
+                for j in 0..7 {
+                    assert!(
+                        (cs.tau[j] - s * c1.tau[j]).abs() <= 1e-12 * (1.0 + c1.tau[j].abs()),
+                        "{name} × {s}, tick {k}, joint {j}: {} vs {}",
+                        cs.tau[j],
+                        s * c1.tau[j]
+                    );
+                }
+                assert_eq!(o1, os, "{name} × {s}: the sample sent changed");
+                assert_eq!(p1, ps, "{name} × {s}: the channel port changed");
+            }
+            let sign = match scheme {
+                SchemeConfig::Kfb(_) => Some(1.0),
+                SchemeConfig::Peb(_) => Some(-1.0),
+                _ => None,
+            };
+            if let Some(sign) = sign {
+                for ((c, _, _), r) in scaled.iter().zip(&rx) {
+                    for i in 0..6 {
+                        let want = sign * s * SI_POWER_WEIGHTS[i] * r.value[i];
+                        assert!(
+                            (c.tau[i] - want).abs() < 1e-12,
+                            "{name} × {s}: τ[{i}] = {} vs {want}",
+                            c.tau[i]
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// A light master handle (0.2 kg, 0.5 N·s/m) held by a hand spring (300 N/m,
+/// 2 N·s/m) that tracks a reference; the displayed force pushes back, so force
+/// scaling changes the master's motion. Ideal Cartesian master: F = τ / w.
+struct ToyHandle {
+    x: [f64; 3],
+    v: [f64; 3],
+}
+
+impl ToyHandle {
+    fn step(&mut self, dt: f64, reference: &[f64; 3], tau: &[f64; 7]) {
+        for i in 0..3 {
+            let hand = 3.0 * (reference[i] - self.x[i]) - 0.02 * self.v[i];
+            let f = hand + tau[i] / SI_POWER_WEIGHTS[i] - 0.005 * self.v[i];
+            // F in N, x in cm: a = 100 F / m.
+            self.v[i] += dt * 100.0 * f / 0.2;
+            self.x[i] += dt * self.v[i];
+        }
+    }
+}
+
+/// The passive schemes (waves, matrix waves, TDPA) with 50 ms delay each way,
+/// against a springy toy arm (the slave pushes back) and a hand-held master that
+/// feels the scaled force: with motion scale 2 or 0.5 and force scale 0.5 or 2
+/// the channel energy E(k) stays ≥ −1e-9 J at every tick (and for waves equals the
+/// wave energy S(k)), while energy does flow (E reaches > 1e-4 J) and forces are
+/// displayed. Scaling is applied outside the wave transforms (ẋ is scaled before
+/// encoding, the decoded force after), so the channel sees only its own units.
+#[test]
+fn scaled_passive_channels_never_generate_energy() {
+    for scheme in [
+        SchemeConfig::Wave(WaveConfig::default()),
+        SchemeConfig::WaveMatrix(WaveMatrixConfig::default()),
+        SchemeConfig::Tdpa(TdpaConfig::default()),
+    ] {
+        for (ms, fs) in [(2.0, 0.5), (0.5, 2.0), (2.0, 2.0), (1.0, 1.0)] {
+            let name = scheme.name();
+            let sup = SupervisorConfig {
+                bias_time_s: 0.0,
+                motion_scale: ms,
+                force_scale: fs,
+                ..SupervisorConfig::default()
+            };
+            let mut lp = Loop::new(&scheme, &sup, 50, 20.0);
+            let mut hand = ToyHandle {
+                x: [0.0; 3],
+                v: [0.0; 3],
+            };
+            let mut e = ChannelEnergy::new(1e-3);
+            let mut w = WaveEnergy::new(1e-3);
+            let mut max_e = 0.0_f64;
+            let mut max_tau = 0.0_f64;
+            let mut worst = 0.0_f64;
+            for tick in 0..6000u64 {
+                let t = tick as f64 * 1e-3;
+                let go = (t - 0.5).max(0.0);
+                let reference = [
+                    3.0 * (2.0 * go).sin(),
+                    1.5 * (3.1 * go).sin(),
+                    -1.0 * (1.3 * go).sin(),
+                ];
+                let mut q = [0.0; 7];
+                q[..3].copy_from_slice(&hand.x);
+                let tk = lp.step(q, tick < 10);
+                hand.step(1e-3, &reference, &tk.mc.tau);
+                let ek = e.update(&lp.m.port(), &lp.s.port());
+                max_e = max_e.max(ek);
+                max_tau = max_tau.max(norm(&tk.mc.tau));
+                if !matches!(scheme, SchemeConfig::Tdpa(_)) {
+                    let zero = [0.0; 6];
+                    let sk = w.update(
+                        &tk.to_slave.value,
+                        &tk.rx_m.map_or(zero, |x| x.value),
+                        &lp.from_slave.value,
+                        &tk.rx_s.map_or(zero, |x| x.value),
+                    );
+                    worst = worst.max((ek - sk).abs() / (1.0 + sk.abs()));
+                }
+            }
+            assert_eq!(lp.s.status().mode, Mode::Following, "{name}");
+            assert!(
+                e.min() >= -1e-9,
+                "{name} (motion {ms}, force {fs}): E(k) reached {} J",
+                e.min()
+            );
+            assert!(worst < 1e-9, "{name}: |E − S| up to {worst:e}");
+            assert!(max_e > 1e-4, "{name}: no energy in flight ({max_e:e} J)");
+            assert!(max_tau > 1e-3, "{name}: nothing displayed");
+            assert!(hand.x.iter().all(|x| x.is_finite() && x.abs() < 20.0));
+        }
+    }
 }
