@@ -51,8 +51,10 @@ fn rmse(s: &Summary) -> f64 {
 /// `scheme` on free motion at `delay_ms`, at 2 and 10 kHz against its own 1 kHz
 /// run: stable, not oscillating, E(k) ≥ −1e-9 J where `passive`, and the FK
 /// tracking RMSE no more than 25 % (+ 0.05 cm of encoder quantization) worse than
-/// at 1 kHz and not less than half of it (the same behaviour, not a different one).
-fn holds_across_rates(scheme: &str, delay_ms: u32, passive: bool) {
+/// at 1 kHz and no better than `better` × the 1 kHz figure (two-sided: a gain
+/// discretized with a fixed period would show as a change either way), and the
+/// controller's own error within ±25 % of the 1 kHz run's.
+fn holds_across_rates(scheme: &str, delay_ms: u32, passive: bool, better: f64) {
     let base = run_at(scheme, delay_ms, 1000.0);
     assert!(base.stable && !base.oscillating, "1 kHz baseline: {base:?}");
     let r1 = rmse(&base);
@@ -85,8 +87,17 @@ fn holds_across_rates(scheme: &str, delay_ms: u32, passive: bool) {
         }
         let r = rmse(&s);
         assert!(
-            r <= 1.25 * r1 + 0.05 && r >= 0.5 * r1,
+            r <= 1.25 * r1 + 0.05 && r >= better * r1 - 0.05,
             "{scheme} at {rate} Hz: FK RMSE {r:.4} cm vs {r1:.4} cm at 1 kHz"
+        );
+        // The controller's own error (figure 5.4's) within ±25 % (+ 0.02 cm).
+        let (c, c1) = (
+            s.rmse_controller.position_norm(),
+            base.rmse_controller.position_norm(),
+        );
+        assert!(
+            (c - c1).abs() <= 0.25 * c1 + 0.02,
+            "{scheme} at {rate} Hz: controller RMSE {c:.4} cm vs {c1:.4} cm at 1 kHz"
         );
     }
 }
@@ -94,24 +105,30 @@ fn holds_across_rates(scheme: &str, delay_ms: u32, passive: bool) {
 /// KFB with 50 ms delay (5.3).
 #[test]
 fn kfb_free_motion_is_stable_and_tracks_alike_at_2_and_10_khz() {
-    holds_across_rates("kfb", 50, false);
+    holds_across_rates("kfb", 50, false, 0.75);
 }
 
 /// PEB without delay: with 50 ms its free motion already oscillates at 1 kHz (the
 /// position error of figure 5.4 swings), so the rate comparison is made at 0 ms.
 #[test]
 fn peb_free_motion_is_stable_and_tracks_alike_at_2_and_10_khz() {
-    holds_across_rates("peb", 0, false);
+    holds_across_rates("peb", 0, false, 0.75);
 }
 
 /// Waves with 50 ms delay (5.3): passive at every rate.
 #[test]
 fn wave_free_motion_is_stable_passive_and_tracks_alike_at_2_and_10_khz() {
-    holds_across_rates("wave", 50, true);
+    holds_across_rates("wave", 50, true, 0.75);
 }
 
-/// TDPA with 50 ms delay (5.3): passive at every rate.
+/// TDPA with 50 ms delay (5.3): passive at every rate. Its FK error is mostly its
+/// position drift, which depends on the ticks at which the passivity controller
+/// happens to fire, not monotonically on the rate (FK RMSE 1.10, 1.13, 1.70, 1.59,
+/// 1.22, 1.19, 1.21 cm at 0.6, 0.8, 1, 1.2, 1.4, 2, 10 kHz) while its controller
+/// error stays 0.11–0.12 cm at every rate; 1 kHz is the worst of these, so the FK
+/// error is allowed down to 0.6 × the 1 kHz figure (never above 1.25 ×), and the
+/// controller error is held to ±25 % as for the other schemes.
 #[test]
 fn tdpa_free_motion_is_stable_passive_and_tracks_alike_at_2_and_10_khz() {
-    holds_across_rates("tdpa", 50, true);
+    holds_across_rates("tdpa", 50, true, 0.6);
 }
