@@ -758,8 +758,8 @@ fn force_scale_multiplies_the_displayed_force_and_leaves_the_channel_alone() {
             };
             if let Some(sign) = sign {
                 for ((c, _, _), r) in scaled.iter().zip(&rx) {
-                    for i in 0..6 {
-                        let want = sign * s * SI_POWER_WEIGHTS[i] * r.value[i];
+                    for (i, w) in SI_POWER_WEIGHTS.iter().enumerate() {
+                        let want = sign * s * w * r.value[i];
                         assert!(
                             (c.tau[i] - want).abs() < 1e-12,
                             "{name} × {s}: τ[{i}] = {} vs {want}",
@@ -830,7 +830,7 @@ fn scaled_passive_channels_never_generate_energy() {
                 let reference = [
                     3.0 * (2.0 * go).sin(),
                     1.5 * (3.1 * go).sin(),
-                    -1.0 * (1.3 * go).sin(),
+                    -(1.3 * go).sin(),
                 ];
                 let mut q = [0.0; 7];
                 q[..3].copy_from_slice(&hand.x);
