@@ -4,12 +4,13 @@
 //! A465, the scripted operator with its clutch) are run with `rate_hz` = 1000,
 //! 2000 and 10000 for KFB, PEB, waves and TDPA: every run stays stable, the
 //! passive schemes keep E(k) ≥ 0, and the tracking error stays close to the
-//! 1 kHz run's. Run in release for speed:
+//! 1 kHz run's; and experiment 5.1 (the compliant box lid, no delay) at 2 and
+//! 10 kHz presses and reflects force like at 1 kHz. Run in release for speed:
 //! `cargo test -p teleop-lab --release --test rates`.
 
 use std::path::Path;
 use teleop_lab::output::summary::{Summary, summarize};
-use teleop_lab::{LoadedScenario, pieces, runner};
+use teleop_lab::{LoadedScenario, pieces, runner, shipped};
 
 /// Free motion as in experiment 5.3 (the `free-sinusoid` operator with its clutch,
 /// force scale ¼ as in the shipped set) for `scheme` at one-way delay `delay_ms`,
@@ -131,4 +132,78 @@ fn wave_free_motion_is_stable_passive_and_tracks_alike_at_2_and_10_khz() {
 #[test]
 fn tdpa_free_motion_is_stable_passive_and_tracks_alike_at_2_and_10_khz() {
     holds_across_rates("tdpa", 50, true, 0.6);
+}
+
+/// The shipped scenario `name` with the top-level key `rate_hz = rate` added.
+fn shipped_at(name: &str, rate: f64) -> Summary {
+    let (file, text) = shipped::CHAPTER5
+        .iter()
+        .find(|(f, _)| f.ends_with(&format!("/{name}.toml")))
+        .unwrap_or_else(|| panic!("no shipped scenario {name}"));
+    assert!(!text.contains("\nrate_hz"), "{name} sets its own rate");
+    let l = LoadedScenario::from_source(Path::new(file), format!("rate_hz = {rate:.1}\n{text}"))
+        .expect("valid");
+    assert_eq!(l.scenario.rate_hz, rate);
+    let (mut rig, mut info) = pieces::build(&l.scenario).expect("builds");
+    let rec = runner::run_rig(&l.scenario, rig.as_mut(), info.force_scale, None);
+    info.link_stats = rig.link_summary();
+    summarize(&l.scenario, &info, &rec)
+}
+
+/// Experiment 5.1 (pressing the compliant box lid at three places, no delay) at
+/// 2 and 10 kHz for KFB, PEB and waves against the 1 kHz run: stable, oscillating
+/// or not as at 1 kHz, the same contact (time in contact within 5 %, peak contact
+/// force within 5 %), the same force reflection (force RMSE within 10 % +
+/// 0.05 N: KFB 0.11 N, PEB 4.5 N, waves 3.8 N at every rate), and for waves
+/// E(k) ≥ −1e-9 J.
+#[test]
+fn box_lid_presses_alike_at_2_and_10_khz() {
+    for scheme in ["kfb", "peb", "wave"] {
+        let name = format!("5.1-box-{scheme}-0ms");
+        let base = shipped_at(&name, 1000.0);
+        assert!(base.stable && base.contact_time_s > 5.0, "{base:?}");
+        for rate in [2000.0, 10000.0] {
+            let s = shipped_at(&name, rate);
+            eprintln!(
+                "{scheme} box {rate} Hz: contact {:.2} s vs {:.2}, peak {:.3} N vs {:.3}, force RMSE {:.3} N vs {:.3}, min E {:.2e}, osc {} vs {}",
+                s.contact_time_s,
+                base.contact_time_s,
+                s.max_contact_force_n,
+                base.max_contact_force_n,
+                s.force_rmse_n,
+                base.force_rmse_n,
+                s.min_channel_energy_j,
+                s.oscillating,
+                base.oscillating
+            );
+            assert!(s.stable, "{scheme} at {rate} Hz: {:?}", s.instability);
+            assert_eq!(s.oscillating, base.oscillating, "{scheme} at {rate} Hz");
+            assert!(
+                (s.contact_time_s - base.contact_time_s).abs() <= 0.05 * base.contact_time_s,
+                "{scheme} at {rate} Hz: in contact {} s vs {} s",
+                s.contact_time_s,
+                base.contact_time_s
+            );
+            assert!(
+                (s.max_contact_force_n - base.max_contact_force_n).abs()
+                    <= 0.05 * base.max_contact_force_n,
+                "{scheme} at {rate} Hz: peak {} N vs {} N",
+                s.max_contact_force_n,
+                base.max_contact_force_n
+            );
+            assert!(
+                (s.force_rmse_n - base.force_rmse_n).abs() <= 0.1 * base.force_rmse_n + 0.05,
+                "{scheme} at {rate} Hz: force RMSE {} N vs {} N",
+                s.force_rmse_n,
+                base.force_rmse_n
+            );
+            if scheme == "wave" {
+                assert!(
+                    s.min_channel_energy_j >= -1e-9,
+                    "wave at {rate} Hz: E(k) reached {} J",
+                    s.min_channel_energy_j
+                );
+            }
+        }
+    }
 }
