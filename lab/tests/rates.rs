@@ -1,9 +1,9 @@
 //! The fast-loop rate is a parameter (thesis 4.1.1: 1 kHz, Jacobians at 200 Hz; the
-//! controllers must also run at 2–10 kHz). The shipped free-motion scenarios of
-//! experiment 5.3 (50 ms one-way delay, full devices: the simulated pantograph and
-//! A465, the scripted operator with its clutch) are run with `rate_hz` = 1000,
-//! 2000 and 10000 for KFB, PEB, waves and TDPA: every run stays stable, the
-//! passive schemes keep E(k) ≥ 0, and the tracking error stays close to the
+//! controllers must also run at 2–10 kHz). Full lab rigs (the simulated pantograph
+//! and A465, the scripted operator with its clutch), with the scenario key
+//! `rate_hz` = 1000, 2000 and 10000: free motion as in experiment 5.3 for KFB,
+//! waves and TDPA at 50 ms one-way delay and PEB at 0 ms; every run stays stable,
+//! the passive schemes keep E(k) ≥ 0, and the tracking errors stay close to the
 //! 1 kHz run's; and experiment 5.1 (the compliant box lid, no delay) at 2 and
 //! 10 kHz presses and reflects force like at 1 kHz. Run in release for speed:
 //! `cargo test -p teleop-lab --release --test rates`.
