@@ -61,7 +61,15 @@ pub fn answer(
     op: Op,
     line: &str,
 ) -> Result<Value, String> {
-    let input: Value = serde_json::from_str(line).map_err(|e| format!("not JSON: {e}"))?;
+    let input: Value = match serde_json::from_str(line) {
+        Ok(v) => v,
+        // JSON has no NaN or infinity, but common writers emit `NaN`, `Infinity`
+        // (Python's json.dumps) or literals beyond f64 (`1e400`): read those as
+        // strings so the error can name the entry that is not finite.
+        Err(e) => non_finite_as_strings(line)
+            .and_then(|l| serde_json::from_str(&l).ok())
+            .ok_or_else(|| format!("not JSON: {e}"))?,
+    };
     let obj = input.as_object().ok_or("expected a JSON object")?;
     match (device, op) {
         (Device::Crs, Op::Fk) => {
@@ -142,15 +150,68 @@ fn numbers<const N: usize>(v: Option<&Value>, name: &str) -> Result<[f64; N], St
     }
     let mut out = [0.0; N];
     for (i, x) in arr.iter().enumerate() {
+        if let Some(token) = x.as_str().filter(|t| is_non_finite_token(t)) {
+            return Err(format!("`{name}[{i}]` is not finite: {token}"));
+        }
         let f = x
             .as_f64()
             .ok_or_else(|| format!("`{name}[{i}]` is not a number: {x}"))?;
         if !f.is_finite() {
-            return Err(format!("`{name}[{i}]` is not finite"));
+            return Err(format!("`{name}[{i}]` is not finite: {f}"));
         }
         out[i] = f;
     }
     Ok(out)
+}
+
+/// A bare token that names a non-finite number: `NaN`, `Infinity`, `-Infinity`,
+/// `inf`, or a decimal literal whose value overflows f64 (`1e400`).
+fn is_non_finite_token(t: &str) -> bool {
+    t.parse::<f64>().is_ok_and(|f| !f.is_finite())
+}
+
+/// The line with every bare non-finite token outside strings (see
+/// [`is_non_finite_token`]) quoted, or `None` if there was none.
+fn non_finite_as_strings(line: &str) -> Option<String> {
+    let bytes = line.as_bytes();
+    let mut out = String::with_capacity(line.len() + 8);
+    let (mut i, mut changed, mut in_string) = (0, false, false);
+    while i < bytes.len() {
+        let b = bytes[i];
+        if in_string {
+            let len = if b == b'\\' { 2 } else { 1 };
+            in_string = b != b'"';
+            let end = (i + len).min(bytes.len());
+            out.push_str(&line[i..end]);
+            i = end;
+        } else if b == b'"' {
+            in_string = true;
+            out.push('"');
+            i += 1;
+        } else if b.is_ascii_alphanumeric() || b == b'-' || b == b'+' || b == b'.' {
+            let start = i;
+            while i < bytes.len()
+                && (bytes[i].is_ascii_alphanumeric() || b"+-.".contains(&bytes[i]))
+            {
+                i += 1;
+            }
+            let token = &line[start..i];
+            if is_non_finite_token(token) {
+                out.push('"');
+                out.push_str(token);
+                out.push('"');
+                changed = true;
+            } else {
+                out.push_str(token);
+            }
+        } else {
+            // Multi-byte UTF-8 outside strings is invalid JSON anyway; copy it whole.
+            let len = line[i..].chars().next().map_or(1, char::len_utf8);
+            out.push_str(&line[i..i + len]);
+            i += len;
+        }
+    }
+    changed.then_some(out)
 }
 
 fn pose_arg(v: Option<&Value>) -> Result<Pose, String> {

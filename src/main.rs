@@ -5,7 +5,9 @@
 mod bench;
 mod kin;
 
+use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
+use std::io::Write;
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -70,17 +72,31 @@ fn main() -> ExitCode {
             seed,
             progress: !quiet,
         })
-        .map(|r| println!("{}\nwritten to {}", r.table, r.out.display()))
-        .map_err(Into::into),
+        .map_err(anyhow::Error::from)
+        .and_then(|r| {
+            let mut out = std::io::stdout().lock();
+            writeln!(out, "{}\nwritten to {}", r.table, r.out.display())
+                .and_then(|()| out.flush())
+                .context("cannot write to stdout")
+        }),
         Command::Bench { what } => match what {
             BenchWhat::Kin => bench::kin(),
         },
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        // The reader went away (`teleop lab | head`): nothing left to say to it.
+        Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("teleop: {e:#}");
             ExitCode::FAILURE
         }
     }
+}
+
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
 }

@@ -43,7 +43,34 @@ fn crs_fk_answers_every_line_and_names_what_was_wrong() {
             .unwrap()
             .contains("unknown key `qq`")
     );
-    assert!(out[5]["error"].is_string());
+    let e = out[5]["error"].as_str().unwrap();
+    assert!(e.contains("`q[5]` is not finite: 1e400"), "{e}");
+}
+
+#[test]
+fn non_finite_joints_as_common_json_writers_spell_them_are_named() {
+    // Python's json.dumps writes NaN and Infinity as bare tokens.
+    let input = "{\"q\":[NaN,0,0,0,0,0]}\n{\"q\":[0,Infinity,0,0,0,0]}\n{\"q\":[0,0,-Infinity,0,0,0]}\n{\"T\":[[1,0,0,NaN],[0,1,0,0],[0,0,1,50],[0,0,0,1]]}\n{\"q\":[0,0,0,0,0,NaNx]}\n";
+    let fk = run(&["kin", "crs", "fk"], input);
+    assert_eq!(fk.len(), 5, "one output line per input line: {fk:?}");
+    for (line, (idx, token)) in [(0, "NaN"), (1, "Infinity"), (2, "-Infinity")]
+        .into_iter()
+        .enumerate()
+    {
+        let e = fk[line]["error"].as_str().unwrap();
+        assert!(
+            e.contains(&format!("`q[{idx}]` is not finite: {token}")),
+            "{e}"
+        );
+        assert!(fk[line].get("T").is_none());
+    }
+    assert!(fk[4]["error"].as_str().unwrap().contains("not JSON"));
+    let ik = run(&["kin", "crs", "ik"], input);
+    let e = ik[3]["error"].as_str().unwrap();
+    assert!(e.contains("`T[0][3]` is not finite: NaN"), "{e}");
+    let p = run(&["kin", "pantograph", "fk"], "{\"q\":[0,0,0,NaN,0,0,0]}\n");
+    let e = p[0]["error"].as_str().unwrap();
+    assert!(e.contains("`q[3]` is not finite: NaN"), "{e}");
 }
 
 #[test]

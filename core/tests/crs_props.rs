@@ -84,7 +84,7 @@ proptest! {
         prop_assert!(!sols.is_empty());
         for s in sols.as_slice() {
             let (dt, dr) = pose_error(&crs.fk(&s.q), &target);
-            prop_assert!(dt < 1e-9 && dr < 1e-8, "solution {:?} misses by {} cm, {} rad", s, dt, dr);
+            prop_assert!(dt < 1e-9 && dr < 1e-9, "solution {:?} misses by {} cm, {} rad", s, dt, dr);
             prop_assert!(s.q.iter().all(|x| x.is_finite()));
         }
     }
@@ -116,13 +116,26 @@ proptest! {
         qd in prop::array::uniform6(-2.0..2.0f64),
         f in prop::array::uniform6(-50.0..50.0f64),
     ) {
+        // A consistent motion: the tool twist ẋ is measured from FK itself (central
+        // difference along q̇), not computed with J, so τ·q̇ = F·ẋ with τ = Jᵀ F
+        // checks J against the kinematics rather than an algebraic identity.
         let crs = Crs::default();
-        let j = crs.jacobian(&q);
-        let qd = Vector6::from(qd);
+        let h = 1e-6;
+        let step = |sign: f64| -> [f64; 6] { std::array::from_fn(|i| q[i] + sign * h * qd[i]) };
+        let (tp, tm) = (crs.fk(&step(1.0)), crs.fk(&step(-1.0)));
+        let v = (tp.translation.vector - tm.translation.vector) / (2.0 * h);
+        let rd = (tp.rotation.matrix() - tm.rotation.matrix()) / (2.0 * h);
+        let w = rd * crs.fk(&q).rotation.matrix().transpose();
+        let xd = Vector6::new(v.x, v.y, v.z, w[(2, 1)] - w[(1, 2)], w[(0, 2)] - w[(2, 0)], w[(1, 0)] - w[(0, 1)]);
+        let xd = Vector6::new(xd[0], xd[1], xd[2], xd[3] / 2.0, xd[4] / 2.0, xd[5] / 2.0);
         let f = Vector6::from(f);
-        let xd = j * qd;          // cm/s, rad/s
-        let tau = j.transpose() * f; // N·cm (linear rows) + N·m
-        prop_assert!((tau.dot(&qd) - f.dot(&xd)).abs() < 1e-9 * (1.0 + f.norm() * xd.norm()));
+        let tau = crs.jacobian(&q).transpose() * f; // N·cm (linear rows) + N·m
+        let qd = Vector6::from(qd);
+        let (power_joints, power_tool) = (tau.dot(&qd), f.dot(&xd));
+        prop_assert!(
+            (power_joints - power_tool).abs() < 1e-5 * (1.0 + f.norm() * xd.norm()),
+            "τ·q̇ = {} but F·ẋ = {}", power_joints, power_tool
+        );
     }
 
     #[test]

@@ -22,7 +22,7 @@
 //!
 //! ```no_run
 //! let req = teleop_lab::LabRequest {
-//!     scenarios: vec!["scenarios/box-kfb-0ms.toml".into()],
+//!     scenarios: vec!["scenarios/5.1-box-kfb-0ms.toml".into()],
 //!     out: "lab-out".into(),
 //!     seed: None,
 //!     progress: true,

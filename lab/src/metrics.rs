@@ -216,8 +216,16 @@ pub struct FeltStiffness {
     pub measured_n_per_m: f64,
     /// The environment's stiffness k (N/m).
     pub environment_n_per_m: f64,
-    /// Theory 1/(1/k + T_d/b) (N/m), with b in N·s/m and T_d the one-way delay (s).
+    /// Theory 1/(1/k + T_d/b) (N/m), with b in N·s/m and T_d the one-way delay (s):
+    /// an ideal velocity-controlled slave, as in the 1-DOF channel test.
     pub theory_n_per_m: f64,
+    /// The slave servo's stiffness K_i along the normal (N/m), when it has one.
+    pub servo_n_per_m: Option<f64>,
+    /// Theory with the servo in series: 1/(1/k + 1/K_i + T_d/b) (N/m). The lab's
+    /// slave is a PI-controlled arm, not an ideal velocity source, so this is the
+    /// figure to compare the measurement with; the remaining gap is the operator's
+    /// finite press, the wave filters and the arm's dynamics.
+    pub theory_with_servo_n_per_m: Option<f64>,
     /// Contact rows used in the fit.
     pub rows: usize,
 }

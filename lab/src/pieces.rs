@@ -540,9 +540,10 @@ pub fn build(s: &Scenario) -> Result<(Box<TeleopRig>, RunInfo), LabError> {
             )
         }
     };
-    let (wave_b, normal_axis) = match &s.scheme {
-        SchemeConfig::Wave(c) => (Some(c.b[2] * 100.0), 2),
-        _ => (None, 2),
+    // Along z (the normal of every shipped surface): N·s/cm and N/cm → SI.
+    let (wave_b, servo_k, normal_axis) = match &s.scheme {
+        SchemeConfig::Wave(c) => (Some(c.b[2] * 100.0), Some(c.ki[2] * 100.0), 2),
+        _ => (None, None, 2),
     };
     let k_env = match &s.environment {
         EnvironmentConfig::StiffSurface(c) => Some(c.stiffness_n_per_m),
@@ -555,6 +556,7 @@ pub fn build(s: &Scenario) -> Result<(Box<TeleopRig>, RunInfo), LabError> {
         force_scale: s.supervisor.force_scale,
         wave_impedance_n_s_per_m: wave_b,
         environment_stiffness_n_per_m: k_env,
+        servo_stiffness_n_per_m: servo_k,
         normal_axis,
         link_stats: None,
     };

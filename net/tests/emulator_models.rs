@@ -28,7 +28,7 @@ fn payload(i: u64, len: usize) -> Vec<u8> {
 
 fn drain_until(link: &mut LinkEmulator, until: Option<Duration>, out: &mut Vec<Delivery>) {
     let mut buf = [0u8; 1500];
-    while let Some(e) = link.next_event() {
+    while let Some(e) = link.next_event(Duration::ZERO) {
         if until.is_some_and(|u| e > u) {
             break;
         }
@@ -263,7 +263,13 @@ fn constant_delay_delivers_exactly_at_send_plus_delay() {
     let mut probe = LinkEmulator::new(cfg.clone(), 9).unwrap();
     let mut buf = [0u8; 64];
     probe.send(Duration::from_nanos(5), b"x");
-    assert_eq!(probe.next_event(), Some(delay + Duration::from_nanos(5)));
+    assert_eq!(
+        probe.next_event(Duration::from_nanos(5)),
+        Some(delay + Duration::from_nanos(5))
+    );
+    // Asked later than the due time, the event is now.
+    let late = delay + Duration::from_millis(1);
+    assert_eq!(probe.next_event(late), Some(late));
     assert_eq!(probe.poll(delay + Duration::from_nanos(4), &mut buf), None);
     assert_eq!(
         probe.poll(delay + Duration::from_nanos(5), &mut buf),
@@ -686,7 +692,7 @@ fn delay_correlation_gives_netem_ar1_autocorrelation_and_spread() {
         }
         let mut delays = vec![0.0f64; N];
         let mut buf = [0u8; 8];
-        while let Some(e) = link.next_event() {
+        while let Some(e) = link.next_event(Duration::ZERO) {
             link.poll(e, &mut buf).unwrap();
             delays[u64::from_le_bytes(buf) as usize] = e.as_secs_f64() * 1e3;
         }

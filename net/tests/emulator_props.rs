@@ -87,7 +87,10 @@ proptest! {
             let s = link.stats();
             prop_assert_eq!(s.sent + s.duplicated, s.delivered + s.lost.total() + link.in_flight() as u64);
         }
-        while let Some(e) = link.next_event() {
+        let mut now = Duration::ZERO;
+        while let Some(e) = link.next_event(now) {
+            prop_assert!(e >= now, "next_event {:?} before now {:?}", e, now);
+            now = e;
             prop_assert!(link.poll(e, &mut out).is_some(), "next_event {:?} had nothing", e);
             delivered += 1;
         }
@@ -120,7 +123,7 @@ proptest! {
         if let Ok(mut link) = LinkEmulator::new(cfg, 1) {
             link.send(Duration::from_secs(1), &[1, 2, 3]);
             let mut out = [0u8; 4];
-            while let Some(e) = link.next_event() {
+            while let Some(e) = link.next_event(Duration::from_secs(1)) {
                 prop_assert!(link.poll(e, &mut out).is_some());
             }
         }

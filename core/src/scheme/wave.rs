@@ -38,7 +38,12 @@ use crate::wave::{
 };
 
 /// Table 4.4 wave impedances b per DOF x y z φ θ ψ (N·s/cm, N·m·s/rad).
-pub const TABLE_4_4_B: [f64; 6] = [1.0, 1.0, 1.0, 2000.0, 2000.0, 2000.0];
+///
+/// Table 4.4 prints 1 1 1 2000 2000 2000. As for table 4.2 (see
+/// [`TABLE_4_2_KI`](super::peb::TABLE_4_2_KI)), the thesis's rotational figures are
+/// read in N·cm: 2000 N·cm·s/rad = 20 N·m·s/rad, so the two tables of the same
+/// controller (the wave scheme wraps PEB's PI) share one unit system.
+pub const TABLE_4_4_B: [f64; 6] = [1.0, 1.0, 1.0, 20.0, 20.0, 20.0];
 /// Table 4.4 master outgoing-wave cut-offs (rad/s).
 pub const TABLE_4_4_MASTER_CUTOFF: [f64; 6] = [20.0, 20.0, 20.0, 8.0, 8.0, 8.0];
 /// Table 4.4 slave outgoing-wave cut-offs (rad/s; 0 = n/a, no filter).

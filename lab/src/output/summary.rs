@@ -25,6 +25,9 @@ pub struct RunInfo {
     pub wave_impedance_n_s_per_m: Option<f64>,
     /// Stiffness of the environment along its normal (N/m), where it is a spring.
     pub environment_stiffness_n_per_m: Option<f64>,
+    /// Stiffness of the slave's own servo along the normal (N/m): the integral
+    /// gain K_i of its velocity PI (4.3), a spring in series with the environment.
+    pub servo_stiffness_n_per_m: Option<f64>,
     /// The contact normal axis (0 = x, 1 = y, 2 = z).
     pub normal_axis: usize,
     /// Link statistics (for emulated links).
@@ -168,6 +171,10 @@ pub fn summarize(s: &Scenario, info: &RunInfo, rec: &Recording) -> Summary {
                 measured_n_per_m: m / info.force_scale,
                 environment_n_per_m: k,
                 theory_n_per_m: wave_felt_stiffness(k, info.delay_s, b),
+                servo_n_per_m: info.servo_stiffness_n_per_m,
+                theory_with_servo_n_per_m: info
+                    .servo_stiffness_n_per_m
+                    .map(|ks| wave_felt_stiffness(1.0 / (1.0 / k + 1.0 / ks), info.delay_s, b)),
                 rows: n,
             })
         }

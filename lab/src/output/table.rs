@@ -9,9 +9,15 @@ pub fn markdown(summaries: &[Summary]) -> String {
     s.push_str("| experiment | scenario | scheme | channel | link | RMSE ctrl (cm) | RMSE FK (cm) | max F (N) | force RMSE (N) | min E (J) | oscillating | stable | felt k / theory (N/m) |\n");
     s.push_str("|---|---|---|---|---|---:|---:|---:|---:|---:|---|---|---|\n");
     for m in summaries {
-        let felt = m.felt_stiffness.map_or("—".to_string(), |f| {
-            format!("{:.0} / {:.0}", f.measured_n_per_m, f.theory_n_per_m)
-        });
+        let felt =
+            m.felt_stiffness
+                .map_or("—".to_string(), |f| match f.theory_with_servo_n_per_m {
+                    Some(ws) => format!(
+                        "{:.0} / {:.0} (servo in series: {:.0})",
+                        f.measured_n_per_m, f.theory_n_per_m, ws
+                    ),
+                    None => format!("{:.0} / {:.0}", f.measured_n_per_m, f.theory_n_per_m),
+                });
         let _ = writeln!(
             s,
             "| {} | {} | {} | {} | {} | {:.3} | {:.3} | {:.2} | {:.2} | {:.3e} | {} | {} | {} |",
@@ -34,6 +40,6 @@ pub fn markdown(summaries: &[Summary]) -> String {
             felt,
         );
     }
-    s.push_str("\nRMSE columns are the norms of the per-axis x y z RMSE (summary.json has every axis, cm and rad). min E < 0: the channel generated energy at some tick.\n");
+    s.push_str("\nRMSE columns are the norms of the per-axis x y z RMSE (summary.json has every axis, cm and rad). min E < 0: the channel generated energy at some tick. Felt k: measured / 1/(1/k + T_d/b) (ideal velocity-controlled slave) (with the slave servo K_i in series: 1/(1/k + 1/K_i + T_d/b)). Stable: finite, within the bounds, not growing (a sustained limit cycle is bounded, so stable, and shows as oscillating).\n");
     s
 }

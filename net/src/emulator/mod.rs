@@ -266,10 +266,13 @@ impl LinkEmulator {
         Some(meta.len.min(out.len()))
     }
 
-    /// When the next datagram becomes due (time since the epoch), `None` when nothing
-    /// is in flight. `poll` at or after this time returns it.
-    pub fn next_event(&self) -> Option<Duration> {
-        self.queue.next_due().map(Duration::from_nanos)
+    /// When, at or after `now`, the next datagram becomes due (time since the
+    /// epoch): `now` itself if one is already due, `None` when nothing is in flight.
+    /// `poll` at or after this time returns it; a driver sleeps until then.
+    pub fn next_event(&self, now: Duration) -> Option<Duration> {
+        self.queue
+            .next_due()
+            .map(|due| Duration::from_nanos(due).max(now))
     }
 
     /// Counters and delay histogram so far.

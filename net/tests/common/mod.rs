@@ -140,8 +140,8 @@ impl TestLink {
         self.link.poll(now, out)
     }
 
-    pub fn next_event(&self) -> Option<Duration> {
-        self.link.next_event()
+    pub fn next_event(&self, now: Duration) -> Option<Duration> {
+        self.link.next_event(now)
     }
 
     /// Datagrams lost so far (all causes).
