@@ -2,7 +2,7 @@
 //! controllers must also run at 2–10 kHz). Full lab rigs (the simulated pantograph
 //! and A465, the scripted operator with its clutch), with the scenario key
 //! `rate_hz` = 1000, 2000 and 10000: free motion as in experiment 5.3 for KFB,
-//! waves and TDPA at 50 ms one-way delay and PEB at 0 ms; every run stays stable,
+//! waves, matrix waves and TDPA at 50 ms one-way delay and PEB at 0 ms; every run stays stable,
 //! the passive schemes keep E(k) ≥ 0, and the tracking errors stay close to the
 //! 1 kHz run's; and experiment 5.1 (the compliant box lid, no delay) at 2 and
 //! 10 kHz presses and reflects force like at 1 kHz. Run in release for speed:
@@ -151,14 +151,15 @@ fn shipped_at(name: &str, rate: f64) -> Summary {
 }
 
 /// Experiment 5.1 (pressing the compliant box lid at three places, no delay) at
-/// 2 and 10 kHz for KFB, PEB and waves against the 1 kHz run: stable, oscillating
+/// 2 and 10 kHz for KFB, PEB, waves and matrix waves against the 1 kHz run: stable, oscillating
 /// or not as at 1 kHz, the same contact (time in contact within 5 %, peak contact
 /// force within 5 %), the same force reflection (force RMSE within 10 % +
-/// 0.05 N: KFB 0.11 N, PEB 4.5 N, waves 3.8 N at every rate), and for waves
+/// 0.05 N: KFB 0.11 N, PEB 4.5 N, waves 3.8 N, matrix waves 4.05 N at every
+/// rate), and for waves
 /// E(k) ≥ −1e-9 J.
 #[test]
 fn box_lid_presses_alike_at_2_and_10_khz() {
-    for scheme in ["kfb", "peb", "wave"] {
+    for scheme in ["kfb", "peb", "wave", "wave-matrix"] {
         let name = format!("5.1-box-{scheme}-0ms");
         let base = shipped_at(&name, 1000.0);
         assert!(base.stable && base.contact_time_s > 5.0, "{base:?}");
@@ -197,13 +198,20 @@ fn box_lid_presses_alike_at_2_and_10_khz() {
                 s.force_rmse_n,
                 base.force_rmse_n
             );
-            if scheme == "wave" {
+            if scheme.starts_with("wave") {
                 assert!(
                     s.min_channel_energy_j >= -1e-9,
-                    "wave at {rate} Hz: E(k) reached {} J",
+                    "{scheme} at {rate} Hz: E(k) reached {} J",
                     s.min_channel_energy_j
                 );
             }
         }
     }
+}
+
+/// Matrix waves (table 1.3, the default A, S, Q) with 50 ms delay: passive at
+/// every rate.
+#[test]
+fn wave_matrix_free_motion_is_stable_passive_and_tracks_alike_at_2_and_10_khz() {
+    holds_across_rates("wave_matrix", 50, true, 0.75);
 }
