@@ -151,12 +151,11 @@ fn shipped_at(name: &str, rate: f64) -> Summary {
 }
 
 /// Experiment 5.1 (pressing the compliant box lid at three places, no delay) at
-/// 2 and 10 kHz for KFB, PEB, waves and matrix waves against the 1 kHz run: stable, oscillating
-/// or not as at 1 kHz, the same contact (time in contact within 5 %, peak contact
-/// force within 5 %), the same force reflection (force RMSE within 10 % +
-/// 0.05 N: KFB 0.11 N, PEB 4.5 N, waves 3.8 N, matrix waves 4.05 N at every
-/// rate), and for waves
-/// E(k) ≥ −1e-9 J.
+/// 2 and 10 kHz for KFB, PEB, waves and matrix waves against the 1 kHz run:
+/// stable, oscillating or not as at 1 kHz, the same contact (time in contact and
+/// peak contact force within 5 %), the same force reflection (force RMSE within
+/// 10 % + 0.05 N: KFB 0.11 N, PEB 4.5 N, waves 3.8 N, matrix waves 4.05 N at every
+/// rate), and for both wave schemes E(k) ≥ −1e-9 J.
 #[test]
 fn box_lid_presses_alike_at_2_and_10_khz() {
     for scheme in ["kfb", "peb", "wave", "wave-matrix"] {
