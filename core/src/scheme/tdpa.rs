@@ -87,7 +87,9 @@ pub struct TdpaConfig {
     pub drift_fraction: f64,
     /// When the slave port would emit more than its budget, cut the orientation
     /// rows' outflow first (down to zero at most) before the admittance β bends all
-    /// six rows [true].
+    /// six rows [false: it lets the translation act, and the plain PEB-like loop
+    /// under delay then shakes the light handle in free motion unless the received
+    /// velocity is low-passed too; the lab's TDPA scenarios set both].
     pub rotation_first: bool,
     /// Time constant τ_v (s) of a first-order low-pass on the velocity the slave
     /// receives, v̄ += T/(τ_v + T)·(v_md − v̄) (backward Euler, unit DC gain, so the
@@ -113,7 +115,7 @@ impl Default for TdpaConfig {
             beta_max: 100.0,
             drift_gain: 3.0,
             drift_fraction: 0.1,
-            rotation_first: true,
+            rotation_first: false,
             velocity_tau_s: 0.0,
         }
     }
