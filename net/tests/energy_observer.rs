@@ -93,8 +93,9 @@ fn holding_last_sample_delivers_a_lost_stretch_twice_but_csm_does_not() {
 /// every tick, H > 0 (the hold did repeat energy in every run), and min S_hold < 0
 /// if and only if H(k) > S_zero(k) at some tick, and then at the tick where
 /// H − S_zero is largest. (Of the 16 seeded runs here, 15 break; in the other one,
-/// seed 1001, little was lost (4.9 % and 0.03 % iid) and the packets that jitter
-/// made stale swallowed more energy than the holds repeated, at every tick.)
+/// `seed` 1 (links from `Rng::new(1001)`), little was lost (4.9 % and 0.03 % iid);
+/// the holds repeated 273 J, but the lost packets and those that jitter made stale
+/// swallowed 280 J, more than the repeats at every tick.)
 #[test]
 fn holding_last_sample_breaks_passivity_exactly_when_the_repeats_outrun_what_was_lost() {
     let runs = 16;
