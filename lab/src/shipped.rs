@@ -22,6 +22,10 @@ pub const CHAPTER5: &[(&str, &str)] = &[
         include_str!("../../scenarios/5.1-box-wave-matrix-0ms.toml"),
     ),
     (
+        "scenarios/5.1-box-tdpa-0ms.toml",
+        include_str!("../../scenarios/5.1-box-tdpa-0ms.toml"),
+    ),
+    (
         "scenarios/5.2-stiff-kfb-0ms.toml",
         include_str!("../../scenarios/5.2-stiff-kfb-0ms.toml"),
     ),
@@ -36,6 +40,10 @@ pub const CHAPTER5: &[(&str, &str)] = &[
     (
         "scenarios/5.2-stiff-wave-matrix-0ms.toml",
         include_str!("../../scenarios/5.2-stiff-wave-matrix-0ms.toml"),
+    ),
+    (
+        "scenarios/5.2-stiff-tdpa-0ms.toml",
+        include_str!("../../scenarios/5.2-stiff-tdpa-0ms.toml"),
     ),
     (
         "scenarios/5.3-free-kfb-50ms.toml",
@@ -110,32 +118,32 @@ pub const CHAPTER5: &[(&str, &str)] = &[
         include_str!("../../scenarios/delay-stiff-tdpa-200ms.toml"),
     ),
     (
-        "scenarios/internet-100ms-loss10-wave-csm.toml",
-        include_str!("../../scenarios/internet-100ms-loss10-wave-csm.toml"),
+        "scenarios/internet-100ms-loss10-wave-plain.toml",
+        include_str!("../../scenarios/internet-100ms-loss10-wave-plain.toml"),
     ),
     (
         "scenarios/internet-100ms-loss10-wave-plain-hold.toml",
         include_str!("../../scenarios/internet-100ms-loss10-wave-plain-hold.toml"),
     ),
     (
-        "scenarios/internet-100ms-loss10-wave-plain.toml",
-        include_str!("../../scenarios/internet-100ms-loss10-wave-plain.toml"),
+        "scenarios/internet-100ms-loss10-wave-csm.toml",
+        include_str!("../../scenarios/internet-100ms-loss10-wave-csm.toml"),
     ),
     (
         "scenarios/internet-100ms-loss10-wave-wave-integral.toml",
         include_str!("../../scenarios/internet-100ms-loss10-wave-wave-integral.toml"),
     ),
     (
-        "scenarios/internet-300ms-loss30-wave-csm.toml",
-        include_str!("../../scenarios/internet-300ms-loss30-wave-csm.toml"),
+        "scenarios/internet-300ms-loss30-wave-plain.toml",
+        include_str!("../../scenarios/internet-300ms-loss30-wave-plain.toml"),
     ),
     (
         "scenarios/internet-300ms-loss30-wave-plain-hold.toml",
         include_str!("../../scenarios/internet-300ms-loss30-wave-plain-hold.toml"),
     ),
     (
-        "scenarios/internet-300ms-loss30-wave-plain.toml",
-        include_str!("../../scenarios/internet-300ms-loss30-wave-plain.toml"),
+        "scenarios/internet-300ms-loss30-wave-csm.toml",
+        include_str!("../../scenarios/internet-300ms-loss30-wave-csm.toml"),
     ),
     (
         "scenarios/internet-300ms-loss30-wave-wave-integral.toml",
