@@ -30,9 +30,9 @@
 //! upper arm vertical and forearm horizontal), i.e. the identity mapping; a site
 //! whose controller counts from other zeros sets `JointLimits` accordingly.
 
-use super::trig::{atan2, sin_cos, sin_cos_n};
+use super::trig::{self, madd, sin_cos, sin_cos_lanes, sin_cos_n};
 use super::{Pose, wrap_angle};
-use nalgebra::{Matrix3, Matrix6, Rotation3, Translation3, Vector3};
+use nalgebra::{ArrayStorage, Matrix3, Matrix6, Rotation3, Translation3, Vector3};
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
 /// Link lengths of the CRS A465 (cm), table 2.1, and an optional tool transform.
@@ -304,31 +304,6 @@ pub struct CrsFrames {
     pub tool: Pose,
 }
 
-/// The link twists α of table 2.1.
-#[derive(Clone, Copy)]
-enum Twist {
-    Zero,
-    PlusHalfPi,
-    MinusHalfPi,
-}
-
-/// P·Rz(θ)·Rx(α) for α ∈ {0, ±π/2}, given sin θ and cos θ. With columns p0 p1 p2
-/// of P: column 0 is c·p0 + s·p1; for α = 0 columns 1, 2 are −s·p0 + c·p1 and p2;
-/// for α = ±π/2 they are ±p2 and ±(s·p0 − c·p1).
-#[inline(always)]
-fn twist_step(p: &Matrix3<f64>, s: f64, c: f64, alpha: Twist) -> Matrix3<f64> {
-    let p0 = p.column(0);
-    let p1 = p.column(1);
-    let p2 = p.column(2);
-    let x = p0 * c + p1 * s;
-    let (y, z) = match alpha {
-        Twist::Zero => (p1 * c - p0 * s, p2.into_owned()),
-        Twist::PlusHalfPi => (p2.into_owned(), p0 * s - p1 * c),
-        Twist::MinusHalfPi => (-p2, p1 * c - p0 * s),
-    };
-    Matrix3::from_columns(&[x, y, z])
-}
-
 fn check_joints(q: &[f64; 6]) -> Result<(), CrsError> {
     for (j, &value) in q.iter().enumerate() {
         if !value.is_finite() {
@@ -339,6 +314,590 @@ fn check_joints(q: &[f64; 6]) -> Result<(), CrsError> {
         }
     }
     Ok(())
+}
+
+/// Sines and cosines of θ1, q2, q2 + q3, q4, q5, q6: all the closed-form chain
+/// needs (q3 enters only through the sum q2 + q3).
+#[derive(Clone, Copy)]
+struct JointTrig {
+    s: [f64; 6],
+    c: [f64; 6],
+}
+
+#[inline(always)]
+fn joint_trig<const F: bool>(q: &[f64; 6]) -> JointTrig {
+    let x = [q[0], q[1], q[1] + q[2], q[3], q[4], q[5]];
+    if !trig::in_fast_range(&x) {
+        return joint_trig_slow(q);
+    }
+    let (s, c) = sin_cos_lanes::<6, F>(&x);
+    JointTrig { s, c }
+}
+
+/// Joints beyond the fast range (|q| ≥ 2²⁰ rad) or NaN: the standard library per
+/// angle, and q2 + q3 by the sum formulas.
+#[cold]
+#[inline(never)]
+fn joint_trig_slow(q: &[f64; 6]) -> JointTrig {
+    let (s, c) = sin_cos_n(q);
+    let s23 = s[1] * c[2] + c[1] * s[2];
+    let c23 = c[1] * c[2] - s[1] * s[2];
+    JointTrig {
+        s: [s[0], s[1], s23, s[3], s[4], s[5]],
+        c: [c[0], c[1], c23, c[3], c[4], c[5]],
+    }
+}
+
+/// ⁰R₃·v. With φ = (q2 − π/2) + q3, table 2.1 gives
+/// ⁰R₃ = Rz(θ1)·Rx(−π/2)·Rz(φ)·Rx(−π/2) = Rz(θ1)·A, where
+/// A = [[s23, 0, c23], [0, −1, 0], [c23, 0, −s23]] (sin φ = −c23, cos φ = s23),
+/// so ⁰R₃ = [[c1·s23, s1, c1·c23], [s1·s23, −c1, s1·c23], [c23, 0, −s23]].
+#[inline(always)]
+fn r03_times<const F: bool>(t: &JointTrig, v: [f64; 3]) -> [f64; 3] {
+    let (s1, c1, s23, c23) = (t.s[0], t.c[0], t.s[2], t.c[2]);
+    let w = madd::<F>(s23, v[0], c23 * v[2]);
+    [
+        madd::<F>(c1, w, s1 * v[1]),
+        madd::<F>(s1, w, -(c1 * v[1])),
+        madd::<F>(c23, v[0], -(s23 * v[2])),
+    ]
+}
+
+#[inline(always)]
+fn cross<const F: bool>(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
+    [
+        madd::<F>(a[1], b[2], -(a[2] * b[1])),
+        madd::<F>(a[2], b[0], -(a[0] * b[2])),
+        madd::<F>(a[0], b[1], -(a[1] * b[0])),
+    ]
+}
+
+#[inline(always)]
+fn sub(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+/// The closed-form chain of table 2.1: ⁰R₆ = ⁰R₃·³R₆ with ⁰R₃ from θ1 and q2 + q3
+/// ([`r03_times`]) and ³R₆ = Rz(q4)·Ry(−q5)·Rz(q6) (α4 = π/2, α5 = −π/2) from the
+/// wrist angles, both computed side by side; positions straight from the sines.
+#[derive(Clone, Copy)]
+struct Chain {
+    t: JointTrig,
+    /// ⁰R₆ by columns.
+    r06: [[f64; 3]; 3],
+    /// Wrist centre O₄ = O₅ (cm).
+    wrist: [f64; 3],
+    /// Flange origin O₆ (cm).
+    flange: [f64; 3],
+}
+
+impl Chain {
+    #[inline(always)]
+    fn new<const F: bool>(g: &CrsGeometry, q: &[f64; 6]) -> Chain {
+        let t = joint_trig::<F>(q);
+        let [s1, s2, s23, s4, s5, s6] = t.s;
+        let [c1, c2, c23, c4, c5, c6] = t.c;
+        // Columns of ³R₆ = [[c4c5c6 − s4s6, −c4c5s6 − s4c6, −c4s5],
+        //                   [s4c5c6 + c4s6, −s4c5s6 + c4c6, −s4s5],
+        //                   [s5c6,          −s5s6,          c5   ]].
+        let a = c4 * c5;
+        let b = s4 * c5;
+        let v0 = [
+            madd::<F>(a, c6, -(s4 * s6)),
+            madd::<F>(b, c6, c4 * s6),
+            s5 * c6,
+        ];
+        let v1 = [
+            -madd::<F>(a, s6, s4 * c6),
+            madd::<F>(c4, c6, -(b * s6)),
+            -(s5 * s6),
+        ];
+        let v2 = [-(c4 * s5), -(s4 * s5), c5];
+        let r06 = [
+            r03_times::<F>(&t, v0),
+            r03_times::<F>(&t, v1),
+            r03_times::<F>(&t, v2),
+        ];
+        // O₄ = O₁ + a2·x₂ + d4·z₃: in the arm plane X1 = a2 sin q2 + d4 cos(q2+q3),
+        // height d1 + a2 cos q2 − d4 sin(q2+q3).
+        let x1 = madd::<F>(g.a2, s2, g.d4 * c23);
+        let wrist = [c1 * x1, s1 * x1, g.d1 + madd::<F>(g.a2, c2, -(g.d4 * s23))];
+        let z6 = r06[2];
+        let flange = [
+            madd::<F>(g.d6, z6[0], wrist[0]),
+            madd::<F>(g.d6, z6[1], wrist[1]),
+            madd::<F>(g.d6, z6[2], wrist[2]),
+        ];
+        Chain {
+            t,
+            r06,
+            wrist,
+            flange,
+        }
+    }
+
+    /// O₂ = O₃, the elbow (cm).
+    #[inline(always)]
+    fn elbow(&self, g: &CrsGeometry) -> [f64; 3] {
+        let e = g.a2 * self.t.s[1];
+        [self.t.c[0] * e, self.t.s[0] * e, g.d1 + g.a2 * self.t.c[1]]
+    }
+
+    /// Joint axes z₀…z₅ (base frame): z₀ = ẑ, z₁ = z₂ = (−s1, c1, 0), z₃ = ⁰R₃ ẑ,
+    /// z₄ = ⁰R₃·(s4, −c4, 0), z₅ = z₆.
+    #[inline(always)]
+    fn axes<const F: bool>(&self) -> [[f64; 3]; 6] {
+        let [s1, _, s23, s4, _, _] = self.t.s;
+        let [c1, _, c23, c4, _, _] = self.t.c;
+        let z1 = [-s1, c1, 0.0];
+        let z3 = [c1 * c23, s1 * c23, -s23];
+        let w = s23 * s4;
+        let z4 = [
+            madd::<F>(c1, w, -(s1 * c4)),
+            madd::<F>(s1, w, c1 * c4),
+            c23 * s4,
+        ];
+        [[0.0, 0.0, 1.0], z1, z1, z3, z4, self.r06[2]]
+    }
+}
+
+/// True for the identity transform (the default tool: none).
+#[inline(always)]
+fn is_identity(p: &Pose) -> bool {
+    p.translation.vector == Vector3::zeros() && *p.rotation.matrix() == Matrix3::identity()
+}
+
+/// (R, p)·tool, with the product skipped for the identity tool.
+#[inline(always)]
+fn with_tool<const F: bool>(r: &[[f64; 3]; 3], p: &[f64; 3], tool: &Pose) -> Pose {
+    if is_identity(tool) {
+        return pose_of(r, p);
+    }
+    let rv = |v: &[f64; 3], o: [f64; 3]| -> [f64; 3] {
+        let mut out = o;
+        for (i, x) in out.iter_mut().enumerate() {
+            *x = madd::<F>(
+                r[0][i],
+                v[0],
+                madd::<F>(r[1][i], v[1], madd::<F>(r[2][i], v[2], *x)),
+            );
+        }
+        out
+    };
+    let m = tool.rotation.matrix();
+    let col = |j: usize| [m[(0, j)], m[(1, j)], m[(2, j)]];
+    let t = &tool.translation.vector;
+    let rot = [
+        rv(&col(0), [0.0; 3]),
+        rv(&col(1), [0.0; 3]),
+        rv(&col(2), [0.0; 3]),
+    ];
+    let pos = rv(&[t[0], t[1], t[2]], *p);
+    pose_of(&rot, &pos)
+}
+
+#[inline(always)]
+fn pose_of(r: &[[f64; 3]; 3], p: &[f64; 3]) -> Pose {
+    Pose::from_parts(
+        Translation3::new(p[0], p[1], p[2]),
+        Rotation3::from_matrix_unchecked(Matrix3::from_data(ArrayStorage(*r))),
+    )
+}
+
+#[inline(always)]
+fn fk_body<const F: bool>(g: &CrsGeometry, q: &[f64; 6]) -> Pose {
+    let ch = Chain::new::<F>(g, q);
+    with_tool::<F>(&ch.r06, &ch.flange, &g.tool)
+}
+
+#[inline(always)]
+fn frames_body<const F: bool>(g: &CrsGeometry, q: &[f64; 6]) -> CrsFrames {
+    let ch = Chain::new::<F>(g, q);
+    let tool = with_tool::<F>(&ch.r06, &ch.flange, &g.tool);
+    let o1 = [0.0, 0.0, g.d1];
+    let o2 = ch.elbow(g);
+    let v = Vector3::from;
+    CrsFrames {
+        axis: ch.axes::<F>().map(v),
+        origin: [
+            Vector3::zeros(),
+            v(o1),
+            v(o2),
+            v(o2),
+            v(ch.wrist),
+            v(ch.wrist),
+        ],
+        tool,
+    }
+}
+
+/// Tool pose and the geometric Jacobian (2.4, 2.5), column i = [z_{i−1} × (Oₙ −
+/// O_{i−1}); z_{i−1}], with the zeros of z₀, z₁ = z₂ and O₀, O₁ used.
+#[inline(always)]
+fn fk_jacobian_body<const F: bool>(g: &CrsGeometry, q: &[f64; 6]) -> (Pose, Matrix6<f64>) {
+    let ch = Chain::new::<F>(g, q);
+    let tool = with_tool::<F>(&ch.r06, &ch.flange, &g.tool);
+    let on = {
+        let t = &tool.translation.vector;
+        [t[0], t[1], t[2]]
+    };
+    let z = ch.axes::<F>();
+    let (s1, c1) = (ch.t.s[0], ch.t.c[0]);
+    // Joints 2 and 3: z = (−s1, c1, 0) through O₁ and O₂.
+    let planar = |o: [f64; 3]| -> [f64; 6] {
+        let d = sub(&on, &o);
+        [
+            c1 * d[2],
+            s1 * d[2],
+            -madd::<F>(s1, d[1], c1 * d[0]),
+            -s1,
+            c1,
+            0.0,
+        ]
+    };
+    let spatial = |z: &[f64; 3], d: &[f64; 3]| -> [f64; 6] {
+        let v = cross::<F>(z, d);
+        [v[0], v[1], v[2], z[0], z[1], z[2]]
+    };
+    let dw = sub(&on, &ch.wrist);
+    let cols = [
+        [-on[1], on[0], 0.0, 0.0, 0.0, 1.0],
+        planar([0.0, 0.0, g.d1]),
+        planar(ch.elbow(g)),
+        spatial(&z[3], &dw),
+        spatial(&z[4], &dw),
+        spatial(&z[5], &dw),
+    ];
+    (tool, Matrix6::from_data(ArrayStorage(cols)))
+}
+
+/// [`JointLimits::fit`] without branches on the data: the first of base, base ± 2π,
+/// base ± 4π (towards the range) that fits is the closest to `current`, because
+/// base is within π of it and each further candidate lies a full turn farther.
+/// Returns the clamped value and whether it fits.
+#[inline(always)]
+fn fit_lane(lo: f64, hi: f64, theta: f64, current: f64) -> (f64, bool) {
+    const SLACK: f64 = 1e-12;
+    let base = theta + TAU * trig::round_small((current - theta) / TAU);
+    let step = if base < lo { TAU } else { -TAU };
+    let c1 = base + step;
+    let c2 = base + step * 2.0;
+    let (lo_s, hi_s) = (lo - SLACK, hi + SLACK);
+    let fits = |c: f64| c >= lo_s && c <= hi_s;
+    let (v, ok) = if fits(base) {
+        (base, true)
+    } else if fits(c1) {
+        (c1, true)
+    } else {
+        (c2, fits(c2))
+    };
+    (v.max(lo).min(hi), ok)
+}
+
+/// [`wrap_angle`] for |a| < 10¹² (the second value says whether that holds).
+#[inline(always)]
+fn wrap_lane(a: f64) -> (f64, bool) {
+    let x = a - TAU * trig::round_small(a / TAU);
+    let x = if x <= -PI {
+        x + TAU
+    } else if x > PI {
+        x - TAU
+    } else {
+        x
+    };
+    (x, a.abs() < 1e12)
+}
+
+/// Elbow sign of ρ per arm branch (slot b = 2·waist + elbow): +acos D, −acos D.
+const ELBOW_SIGN: [f64; 4] = [1.0, -1.0, 1.0, -1.0];
+/// Waist sign per arm branch: front (+1), back (−1, θ1 + π).
+const WAIST_SIGN: [f64; 4] = [1.0, 1.0, -1.0, -1.0];
+
+#[inline(always)]
+fn ik_body<const F: bool>(
+    crs: &Crs,
+    target: &Pose,
+    cur: &[f64; 6],
+) -> Result<IkSolutions, CrsError> {
+    check_joints(cur)?;
+    let g = &crs.geometry;
+    // Flange pose target·tool⁻¹; rd by columns.
+    let flange = if is_identity(&g.tool) {
+        *target
+    } else {
+        target * g.tool.inverse()
+    };
+    let m = flange.rotation.matrix();
+    let rd = [
+        [m[(0, 0)], m[(1, 0)], m[(2, 0)]],
+        [m[(0, 2)], m[(1, 2)], m[(2, 2)]],
+    ];
+    let t = &flange.translation.vector;
+    // Wrist centre: the flange origin moved back d6 along z₆.
+    let pc = [
+        madd::<F>(-g.d6, rd[1][0], t[0]),
+        madd::<F>(-g.d6, rd[1][1], t[1]),
+        madd::<F>(-g.d6, rd[1][2], t[2]),
+    ];
+
+    let r = madd::<F>(pc[0], pc[0], pc[1] * pc[1]).sqrt();
+    let h = pc[2] - g.d1;
+    let dist2 = madd::<F>(r, r, h * h);
+    let (a2, d4) = (g.a2, g.d4);
+    let dd = (dist2 - a2 * a2 - d4 * d4) / (2.0 * a2 * d4);
+    const EXT_EPS: f64 = 1e-12;
+    if !dd.is_finite() || dd.abs() > 1.0 + EXT_EPS {
+        return Err(CrsError::Unreachable {
+            distance: dist2.sqrt(),
+            min_reach: (a2 - d4).abs(),
+            max_reach: a2 + d4,
+        });
+    }
+    let dd = dd.clamp(-1.0, 1.0);
+    // Elbow angle ρ with cos ρ = D. At full extension (or fold) snap ρ to 0 (or π):
+    // the snapped pose is within ~1e-12 cm of the target.
+    let extended = dd.abs() > 1.0 - EXT_EPS;
+    let (sin_rho, cos_rho) = if extended {
+        (0.0, dd.signum())
+    } else {
+        (((1.0 - dd) * (1.0 + dd)).sqrt(), dd)
+    };
+
+    // Waist: on the axis (r ≈ 0) keep the current θ1. Sines and cosines of the
+    // branch angles come from the geometry itself, not from trigonometry.
+    let on_axis = r < 1e-9;
+    let (s1, c1) = if on_axis {
+        sin_cos(cur[0])
+    } else {
+        (pc[1] / r, pc[0] / r)
+    };
+    let reach = dist2.sqrt();
+    // W = Rz(θ1)ᵀ·Rd for the front waist, columns 0 and 2; the back waist
+    // (θ1 + π) negates its rows 0 and 1.
+    let wcol = |v: &[f64; 3]| {
+        [
+            madd::<F>(c1, v[0], s1 * v[1]),
+            madd::<F>(c1, v[1], -(s1 * v[0])),
+            v[2],
+        ]
+    };
+    let w0 = wcol(&rd[0]);
+    let w2 = wcol(&rd[1]);
+
+    // The four arm branches side by side; the arctangents they need are gathered
+    // into one batch: lanes 0–3 θ2, 4–7 θ5, 8–11 θ4, 12–15 θ6, 16 θ1, 17 ρ.
+    let mut ys = [0.0; 20];
+    let mut xs = [1.0; 20];
+    let mut singular = [false; 4];
+    let mut c5s = [0.0; 4];
+    let mut up = [false; 4];
+    for b in 0..4 {
+        let ws = WAIST_SIGN[b];
+        let x1 = ws * r;
+        // Planar arm in the plane of frame 1 (derived from table 2.1):
+        //   X1 = a2 sin q2 + d4 cos(q2+q3),  h = a2 cos q2 − d4 sin(q2+q3).
+        // As a standard two-link arm with absolute angles β2 = π/2 − q2,
+        // β3 = −(q2+q3) and relative angle ρ = β3 − β2 = −q3 − π/2, cos ρ = D.
+        let (srho, crho) = (ELBOW_SIGN[b] * sin_rho, cos_rho);
+        // β2 = atan2(h, X1) − atan2(d4 sin ρ, a2 + d4 cos ρ), as the rotation of the
+        // unit vector towards the wrist centre by minus the elbow's angle;
+        // θ2 = π/2 − β2: sin θ2 = cos β2, cos θ2 = sin β2.
+        let (vx, vy) = (madd::<F>(d4, crho, a2), d4 * srho);
+        let den = reach * madd::<F>(vx, vx, vy * vy).sqrt();
+        let sq2 = madd::<F>(x1, vx, h * vy) / den;
+        let cq2 = madd::<F>(h, vx, -(x1 * vy)) / den;
+        // θ3 = −ρ − π/2: sin θ3 = −cos ρ, cos θ3 = −sin ρ; then q2 + q3.
+        let (s3, c3) = (-crho, -srho);
+        let s23 = madd::<F>(sq2, c3, cq2 * s3);
+        let c23 = madd::<F>(cq2, c3, -(sq2 * s3));
+        // U = ⁰R₃ᵀ·Rd = A·W (A of `r03_times` is symmetric) = R36 = Rz(q4)·Ry(−q5)·Rz(q6);
+        // only its columns 0 and 2 are needed.
+        let (w00, w02) = (ws * w0[0], ws * w2[0]);
+        let u00 = madd::<F>(s23, w00, c23 * w0[2]);
+        let u02 = madd::<F>(s23, w02, c23 * w2[2]);
+        let u10 = -(ws * w0[1]);
+        let u12 = -(ws * w2[1]);
+        let u20 = madd::<F>(c23, w00, -(s23 * w0[2]));
+        let u22 = madd::<F>(c23, w02, -(s23 * w2[2]));
+        let c5 = u22.clamp(-1.0, 1.0);
+        // |s5| from the third column (exact near θ5 = 0, unlike √(1 − c5²)).
+        let s5 = madd::<F>(u02, u02, u12 * u12).sqrt();
+        let s5 = if s5.is_finite() { s5 } else { u02.hypot(u12) };
+        let sing = s5 < 1e-12;
+        // q5 > 0: c4 s5 = −U02, s4 s5 = −U12, s5 c6 = U20, s5 s6 = −U21. θ6 from
+        // Rz(θ6) = Ry(−θ5)ᵀ·Rz(θ4)ᵀ·U rather than from the third row alone, so that
+        // near θ5 = 0 the error of θ4 is compensated and the rotation stays exact.
+        let (s4, c4) = (-u12 / s5, -u02 / s5);
+        let m00 = madd::<F>(c5, madd::<F>(c4, u00, s4 * u10), s5 * u20);
+        let m10 = madd::<F>(-s4, u00, c4 * u10);
+        (ys[b], xs[b]) = (sq2, cq2);
+        (ys[4 + b], xs[4 + b]) = (s5, c5);
+        // θ5 = 0: R36 = Rz(q4+q6), the sum from column 0. θ5 = π:
+        // R36 = Rz(q4−q6)·Ry(−π), the difference.
+        (ys[8 + b], xs[8 + b]) = if !sing {
+            (-u12, -u02)
+        } else if c5 > 0.0 {
+            (u10, u00)
+        } else {
+            (-u10, -u00)
+        };
+        (ys[12 + b], xs[12 + b]) = if sing { (0.0, 1.0) } else { (m10, m00) };
+        singular[b] = sing;
+        c5s[b] = c5;
+        // Elbow label: elbow above the shoulder→wrist line, in the vertical plane
+        // with the horizontal axis pointing towards the wrist centre.
+        let (ex, eh) = (a2 * sq2, a2 * cq2);
+        let toward = ws * ex;
+        up[b] = extended || r * eh - h * toward >= 0.0;
+    }
+    if !on_axis {
+        (ys[16], xs[16]) = (pc[1], pc[0]);
+    }
+    (ys[17], xs[17]) = (sin_rho, cos_rho);
+    let ang = trig::atan2_lanes::<20, F>(&ys, &xs);
+    let theta1 = if on_axis { cur[0] } else { ang[16] };
+    let rho = ang[17];
+
+    // Raw solutions in slots 2b + flip, joint-major for the lane loops below.
+    let mut raw = [[0.0; 8]; 6];
+    let mut valid = [false; 8];
+    for b in 0..4 {
+        let th1 = if b < 2 { theta1 } else { theta1 + PI };
+        let th3 = -(ELBOW_SIGN[b] * rho) - FRAC_PI_2;
+        let (q4, q5, q6) = if !singular[b] {
+            (ang[8 + b], ang[4 + b], ang[12 + b])
+        } else if c5s[b] > 0.0 {
+            let sum = ang[8 + b];
+            (sum / 2.0, 0.0, sum / 2.0)
+        } else {
+            let diff = ang[8 + b];
+            (diff / 2.0, PI, -diff / 2.0)
+        };
+        let arm_ok = ELBOW_SIGN[b] > 0.0 || !extended;
+        for (f, wrist) in [[q4, q5, q6], [q4 + PI, -q5, q6 + PI]].iter().enumerate() {
+            let k = 2 * b + f;
+            raw[0][k] = th1;
+            raw[1][k] = ang[b];
+            raw[2][k] = th3;
+            raw[3][k] = wrist[0];
+            raw[4][k] = wrist[1];
+            raw[5][k] = wrist[2];
+            valid[k] = arm_ok && (f == 0 || !singular[b]);
+        }
+    }
+
+    // Joint limits and wrap-around for all slots at once.
+    let lim = &crs.limits;
+    let mut fitted = [[0.0; 8]; 6];
+    let mut fits = [[false; 8]; 6];
+    let mut wrapped = [[0.0; 8]; 6];
+    let mut tame = true;
+    for j in 0..6 {
+        let (lo, hi, cj) = (lim.lower[j], lim.upper[j], cur[j]);
+        for k in 0..8 {
+            (fitted[j][k], fits[j][k]) = fit_lane(lo, hi, raw[j][k], cj);
+            let (w, ok) = wrap_lane(raw[j][k]);
+            wrapped[j][k] = w;
+            tame &= ok;
+        }
+    }
+    if !tame {
+        for j in 0..6 {
+            for k in 0..8 {
+                wrapped[j][k] = wrap_angle(raw[j][k]);
+            }
+        }
+    }
+
+    let mut out = IkSolutions {
+        solutions: [IkSolution {
+            q: [0.0; 6],
+            waist: Waist::Front,
+            elbow: Elbow::Up,
+            wrist: Wrist::NoFlip,
+            violation: None,
+        }; 8],
+        len: 0,
+        best: None,
+    };
+    // Least motion (4.2.1): smallest Σ|Δq| among feasible solutions.
+    let mut best: Option<(usize, f64)> = None;
+    for k in 0..8 {
+        if !valid[k] {
+            continue;
+        }
+        let b = k / 2;
+        let violation = (0..6).find(|&j| !fits[j][k]).map(|j| LimitViolation {
+            joint: j + 1,
+            angle: wrapped[j][k],
+            lower: lim.lower[j],
+            upper: lim.upper[j],
+        });
+        let q: [f64; 6] = if violation.is_some() {
+            std::array::from_fn(|j| wrapped[j][k])
+        } else {
+            std::array::from_fn(|j| fitted[j][k])
+        };
+        if violation.is_none() {
+            let cost: f64 = (0..6).map(|j| (q[j] - cur[j]).abs()).sum();
+            if best.is_none_or(|(_, c)| cost < c) {
+                best = Some((out.len, cost));
+            }
+        }
+        out.solutions[out.len] = IkSolution {
+            q,
+            waist: if b < 2 { Waist::Front } else { Waist::Back },
+            elbow: if up[b] { Elbow::Up } else { Elbow::Down },
+            wrist: if singular[b] {
+                Wrist::Singular
+            } else if k % 2 == 0 {
+                Wrist::NoFlip
+            } else {
+                Wrist::Flip
+            },
+            violation,
+        };
+        out.len += 1;
+    }
+    out.best = best.map(|(i, _)| i);
+    Ok(out)
+}
+
+/// The instantiations for hosts with AVX2 and FMA (see the module docs).
+#[cfg(target_arch = "x86_64")]
+mod fast {
+    use super::*;
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn fk(g: &CrsGeometry, q: &[f64; 6]) -> Pose {
+        fk_body::<true>(g, q)
+    }
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn frames(g: &CrsGeometry, q: &[f64; 6]) -> CrsFrames {
+        frames_body::<true>(g, q)
+    }
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn fk_jacobian(g: &CrsGeometry, q: &[f64; 6]) -> (Pose, Matrix6<f64>) {
+        fk_jacobian_body::<true>(g, q)
+    }
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn ik(crs: &Crs, target: &Pose, cur: &[f64; 6]) -> Result<IkSolutions, CrsError> {
+        ik_body::<true>(crs, target, cur)
+    }
+}
+
+/// Calls `fast::$f` on hosts with AVX2 and FMA, else the portable `$body::<false>`.
+macro_rules! dispatch {
+    ($f:ident, $body:ident ( $($a:expr),* )) => {{
+        #[cfg(target_arch = "x86_64")]
+        {
+            if trig::has_avx2_fma() {
+                // SAFETY: the host supports the features `fast::$f` is compiled with.
+                return unsafe { fast::$f($($a),*) };
+            }
+        }
+        $body::<false>($($a),*)
+    }};
 }
 
 impl Crs {
@@ -352,7 +911,7 @@ impl Crs {
     /// Joints must be finite (use [`Crs::try_fk`] on untrusted input).
     #[inline]
     pub fn fk(&self, q: &[f64; 6]) -> Pose {
-        self.frames(q).tool
+        dispatch!(fk, fk_body(&self.geometry, q))
     }
 
     /// [`Crs::fk`] on untrusted joints: NaN/∞ is a typed error.
@@ -364,49 +923,7 @@ impl Crs {
     /// All joint frames and the tool pose for joints `q` (rad), in one pass.
     #[inline]
     pub fn frames(&self, q: &[f64; 6]) -> CrsFrames {
-        let g = &self.geometry;
-        let (s, c) = sin_cos_n(q);
-        let (s1, c1) = (s[0], c[0]);
-        // θ2 − π/2: sin = −cos q2, cos = sin q2.
-        let (s2, c2) = (-c[1], s[1]);
-        let (s3, c3) = (s[2], c[2]);
-        let (s4, c4) = (s[3], c[3]);
-        let (s5, c5) = (s[4], c[4]);
-        let (s6, c6) = (s[5], c[5]);
-
-        // R_{0,i} = R_{0,i−1}·Rot(A_i), with the sparsity of α ∈ {0, ±π/2} used
-        // column by column (see `twist_step`): about a third of a full 3×3 product.
-        let r1 = twist_step(&Matrix3::identity(), s1, c1, Twist::MinusHalfPi);
-        let r02 = twist_step(&r1, s2, c2, Twist::Zero);
-        let r03 = twist_step(&r02, s3, c3, Twist::MinusHalfPi);
-        let r04 = twist_step(&r03, s4, c4, Twist::PlusHalfPi);
-        let r05 = twist_step(&r04, s5, c5, Twist::MinusHalfPi);
-        let r06 = twist_step(&r05, s6, c6, Twist::Zero);
-
-        let z0 = Vector3::z();
-        let o0 = Vector3::zeros();
-        let o1 = Vector3::new(0.0, 0.0, g.d1);
-        // A2 translates a2 along x₂ = R02's first column; A3 has d = a = 0.
-        let o2 = o1 + r02.column(0) * g.a2;
-        let o3 = o2;
-        let o4 = o3 + r03.column(2) * g.d4;
-        let o6 = o4 + r06.column(2) * g.d6;
-        let flange = Pose::from_parts(
-            Translation3::from(o6),
-            Rotation3::from_matrix_unchecked(r06),
-        );
-        CrsFrames {
-            axis: [
-                z0,
-                r1.column(2).into(),
-                r02.column(2).into(),
-                r03.column(2).into(),
-                r04.column(2).into(),
-                r05.column(2).into(),
-            ],
-            origin: [o0, o1, o2, o3, o4, o4],
-            tool: flange * g.tool,
-        }
+        dispatch!(frames, frames_body(&self.geometry, q))
     }
 
     /// Geometric Jacobian in the base frame (2.3)–(2.5) at the tool point from
@@ -428,22 +945,17 @@ impl Crs {
         j
     }
 
-    /// Tool pose and geometric Jacobian (2.4, 2.5) for joints `q` (rad).
+    /// Tool pose and geometric Jacobian (2.4, 2.5) for joints `q` (rad); the same
+    /// as [`Crs::frames`] followed by [`Crs::jacobian_from_frames`], in one pass.
     #[inline]
     pub fn fk_jacobian(&self, q: &[f64; 6]) -> (Pose, Matrix6<f64>) {
-        let f = self.frames(q);
-        (f.tool, Self::jacobian_from_frames(&f))
+        dispatch!(fk_jacobian, fk_jacobian_body(&self.geometry, q))
     }
 
     /// Geometric Jacobian in the base frame for joints `q` (rad); see
     /// [`Crs::jacobian_from_frames`].
     pub fn jacobian(&self, q: &[f64; 6]) -> Matrix6<f64> {
-        Self::jacobian_from_frames(&self.frames(q))
-    }
-
-    /// Wrist centre (cm) of a flange pose: the flange origin moved back d6 along z₆.
-    fn wrist_centre(&self, flange: &Pose) -> Vector3<f64> {
-        flange.translation.vector - flange.rotation.matrix().column(2) * self.geometry.d6
+        self.fk_jacobian(q).1
     }
 
     /// Inverse kinematics by kinematic decoupling (2.4): every closed-form solution
@@ -461,211 +973,7 @@ impl Crs {
     pub fn ik(&self, target: &Pose, q_current: Option<&[f64; 6]>) -> Result<IkSolutions, CrsError> {
         let zero = [0.0; 6];
         let cur = q_current.unwrap_or(&zero);
-        check_joints(cur)?;
-        let g = &self.geometry;
-        let flange = target * g.tool.inverse();
-        let pc = self.wrist_centre(&flange);
-        let rd = flange.rotation.matrix();
-
-        let r = (pc.x * pc.x + pc.y * pc.y).sqrt();
-        let h = pc.z - g.d1;
-        let dist2 = r * r + h * h;
-        let (a2, d4) = (g.a2, g.d4);
-        let dd = (dist2 - a2 * a2 - d4 * d4) / (2.0 * a2 * d4);
-        const EXT_EPS: f64 = 1e-12;
-        if !dd.is_finite() || dd.abs() > 1.0 + EXT_EPS {
-            return Err(CrsError::Unreachable {
-                distance: dist2.sqrt(),
-                min_reach: (a2 - d4).abs(),
-                max_reach: a2 + d4,
-            });
-        }
-        let dd = dd.clamp(-1.0, 1.0);
-        let extended = dd.abs() > 1.0 - EXT_EPS;
-        // At full extension (or fold) snap ρ to 0 (or π): acos loses half the digits
-        // near ±1, while the snapped pose is within ~1e-12 cm of the target.
-        let (acos_d, sin_acos_d) = if extended {
-            (if dd > 0.0 { 0.0 } else { PI }, 0.0)
-        } else {
-            (dd.acos(), (1.0 - dd * dd).sqrt())
-        };
-        let cos_rho = if extended { dd.signum() } else { dd };
-
-        // Waist: on the axis (r ≈ 0) keep the current θ1. Sines and cosines of the
-        // branch angles come from the geometry itself, not from trigonometry.
-        let (theta1_front, s1_front, c1_front) = if r < 1e-9 {
-            let (s, c) = sin_cos(cur[0]);
-            (cur[0], s, c)
-        } else {
-            (atan2(pc.y, pc.x), pc.y / r, pc.x / r)
-        };
-        let reach = dist2.sqrt();
-
-        let mut out = IkSolutions {
-            solutions: [IkSolution {
-                q: [0.0; 6],
-                waist: Waist::Front,
-                elbow: Elbow::Up,
-                wrist: Wrist::NoFlip,
-                violation: None,
-            }; 8],
-            len: 0,
-            best: None,
-        };
-
-        for waist in [Waist::Front, Waist::Back] {
-            let (theta1, x1, s1, c1) = match waist {
-                Waist::Front => (theta1_front, r, s1_front, c1_front),
-                Waist::Back => (theta1_front + PI, -r, -s1_front, -c1_front),
-            };
-            // Planar arm in the plane of frame 1 (derived from table 2.1):
-            //   X1 = a2 sin q2 + d4 cos(q2+q3),  h = a2 cos q2 − d4 sin(q2+q3).
-            // As a standard two-link arm with absolute angles β2 = π/2 − q2,
-            // β3 = −(q2+q3) and relative angle ρ = β3 − β2 = −q3 − π/2, cos ρ = D.
-            let branches: &[f64] = if extended { &[1.0] } else { &[1.0, -1.0] };
-            for &sign in branches {
-                let rho = sign * acos_d;
-                let (srho, crho) = (sign * sin_acos_d, cos_rho);
-                // β2 = atan2(h, X1) − atan2(d4 sin ρ, a2 + d4 cos ρ), as the rotation
-                // of the unit vector towards the wrist centre by minus the elbow's angle.
-                let (vx, vy) = (a2 + d4 * crho, d4 * srho);
-                let lv = (vx * vx + vy * vy).sqrt();
-                let cb2 = (x1 * vx + h * vy) / (reach * lv);
-                let sb2 = (h * vx - x1 * vy) / (reach * lv);
-                // θ2 = π/2 − β2: sin θ2 = cos β2, cos θ2 = sin β2.
-                let (sq2, cq2) = (cb2, sb2);
-                let theta2 = atan2(sq2, cq2);
-                let theta3 = -rho - FRAC_PI_2;
-                // Elbow label: elbow above the shoulder→wrist line, in the vertical
-                // plane with the horizontal axis pointing towards the wrist centre.
-                let (ex, eh) = (a2 * sq2, a2 * cq2);
-                let toward = if waist == Waist::Front { ex } else { -ex };
-                let elbow = if extended || r * eh - h * toward >= 0.0 {
-                    Elbow::Up
-                } else {
-                    Elbow::Down
-                };
-
-                // R03 from θ1…θ3, then U = R03ᵀ·Rd = R36 = Rz(q4)·Ry(−q5)·Rz(q6)
-                // for this DH table (α4 = π/2, α5 = −π/2).
-                // θ3 = −ρ − π/2: sin θ3 = −cos ρ, cos θ3 = −sin ρ.
-                let (s3, c3) = (-crho, -srho);
-                let (s2, c2) = (-cq2, sq2);
-                let r1 = twist_step(&Matrix3::identity(), s1, c1, Twist::MinusHalfPi);
-                let r02 = twist_step(&r1, s2, c2, Twist::Zero);
-                let r03 = twist_step(&r02, s3, c3, Twist::MinusHalfPi);
-                let u = r03.transpose() * rd;
-                let c5 = u[(2, 2)].clamp(-1.0, 1.0);
-                // |s5| from the third column (exact near θ5 = 0, unlike √(1 − c5²)).
-                let s5 = u[(0, 2)].hypot(u[(1, 2)]);
-                let arm = [theta1, theta2, theta3];
-                if s5 < 1e-12 {
-                    // θ5 = 0: R36 = Rz(q4+q6). θ5 = π: R36 = Rz(q4−q6)·Ry(−π).
-                    let (q4, q5, q6) = if c5 > 0.0 {
-                        let sum = atan2(u[(1, 0)], u[(0, 0)]);
-                        (sum / 2.0, 0.0, sum / 2.0)
-                    } else {
-                        let diff = atan2(-u[(1, 0)], -u[(0, 0)]);
-                        (diff / 2.0, PI, -diff / 2.0)
-                    };
-                    self.push(
-                        &mut out,
-                        arm,
-                        [q4, q5, q6],
-                        waist,
-                        elbow,
-                        Wrist::Singular,
-                        cur,
-                    );
-                } else {
-                    // q5 > 0: c4 s5 = −U02, s4 s5 = −U12, s5 c6 = U20, s5 s6 = −U21.
-                    let q5 = atan2(s5, c5);
-                    let q4 = atan2(-u[(1, 2)], -u[(0, 2)]);
-                    // θ6 from Rz(θ6) = Ry(−θ5)ᵀ·Rz(θ4)ᵀ·U rather than from the third
-                    // row alone, so that near θ5 = 0 the error of θ4 is compensated
-                    // and the composite rotation stays exact.
-                    let (s4, c4) = (-u[(1, 2)] / s5, -u[(0, 2)] / s5);
-                    let m00 = c5 * (c4 * u[(0, 0)] + s4 * u[(1, 0)]) + s5 * u[(2, 0)];
-                    let m10 = -s4 * u[(0, 0)] + c4 * u[(1, 0)];
-                    let q6 = atan2(m10, m00);
-                    self.push(
-                        &mut out,
-                        arm,
-                        [q4, q5, q6],
-                        waist,
-                        elbow,
-                        Wrist::NoFlip,
-                        cur,
-                    );
-                    self.push(
-                        &mut out,
-                        arm,
-                        [q4 + PI, -q5, q6 + PI],
-                        waist,
-                        elbow,
-                        Wrist::Flip,
-                        cur,
-                    );
-                }
-            }
-        }
-
-        // Least motion (4.2.1): smallest Σ|Δq| among feasible solutions.
-        let mut best: Option<(usize, f64)> = None;
-        for (i, s) in out.as_slice().iter().enumerate() {
-            if s.feasible() {
-                let cost: f64 = (0..6).map(|j| (s.q[j] - cur[j]).abs()).sum();
-                if best.is_none_or(|(_, c)| cost < c) {
-                    best = Some((i, cost));
-                }
-            }
-        }
-        out.best = best.map(|(i, _)| i);
-        Ok(out)
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn push(
-        &self,
-        out: &mut IkSolutions,
-        arm: [f64; 3],
-        wrist: [f64; 3],
-        waist: Waist,
-        elbow: Elbow,
-        wrist_branch: Wrist,
-        cur: &[f64; 6],
-    ) {
-        let raw = [arm[0], arm[1], arm[2], wrist[0], wrist[1], wrist[2]];
-        let mut q = [0.0; 6];
-        let mut violation = None;
-        for j in 0..6 {
-            match self.limits.fit(j, raw[j], cur[j]) {
-                Some(v) => q[j] = v,
-                None => {
-                    let angle = wrap_angle(raw[j]);
-                    if violation.is_none() {
-                        violation = Some(LimitViolation {
-                            joint: j + 1,
-                            angle,
-                            lower: self.limits.lower[j],
-                            upper: self.limits.upper[j],
-                        });
-                    }
-                    q[j] = angle;
-                }
-            }
-        }
-        if violation.is_some() {
-            q = raw.map(wrap_angle);
-        }
-        out.solutions[out.len] = IkSolution {
-            q,
-            waist,
-            elbow,
-            wrist: wrist_branch,
-            violation,
-        };
-        out.len += 1;
+        dispatch!(ik, ik_body(self, target, cur))
     }
 
     /// The least-motion feasible joint solution for `target` from `q_current`

@@ -74,7 +74,7 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 /// lanes: six joint angles cost little more than two scalar calls.
 #[inline]
 pub fn sin_cos_n<const N: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]) {
-    if x.iter().any(|v| v.is_nan() || v.abs() >= 1_048_576.0) {
+    if !in_fast_range(x) {
         let mut s = [0.0; N];
         let mut c = [0.0; N];
         for i in 0..N {
@@ -82,29 +82,7 @@ pub fn sin_cos_n<const N: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]) {
         }
         return (s, c);
     }
-    let mut n = [0.0; N];
-    let mut r = [0.0; N];
-    for i in 0..N {
-        n[i] = round_small(x[i] * FRAC_2_PI);
-        r[i] = ((x[i] - n[i] * PIO2_1) - n[i] * PIO2_2) - n[i] * PIO2_3;
-    }
-    let mut ks = [0.0; N];
-    let mut kc = [0.0; N];
-    for i in 0..N {
-        (ks[i], kc[i]) = kernel(r[i]);
-    }
-    let mut s = [0.0; N];
-    let mut c = [0.0; N];
-    for i in 0..N {
-        let q = (n[i] as i64) & 3;
-        // Quadrant selection as arithmetic so the loop stays branch-free.
-        let swap = (q & 1) as f64;
-        let sin_sign = if q >= 2 { -1.0 } else { 1.0 };
-        let cos_sign = if q == 1 || q == 2 { -1.0 } else { 1.0 };
-        s[i] = sin_sign * (ks[i] * (1.0 - swap) + kc[i] * swap);
-        c[i] = cos_sign * (kc[i] * (1.0 - swap) + ks[i] * swap);
-    }
-    (s, c)
+    sin_cos_lanes::<N, false>(x)
 }
 
 /// tan(kπ/16), k = 0…4: centres of the argument reduction of [`atan2`].
@@ -162,6 +140,155 @@ pub fn atan2(y: f64, x: f64) -> f64 {
         -a
     } else {
         a
+    }
+}
+
+// ---------------------------------------------------------------------------
+// Lane kernels for the kinematics. Each is generic over `F`: `false` is plain
+// IEEE multiply-then-add (bit-identical to the scalar functions above), `true`
+// fuses a·b + c into one FMA and must only be instantiated inside a function
+// compiled with `#[target_feature(enable = "avx2,fma")]` (elsewhere `mul_add` is
+// a slow library call). The loops run in lockstep over the lanes, so the compiler
+// turns them into SSE2 (2 lanes) or AVX2 (4 lanes) vector code.
+
+/// a·b + c, one fused rounding when `F` (see the note above the lane kernels).
+#[inline(always)]
+pub(crate) fn madd<const F: bool>(a: f64, b: f64, c: f64) -> f64 {
+    if F { a.mul_add(b, c) } else { a * b + c }
+}
+
+/// True when the host has AVX2 and FMA, i.e. the kinematics may take their
+/// `#[target_feature(enable = "avx2,fma")]` instantiation. The standard library
+/// caches the CPUID answer, so this is a load and a test after the first call.
+#[inline(always)]
+pub(crate) fn has_avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// [`kernel`] with [`madd`].
+#[inline(always)]
+fn kernel_f<const F: bool>(x: f64) -> (f64, f64) {
+    let z = x * x;
+    let ps = madd::<F>(z, -1.0 / 1_307_674_368_000.0, 1.0 / 6_227_020_800.0);
+    let ps = madd::<F>(z, ps, -1.0 / 39_916_800.0);
+    let ps = madd::<F>(z, ps, 1.0 / 362_880.0);
+    let ps = madd::<F>(z, ps, -1.0 / 5040.0);
+    let ps = madd::<F>(z, ps, 1.0 / 120.0);
+    let ps = madd::<F>(z, ps, -1.0 / 6.0);
+    let s = x * madd::<F>(z, ps, 1.0);
+    let pc = madd::<F>(z, 1.0 / 20_922_789_888_000.0, -1.0 / 87_178_291_200.0);
+    let pc = madd::<F>(z, pc, 1.0 / 479_001_600.0);
+    let pc = madd::<F>(z, pc, -1.0 / 3_628_800.0);
+    let pc = madd::<F>(z, pc, 1.0 / 40_320.0);
+    let pc = madd::<F>(z, pc, -1.0 / 720.0);
+    let pc = madd::<F>(z, pc, 1.0 / 24.0);
+    let pc = madd::<F>(z, pc, -0.5);
+    let c = madd::<F>(z, pc, 1.0);
+    (s, c)
+}
+
+/// Largest |x| (rad) the lane kernels reduce themselves: n·PIO2_1 stays exact.
+const FAST_RANGE: f64 = 1_048_576.0;
+
+/// True if every lane is within the range [`sin_cos_lanes`] handles (|x| < 2²⁰,
+/// not NaN). Branch-free over the lanes.
+#[inline(always)]
+pub(crate) fn in_fast_range<const N: usize>(x: &[f64; N]) -> bool {
+    let mut ok = true;
+    for v in x {
+        ok &= v.abs() < FAST_RANGE;
+    }
+    ok
+}
+
+/// (sin, cos) of every lane (rad); every |x| < 2²⁰ (check with [`in_fast_range`]).
+/// Branch-free: the quadrant comes from the low bits of the rounding sum, the
+/// swap is a select and the signs are XORed in.
+#[inline(always)]
+pub(crate) fn sin_cos_lanes<const N: usize, const F: bool>(x: &[f64; N]) -> ([f64; N], [f64; N]) {
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    let mut s = [0.0; N];
+    let mut c = [0.0; N];
+    for i in 0..N {
+        // t = n + 1.5·2⁵² holds n in its low mantissa bits.
+        let t = madd::<F>(x[i], FRAC_2_PI, MAGIC);
+        let n = t - MAGIC;
+        let r = madd::<F>(
+            -n,
+            PIO2_3,
+            madd::<F>(-n, PIO2_2, madd::<F>(-n, PIO2_1, x[i])),
+        );
+        let (ks, kc) = kernel_f::<F>(r);
+        let q = t.to_bits();
+        let swap = q & 1 != 0;
+        let (a, b) = if swap { (kc, ks) } else { (ks, kc) };
+        s[i] = f64::from_bits(a.to_bits() ^ ((q & 2) << 62));
+        c[i] = f64::from_bits(b.to_bits() ^ ((q.wrapping_add(1) & 2) << 62));
+    }
+    (s, c)
+}
+
+/// atan of t ∈ [0, 1] as [`atan_unit`], branch-free for lanes.
+#[inline(always)]
+fn atan_unit_f<const F: bool>(t: f64) -> f64 {
+    let (k, c) = if t > 0.820_678_790_828_660_3 {
+        (4.0, TAN_K_PI_16[4])
+    } else if t > 0.534_511_135_950_791_6 {
+        (3.0, TAN_K_PI_16[3])
+    } else if t > 0.303_346_683_607_342_4 {
+        (2.0, TAN_K_PI_16[2])
+    } else if t > 0.098_491_403_357_164_25 {
+        (1.0, TAN_K_PI_16[1])
+    } else {
+        (0.0, TAN_K_PI_16[0])
+    };
+    let z = (t - c) / madd::<F>(t, c, 1.0);
+    let w = z * z;
+    let p = madd::<F>(w, -1.0 / 15.0, 1.0 / 13.0);
+    let p = madd::<F>(w, p, -1.0 / 11.0);
+    let p = madd::<F>(w, p, 1.0 / 9.0);
+    let p = madd::<F>(w, p, -1.0 / 7.0);
+    let p = madd::<F>(w, p, 1.0 / 5.0);
+    let p = madd::<F>(w, p, -1.0 / 3.0);
+    let series = z * madd::<F>(w, p, 1.0);
+    madd::<F>(k, std::f64::consts::PI / 16.0, series)
+}
+
+/// [`atan2`] of every lane pair (rad). Lanes with a non-finite argument or (0, 0)
+/// are redone by `f64::atan2`.
+#[inline(always)]
+pub(crate) fn atan2_lanes<const N: usize, const F: bool>(y: &[f64; N], x: &[f64; N]) -> [f64; N] {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let mut out = [0.0; N];
+    let mut bad = false;
+    for i in 0..N {
+        let (ax, ay) = (x[i].abs(), y[i].abs());
+        bad |= !(ax < f64::INFINITY && ay < f64::INFINITY) | (ax == 0.0 && ay == 0.0);
+        let swap = ay > ax;
+        let (num, den) = if swap { (ax, ay) } else { (ay, ax) };
+        let a = atan_unit_f::<F>(num / den);
+        let a = if swap { FRAC_PI_2 - a } else { a };
+        let a = if x[i] < 0.0 { PI - a } else { a };
+        out[i] = a.copysign(y[i]);
+    }
+    if bad {
+        atan2_fix(y, x, &mut out);
+    }
+    out
+}
+
+#[cold]
+#[inline(never)]
+fn atan2_fix<const N: usize>(y: &[f64; N], x: &[f64; N], out: &mut [f64; N]) {
+    for i in 0..N {
+        out[i] = atan2(y[i], x[i]);
     }
 }
 
