@@ -326,12 +326,18 @@ struct JointTrig {
 
 #[inline(always)]
 fn joint_trig<const F: bool>(q: &[f64; 6]) -> JointTrig {
-    let x = [q[0], q[1], q[1] + q[2], q[3], q[4], q[5]];
+    // Eight lanes (two AVX2 vectors, four SSE2 ones) vectorize cleanly: q as it
+    // lies in memory, then q2 + q3 and one lane of padding (q3 alone is not needed,
+    // but computing it costs nothing and keeps the first vector a plain load).
+    let x = [q[0], q[1], q[2], q[3], q[4], q[5], q[1] + q[2], 0.0];
     if !trig::in_fast_range(&x) {
         return joint_trig_slow(q);
     }
-    let (s, c) = sin_cos_lanes::<6, F>(&x);
-    JointTrig { s, c }
+    let (s, c) = sin_cos_lanes::<8, F>(&x);
+    JointTrig {
+        s: [s[0], s[1], s[6], s[3], s[4], s[5]],
+        c: [c[0], c[1], c[6], c[3], c[4], c[5]],
+    }
 }
 
 /// Joints beyond the fast range (|q| ≥ 2²⁰ rad) or NaN: the standard library per

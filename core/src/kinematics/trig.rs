@@ -172,10 +172,36 @@ pub(crate) fn has_avx2_fma() -> bool {
     }
 }
 
-/// [`kernel`] with [`madd`].
+/// [`kernel`] with [`madd`]. Portable (`F = false`): the same Horner scheme, bit for
+/// bit. With FMA: the same polynomials by Estrin's scheme (powers z², z⁴ formed
+/// alongside the coefficient pairs), which halves the dependency chain; rounding
+/// differs from Horner's by an ulp at most.
 #[inline(always)]
 fn kernel_f<const F: bool>(x: f64) -> (f64, f64) {
     let z = x * x;
+    if F {
+        let z2 = z * z;
+        let z4 = z2 * z2;
+        // sin x = x + x·z·(s0 + s1 z + … + s6 z⁶)
+        let s01 = madd::<F>(z, 1.0 / 120.0, -1.0 / 6.0);
+        let s23 = madd::<F>(z, 1.0 / 362_880.0, -1.0 / 5040.0);
+        let s45 = madd::<F>(z, 1.0 / 6_227_020_800.0, -1.0 / 39_916_800.0);
+        let s6 = -1.0 / 1_307_674_368_000.0;
+        let lo = madd::<F>(z2, s23, s01);
+        let hi = madd::<F>(z2, s6, s45);
+        let ps = madd::<F>(z4, hi, lo);
+        let s = madd::<F>(x * z, ps, x);
+        // cos x = 1 + z·(c0 + c1 z + … + c7 z⁷)
+        let c01 = madd::<F>(z, 1.0 / 24.0, -0.5);
+        let c23 = madd::<F>(z, 1.0 / 40_320.0, -1.0 / 720.0);
+        let c45 = madd::<F>(z, 1.0 / 479_001_600.0, -1.0 / 3_628_800.0);
+        let c67 = madd::<F>(z, 1.0 / 20_922_789_888_000.0, -1.0 / 87_178_291_200.0);
+        let lo = madd::<F>(z2, c23, c01);
+        let hi = madd::<F>(z2, c67, c45);
+        let pc = madd::<F>(z4, hi, lo);
+        let c = madd::<F>(z, pc, 1.0);
+        return (s, c);
+    }
     let ps = madd::<F>(z, -1.0 / 1_307_674_368_000.0, 1.0 / 6_227_020_800.0);
     let ps = madd::<F>(z, ps, -1.0 / 39_916_800.0);
     let ps = madd::<F>(z, ps, 1.0 / 362_880.0);
