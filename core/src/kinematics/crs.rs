@@ -62,6 +62,9 @@ impl Default for CrsGeometry {
     }
 }
 
+/// 1/(2π), exact: 1/π halved.
+const INV_TAU: f64 = std::f64::consts::FRAC_1_PI / 2.0;
+
 /// Joint limits (rad), inclusive.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JointLimits {
@@ -112,7 +115,7 @@ impl JointLimits {
         const SLACK: f64 = 1e-12;
         // The representative nearest to `current`; if it is outside the range, the
         // nearest one inside lies one or two turns towards the range.
-        let base = theta + TAU * super::trig::round_small((current - theta) / TAU);
+        let base = theta + TAU * super::trig::round_small((current - theta) * INV_TAU);
         if base >= lo - SLACK && base <= hi + SLACK {
             return Some(base.clamp(lo, hi));
         }
@@ -584,26 +587,27 @@ fn fk_jacobian_body<const F: bool>(g: &CrsGeometry, q: &[f64; 6]) -> (Pose, Matr
 #[inline(always)]
 fn fit_lane(lo: f64, hi: f64, theta: f64, current: f64) -> (f64, bool) {
     const SLACK: f64 = 1e-12;
-    let base = theta + TAU * trig::round_small((current - theta) / TAU);
+    let base = theta + TAU * trig::round_small((current - theta) * INV_TAU);
     let step = if base < lo { TAU } else { -TAU };
     let c1 = base + step;
     let c2 = base + step * 2.0;
     let (lo_s, hi_s) = (lo - SLACK, hi + SLACK);
-    let fits = |c: f64| c >= lo_s && c <= hi_s;
-    let (v, ok) = if fits(base) {
-        (base, true)
-    } else if fits(c1) {
-        (c1, true)
+    let fits = |c: f64| (c >= lo_s) & (c <= hi_s);
+    let (f0, f1, f2) = (fits(base), fits(c1), fits(c2));
+    let v = if f0 {
+        base
+    } else if f1 {
+        c1
     } else {
-        (c2, fits(c2))
+        c2
     };
-    (v.max(lo).min(hi), ok)
+    (v.max(lo).min(hi), f0 | f1 | f2)
 }
 
 /// [`wrap_angle`] for |a| < 10¹² (the second value says whether that holds).
 #[inline(always)]
 fn wrap_lane(a: f64) -> (f64, bool) {
-    let x = a - TAU * trig::round_small(a / TAU);
+    let x = a - TAU * trig::round_small(a * INV_TAU);
     let x = if x <= -PI {
         x + TAU
     } else if x > PI {
@@ -764,12 +768,15 @@ fn ik_body<const F: bool>(
     let theta1 = if on_axis { cur[0] } else { ang[16] };
     let rho = ang[17];
 
-    // Raw solutions in slots 2b + flip, joint-major for the lane loops below.
-    let mut raw = [[0.0; 8]; 6];
+    // Arm joints θ1…θ3 per arm branch b, wrist joints θ4…θ6 per slot 2b + flip;
+    // joint-major so that the limit loops below run over lanes.
+    let mut arm = [[0.0; 4]; 3];
+    let mut wrist = [[0.0; 8]; 3];
     let mut valid = [false; 8];
     for b in 0..4 {
-        let th1 = if b < 2 { theta1 } else { theta1 + PI };
-        let th3 = -(ELBOW_SIGN[b] * rho) - FRAC_PI_2;
+        arm[0][b] = if b < 2 { theta1 } else { theta1 + PI };
+        arm[1][b] = ang[b];
+        arm[2][b] = -(ELBOW_SIGN[b] * rho) - FRAC_PI_2;
         let (q4, q5, q6) = if !singular[b] {
             (ang[8 + b], ang[4 + b], ang[12 + b])
         } else if c5s[b] > 0.0 {
@@ -779,43 +786,74 @@ fn ik_body<const F: bool>(
             let diff = ang[8 + b];
             (diff / 2.0, PI, -diff / 2.0)
         };
+        (wrist[0][2 * b], wrist[1][2 * b], wrist[2][2 * b]) = (q4, q5, q6);
+        (
+            wrist[0][2 * b + 1],
+            wrist[1][2 * b + 1],
+            wrist[2][2 * b + 1],
+        ) = (q4 + PI, -q5, q6 + PI);
         let arm_ok = ELBOW_SIGN[b] > 0.0 || !extended;
-        for (f, wrist) in [[q4, q5, q6], [q4 + PI, -q5, q6 + PI]].iter().enumerate() {
-            let k = 2 * b + f;
-            raw[0][k] = th1;
-            raw[1][k] = ang[b];
-            raw[2][k] = th3;
-            raw[3][k] = wrist[0];
-            raw[4][k] = wrist[1];
-            raw[5][k] = wrist[2];
-            valid[k] = arm_ok && (f == 0 || !singular[b]);
-        }
+        valid[2 * b] = arm_ok;
+        valid[2 * b + 1] = arm_ok && !singular[b];
     }
 
-    // Joint limits and wrap-around for all slots at once.
+    // Joint limits and wrap-around, all lanes at once. `fail` collects per slot a
+    // bit per joint outside its limits.
     let lim = &crs.limits;
-    let mut fitted = [[0.0; 8]; 6];
-    let mut fits = [[false; 8]; 6];
-    let mut wrapped = [[0.0; 8]; 6];
+    let mut arm_fit = [[0.0; 4]; 3];
+    let mut arm_wrap = [[0.0; 4]; 3];
+    let mut arm_fail = [0u64; 4];
+    let mut wrist_fit = [[0.0; 8]; 3];
+    let mut wrist_wrap = [[0.0; 8]; 3];
+    let mut fail = [0u64; 8];
     let mut tame = true;
-    for j in 0..6 {
+    for j in 0..3 {
         let (lo, hi, cj) = (lim.lower[j], lim.upper[j], cur[j]);
+        for b in 0..4 {
+            let (v, ok) = fit_lane(lo, hi, arm[j][b], cj);
+            arm_fit[j][b] = v;
+            arm_fail[b] |= ((!ok) as u64) << j;
+            let (w, t) = wrap_lane(arm[j][b]);
+            arm_wrap[j][b] = w;
+            tame &= t;
+        }
+    }
+    for j in 0..3 {
+        let (lo, hi, cj) = (lim.lower[3 + j], lim.upper[3 + j], cur[3 + j]);
         for k in 0..8 {
-            (fitted[j][k], fits[j][k]) = fit_lane(lo, hi, raw[j][k], cj);
-            let (w, ok) = wrap_lane(raw[j][k]);
-            wrapped[j][k] = w;
-            tame &= ok;
+            let (v, ok) = fit_lane(lo, hi, wrist[j][k], cj);
+            wrist_fit[j][k] = v;
+            fail[k] |= ((!ok) as u64) << (3 + j);
+            let (w, t) = wrap_lane(wrist[j][k]);
+            wrist_wrap[j][k] = w;
+            tame &= t;
         }
     }
     if !tame {
-        for j in 0..6 {
+        for j in 0..3 {
+            for b in 0..4 {
+                arm_wrap[j][b] = wrap_angle(arm[j][b]);
+            }
             for k in 0..8 {
-                wrapped[j][k] = wrap_angle(raw[j][k]);
+                wrist_wrap[j][k] = wrap_angle(wrist[j][k]);
             }
         }
     }
+    // Least motion (4.2.1): Σ|Δq| per slot, in the order of the joints.
+    let mut cost = [0.0; 8];
+    for (k, f) in fail.iter_mut().enumerate() {
+        *f |= arm_fail[k / 2];
+        let mut c = (arm_fit[0][k / 2] - cur[0]).abs();
+        c += (arm_fit[1][k / 2] - cur[1]).abs();
+        c += (arm_fit[2][k / 2] - cur[2]).abs();
+        c += (wrist_fit[0][k] - cur[3]).abs();
+        c += (wrist_fit[1][k] - cur[4]).abs();
+        c += (wrist_fit[2][k] - cur[5]).abs();
+        cost[k] = c;
+    }
 
-    let mut out = IkSolutions {
+    // Built in place in the value returned (800 bytes not copied again).
+    let mut res: Result<IkSolutions, CrsError> = Ok(IkSolutions {
         solutions: [IkSolution {
             q: [0.0; 6],
             waist: Waist::Front,
@@ -825,31 +863,37 @@ fn ik_body<const F: bool>(
         }; 8],
         len: 0,
         best: None,
+    });
+    let Ok(out) = &mut res else {
+        return res;
     };
-    // Least motion (4.2.1): smallest Σ|Δq| among feasible solutions.
     let mut best: Option<(usize, f64)> = None;
     for k in 0..8 {
         if !valid[k] {
             continue;
         }
         let b = k / 2;
-        let violation = (0..6).find(|&j| !fits[j][k]).map(|j| LimitViolation {
-            joint: j + 1,
-            angle: wrapped[j][k],
-            lower: lim.lower[j],
-            upper: lim.upper[j],
-        });
-        let q: [f64; 6] = if violation.is_some() {
-            std::array::from_fn(|j| wrapped[j][k])
+        let feasible = fail[k] == 0;
+        let (a, w) = if feasible {
+            (&arm_fit, &wrist_fit)
         } else {
-            std::array::from_fn(|j| fitted[j][k])
+            (&arm_wrap, &wrist_wrap)
         };
-        if violation.is_none() {
-            let cost: f64 = (0..6).map(|j| (q[j] - cur[j]).abs()).sum();
-            if best.is_none_or(|(_, c)| cost < c) {
-                best = Some((out.len, cost));
+        let q = [a[0][b], a[1][b], a[2][b], w[0][k], w[1][k], w[2][k]];
+        let violation = if feasible {
+            if best.is_none_or(|(_, c)| cost[k] < c) {
+                best = Some((out.len, cost[k]));
             }
-        }
+            None
+        } else {
+            let j = fail[k].trailing_zeros() as usize;
+            Some(LimitViolation {
+                joint: j + 1,
+                angle: q[j],
+                lower: lim.lower[j],
+                upper: lim.upper[j],
+            })
+        };
         out.solutions[out.len] = IkSolution {
             q,
             waist: if b < 2 { Waist::Front } else { Waist::Back },
@@ -866,7 +910,7 @@ fn ik_body<const F: bool>(
         out.len += 1;
     }
     out.best = best.map(|(i, _)| i);
-    Ok(out)
+    res
 }
 
 /// The instantiations for hosts with AVX2 and FMA (see the module docs).
