@@ -1210,4 +1210,50 @@ mod tests {
         // 3.2 exceeds +π (the limit), so the representative is 3.2 − 2π.
         assert!((q[5] - (3.2 - TAU)).abs() < 1e-9, "{q:?}");
     }
+    #[test]
+    fn portable_and_dispatched_instantiations_agree() {
+        // On a host with AVX2 and FMA the public methods run the fused instantiation;
+        // the portable one (run elsewhere) must give the same poses, Jacobians and IK
+        // solutions up to rounding.
+        let crs = Crs::default();
+        let g = &crs.geometry;
+        let close = |a: &Pose, b: &Pose| (a.to_homogeneous() - b.to_homogeneous()).norm();
+        for k in 0..300 {
+            let t = k as f64 * 0.173;
+            let q = [
+                2.9 * t.sin(),
+                1.4 * (1.7 * t).cos(),
+                1.7 * (0.6 * t).sin(),
+                3.0 * (0.9 * t).cos(),
+                2.5 * (1.3 * t).sin(),
+                3.0 * (0.4 * t).sin(),
+            ];
+            let p = fk_body::<false>(g, &q);
+            assert!(close(&p, &crs.fk(&q)) < 1e-12, "fk at {q:?}");
+            let (pj, j) = fk_jacobian_body::<false>(g, &q);
+            let (pd, jd) = crs.fk_jacobian(&q);
+            assert!(
+                close(&pj, &pd) < 1e-12 && (j - jd).norm() < 1e-11,
+                "jacobian at {q:?}"
+            );
+            let jf = Crs::jacobian_from_frames(&frames_body::<false>(g, &q));
+            assert!((jf - j).norm() < 1e-11, "frames at {q:?}");
+            let cur = [0.1, -0.2, 0.3, 0.0, 0.5, -0.1];
+            let portable = ik_body::<false>(&crs, &p, &cur).unwrap();
+            let dispatched = crs.ik(&p, Some(&cur)).unwrap();
+            assert_eq!(portable.len(), dispatched.len());
+            assert_eq!(portable.best, dispatched.best);
+            for (a, b) in portable.as_slice().iter().zip(dispatched.as_slice()) {
+                assert_eq!(
+                    (a.waist, a.elbow, a.wrist, a.feasible()),
+                    (b.waist, b.elbow, b.wrist, b.feasible())
+                );
+                assert!(
+                    a.q.iter().zip(&b.q).all(|(x, y)| (x - y).abs() < 1e-9),
+                    "{a:?} vs {b:?}"
+                );
+                assert!(close(&crs.fk(&a.q), &p) < 1e-9, "{a:?} misses {q:?}");
+            }
+        }
+    }
 }
