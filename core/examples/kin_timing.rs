@@ -23,6 +23,19 @@ fn min_ns<F: FnMut(usize)>(iters: usize, mut f: F) -> f64 {
     best
 }
 
+/// As criterion's `iter`: the routine's output is passed to `black_box`.
+fn min_ns_out<T, F: FnMut(usize) -> T>(iters: usize, mut f: F) -> f64 {
+    let mut best = f64::INFINITY;
+    for _ in 0..31 {
+        let t0 = Instant::now();
+        for i in 0..iters {
+            black_box(f(i));
+        }
+        best = best.min(t0.elapsed().as_nanos() as f64 / iters as f64);
+    }
+    best
+}
+
 fn main() {
     let which = std::env::args().nth(1).unwrap_or_default();
     let crs = Crs::default();
@@ -51,6 +64,11 @@ fn main() {
             let _ = black_box(crs.ik(black_box(&poses[i & 63]), None));
         });
         println!("fk {fk:.1} ns, fk_jacobian {fkj:.1} ns, ik_all {ik:.1} ns");
+        // The output returned through a second `black_box` (one more copy).
+        let fk = min_ns_out(20_000, |i| black_box(crs.fk(black_box(&qs[i & 63]))));
+        let fkj = min_ns_out(20_000, |i| black_box(crs.fk_jacobian(black_box(&qs[i & 63]))));
+        let ik = min_ns_out(2_000, |i| black_box(crs.ik(black_box(&poses[i & 63]), None)));
+        println!("copied out: fk {fk:.1} ns, fk_jacobian {fkj:.1} ns, ik_all {ik:.1} ns");
         return;
     }
     let n = 100_000u64;
