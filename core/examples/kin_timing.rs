@@ -66,8 +66,12 @@ fn main() {
         println!("fk {fk:.1} ns, fk_jacobian {fkj:.1} ns, ik_all {ik:.1} ns");
         // The output returned through a second `black_box` (one more copy).
         let fk = min_ns_out(20_000, |i| black_box(crs.fk(black_box(&qs[i & 63]))));
-        let fkj = min_ns_out(20_000, |i| black_box(crs.fk_jacobian(black_box(&qs[i & 63]))));
-        let ik = min_ns_out(2_000, |i| black_box(crs.ik(black_box(&poses[i & 63]), None)));
+        let fkj = min_ns_out(20_000, |i| {
+            black_box(crs.fk_jacobian(black_box(&qs[i & 63])))
+        });
+        let ik = min_ns_out(2_000, |i| {
+            black_box(crs.ik(black_box(&poses[i & 63]), None))
+        });
         println!("copied out: fk {fk:.1} ns, fk_jacobian {fkj:.1} ns, ik_all {ik:.1} ns");
         return;
     }

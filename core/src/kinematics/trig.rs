@@ -13,6 +13,9 @@ use std::f64::consts::FRAC_2_PI;
 const PIO2_1: f64 = 1.570_796_326_734_125_6; // first 33 bits of π/2
 const PIO2_2: f64 = 6.077_100_506_303_966e-11; // next 33 bits
 const PIO2_3: f64 = 2.022_266_248_795_951e-21; // the rest
+// π/2 as the nearest double and the remainder, for the fused reduction.
+const PIO2_HI: f64 = std::f64::consts::FRAC_PI_2;
+const PIO2_LO: f64 = 6.123_233_995_736_766e-17;
 
 /// sin and cos of `x` (rad) on the reduced interval |x| ≤ π/4.
 #[inline(always)]
@@ -246,11 +249,13 @@ pub(crate) fn sin_cos_lanes<const N: usize, const F: bool>(x: &[f64; N]) -> ([f6
         // t = n + 1.5·2⁵² holds n in its low mantissa bits.
         let t = madd::<F>(x[i], FRAC_2_PI, MAGIC);
         let n = t - MAGIC;
-        let r = madd::<F>(
-            -n,
-            PIO2_3,
-            madd::<F>(-n, PIO2_2, madd::<F>(-n, PIO2_1, x[i])),
-        );
+        let r = if F {
+            // Fused: x − n·(π/2)_hi is exact before its one rounding, so two parts
+            // of π/2 suffice (the third would add < 1e-30 for |n| < 2²⁰).
+            (-n).mul_add(PIO2_LO, (-n).mul_add(PIO2_HI, x[i]))
+        } else {
+            ((x[i] - n * PIO2_1) - n * PIO2_2) - n * PIO2_3
+        };
         let (ks, kc) = kernel_f::<F>(r);
         let q = t.to_bits();
         let swap = q & 1 != 0;
@@ -366,5 +371,55 @@ mod tests {
         assert_eq!(s2[0], 1e9_f64.sin());
         let big = 1e7_f64;
         assert_eq!(sin_cos(big), big.sin_cos());
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn fused_sin_cos(x: &[f64; 8]) -> ([f64; 8], [f64; 8]) {
+        sin_cos_lanes::<8, true>(x)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn fused_atan2(y: &[f64; 8], x: &[f64; 8]) -> [f64; 8] {
+        atan2_lanes::<8, true>(y, x)
+    }
+
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn fused_lane_kernels_match_std() {
+        if !has_avx2_fma() {
+            return;
+        }
+        let (mut worst_sc, mut worst_at): (f64, f64) = (0.0, 0.0);
+        for i in 0..25_000 {
+            let x: [f64; 8] =
+                std::array::from_fn(|k| -40.0 + 80.0 * (8 * i + k) as f64 / 200_000.0);
+            // SAFETY: the host has AVX2 and FMA (checked above).
+            let (s, c) = unsafe { fused_sin_cos(&x) };
+            let (ys, xs): ([f64; 8], [f64; 8]) = (s.map(|v| v * 3.0), c.map(|v| v * 3.0));
+            // SAFETY: as above.
+            let a = unsafe { fused_atan2(&ys, &xs) };
+            for k in 0..8 {
+                worst_sc = worst_sc
+                    .max((s[k] - x[k].sin()).abs())
+                    .max((c[k] - x[k].cos()).abs());
+                worst_at = worst_at.max((a[k] - ys[k].atan2(xs[k])).abs());
+            }
+        }
+        assert!(worst_sc < 1e-15, "sin/cos worst error {worst_sc:e}");
+        assert!(worst_at < 1e-15, "atan2 worst error {worst_at:e}");
+        // Special lanes: (0, 0), ±0, non-finite go to the standard library.
+        let y = [0.0, -0.0, 1.0, f64::NAN, 0.0, -1.0, f64::INFINITY, 2.0];
+        let x = [0.0, -1.0, 0.0, 1.0, -0.0, -1e-300, 1.0, f64::NEG_INFINITY];
+        // SAFETY: as above.
+        let a = unsafe { fused_atan2(&y, &x) };
+        for k in 0..8 {
+            let want = y[k].atan2(x[k]);
+            assert!(
+                a[k] == want || (a[k].is_nan() && want.is_nan()),
+                "lane {k}: {} vs {want}",
+                a[k]
+            );
+        }
     }
 }
