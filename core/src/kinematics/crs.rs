@@ -29,6 +29,30 @@
 //! symmetric about the thesis's DH zeros (q = 0 is the arm's upright "ready" pose,
 //! upper arm vertical and forearm horizontal), i.e. the identity mapping; a site
 //! whose controller counts from other zeros sets `JointLimits` accordingly.
+//!
+//! # How it is computed
+//! FK does not multiply six DH transforms. With φ = (q2 − π/2) + q3, table 2.1 gives
+//! ⁰R₃ = Rz(θ1)·A with A = [[s23, 0, c23], [0, −1, 0], [c23, 0, −s23]] (s23, c23 the
+//! sine and cosine of q2 + q3) and ³R₆ = Rz(q4)·Ry(−q5)·Rz(q6); the two are formed
+//! side by side and multiplied once, and the wrist centre comes straight from
+//! X1 = a2 sin q2 + d4 cos(q2+q3), Z = d1 + a2 cos q2 − d4 sin(q2+q3). The seven
+//! sines and cosines needed (θ1, q2, q2 + q3, q4, q5, q6) are evaluated together in
+//! SIMD lanes ([`super::trig`]). The Jacobian uses the same quantities and the known
+//! zeros of z₀ = ẑ, z₁ = z₂ = (−s1, c1, 0). IK shares the wrist-centre geometry and
+//! W = Rz(θ1)ᵀ·R between the four arm branches (the back waist negates two rows of
+//! W), takes ³R₆ = A·W per branch, derives each flipped wrist (θ4 + π, −θ5, θ6 + π)
+//! from its unflipped twin, evaluates all arctangents of the eight branches as one
+//! batch of lanes, and fits the joint limits lane by lane (θ1…θ3 once per arm
+//! branch, θ4…θ6 once per solution).
+//!
+//! On x86-64 hosts with AVX2 and FMA (detected once at run time; the standard
+//! library caches the answer) the same code runs as an instantiation compiled with
+//! `#[target_feature(enable = "avx2,fma")]`: four lanes per vector and a·b + c with
+//! one rounding. Elsewhere, and on other architectures, the portable instantiation
+//! runs. The two agree to rounding (test `portable_and_dispatched_instantiations_agree`);
+//! results can therefore differ in the last bits between hosts with and without FMA,
+//! never by more than ~1e-13 cm or rad. The binary itself stays portable (no
+//! `target-cpu` setting).
 
 use super::trig::{self, madd, sin_cos, sin_cos_lanes, sin_cos_n};
 use super::{Pose, wrap_angle};

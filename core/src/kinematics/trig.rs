@@ -6,6 +6,14 @@
 //! three parts (Cody–Waite) followed by Taylor polynomials of high enough degree on
 //! [−π/4, π/4] gives results within a few ulp of the correctly rounded value, at a
 //! fraction of the cost; [`sin_cos_n`] does several angles in SIMD lanes. Arguments beyond ±2²⁰ rad fall back to the standard library.
+//!
+//! The crate-internal lane kernels (`sin_cos_lanes`, `atan2_lanes`) are written
+//! branch-free over fixed-size arrays so that the compiler vectorizes them, and are
+//! generic over fused multiply–add: the kinematics instantiate them once portably and
+//! once inside functions compiled for AVX2 + FMA, chosen at run time (see
+//! [`super::crs`]). Portable, they give bit for bit what [`sin_cos`] and [`atan2`]
+//! give; fused, they use Estrin's scheme and a two-part reduction and stay within
+//! 1e-15 of the standard library (test `fused_lane_kernels_match_std`).
 
 use std::f64::consts::FRAC_2_PI;
 
