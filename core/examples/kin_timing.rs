@@ -24,16 +24,18 @@ fn min_ns<F: FnMut(usize)>(iters: usize, mut f: F) -> f64 {
 }
 
 /// As criterion's `iter`: the routine's output is passed to `black_box`.
-fn min_ns_out<T, F: FnMut(usize) -> T>(iters: usize, mut f: F) -> f64 {
-    let mut best = f64::INFINITY;
-    for _ in 0..31 {
+/// Minimum and median over 31 rounds.
+fn min_ns_out<T, F: FnMut(usize) -> T>(iters: usize, mut f: F) -> (f64, f64) {
+    let mut rounds = [0.0; 31];
+    for r in rounds.iter_mut() {
         let t0 = Instant::now();
         for i in 0..iters {
             black_box(f(i));
         }
-        best = best.min(t0.elapsed().as_nanos() as f64 / iters as f64);
+        *r = t0.elapsed().as_nanos() as f64 / iters as f64;
     }
-    best
+    rounds.sort_by(f64::total_cmp);
+    (rounds[0], rounds[15])
 }
 
 fn main() {
@@ -72,7 +74,10 @@ fn main() {
         let ik = min_ns_out(2_000, |i| {
             black_box(crs.ik(black_box(&poses[i & 63]), None))
         });
-        println!("copied out: fk {fk:.1} ns, fk_jacobian {fkj:.1} ns, ik_all {ik:.1} ns");
+        println!(
+            "copied out (min / median): fk {:.1} / {:.1} ns, fk_jacobian {:.1} / {:.1} ns, ik_all {:.1} / {:.1} ns",
+            fk.0, fk.1, fkj.0, fkj.1, ik.0, ik.1
+        );
         return;
     }
     let n = 100_000u64;
