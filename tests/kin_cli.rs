@@ -133,3 +133,19 @@ fn pantograph_ik_then_fk_returns_the_pose_and_faults_are_named() {
     assert!(fk[0]["dexterous"].is_boolean());
     assert!(fk[1]["error"].as_str().unwrap().contains("7 numbers"));
 }
+
+#[test]
+fn crs_ik_refuses_a_current_reading_beyond_the_joint_limits() {
+    let fk = run(
+        &["kin", "crs", "fk"],
+        "{\"q\":[0.3,-0.4,0.5,1.0,0.8,-0.6]}\n",
+    );
+    let t = fk[0]["T"].to_string();
+    let input = format!("{{\"T\":{t},\"q_current\":[20,-0.4,0.5,1.0,0.8,-0.6]}}\n");
+    let out = run(&["kin", "crs", "ik"], &input);
+    let e = out[0]["error"].as_str().unwrap();
+    assert!(
+        e.contains("current joint 1 at 20.0000 rad is outside its limits"),
+        "{e}"
+    );
+}

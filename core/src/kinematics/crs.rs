@@ -299,6 +299,18 @@ pub enum CrsError {
     /// Solutions exist but none is within the joint limits.
     #[error("no IK solution within the joint limits ({count} solutions; first: joint {} at {:.4} rad outside [{:.4}, {:.4}])", first.joint, first.angle, first.lower, first.upper)]
     NoFeasibleSolution { count: usize, first: LimitViolation },
+    /// The current joints given to the IK lie outside the joint limits by more than
+    /// [`CURRENT_LIMIT_SLACK_RAD`]: a faulty reading (the arm cannot be there), so
+    /// no least-motion choice is made from it.
+    #[error(
+        "current joint {joint} at {value:.4} rad is outside its limits [{lower:.4}, {upper:.4}]"
+    )]
+    CurrentOutsideLimits {
+        joint: usize,
+        value: f64,
+        lower: f64,
+        upper: f64,
+    },
     /// Joint limits are malformed.
     #[error(
         "joint {joint} limits [{lower}, {upper}] are invalid (finite, lower < upper, span ≤ 4π)"
@@ -309,6 +321,11 @@ pub enum CrsError {
         upper: f64,
     },
 }
+
+/// How far (rad) the current joints given to [`Crs::ik`] may lie outside the
+/// joint limits and still count as a reading at the limit (0.01 rad ≈ 160 counts
+/// of the 100 000-count encoders): an overshoot at a hard stop, not a fault.
+pub const CURRENT_LIMIT_SLACK_RAD: f64 = 0.01;
 
 /// The CRS A465 model: geometry plus joint limits.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -1045,9 +1062,26 @@ impl Crs {
     /// Feasible solutions report, per joint, the representative θ + 2πk within the
     /// limits closest to the current angle, so a ±180° joint never jumps by 2π.
     pub fn ik(&self, target: &Pose, q_current: Option<&[f64; 6]>) -> Result<IkSolutions, CrsError> {
-        let zero = [0.0; 6];
-        let cur = q_current.unwrap_or(&zero);
-        dispatch!(ik, ik_body(self, target, cur))
+        let mut cur = [0.0; 6];
+        if let Some(q) = q_current {
+            check_joints(q)?;
+            // An encoder may read a hair past a limit; beyond the slack the reading
+            // is wrong, and fitting the solutions' turns to it would mislabel them.
+            let l = &self.limits;
+            for j in 0..6 {
+                let (lo, hi) = (l.lower[j], l.upper[j]);
+                if q[j] < lo - CURRENT_LIMIT_SLACK_RAD || q[j] > hi + CURRENT_LIMIT_SLACK_RAD {
+                    return Err(CrsError::CurrentOutsideLimits {
+                        joint: j + 1,
+                        value: q[j],
+                        lower: lo,
+                        upper: hi,
+                    });
+                }
+                cur[j] = q[j].clamp(lo, hi);
+            }
+        }
+        dispatch!(ik, ik_body(self, target, &cur))
     }
 
     /// The least-motion feasible joint solution for `target` from `q_current`
@@ -1205,6 +1239,30 @@ mod tests {
             }
             e => panic!("unexpected {e}"),
         }
+    }
+
+    #[test]
+    fn current_joints_beyond_the_limits_are_refused_and_a_hair_past_is_clamped() {
+        let crs = Crs::default();
+        let q = [0.3, -0.4, 0.5, 1.0, 0.8, -0.6];
+        let target = crs.fk(&q);
+        let mut far = q;
+        far[0] = 20.0;
+        match crs.ik(&target, Some(&far)).unwrap_err() {
+            CrsError::CurrentOutsideLimits { joint, value, .. } => {
+                assert_eq!((joint, value), (1, 20.0));
+            }
+            e => panic!("unexpected {e}"),
+        }
+        // A reading just past the upper limit of joint 4 counts as at the limit:
+        // solutions are fitted to the range and the nearest one is chosen.
+        let mut near = q;
+        near[3] = crs.limits.upper[3] + 0.5 * CURRENT_LIMIT_SLACK_RAD;
+        let sols = crs.ik(&target, Some(&near)).unwrap();
+        assert_eq!(sols.len(), 8);
+        let best = sols.best_solution().expect("a feasible solution");
+        assert!(crs.limits.contains(&best.q), "{best:?}");
+        assert!(sols.as_slice().iter().filter(|s| s.feasible()).count() >= 1);
     }
 
     #[test]
