@@ -44,36 +44,39 @@ fn bench(c: &mut Criterion) {
     let poses: Vec<_> = qs.iter().map(|q| crs.fk(q)).collect();
     let opw_poses: Vec<_> = qs.iter().map(|q| opw.forward(q)).collect();
 
+    // `b.iter` passes each routine's output through `black_box` itself; a second
+    // `black_box` around it would copy the (up to 384-byte) result once more per
+    // call, a cost of the harness rather than of the kinematics.
     let mut g = c.benchmark_group("crs");
     let mut i = 0usize;
     g.bench_function("fk/teleop", |b| {
         b.iter(|| {
             i = (i + 1) & 63;
-            black_box(crs.fk(black_box(&qs[i])))
+            crs.fk(black_box(&qs[i]))
         })
     });
     g.bench_function("fk/rs-opw-kinematics", |b| {
         b.iter(|| {
             i = (i + 1) & 63;
-            black_box(opw.forward(black_box(&qs[i])))
+            opw.forward(black_box(&qs[i]))
         })
     });
     g.bench_function("fk_jacobian/teleop", |b| {
         b.iter(|| {
             i = (i + 1) & 63;
-            black_box(crs.fk_jacobian(black_box(&qs[i])))
+            crs.fk_jacobian(black_box(&qs[i]))
         })
     });
     g.bench_function("ik_all/teleop", |b| {
         b.iter(|| {
             i = (i + 1) & 63;
-            black_box(crs.ik(black_box(&poses[i]), None))
+            crs.ik(black_box(&poses[i]), None)
         })
     });
     g.bench_function("ik_all/rs-opw-kinematics", |b| {
         b.iter(|| {
             i = (i + 1) & 63;
-            black_box(opw.inverse(black_box(&opw_poses[i])))
+            opw.inverse(black_box(&opw_poses[i]))
         })
     });
     g.finish();
