@@ -349,6 +349,8 @@ impl TeleopRig {
     /// Link statistics of both directions added, for emulated links.
     pub fn link_summary(&self) -> Option<LinkSummary> {
         let (a, b) = (self.forward.stats()?, self.back.stats()?);
+        let mut r = *self.forward.receive_stats()?;
+        r.add(self.back.receive_stats()?);
         Some(LinkSummary {
             sent: a.sent + b.sent,
             delivered: a.delivered + b.delivered,
@@ -356,6 +358,14 @@ impl TeleopRig {
             duplicated: a.duplicated + b.duplicated,
             reordered: a.reordered + b.reordered,
             corrupted: a.corrupted + b.corrupted,
+            accepted: r.accepted,
+            crc_rejected: r.crc_rejected,
+            malformed: r.malformed.total(),
+            wrong_session: r.wrong_session,
+            unexpected_kind: r.unexpected_kind,
+            duplicates: r.duplicates,
+            stale: r.stale,
+            refused_by_block: r.refused_by_block,
         })
     }
 

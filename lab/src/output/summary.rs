@@ -47,8 +47,27 @@ pub struct LinkSummary {
     pub duplicated: u64,
     /// Datagrams delivered out of order.
     pub reordered: u64,
-    /// Datagrams corrupted (and refused by the CRC).
+    /// Copies the link corrupted (one bit flipped), whether delivered by the end of
+    /// the run or still in flight.
     pub corrupted: u64,
+    /// Delivered datagrams the receiving endpoints accepted and fed to their block.
+    pub accepted: u64,
+    /// Delivered datagrams refused for a bad CRC-32C.
+    pub crc_rejected: u64,
+    /// Delivered datagrams refused by another decode check (length, magic,
+    /// version, kind, DOF, flags, echo, NaN/∞; a bit flip in the first 8 bytes
+    /// reads as one of these, since decoding checks them before the CRC).
+    pub malformed: u64,
+    /// Valid packets of another session.
+    pub wrong_session: u64,
+    /// Valid packets of a kind the channel does not carry.
+    pub unexpected_kind: u64,
+    /// Packets whose index had already been received (the link's duplicates).
+    pub duplicates: u64,
+    /// Packets that arrived after a newer one had been accepted (reordered, late).
+    pub stale: u64,
+    /// Packets the receiving block refused (a wave-integral energy total decreased).
+    pub refused_by_block: u64,
 }
 
 /// The judged figures of one run (written as `summary.json`).
