@@ -233,4 +233,45 @@ mod tests {
         }
         assert!((sent - got).abs() < 1e-6, "sent {sent} got {got}");
     }
+
+    #[test]
+    fn corrupted_datagrams_are_counted_by_cause_and_never_reach_the_scheme() {
+        let mut link = constant_delay(20.0);
+        link.corrupt.probability = 0.05;
+        let mut ch = EmulatedChannel::new(
+            link,
+            11,
+            1e-3,
+            ChannelKind::Plain,
+            PlainPayload::Wave,
+            CsmConfig::default(),
+            WaveIntegralConfig::default(),
+        )
+        .unwrap();
+        let mut line = DelayLine::new(20);
+        for k in 0..10_000u64 {
+            let s = sample(k as f64 * 1e-3);
+            let got = ch.transmit(k, &s);
+            // A constant delay in order: exactly the delay line's sample, or
+            // nothing where the packet was corrupted.
+            if let Some(g) = got {
+                assert_eq!(
+                    Some(g.value),
+                    line.transmit(k, &s).map(|s| s.value),
+                    "tick {k}"
+                );
+            } else {
+                line.transmit(k, &s);
+            }
+        }
+        // Deliver what is still in flight, so every corrupted copy is accounted.
+        while let Some(n) = ch.emu.poll(Duration::from_secs(3600), &mut ch.rx_buf) {
+            ch.rx.on_datagram(0, &ch.rx_buf[..n]);
+        }
+        let (link, r) = (ch.stats(), ch.receive_stats());
+        assert!(link.corrupted > 0);
+        assert_eq!(r.crc_rejected + r.malformed.total(), link.corrupted);
+        assert_eq!(r.accepted, link.delivered - link.corrupted);
+        assert!(r.is_consistent());
+    }
 }
