@@ -68,8 +68,8 @@ fn sample_of(tick: u64) -> Sample {
         }),
         energy: 0.5 * tick as f64,
         flags: Flags {
-            clutch: tick % 3 == 0,
-            button: tick % 5 == 0,
+            clutch: tick.is_multiple_of(3),
+            button: tick.is_multiple_of(5),
             estop: false,
         },
     }
