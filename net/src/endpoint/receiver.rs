@@ -131,8 +131,7 @@ impl ReceiveEndpoint {
         }
         let kind = p.kind();
         if kind != self.kind {
-            self.stats.unexpected_kind += 1;
-            return Received::UnexpectedKind(kind);
+            return self.unexpected(kind);
         }
         let index = p.header.index;
         if self.mark_seen(index) {
@@ -152,8 +151,8 @@ impl ReceiveEndpoint {
                 let (value, energy) = match payload {
                     Payload::Sample { values, .. } | Payload::Wave(values) => (values, 0.0),
                     Payload::Tdpa { value, energy } => (value, energy),
-                    // Excluded by the kind check above.
-                    _ => return Received::UnexpectedKind(kind),
+                    // Excluded by the kind check above; counted all the same.
+                    _ => return self.unexpected(kind),
                 };
                 self.newest = Some(Sample {
                     value,
@@ -164,8 +163,8 @@ impl ReceiveEndpoint {
             }
             (Block::Csm(r), Payload::CsmSums(sums)) => r.on_packet(index, &sums),
             (Block::WaveIntegral(r), Payload::WaveIntegral { u, e }) => r.on_packet(index, &u, &e),
-            // Excluded by the kind check above.
-            _ => return Received::UnexpectedKind(kind),
+            // Excluded by the kind check above; counted all the same.
+            _ => return self.unexpected(kind),
         };
         if let Err(e) = fed {
             self.stats.refused_by_block += 1;
@@ -255,6 +254,11 @@ impl ReceiveEndpoint {
             Block::WaveIntegral(r) => Some(r),
             _ => None,
         }
+    }
+
+    fn unexpected(&mut self, kind: Kind) -> Received {
+        self.stats.unexpected_kind += 1;
+        Received::UnexpectedKind(kind)
     }
 
     /// Records `index` as received; whether it had been already (exact within
