@@ -173,3 +173,45 @@ fn unreachable_initial_pose_is_an_error_and_bad_params_are_named() {
         .to_string();
     assert!(e.contains("mass_kg"), "{e}");
 }
+
+/// The pantograph's kinematics, counting how often the motor map is computed.
+struct Counting {
+    inner: Pantograph,
+    jacobians: std::cell::Cell<u32>,
+}
+
+impl teleop_core::sim::HandleKinematics for Counting {
+    fn joints(&self, pose: &teleop_core::kinematics::Pose) -> Option<[f64; 7]> {
+        self.inner.joints(pose)
+    }
+    fn jacobians(
+        &self,
+        q: &[f64; 7],
+    ) -> Option<(
+        teleop_core::sim::InverseJacobian,
+        teleop_core::sim::InverseJacobian,
+    )> {
+        self.jacobians.set(self.jacobians.get() + 1);
+        self.inner.jacobians(q)
+    }
+}
+
+#[test]
+fn motor_map_is_recomputed_at_200_hz_whatever_the_step() {
+    for rate in [1000u32, 2000, 5000, 10_000] {
+        let kin = Counting {
+            inner: Pantograph::default(),
+            jacobians: std::cell::Cell::new(0),
+        };
+        let home = Pantograph::default().home_pose();
+        let mut m = MasterDevice::with_kinematics(kin, MasterParams::default(), home).unwrap();
+        let dt = 1.0 / f64::from(rate);
+        // One second with a gentle push, so the handle moves and stays in reach.
+        for _ in 0..rate {
+            m.step(dt, &[0.0; 7], &[0.3, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        }
+        // One at construction, then 200 in the second.
+        let n = m.kinematics().jacobians.get();
+        assert_eq!(n, 201, "at {rate} Hz the motor map was computed {n} times");
+    }
+}

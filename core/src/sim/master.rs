@@ -89,10 +89,11 @@ pub struct MasterParams {
     pub workspace_half_extent_cm: [f64; 3],
     /// Largest tilt of the handle from its home orientation (rad). Default 0.4.
     pub max_tilt_rad: f64,
-    /// Recompute the motor map J⁻¹ every this many steps (1…1000). Default 5: at
-    /// 1 kHz the 200 Hz of 4.1.1; over 5 ms the map changes by well under 1 % at
-    /// hand speeds, and the inverse kinematics (the encoders) still runs every step.
-    pub jacobian_every_steps: u32,
+    /// Rate (Hz) at which the motor map J⁻¹ is recomputed, 1…100 000, whatever the
+    /// step: default 200 Hz, the slow loop of 4.1.1 (every 5th step at 1 kHz,
+    /// every 50th at 10 kHz). Over 5 ms the map changes by well under 1 % at hand
+    /// speeds; the inverse kinematics (the encoders) still runs every step.
+    pub jacobian_rate_hz: f64,
 }
 
 impl Default for MasterParams {
@@ -107,7 +108,7 @@ impl Default for MasterParams {
             encoder_counts_per_rev: 1000.0,
             workspace_half_extent_cm: [6.0, 6.0, 5.0],
             max_tilt_rad: 0.4,
-            jacobian_every_steps: 5,
+            jacobian_rate_hz: 200.0,
         }
     }
 }
@@ -168,11 +169,11 @@ impl MasterParams {
             "counts per revolution are ≥ 1",
         )?;
         check_range(
-            "jacobian_every_steps",
-            self.jacobian_every_steps as f64,
+            "jacobian_rate_hz",
+            self.jacobian_rate_hz,
             1.0,
-            1000.0,
-            "the Jacobian period is 1…1000 steps",
+            1e5,
+            "the Jacobian rate is 1…100 000 Hz",
         )?;
         check_range(
             "max_tilt_rad",
@@ -196,6 +197,8 @@ pub struct MasterDevice<K: HandleKinematics = Pantograph> {
     j_inv: InverseJacobian,
     tau_limit: [f64; 7],
     steps: u64,
+    /// Time since the motor map was last recomputed (s).
+    since_jacobian: f64,
 }
 
 impl MasterDevice<Pantograph> {
@@ -235,6 +238,7 @@ impl<K: HandleKinematics> MasterDevice<K> {
             j_inv,
             tau_limit,
             steps: 0,
+            since_jacobian: 0.0,
         })
     }
 
@@ -338,6 +342,7 @@ impl<K: HandleKinematics> MasterDevice<K> {
         }
         let mut r = Rotation3::new(om * dt) * self.pose.rotation;
         self.steps += 1;
+        self.since_jacobian += dt;
         if self.steps.is_multiple_of(64) {
             r.renormalize();
         }
@@ -358,11 +363,14 @@ impl<K: HandleKinematics> MasterDevice<K> {
             && r.matrix().iter().all(|x| x.is_finite());
         match ok.then(|| self.kin.joints(&candidate)).flatten() {
             Some(q) => {
-                let every = u64::from(self.params.jacobian_every_steps.max(1));
-                if self.steps.is_multiple_of(every)
-                    && let Some((j_inv, _)) = self.kin.jacobians(&q)
-                {
-                    self.j_inv = j_inv;
+                // A relative slack absorbs the rounding of the summed steps, so
+                // that five 1 ms steps make one 5 ms period.
+                let period = 1.0 / self.params.jacobian_rate_hz;
+                if self.since_jacobian >= period * (1.0 - 1e-9) {
+                    self.since_jacobian = 0.0;
+                    if let Some((j_inv, _)) = self.kin.jacobians(&q) {
+                        self.j_inv = j_inv;
+                    }
                 }
                 self.q = q;
                 self.pose = candidate;
