@@ -130,8 +130,16 @@ pub const CHAPTER5: &[(&str, &str)] = &[
         include_str!("../../scenarios/internet-100ms-loss10-wave-csm.toml"),
     ),
     (
+        "scenarios/internet-100ms-loss10-wave-csm-fifo.toml",
+        include_str!("../../scenarios/internet-100ms-loss10-wave-csm-fifo.toml"),
+    ),
+    (
         "scenarios/internet-100ms-loss10-wave-wave-integral.toml",
         include_str!("../../scenarios/internet-100ms-loss10-wave-wave-integral.toml"),
+    ),
+    (
+        "scenarios/internet-100ms-loss10-wave-wave-integral-fifo.toml",
+        include_str!("../../scenarios/internet-100ms-loss10-wave-wave-integral-fifo.toml"),
     ),
     (
         "scenarios/internet-300ms-loss30-wave-plain.toml",

@@ -4,7 +4,8 @@
 //! JSON:
 //!
 //! ```json
-//! { "delay": { "mean_ms": 100, "jitter_ms": 30, "distribution": "normal" },
+//! { "delay": { "mean_ms": 100, "jitter_ms": 30, "distribution": "normal",
+//!              "order": "fifo" },
 //!   "loss": { "model": "gilbert-elliott", "p": 0.025, "r": 0.25 },
 //!   "duplicate": { "probability": 0.01 },
 //!   "rate": { "bytes_per_s": 125000, "queue_bytes": 32000 },
@@ -12,7 +13,9 @@
 //! ```
 //!
 //! Every field has a default (an ideal link), so a config names only what it
-//! changes. Named profiles are in [`super::profile`]; overrides on top of one are
+//! changes. `delay.order` is `"jitter"` (default: jitter may reorder, as netem's
+//! own queue) or `"fifo"` (in-order delivery after the jitter, as netem with a
+//! `pfifo` child; see [`super::delay`]). Named profiles are in [`super::profile`]; overrides on top of one are
 //! ordinary field updates: `LinkConfig { loss, ..LinkConfig::profile("wifi")? }`.
 //! Order of effects on a datagram: size check, blackout, loss (trace or model),
 //! rate limiter, duplication, then per copy reorder/delay, delivery order and

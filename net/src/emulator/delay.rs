@@ -23,6 +23,38 @@
 //! consecutive delays similar but also narrows the marginal distribution (the
 //! correlated `u` concentrates around ½): a known property of netem kept for
 //! fidelity, so quantile guarantees hold for ρ = 0 only.
+//!
+//! # Delivery order
+//!
+//! `order` ([`DeliveryOrder`]) says whether that jitter may reorder datagrams:
+//!
+//! - `jitter` (the default, netem's `tfifo`): datagram n leaves at
+//!   `d_n = t_n + D_n` (`t_n` its departure from the rate limiter, or its send time
+//!   without one; `D_n` its draw), so with jitter larger than the packet spacing
+//!   nearly every datagram overtakes or is overtaken;
+//! - `fifo` (netem with a `pfifo` child, or a queue on a single path): the draw is
+//!   followed by a first-in-first-out queue, `d_n = max(t_n + D_n, d_{n−1})` with
+//!   `d_{n−1}` the delivery time of the previous delayed copy on the link, so no
+//!   datagram overtakes an earlier one through jitter.
+//!
+//! In `fifo` order no datagram's delay is ever shorter than its own draw, so the
+//! delay law is raised: every quantile is at least the drawn law's and the mean
+//! grows. How much depends on the spacing: when datagrams are further apart than
+//! the jitter's whole range nothing changes at all; at 1 ms spacing with ±30 ms
+//! normal jitter the delay becomes roughly the running maximum of the recent draws
+//! (the low quantiles rise most). Correlated draws (ρ > 0) make the rise smaller.
+//!
+//! Interplay with the other impairments, in `fifo` order:
+//! - losses, blackouts, the rate limit and queue overflows are decided before the
+//!   delay and use the same random draws in both orders: `fifo` only retimes, it
+//!   never loses, adds or alters a datagram (and draws nothing itself);
+//! - a trace's delays are queued the same way as drawn ones;
+//! - a duplicate is a second copy with its own draw, queued behind the first, so
+//!   (unless `reorder` picks one of them) the copy arrives at or after the
+//!   original;
+//! - a datagram picked by netem's `reorder` skips the delay and the queue (it
+//!   leaves at `t_n` and does not hold back later ones), so `reorder` still
+//!   reorders, as netem's does with a `pfifo` child.
 
 use serde::Deserialize;
 use teleop_core::rng::Rng;
@@ -147,7 +179,8 @@ pub enum DeliveryOrder {
     Fifo,
 }
 
-/// Delay settings (netem's `delay TIME [JITTER [CORRELATION]] [distribution DIST]`).
+/// Delay settings (netem's `delay TIME [JITTER [CORRELATION]] [distribution DIST]`,
+/// plus the delivery order: see the module docs).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DelayConfig {
@@ -161,7 +194,8 @@ pub struct DelayConfig {
     pub correlation: f64,
     /// Shape of the jitter.
     pub distribution: DelayDistribution,
-    /// Whether jitter may reorder datagrams.
+    /// Whether jitter may reorder datagrams (`jitter`, the default) or delivery is
+    /// first in, first out (`fifo`); see the module docs.
     pub order: DeliveryOrder,
 }
 

@@ -4,14 +4,21 @@
 //! |-----------------|-----------------------------------------|----------------------------------------------|----------------------------------------------|
 //! | `ideal`         | 0                                       | none                                         | —                                            |
 //! | `lan`           | 0.2 ms ± 0.05 ms uniform, FIFO          | none                                         | 125 MB/s (1 Gbit/s), 256 kB queue            |
-//! | `wifi`          | 3 ms ± 2 ms Pareto-normal, ρ 0.25       | Gilbert–Elliott p 0.5 %, r 30 %, 1−k 0.1 %   | 1 % reorder, 2.5 MB/s (20 Mbit/s), 64 kB     |
+//! | `wifi`          | 3 ms ± 2 ms Pareto-normal, ρ 0.25, FIFO | Gilbert–Elliott p 0.5 %, r 30 %, 1−k 0.1 %   | 1 % reorder, 2.5 MB/s (20 Mbit/s), 64 kB     |
 //! | `transatlantic` | 40 ms ± 2 ms normal, FIFO               | Bernoulli 0.1 %                              | —                                            |
-//! | `mobile-bad`    | 80 ms ± 40 ms Pareto-normal, ρ 0.25     | Gilbert–Elliott p 2 %, r 20 %, 1−h 80 %, 1−k 0.5 % | 0.5 % dup, 125 kB/s (1 Mbit/s), 32 kB  |
+//! | `mobile-bad`    | 80 ms ± 40 ms Pareto-normal, ρ 0.25, FIFO | Gilbert–Elliott p 2 %, r 20 %, 1−h 80 %, 1−k 0.5 % | 0.5 % dup, 125 kB/s (1 Mbit/s), 32 kB  |
 //! | `satellite`     | 300 ms ± 10 ms normal, FIFO             | Bernoulli 0.5 %                              | 1.25 MB/s (10 Mbit/s), 256 kB queue          |
 //! | `lossy-ci`      | 20 ms ± 10 ms normal                    | Gilbert–Elliott p 2.5 %, r 25 % (≈ 9 %, bursts of 4) | 1 % dup, 2 % reorder, 1 % corrupt     |
 //!
 //! `lossy-ci` is the harsh-but-quick profile for tests and benchmarks: every
-//! impairment on, no rate limit so it runs at full speed in virtual time.
+//! impairment on (jitter reordering included), no rate limit so it runs at full
+//! speed in virtual time.
+//!
+//! The profiles of real paths deliver in FIFO order (see [`super::delay`]): their
+//! jitter comes from queueing (router queues, Wi-Fi contention and retransmission,
+//! cellular scheduling and HARQ) and the MAC or radio link layer hands packets on in
+//! order, so only the explicit `reorder` of `wifi` reorders. The delays in the
+//! table are the drawn ones; the FIFO raises them (most at high packet rates).
 //!
 //! In a config file, [`LinkSpec`] names a profile and overrides whole sections of
 //! it, e.g. `{ "profile": "wifi", "loss": { "model": "bernoulli", "p": 0.05 } }`.
@@ -80,7 +87,7 @@ impl LinkConfig {
                 ..base
             },
             "wifi" => LinkConfig {
-                delay: delay(3.0, 2.0, 0.25, ParetoNormal, Jitter),
+                delay: delay(3.0, 2.0, 0.25, ParetoNormal, Fifo),
                 loss: LossConfig::GilbertElliott {
                     p: 0.005,
                     r: Some(0.3),
@@ -107,7 +114,7 @@ impl LinkConfig {
                 ..base
             },
             "mobile-bad" => LinkConfig {
-                delay: delay(80.0, 40.0, 0.25, ParetoNormal, Jitter),
+                delay: delay(80.0, 40.0, 0.25, ParetoNormal, Fifo),
                 loss: LossConfig::GilbertElliott {
                     p: 0.02,
                     r: Some(0.2),
