@@ -2,8 +2,8 @@
 //! errors that name the offending field and value.
 
 use teleop_net::emulator::{
-    Blackout, DelayDistribution, EmulatorError, LinkConfig, LinkEmulator, LinkSpec, LossConfig,
-    TraceConfig, TraceEnd,
+    Blackout, DelayDistribution, DeliveryOrder, EmulatorError, LinkConfig, LinkEmulator, LinkSpec,
+    LossConfig, TraceConfig, TraceEnd,
 };
 
 fn field_of(e: EmulatorError) -> (String, String) {
@@ -15,7 +15,8 @@ fn field_of(e: EmulatorError) -> (String, String) {
 
 #[test]
 fn documented_json_example_parses_into_the_described_link() {
-    let json = r#"{ "delay": { "mean_ms": 100, "jitter_ms": 30, "distribution": "normal" },
+    let json = r#"{ "delay": { "mean_ms": 100, "jitter_ms": 30, "distribution": "normal",
+                     "order": "fifo" },
         "loss": { "model": "gilbert-elliott", "p": 0.025, "r": 0.25 },
         "duplicate": { "probability": 0.01 },
         "rate": { "bytes_per_s": 125000, "queue_bytes": 32000 },
@@ -23,6 +24,7 @@ fn documented_json_example_parses_into_the_described_link() {
     let c: LinkConfig = serde_json::from_str(json).unwrap();
     assert_eq!(c.delay.distribution, DelayDistribution::Normal);
     assert_eq!(c.delay.jitter_ms, 30.0);
+    assert_eq!(c.delay.order, DeliveryOrder::Fifo);
     assert_eq!(
         c.loss,
         LossConfig::GilbertElliott {
@@ -56,6 +58,8 @@ fn unknown_fields_and_models_are_refused_by_name() {
         ),
         (r#"{ "loss": { "model": "markov", "p": 0.1 } }"#, "markov"),
         (r#"{ "delay": { "distribution": "cauchy" } }"#, "cauchy"),
+        (r#"{ "delay": { "order": "sorted" } }"#, "sorted"),
+        (r#"{ "delay": { "in_order": true } }"#, "in_order"),
     ] {
         let e = serde_json::from_str::<LinkConfig>(json)
             .unwrap_err()
@@ -268,4 +272,52 @@ fn link_spec_applies_section_overrides_on_top_of_a_profile() {
     assert_eq!(field_of(bad.resolve().unwrap_err()).0, "loss.p");
     let e = serde_json::from_str::<LinkSpec>(r#"{ "profil": "wifi" }"#).unwrap_err();
     assert!(e.to_string().contains("profil"), "{e}");
+}
+
+#[test]
+fn delivery_order_parses_by_name_and_wrong_values_name_the_expected_ones() {
+    for (text, order) in [
+        ("jitter", DeliveryOrder::Jitter),
+        ("fifo", DeliveryOrder::Fifo),
+    ] {
+        let c: LinkConfig =
+            serde_json::from_str(&format!(r#"{{ "delay": {{ "order": "{text}" }} }}"#)).unwrap();
+        assert_eq!(c.delay.order, order);
+    }
+    let e = serde_json::from_str::<LinkConfig>(r#"{ "delay": { "order": "sorted" } }"#)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("sorted") && e.contains("jitter") && e.contains("fifo"),
+        "{e}"
+    );
+    // TOML, as scenario files are: the error points at the key and says what was
+    // wanted, or names the unknown value or key and the choices.
+    let c: LinkConfig = toml::from_str(
+        "delay = { mean_ms = 100.0, jitter_ms = 30.0, distribution = \"normal\", order = \"fifo\" }",
+    )
+    .unwrap();
+    assert_eq!(c.delay.order, DeliveryOrder::Fifo);
+    let e = toml::from_str::<LinkConfig>("[delay]\norder = true\n")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("line 2, column 9") && e.contains("order = true") && e.contains("wanted string"),
+        "{e}"
+    );
+    let e = toml::from_str::<LinkConfig>("[delay]\norder = \"sorted\"\n")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("order") && e.contains("sorted") && e.contains("fifo"),
+        "{e}"
+    );
+    let e = toml::from_str::<LinkConfig>("[delay]\nin_order = true\n")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("in_order") && e.contains("order"), "{e}");
+    let spec: LinkSpec =
+        serde_json::from_str(r#"{ "profile": "satellite", "delay": { "mean_ms": 5 } }"#).unwrap();
+    // A delay section replaces the profile's whole: its order is the default.
+    assert_eq!(spec.resolve().unwrap().delay.order, DeliveryOrder::Jitter);
 }
