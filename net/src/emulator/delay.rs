@@ -42,7 +42,8 @@
 //! grows. How much depends on the spacing: when datagrams are further apart than
 //! the jitter's whole range nothing changes at all; at 1 ms spacing with ±30 ms
 //! normal jitter the delay becomes roughly the running maximum of the recent draws
-//! (the low quantiles rise most). Correlated draws (ρ > 0) make the rise smaller.
+//! (the low quantiles rise most: 100 ± 30 ms becomes about 150 ms mean, 121 ms at
+//! the 1 % quantile, the maximum unchanged).
 //!
 //! Interplay with the other impairments, in `fifo` order:
 //! - losses, blackouts, the rate limit and queue overflows are decided before the
