@@ -2,47 +2,15 @@
 //! warm-up, send + poll under a fully impaired profile with a rate limit, blackouts,
 //! trace replay and queue overflow runs with zero heap allocations.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 use teleop_net::emulator::{Blackout, LinkConfig, LinkEmulator, RateConfig, TraceConfig, TraceEnd};
 
-/// Counts allocations and reallocations made by threads that switched counting on
-/// (so the test harness's own threads do not disturb the count).
-struct Counting;
-
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-fn note_allocation() {
-    if COUNTING.with(Cell::get) {
-        note_allocation();
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note_allocation();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` came from `System` through `alloc`/`realloc` above.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note_allocation();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+// The per-thread counting allocator of teleop-core's allocation tests: the test
+// harness's own threads allocate on their own schedule and must not count.
+#[path = "../../core/tests/common/mod.rs"]
+mod common;
+use common::{Counting, allocations};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -82,11 +50,9 @@ fn send_and_poll_allocate_nothing_at_steady_state() {
     for config in [impaired, traced] {
         let mut link = LinkEmulator::new(config, 99).unwrap();
         let warm = drive(&mut link, 0, 20_000);
-        let before = ALLOCATIONS.load(Ordering::Relaxed);
-        COUNTING.with(|c| c.set(true));
+        let before = allocations();
         let delivered = drive(&mut link, 20_000, 220_000);
-        COUNTING.with(|c| c.set(false));
-        let after = ALLOCATIONS.load(Ordering::Relaxed);
+        let after = allocations();
         assert!(
             warm > 0 && delivered > 5_000,
             "link carried traffic: {warm}, {delivered}"
@@ -94,4 +60,9 @@ fn send_and_poll_allocate_nothing_at_steady_state() {
         assert!(link.stats().lost.queue_overflow > 0 || link.stats().lost.trace > 0);
         assert_eq!(after - before, 0, "allocations during 200 k send+poll");
     }
+    // The counter does count this thread's allocations (the check above can fail).
+    let before = allocations();
+    let v = std::hint::black_box(vec![1u8; 16]);
+    assert_eq!(allocations(), before + 1);
+    drop(v);
 }

@@ -3,8 +3,6 @@
 //! over a lossy, jittery, duplicating, reordering, corrupting link (so every
 //! refusal path is taken too).
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::time::Duration;
 
 use teleop_core::channel::Sample;
@@ -16,38 +14,11 @@ use teleop_net::endpoint::{
 use teleop_net::wave_integral::WaveIntegralConfig;
 use teleop_net::wire::MAX_PACKET_LEN;
 
-/// Counts the allocations and reallocations of the calling thread only, so the
-/// test harness's own threads do not disturb the count.
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn bump() {
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        bump();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        bump();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+// The per-thread counting allocator of teleop-core's allocation tests: the test
+// harness's own threads allocate on their own schedule and must not count.
+#[path = "../../core/tests/common/mod.rs"]
+mod common;
+use common::{Counting, allocations};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -104,4 +75,9 @@ fn endpoints_allocate_nothing_per_tick_on_any_transmission() {
             "{tr:?}"
         );
     }
+    // The counter does count this thread's allocations (the check above can fail).
+    let before = allocations();
+    let v = std::hint::black_box(vec![1u8; 16]);
+    assert_eq!(allocations(), before + 1);
+    drop(v);
 }

@@ -1,47 +1,17 @@
 //! Encoding and decoding allocate nothing: a counting global allocator sees zero
 //! allocations across many encode → decode cycles of every kind.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use teleop_net::fixed::FixedSum;
 use teleop_net::wire::{
     EStopReason, Echo, Flags, Header, Hello, MAX_PACKET_LEN, Packet, Payload, Quantity, decode,
     encode,
 };
 
-/// Counts every allocation and reallocation made through the global allocator, per
-/// thread, so the test harness's own threads do not disturb the count.
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn bump() {
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        bump();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        bump();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+// The per-thread counting allocator of teleop-core's allocation tests: the test
+// harness's own threads allocate on their own schedule and must not count.
+#[path = "../../core/tests/common/mod.rs"]
+mod common;
+use common::{Counting, allocations};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
