@@ -9,52 +9,9 @@ use teleop_net::emulator::{
     LossConfig, RateConfig, ReorderConfig, TraceConfig, TraceEnd,
 };
 
-/// One delivery: index written in the first 8 bytes, delivery time, payload.
-#[derive(Debug, Clone, PartialEq)]
-struct Delivery {
-    index: u64,
-    at: Duration,
-    bytes: Vec<u8>,
-}
-
-fn payload(i: u64, len: usize) -> Vec<u8> {
-    let mut p = vec![0u8; len.max(8)];
-    p[..8].copy_from_slice(&i.to_le_bytes());
-    for (k, b) in p.iter_mut().enumerate().skip(8) {
-        *b = k as u8;
-    }
-    p
-}
-
-fn drain_until(link: &mut LinkEmulator, until: Option<Duration>, out: &mut Vec<Delivery>) {
-    let mut buf = [0u8; 1500];
-    while let Some(e) = link.next_event(Duration::ZERO) {
-        if until.is_some_and(|u| e > u) {
-            break;
-        }
-        let n = link
-            .poll(e, &mut buf)
-            .expect("next_event promised a datagram");
-        out.push(Delivery {
-            index: u64::from_le_bytes(buf[..8].try_into().unwrap()),
-            at: e,
-            bytes: buf[..n].to_vec(),
-        });
-    }
-}
-
-/// Sends `n` datagrams of `len` bytes, datagram i at `i·dt`, polling every delivery
-/// at exactly its due time; returns all deliveries in delivery order.
-fn run(link: &mut LinkEmulator, n: u64, dt: Duration, len: usize) -> Vec<Delivery> {
-    let mut out = Vec::new();
-    for i in 0..n {
-        let t = dt * i as u32;
-        drain_until(link, Some(t), &mut out);
-        link.send(t, &payload(i, len));
-    }
-    drain_until(link, None, &mut out);
-    out
-}
+#[path = "support/emulator.rs"]
+mod support;
+use support::{Delivery, drain_until, payload, run};
 
 fn with_loss(loss: LossConfig) -> LinkConfig {
     LinkConfig {

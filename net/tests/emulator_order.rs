@@ -10,52 +10,9 @@ use teleop_net::emulator::{
     LossConfig, RateConfig, ReorderConfig,
 };
 
-/// One delivery: index written in the first 8 bytes, delivery time, payload.
-#[derive(Debug, Clone, PartialEq)]
-struct Delivery {
-    index: u64,
-    at: Duration,
-    bytes: Vec<u8>,
-}
-
-fn payload(i: u64, len: usize) -> Vec<u8> {
-    let mut p = vec![0u8; len.max(8)];
-    p[..8].copy_from_slice(&i.to_le_bytes());
-    for (k, b) in p.iter_mut().enumerate().skip(8) {
-        *b = k as u8;
-    }
-    p
-}
-
-fn drain_until(link: &mut LinkEmulator, until: Option<Duration>, out: &mut Vec<Delivery>) {
-    let mut buf = [0u8; 1500];
-    while let Some(e) = link.next_event(Duration::ZERO) {
-        if until.is_some_and(|u| e > u) {
-            break;
-        }
-        let n = link
-            .poll(e, &mut buf)
-            .expect("next_event promised a datagram");
-        out.push(Delivery {
-            index: u64::from_le_bytes(buf[..8].try_into().unwrap()),
-            at: e,
-            bytes: buf[..n].to_vec(),
-        });
-    }
-}
-
-/// Sends `n` datagrams of 8 bytes, datagram i at `i·dt`, polling every delivery at
-/// exactly its due time; returns all deliveries in delivery order.
-fn run(link: &mut LinkEmulator, n: u64, dt: Duration) -> Vec<Delivery> {
-    let mut out = Vec::new();
-    for i in 0..n {
-        let t = dt * i as u32;
-        drain_until(link, Some(t), &mut out);
-        link.send(t, &payload(i, 8));
-    }
-    drain_until(link, None, &mut out);
-    out
-}
+#[path = "support/emulator.rs"]
+mod support;
+use support::{Delivery, distribution, drain_until, payload, run};
 
 /// The lab's internet link: 100 ± 30 ms normal jitter, optionally 10 % bursty loss.
 fn internet(order: DeliveryOrder, lossy: bool) -> LinkConfig {
@@ -89,7 +46,7 @@ fn ms(d: Duration) -> f64 {
 fn fifo_order_with_30ms_jitter_never_reorders_and_delivery_times_never_decrease() {
     const N: u64 = 200_000;
     let mut link = LinkEmulator::new(internet(DeliveryOrder::Fifo, true), 7).unwrap();
-    let d = run(&mut link, N, Duration::from_millis(1));
+    let d = run(&mut link, N, Duration::from_millis(1), 8);
     let s = link.stats();
     assert_eq!(s.reordered, 0);
     assert!(
@@ -99,7 +56,7 @@ fn fifo_order_with_30ms_jitter_never_reorders_and_delivery_times_never_decrease(
     );
     // Losses and deliveries are those of the jitter order with the same seed.
     let mut jitter = LinkEmulator::new(internet(DeliveryOrder::Jitter, true), 7).unwrap();
-    let dj = run(&mut jitter, N, Duration::from_millis(1));
+    let dj = run(&mut jitter, N, Duration::from_millis(1), 8);
     assert!(
         jitter.stats().reordered > N / 2,
         "{}",
@@ -123,8 +80,8 @@ fn fifo_never_shortens_a_delay_so_quantiles_stay_or_rise_max_is_kept_and_the_mea
     let dt = Duration::from_millis(1);
     let mut jl = LinkEmulator::new(internet(DeliveryOrder::Jitter, false), 3).unwrap();
     let mut fl = LinkEmulator::new(internet(DeliveryOrder::Fifo, false), 3).unwrap();
-    let mut dj = run(&mut jl, N, dt);
-    let mut df = run(&mut fl, N, dt);
+    let mut dj = run(&mut jl, N, dt, 8);
+    let mut df = run(&mut fl, N, dt, 8);
     dj.sort_by_key(|d| d.index);
     df.sort_by_key(|d| d.index);
     assert_eq!(dj.len(), N as usize);
@@ -164,7 +121,7 @@ fn fifo_never_shortens_a_delay_so_quantiles_stay_or_rise_max_is_kept_and_the_mea
     let mut jl = LinkEmulator::new(spaced(DeliveryOrder::Jitter), 5).unwrap();
     let mut fl = LinkEmulator::new(spaced(DeliveryOrder::Fifo), 5).unwrap();
     let dt = Duration::from_millis(11);
-    let (dj, df) = (run(&mut jl, 20_000, dt), run(&mut fl, 20_000, dt));
+    let (dj, df) = (run(&mut jl, 20_000, dt, 8), run(&mut fl, 20_000, dt, 8));
     assert_eq!(dj, df);
     assert_eq!(jl.stats(), fl.stats());
 }
@@ -185,8 +142,8 @@ fn jitter_order_is_the_default_and_still_reorders_as_before() {
     let mut a = LinkEmulator::new(omitted, 1).unwrap();
     let mut b = LinkEmulator::new(internet(DeliveryOrder::Jitter, false), 1).unwrap();
     let (da, db) = (
-        run(&mut a, 50_000, Duration::from_millis(1)),
-        run(&mut b, 50_000, Duration::from_millis(1)),
+        run(&mut a, 50_000, Duration::from_millis(1), 8),
+        run(&mut b, 50_000, Duration::from_millis(1), 8),
     );
     assert_eq!(da, db);
     // Pinned figures of the jitter order (seed 1, 50 000 datagrams 1 ms apart): any
@@ -203,15 +160,6 @@ fn jitter_order_is_the_default_and_still_reorders_as_before() {
 
 const PINNED_REORDERED: u64 = 46_545;
 const PINNED_MEAN_NS: u128 = 99_940_282;
-
-fn distribution() -> impl Strategy<Value = DelayDistribution> {
-    prop_oneof![
-        Just(DelayDistribution::Uniform),
-        Just(DelayDistribution::Normal),
-        Just(DelayDistribution::Pareto),
-        Just(DelayDistribution::ParetoNormal),
-    ]
-}
 
 prop_compose! {
     /// Settings with every impairment, in jitter order, with room for all traffic

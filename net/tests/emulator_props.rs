@@ -8,18 +8,13 @@ use std::time::Duration;
 
 use proptest::prelude::*;
 use teleop_net::emulator::{
-    Blackout, Chance, DelayConfig, DelayDistribution, DeliveryOrder, LinkConfig, LinkEmulator,
-    LossConfig, RateConfig, ReorderConfig,
+    Blackout, Chance, DelayConfig, DeliveryOrder, LinkConfig, LinkEmulator, LossConfig, RateConfig,
+    ReorderConfig,
 };
 
-fn distribution() -> impl Strategy<Value = DelayDistribution> {
-    prop_oneof![
-        Just(DelayDistribution::Uniform),
-        Just(DelayDistribution::Normal),
-        Just(DelayDistribution::Pareto),
-        Just(DelayDistribution::ParetoNormal),
-    ]
-}
+#[path = "support/emulator.rs"]
+mod support;
+use support::distribution;
 
 prop_compose! {
     fn config()(
