@@ -115,6 +115,13 @@ pub trait MasterSide: Send {
     fn port(&self) -> Port;
     /// Status after the last tick.
     fn status(&self) -> SideStatus;
+    /// Back to start-up (5.6 item 3): the side follows again only after the
+    /// button has been pressed and released inside the dexterous workspace. With
+    /// `clear_estop` a latched e-stop is cleared too (a local action at this site;
+    /// nothing received can clear it); without, a latched e-stop stays latched.
+    /// The sites call this when the link is lost and when the operator clears an
+    /// e-stop.
+    fn restart(&mut self, clear_estop: bool);
 }
 
 /// The slave side of a scheme.
@@ -131,6 +138,12 @@ pub trait SlaveSide: Send {
     fn port(&self) -> Port;
     /// Status after the last tick.
     fn status(&self) -> SideStatus;
+    /// Back to start-up: hold the current position until the master's samples show
+    /// its start-up (the clutch flag set, then cleared) again. With `clear_estop` a
+    /// latched e-stop is cleared too (a local action at this site only). The robot
+    /// site calls this when the link is lost, so a returning master never moves the
+    /// arm without going through start-up.
+    fn restart(&mut self, clear_estop: bool);
 }
 
 /// The master manipulator's kinematics as the schemes need them (the twin

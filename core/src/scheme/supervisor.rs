@@ -478,6 +478,19 @@ impl<K: MasterKinematics, L: MasterLaw> MasterSide for MasterRunner<K, L> {
             dissipated: self.dissipated,
         }
     }
+
+    fn restart(&mut self, clear_estop: bool) {
+        if clear_estop {
+            self.estop = false;
+        }
+        self.armed = false;
+        self.mode = if self.estop {
+            Mode::EStopped
+        } else {
+            Mode::WaitingForStart
+        };
+        self.port = Port::default();
+    }
 }
 
 /// A slave side: the shared supervisor and safety around a scheme's slave law.
@@ -504,6 +517,9 @@ pub struct SlaveRunner<L: SlaveLaw> {
     since_rx: u64,
     ever_rx: bool,
     master_flags: Flags,
+    /// The master's clutch flag has been seen since the start or the last
+    /// restart: its start-up is under way.
+    armed: bool,
     followed: bool,
     was_following: bool,
     mode: Mode,
@@ -547,6 +563,7 @@ impl<L: SlaveLaw> SlaveRunner<L> {
             since_rx: 0,
             ever_rx: false,
             master_flags: Flags::default(),
+            armed: false,
             followed: false,
             was_following: false,
             mode: Mode::WaitingForStart,
@@ -659,13 +676,17 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
                 self.since_rx = 0;
                 self.ever_rx = true;
                 self.master_flags = s.flags;
+                self.armed |= s.flags.clutch;
             }
             None => self.since_rx = self.since_rx.saturating_add(1),
         }
         let stale = self.since_rx > self.stale_ticks;
         self.mode = if self.estop {
             Mode::EStopped
-        } else if !bias_done || !self.ever_rx || (!self.followed && self.master_flags.clutch) {
+        } else if !bias_done
+            || !self.ever_rx
+            || (!self.followed && (self.master_flags.clutch || !self.armed))
+        {
             Mode::WaitingForStart
         } else if self.master_flags.clutch {
             Mode::Clutched
@@ -789,6 +810,25 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
             tracking_error: self.tracking_error,
             dissipated: self.dissipated,
         }
+    }
+
+    fn restart(&mut self, clear_estop: bool) {
+        if clear_estop {
+            self.estop = false;
+        }
+        if let Some(q) = self.q_good {
+            self.q_hold = q;
+        }
+        self.followed = false;
+        self.armed = false;
+        self.was_following = false;
+        self.master_flags = Flags::default();
+        self.mode = if self.estop {
+            Mode::EStopped
+        } else {
+            Mode::WaitingForStart
+        };
+        self.port = Port::default();
     }
 }
 

@@ -1,0 +1,195 @@
+//! Site configuration files: TOML, unknown keys refused, every error naming the
+//! file, the line and the key, like the lab's scenario errors.
+
+use serde::de::DeserializeOwned;
+use std::path::{Path, PathBuf};
+
+/// A configuration error, located.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config {file}: {source}")]
+    Read {
+        /// The file.
+        file: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Not TOML, an unknown key, or a value of the wrong type.
+    #[error("{file}:{line}:{column}: key `{key}`: {message}")]
+    Parse {
+        /// The file.
+        file: PathBuf,
+        /// 1-based line (0 unknown).
+        line: usize,
+        /// 1-based column (0 unknown).
+        column: usize,
+        /// Dotted key path.
+        key: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// A value out of range or inconsistent with another.
+    #[error("{file}:{line}: key `{key}`: invalid value: {message}")]
+    Invalid {
+        /// The file.
+        file: PathBuf,
+        /// 1-based line where the key is written (0 if the key is a default).
+        line: usize,
+        /// Dotted key path.
+        key: String,
+        /// Why.
+        message: String,
+    },
+}
+
+/// Reads and parses `file`; returns the value and the source text (for
+/// [`invalid`]).
+pub fn load<T: DeserializeOwned>(file: &Path) -> Result<(T, String), ConfigError> {
+    let source = std::fs::read_to_string(file).map_err(|source| ConfigError::Read {
+        file: file.to_path_buf(),
+        source,
+    })?;
+    let v = parse(file, &source)?;
+    Ok((v, source))
+}
+
+/// Parses TOML `source` read from `file`.
+pub fn parse<T: DeserializeOwned>(file: &Path, source: &str) -> Result<T, ConfigError> {
+    toml::from_str::<T>(source).map_err(|e| {
+        let (line, column) = e
+            .span()
+            .map(|s| line_column(source, s.start))
+            .unwrap_or((0, 0));
+        let key = e
+            .span()
+            .map(|s| key_path_at(source, s.start))
+            .unwrap_or_default();
+        let mut message = e.message().lines().next().unwrap_or("").trim().to_string();
+        // serde names an unknown field without saying which table it sits in.
+        if message.starts_with("unknown field") && key.is_empty() {
+            message = format!("{message} (top level)");
+        }
+        ConfigError::Parse {
+            file: file.to_path_buf(),
+            line,
+            column,
+            key,
+            message,
+        }
+    })
+}
+
+/// An error for the dotted `key`, located at the line of `source` where it is set
+/// (0 if the file does not spell it).
+pub fn invalid(file: &Path, source: &str, key: &str, message: String) -> ConfigError {
+    ConfigError::Invalid {
+        file: file.to_path_buf(),
+        line: find_key_line(source, key),
+        key: key.to_string(),
+        message,
+    }
+}
+
+/// 1-based line and column of byte `at`.
+fn line_column(source: &str, at: usize) -> (usize, usize) {
+    let at = at.min(source.len());
+    let before = &source[..at];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, col)
+}
+
+/// The dotted key path at byte `at`: the innermost `[table]` header above it and
+/// the key written at the start of its line.
+fn key_path_at(source: &str, at: usize) -> String {
+    let at = at.min(source.len());
+    let mut table = String::new();
+    let mut key = String::new();
+    let mut offset = 0;
+    for line in source.split_inclusive('\n') {
+        let start = offset;
+        offset += line.len();
+        let t = line.trim();
+        if t.starts_with('[') {
+            if start <= at {
+                table = t.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+                key.clear();
+            }
+        } else if start <= at
+            && let Some((k, _)) = t.split_once('=')
+        {
+            key = k.trim().to_string();
+        }
+        if offset > at {
+            break;
+        }
+    }
+    match (table.is_empty(), key.is_empty()) {
+        (true, _) => key,
+        (false, true) => table,
+        (false, false) => format!("{table}.{key}"),
+    }
+}
+
+/// 1-based line where dotted `key` is set, 0 if nowhere.
+fn find_key_line(source: &str, key: &str) -> usize {
+    let (table, leaf) = key.rsplit_once('.').unwrap_or(("", key));
+    let mut current = String::new();
+    for (i, line) in source.lines().enumerate() {
+        let t = line.trim();
+        if t.starts_with('[') {
+            current = t.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+            if current == key {
+                return i + 1;
+            }
+            continue;
+        }
+        if let Some((k, _)) = t.split_once('=')
+            && k.trim() == leaf
+            && current == table
+        {
+            return i + 1;
+        }
+    }
+    0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde::Deserialize;
+
+    #[derive(Debug, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Doc {
+        site: Site,
+    }
+    #[derive(Debug, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Site {
+        cell: String,
+        rate: f64,
+    }
+
+    #[test]
+    fn unknown_key_is_named_with_file_and_line() {
+        let src = "[site]\ncell = \"a\"\ngian = 3\nrate = 1.0\n";
+        let e = parse::<Doc>(Path::new("robot.toml"), src).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.starts_with("robot.toml:3:"), "{msg}");
+        assert!(msg.contains("gian"), "{msg}");
+        assert!(msg.contains("site"), "{msg}");
+    }
+
+    #[test]
+    fn invalid_value_points_at_its_line() {
+        let src = "[site]\ncell = \"a\"\nrate = 1.0\n";
+        let e = invalid(Path::new("x.toml"), src, "site.rate", "too slow".into());
+        assert_eq!(e.to_string(), "x.toml:3: key `site.rate`: invalid value: too slow");
+        let e = invalid(Path::new("x.toml"), src, "loop.rate_hz", "m".into());
+        assert!(e.to_string().starts_with("x.toml:0:"));
+    }
+}

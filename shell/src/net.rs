@@ -1,0 +1,253 @@
+//! Zenoh for the sites: the `[zenoh]` section, the session, and the keys.
+//!
+//! # Keys (cell `<cell>`)
+//!
+//! | key | who publishes | what |
+//! |-----|---------------|------|
+//! | `teleop/<cell>/m2s` | master | each tick's datagram, byte for byte the wire format (teleop-net `wire`) |
+//! | `teleop/<cell>/s2m` | slave  | the same, back |
+//! | `teleop/<cell>/ctrl` | both  | wire-format Hello and EStop packets |
+//! | `teleop/<cell>/state` | slave | robot and link state, JSON, ~100 Hz |
+//! | `teleop/<cell>/state/master` | master | operator-side state, JSON, ~100 Hz |
+//! | `teleop/<cell>/alive/master`, `…/alive/slave` | liveliness tokens | present while the site's session is up |
+//!
+//! # QoS
+//!
+//! Data keys: best-effort, `express` (no batching delay), congestion control
+//! `drop`, priority `real-time` — and nothing else of ours uses that priority, so
+//! no blocking message can stall them. Control: reliable, congestion control
+//! `block`, priority `interactive-high` (an e-stop must not be dropped). State:
+//! best-effort, `drop`, priority `data`.
+//!
+//! # Links
+//!
+//! A site may hold several links to its peer (Zenoh's multilink): the default
+//! configuration listens on TCP and UDP, and an endpoint's metadata
+//! (`udp/host:port?prio=1-1;rel=0`) tells Zenoh which priorities and which
+//! reliability it carries, so the real-time best-effort data ride UDP while
+//! Zenoh's own session and declaration traffic ride TCP (DESIGN notes in
+//! `docs/links.md`).
+
+use crate::ShellError;
+use serde::Deserialize;
+use std::time::Duration;
+
+/// `[zenoh]`: how a site's Zenoh session opens. Defaults in brackets.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ZenohSection {
+    /// `peer` or `client` [`peer`].
+    pub mode: String,
+    /// Endpoints to listen on (`tcp/127.0.0.1:7447`, `udp/…`) [none].
+    pub listen: Vec<String>,
+    /// Endpoints to connect to [none].
+    pub connect: Vec<String>,
+    /// Multicast scouting [false: explicit endpoints only].
+    pub scouting: bool,
+    /// Zenoh's low-latency transport (disables its QoS priorities) [false].
+    pub lowlatency: bool,
+    /// Link lease (ms): a silent peer's session and liveliness end after this
+    /// [1000].
+    pub lease_ms: u64,
+    /// How long to try the `connect` endpoints before failing (ms) [5000].
+    pub connect_timeout_ms: u64,
+    /// Links per transport (multilink) [4].
+    pub max_links: u32,
+    /// A Zenoh JSON5 configuration file loaded first; the keys above override it.
+    pub config_file: Option<String>,
+    /// Zenoh JSON5 configuration inline, used instead of `config_file`.
+    pub json5: Option<String>,
+}
+
+impl Default for ZenohSection {
+    fn default() -> Self {
+        ZenohSection {
+            mode: "peer".into(),
+            listen: Vec::new(),
+            connect: Vec::new(),
+            scouting: false,
+            lowlatency: false,
+            lease_ms: 1000,
+            connect_timeout_ms: 5000,
+            max_links: 4,
+            config_file: None,
+            json5: None,
+        }
+    }
+}
+
+impl ZenohSection {
+    /// Checks values; `Err((key, message))` names the key under `[zenoh]`.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        if !matches!(self.mode.as_str(), "peer" | "client") {
+            return Err((
+                "zenoh.mode".into(),
+                format!("zenoh.mode must be \"peer\" or \"client\", got {:?}", self.mode),
+            ));
+        }
+        for (key, list) in [("zenoh.listen", &self.listen), ("zenoh.connect", &self.connect)] {
+            for e in list {
+                if e.parse::<zenoh::config::EndPoint>().is_err() {
+                    return Err((
+                        key.into(),
+                        format!("{key}: {e:?} is not a Zenoh endpoint (like \"tcp/127.0.0.1:7447\")"),
+                    ));
+                }
+            }
+        }
+        if self.mode == "client" && self.connect.is_empty() {
+            return Err((
+                "zenoh.connect".into(),
+                "zenoh.mode = \"client\" needs at least one zenoh.connect endpoint".into(),
+            ));
+        }
+        if !(100..=60_000).contains(&self.lease_ms) {
+            return Err((
+                "zenoh.lease_ms".into(),
+                format!("zenoh.lease_ms must be in [100, 60000], got {}", self.lease_ms),
+            ));
+        }
+        if !(1..=16).contains(&self.max_links) {
+            return Err((
+                "zenoh.max_links".into(),
+                format!("zenoh.max_links must be in [1, 16], got {}", self.max_links),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The Zenoh configuration this section describes.
+    pub fn to_config(&self) -> Result<zenoh::Config, ShellError> {
+        let z = |what: &str, e: zenoh::Error| ShellError::Zenoh(format!("{what}: {e}"));
+        let mut c = match &self.config_file {
+            Some(f) => zenoh::Config::from_file(f).map_err(|e| z(&format!("config file {f}"), e))?,
+            None => zenoh::Config::default(),
+        };
+        if let Some(j) = &self.json5 {
+            let extra = zenoh::Config::from_json5(j).map_err(|e| z("zenoh.json5", e))?;
+            c = extra;
+        }
+        fn json<T: serde::Serialize>(v: &T) -> String {
+            serde_json::to_string(v).unwrap_or_else(|_| "null".into())
+        }
+        let set = |c: &mut zenoh::Config, key: &str, value: String| {
+            c.insert_json5(key, &value)
+                .map_err(|e| z(&format!("setting {key} = {value}"), e))
+        };
+        set(&mut c, "mode", json(&self.mode))?;
+        set(&mut c, "listen/endpoints", json(&self.listen))?;
+        set(&mut c, "connect/endpoints", json(&self.connect))?;
+        set(&mut c, "scouting/multicast/enabled", self.scouting.to_string())?;
+        set(&mut c, "scouting/gossip/enabled", self.scouting.to_string())?;
+        set(&mut c, "transport/link/tx/lease", self.lease_ms.to_string())?;
+        set(&mut c, "transport/unicast/max_links", self.max_links.to_string())?;
+        set(&mut c, "transport/unicast/lowlatency", self.lowlatency.to_string())?;
+        set(
+            &mut c,
+            "transport/unicast/qos/enabled",
+            (!self.lowlatency).to_string(),
+        )?;
+        if !self.connect.is_empty() {
+            set(&mut c, "connect/timeout_ms", self.connect_timeout_ms.to_string())?;
+            set(&mut c, "connect/exit_on_failure", "true".into())?;
+        }
+        Ok(c)
+    }
+
+    /// Opens the session; a peer that cannot be reached within the connect timeout
+    /// is an error naming the endpoints.
+    pub async fn open(&self) -> Result<zenoh::Session, ShellError> {
+        let config = self.to_config()?;
+        let timeout = Duration::from_millis(self.connect_timeout_ms + 2000);
+        match tokio::time::timeout(timeout, zenoh::open(config)).await {
+            Ok(Ok(s)) => Ok(s),
+            Ok(Err(e)) => Err(ShellError::Unreachable(format!(
+                "cannot open the Zenoh session (listen {:?}, connect {:?}): {e}",
+                self.listen, self.connect
+            ))),
+            Err(_) => Err(ShellError::Unreachable(format!(
+                "Zenoh session did not open within {} ms (connect {:?})",
+                timeout.as_millis(),
+                self.connect
+            ))),
+        }
+    }
+}
+
+/// The keys of one cell.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CellKeys {
+    /// Master → slave datagrams.
+    pub m2s: String,
+    /// Slave → master datagrams.
+    pub s2m: String,
+    /// Hello and e-stop.
+    pub ctrl: String,
+    /// Slave state JSON.
+    pub state: String,
+    /// Master state JSON.
+    pub state_master: String,
+    /// Liveliness token prefix: `…/alive/master`, `…/alive/slave`.
+    pub alive: String,
+}
+
+impl CellKeys {
+    /// The keys of cell `cell` (a Zenoh key chunk: no `/`, `*`, `$`, `?`, `#`).
+    pub fn new(cell: &str) -> Self {
+        let p = format!("teleop/{cell}");
+        CellKeys {
+            m2s: format!("{p}/m2s"),
+            s2m: format!("{p}/s2m"),
+            ctrl: format!("{p}/ctrl"),
+            state: format!("{p}/state"),
+            state_master: format!("{p}/state/master"),
+            alive: format!("{p}/alive"),
+        }
+    }
+}
+
+/// Checks a cell name: 1..=64 characters of `[A-Za-z0-9_-]`.
+pub fn valid_cell(cell: &str) -> bool {
+    !cell.is_empty()
+        && cell.len() <= 64
+        && cell
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn zenoh_section_refuses_bad_mode_endpoint_and_lease_by_key() {
+        let bad_mode = ZenohSection {
+            mode: "router".into(),
+            ..Default::default()
+        };
+        assert_eq!(bad_mode.validate().unwrap_err().0, "zenoh.mode");
+        let bad_ep = ZenohSection {
+            connect: vec!["nonsense".into()],
+            ..Default::default()
+        };
+        let (k, m) = bad_ep.validate().unwrap_err();
+        assert_eq!(k, "zenoh.connect");
+        assert!(m.contains("nonsense"), "{m}");
+        let bad_lease = ZenohSection {
+            lease_ms: 5,
+            ..Default::default()
+        };
+        assert_eq!(bad_lease.validate().unwrap_err().0, "zenoh.lease_ms");
+        assert!(ZenohSection::default().validate().is_ok());
+        assert!(ZenohSection::default().to_config().is_ok());
+    }
+
+    #[test]
+    fn cell_names_are_single_key_chunks() {
+        assert!(valid_cell("cell-1_a"));
+        for bad in ["", "a/b", "a*", "x$y", &"c".repeat(65)] {
+            assert!(!valid_cell(bad), "{bad}");
+        }
+        assert_eq!(CellKeys::new("c1").m2s, "teleop/c1/m2s");
+    }
+}

@@ -1,0 +1,304 @@
+//! The real-time loop: one OS thread per site, released every period on the
+//! monotonic clock, running the site's tick body.
+//!
+//! Timing: tick k is released at t₀ + k·T (absolute deadlines, no drift). The
+//! wait strategy ([`WaitStrategy`]) is configuration:
+//! - `sleep`: `clock_nanosleep(TIMER_ABSTIME)` to the release time;
+//! - `sleep-spin`: sleep to `spin_us` before the release, then spin on the clock.
+//!
+//! A tick whose body ends after the next release is a **deadline miss**; a tick
+//! released more than one whole period late is an **overrun**, and the schedule is
+//! re-anchored at now (ticks are never run in a burst to catch up: the controllers
+//! assume one period per tick). Both are counted in [`LoopTiming`] and reach the
+//! metrics through the tick snapshots.
+//!
+//! Privileges: SCHED_FIFO, `mlockall` and CPU affinity are applied on the loop
+//! thread when configured and when the process may; each failure becomes one
+//! warning (returned to the caller to log once), never an error: the loop then
+//! runs as an ordinary thread. On a 2-core machine a FIFO thread that spins can
+//! starve everything else, so the default is `sleep` without FIFO (BENCHMARKS.md
+//! has the measurements behind that choice).
+//!
+//! The loop itself allocates nothing, takes no lock and logs nothing.
+
+use crate::clock::{monotonic_ns, sleep_until_ns};
+use serde::Deserialize;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// How the loop waits for its next release.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum WaitStrategy {
+    /// Sleep to the release time (absolute `clock_nanosleep`).
+    #[default]
+    Sleep,
+    /// Sleep to `spin_us` before the release, then spin.
+    SleepSpin,
+}
+
+/// `[loop]`: the real-time loop's settings. Defaults in brackets.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LoopConfig {
+    /// Fast-loop rate (Hz), 100 ..= 10 000 [1000].
+    pub rate_hz: f64,
+    /// Wait strategy [`sleep`].
+    pub wait: WaitStrategy,
+    /// Spin time before each release for `sleep-spin` (µs), 0 ..= 500 [50].
+    pub spin_us: u32,
+    /// SCHED_FIFO priority 1 ..= 99, or 0 for the normal scheduler [0].
+    pub fifo_priority: i32,
+    /// Lock the process's memory (`mlockall`) [false].
+    pub lock_memory: bool,
+    /// Pin the loop thread to this CPU [none].
+    pub cpu: Option<usize>,
+}
+
+impl Default for LoopConfig {
+    fn default() -> Self {
+        LoopConfig {
+            rate_hz: 1000.0,
+            wait: WaitStrategy::Sleep,
+            spin_us: 50,
+            fifo_priority: 0,
+            lock_memory: false,
+            cpu: None,
+        }
+    }
+}
+
+impl LoopConfig {
+    /// Checks ranges; `Err((key, message))` names the key under `[loop]`.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        if !(self.rate_hz.is_finite() && (100.0..=10_000.0).contains(&self.rate_hz)) {
+            return Err((
+                "loop.rate_hz".into(),
+                format!(
+                    "loop.rate_hz must be in [100, 10000] Hz, got {}",
+                    self.rate_hz
+                ),
+            ));
+        }
+        if self.spin_us > 500 {
+            return Err((
+                "loop.spin_us".into(),
+                format!("loop.spin_us must be in [0, 500] µs, got {}", self.spin_us),
+            ));
+        }
+        if !(0..=99).contains(&self.fifo_priority) {
+            return Err((
+                "loop.fifo_priority".into(),
+                format!(
+                    "loop.fifo_priority must be 0 (off) or 1..=99, got {}",
+                    self.fifo_priority
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The period in nanoseconds.
+    pub fn period_ns(&self) -> u64 {
+        (1e9 / self.rate_hz).round() as u64
+    }
+}
+
+/// Timing of one tick, given to the body.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct TickTiming {
+    /// Tick index (0, 1, …): ticks actually run.
+    pub tick: u64,
+    /// Release time of this tick (ns, monotonic).
+    pub release_ns: u64,
+    /// When the body started (ns, monotonic).
+    pub start_ns: u64,
+    /// Time since the previous tick's start (ns); 0 on the first tick.
+    pub period_ns: u64,
+}
+
+/// Counters of the loop's timing, kept on the loop thread.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LoopTiming {
+    /// Ticks run.
+    pub ticks: u64,
+    /// Ticks whose body ended after the next release.
+    pub deadline_misses: u64,
+    /// Releases more than a period late (schedule re-anchored).
+    pub overruns: u64,
+}
+
+/// What the body tells the loop after a tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flow {
+    /// Run the next tick.
+    Continue,
+    /// Stop the loop.
+    Stop,
+}
+
+/// Applies the configured real-time settings to the calling thread; returns one
+/// warning per setting that could not be applied.
+pub fn apply_realtime(cfg: &LoopConfig) -> Vec<String> {
+    let mut warnings = Vec::new();
+    if cfg.lock_memory {
+        // SAFETY: plain syscall with constant flags.
+        let r = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+        if r != 0 {
+            warnings.push(format!(
+                "mlockall failed ({}): memory may be paged out; run with CAP_IPC_LOCK or set loop.lock_memory = false",
+                std::io::Error::last_os_error()
+            ));
+        }
+    }
+    if let Some(cpu) = cfg.cpu {
+        // SAFETY: cpu_set_t is plain data, zeroed is a valid empty set.
+        let r = unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(cpu, &mut set);
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+        };
+        if r != 0 {
+            warnings.push(format!(
+                "cannot pin the loop thread to CPU {cpu} ({}); it runs unpinned",
+                std::io::Error::last_os_error()
+            ));
+        }
+    }
+    if cfg.fifo_priority > 0 {
+        let param = libc::sched_param {
+            sched_priority: cfg.fifo_priority,
+        };
+        // SAFETY: valid param for the calling thread.
+        let r = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+        if r != 0 {
+            warnings.push(format!(
+                "cannot use SCHED_FIFO priority {} ({}); the loop runs on the normal scheduler (grant CAP_SYS_NICE or an rtprio limit)",
+                cfg.fifo_priority,
+                std::io::Error::from_raw_os_error(r)
+            ));
+        }
+    }
+    warnings
+}
+
+/// Runs the loop on the calling thread until `body` returns [`Flow::Stop`] or
+/// `stop` is set. Returns the timing counters.
+pub fn run_loop(
+    cfg: &LoopConfig,
+    stop: &AtomicBool,
+    mut body: impl FnMut(&TickTiming, &LoopTiming) -> Flow,
+) -> LoopTiming {
+    let period = cfg.period_ns();
+    let spin = cfg.spin_us as u64 * 1000;
+    let mut timing = LoopTiming::default();
+    let mut release = monotonic_ns() + period;
+    let mut last_start = 0u64;
+    let mut tick = 0u64;
+    while !stop.load(Ordering::Relaxed) {
+        match cfg.wait {
+            WaitStrategy::Sleep => sleep_until_ns(release),
+            WaitStrategy::SleepSpin => {
+                sleep_until_ns(release.saturating_sub(spin));
+                while monotonic_ns() < release {
+                    std::hint::spin_loop();
+                }
+            }
+        }
+        let start = monotonic_ns();
+        if start > release + period {
+            timing.overruns += 1;
+            release = start;
+        }
+        let t = TickTiming {
+            tick,
+            release_ns: release,
+            start_ns: start,
+            period_ns: if tick == 0 { 0 } else { start - last_start },
+        };
+        last_start = start;
+        let flow = body(&t, &timing);
+        timing.ticks += 1;
+        tick += 1;
+        release += period;
+        if monotonic_ns() > release {
+            timing.deadline_misses += 1;
+        }
+        if flow == Flow::Stop {
+            break;
+        }
+    }
+    timing
+}
+
+/// Starts the loop on its own named OS thread, applying the real-time settings
+/// there first; returns the handle and the warnings of [`apply_realtime`].
+pub fn spawn_loop<B>(
+    name: &str,
+    cfg: LoopConfig,
+    stop: Arc<AtomicBool>,
+    body: B,
+) -> std::io::Result<(std::thread::JoinHandle<LoopTiming>, Vec<String>)>
+where
+    B: FnMut(&TickTiming, &LoopTiming) -> Flow + Send + 'static,
+{
+    let (wtx, wrx) = std::sync::mpsc::channel();
+    let handle = std::thread::Builder::new()
+        .name(name.to_string())
+        .spawn(move || {
+            let warnings = apply_realtime(&cfg);
+            let _ = wtx.send(warnings);
+            run_loop(&cfg, &stop, body)
+        })?;
+    let warnings = wrx.recv().unwrap_or_default();
+    Ok((handle, warnings))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn loop_runs_at_its_rate_with_absolute_deadlines() {
+        let cfg = LoopConfig {
+            rate_hz: 1000.0,
+            ..LoopConfig::default()
+        };
+        let stop = AtomicBool::new(false);
+        let mut releases = Vec::with_capacity(200);
+        let t0 = monotonic_ns();
+        let timing = run_loop(&cfg, &stop, |t, _| {
+            releases.push(t.release_ns);
+            if t.tick + 1 == 200 {
+                Flow::Stop
+            } else {
+                Flow::Continue
+            }
+        });
+        let elapsed = monotonic_ns() - t0;
+        assert_eq!(timing.ticks, 200);
+        // Absolute deadlines: consecutive releases are exactly one period apart
+        // unless an overrun re-anchored the schedule.
+        let exact = releases
+            .windows(2)
+            .filter(|w| w[1] - w[0] == 1_000_000)
+            .count();
+        assert_eq!(exact as u64, 199 - timing.overruns);
+        // 200 ticks of 1 ms cannot take less than 199 ms.
+        assert!(elapsed >= 199_000_000, "elapsed {elapsed} ns");
+    }
+
+    #[test]
+    fn loop_config_refuses_rates_outside_100_to_10k() {
+        for bad in [50.0, 20_000.0, f64::NAN] {
+            let c = LoopConfig {
+                rate_hz: bad,
+                ..LoopConfig::default()
+            };
+            let (key, msg) = c.validate().unwrap_err();
+            assert_eq!(key, "loop.rate_hz");
+            assert!(msg.contains("rate_hz"), "{msg}");
+        }
+        assert!(LoopConfig::default().validate().is_ok());
+    }
+}

@@ -1,0 +1,760 @@
+//! A site: the loop thread around a [`SiteController`] and the async side around
+//! Zenoh, shared by the operator's and the robot's sites.
+//!
+//! ```text
+//! loop thread (owns controller, endpoints, link supervisor)   async side (tokio) + pump thread
+//!   rx ring ─> ReceiveEndpoint ─> link gate ─> controller ─> SendEndpoint ─> tx ring ─> zenoh put  <own data key>
+//!   zenoh sub <peer data key> ─> rx ring                                    snapshot ring ─> metrics, state JSON, series
+//!   endpoints ring <─ hello accepted (new session) ─ ctrl subscriber        atomics: peer alive, e-stops, clear
+//! ```
+//!
+//! Per tick, on the loop thread, in this order: take new endpoints (a new
+//! session: the controller restarts), apply a local e-stop clear, feed every
+//! received datagram to the receive endpoint (only accepted packets refresh the
+//! link), take the endpoint's sample, update the link state (a transition to
+//! `lost` restarts the controller, so following resumes only through start-up),
+//! give the controller the sample only while the link is engaged or degraded,
+//! encode what it returns, push it and the tick's snapshot. Nothing there
+//! allocates, locks or logs.
+//!
+//! Sessions: the master picks a random session id at start (and a new one when
+//! the slave's liveliness goes), sends its Hello on `ctrl` until the slave's Hello
+//! for that session comes back; the slave builds its endpoints for a session when
+//! it accepts that session's Hello and answers with its own. A Hello that does not
+//! match ([`teleop_net::wire::check_hello`]) is refused on both sides and logged
+//! with what differs. Data flow only after both Hellos are accepted.
+//!
+//! Direction on `ctrl`: both sites publish and subscribe the one key, so each
+//! tells its own packets from the peer's by the packet index: the master's
+//! control packets carry odd indices, the slave's even ones.
+//!
+//! E-stop: a local e-stop (SIGUSR1, or the device's input) latches here and goes
+//! out in every data packet's flags and as EStop packets on `ctrl`; a received
+//! EStop of the current session latches here too. Only a local clear (SIGUSR2)
+//! unlatches, and it restarts the controller through start-up.
+
+use crate::ShellError;
+use crate::clock::monotonic_ns;
+use crate::link::{LinkState, LinkSupervisor};
+use crate::metrics::SiteMetrics;
+use crate::net::{CellKeys, ZenohSection};
+use crate::queue::{Consumer, Datagram, DropCounter, Producer, RingBuffer, SharedProducer, push_or_drop};
+use crate::rt::{Flow, LoopConfig, LoopTiming, TickTiming};
+use crate::series::SeriesWriter;
+use crate::snapshot::{Role, Snapshot, mode_name};
+use serde_json::json;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Duration;
+use teleop_core::channel::Sample;
+use teleop_core::scheme::Mode;
+use teleop_net::endpoint::{EndpointConfig, ReceiveEndpoint, Received, SendEndpoint};
+use teleop_net::wire::{self, EStopReason, Header, Hello, Packet, Payload};
+use zenoh::Wait;
+use zenoh::qos::{CongestionControl, Priority, Reliability};
+
+/// What a site runs on its loop thread: the device and the scheme's side.
+pub trait SiteController: Send + 'static {
+    /// One tick: `rx` is the sample for the scheme (`None`: nothing, or the link
+    /// is not up), `estop` the site's latched e-stop. Reads the device, steps the
+    /// scheme, writes the device; fills the controller's part of `snap` (mode,
+    /// pose, force, port, events, `device_ns`) and returns the sample to send.
+    fn tick(&mut self, tick: u64, rx: Option<&Sample>, estop: bool, snap: &mut Snapshot) -> Sample;
+    /// Back to start-up (the scheme side's `restart`).
+    fn restart(&mut self, clear_estop: bool);
+    /// The device's own e-stop input is pressed.
+    fn local_estop(&self) -> bool {
+        false
+    }
+}
+
+/// Both endpoints of one session, built on the async side.
+pub struct Endpoints {
+    /// Session id.
+    pub session: u64,
+    /// Our direction's sender.
+    pub tx: SendEndpoint,
+    /// The peer's direction's receiver.
+    pub rx: ReceiveEndpoint,
+    sent_us: Box<[u64; SENT_RING]>,
+}
+
+const SENT_RING: usize = 8192;
+
+impl Endpoints {
+    /// Endpoints for `session`: `ours` for what we send, `theirs` for what we receive.
+    pub fn new(session: u64, ours: &EndpointConfig, theirs: &EndpointConfig) -> Result<Self, String> {
+        let ours = EndpointConfig { session, ..*ours };
+        let theirs = EndpointConfig { session, ..*theirs };
+        Ok(Endpoints {
+            session,
+            tx: SendEndpoint::new(&ours).map_err(|e| e.to_string())?,
+            rx: ReceiveEndpoint::new(&theirs).map_err(|e| e.to_string())?,
+            sent_us: Box::new([0; SENT_RING]),
+        })
+    }
+}
+
+/// Flags shared by the loop thread and the async side (atomics only).
+#[derive(Default)]
+pub struct Shared {
+    /// Stop the loop.
+    pub stop: Arc<AtomicBool>,
+    /// The peer's Hello for the current session was accepted.
+    pub hello_ok: AtomicBool,
+    /// The peer's liveliness token is present.
+    pub peer_alive: AtomicBool,
+    /// Local e-stop requested (latched until a clear).
+    pub local_estop: AtomicBool,
+    /// E-stop received from the peer (latched until a local clear).
+    pub remote_estop: AtomicBool,
+    /// Count of local clear requests.
+    pub clears: AtomicU64,
+    /// The loop's e-stop state (for the async side's EStop packets).
+    pub estopped: AtomicBool,
+    /// The loop's current session.
+    pub session: AtomicU64,
+    /// Send-queue drops.
+    pub tx_drops: DropCounter,
+    /// Snapshot-queue drops.
+    pub snap_drops: DropCounter,
+}
+
+struct LoopState<C: SiteController> {
+    ctrl: C,
+    link: LinkSupervisor,
+    ep: Option<Box<Endpoints>>,
+    rx: Consumer<Datagram>,
+    tx: Producer<Datagram>,
+    snaps: Producer<Snapshot>,
+    ep_in: Consumer<Box<Endpoints>>,
+    ep_out: Producer<Box<Endpoints>>,
+    shared: Arc<Shared>,
+    pump: std::thread::Thread,
+    clears_seen: u64,
+    was_lost: bool,
+    rtt_us: u64,
+    last_echo: u64,
+    sent: u64,
+    watchdog_us: u64,
+    degraded_us: u64,
+}
+
+impl<C: SiteController> LoopState<C> {
+    fn tick(&mut self, t: &TickTiming, timing: &LoopTiming) -> Flow {
+        let now_us = t.start_ns / 1000;
+        let sh = &*self.shared;
+        if let Ok(new) = self.ep_in.pop() {
+            sh.session.store(new.session, Ordering::Relaxed);
+            if let Some(old) = self.ep.replace(new) {
+                let _ = self.ep_out.push(old); // dropped on the async side
+            }
+            self.link = LinkSupervisor::new(self.watchdog_us, self.degraded_us);
+            self.was_lost = false;
+            self.rtt_us = 0;
+            self.last_echo = 0;
+            self.ctrl.restart(false);
+        }
+        let clears = sh.clears.load(Ordering::Acquire);
+        if clears != self.clears_seen {
+            self.clears_seen = clears;
+            sh.remote_estop.store(false, Ordering::Relaxed);
+            sh.local_estop.store(false, Ordering::Relaxed);
+            self.ctrl.restart(true);
+        }
+        self.link.set_hello(sh.hello_ok.load(Ordering::Acquire) && self.ep.is_some());
+        self.link.set_peer_alive(sh.peer_alive.load(Ordering::Relaxed));
+        let mut sample = None;
+        let mut snap = Snapshot {
+            tick: t.tick,
+            t_ns: t.start_ns,
+            period_ns: t.period_ns,
+            deadline_misses: timing.deadline_misses,
+            overruns: timing.overruns,
+            margin_j: f64::NAN,
+            ..Snapshot::default()
+        };
+        match self.ep.as_deref_mut() {
+            Some(ep) => {
+                while let Ok(d) = self.rx.pop() {
+                    if ep.rx.on_datagram(now_us, d.as_slice()) == Received::Accepted {
+                        self.link.on_valid_packet(now_us);
+                    }
+                }
+                if let Some(echo) = ep.rx.peer_echo()
+                    && echo.index != self.last_echo
+                    && echo.index > 0
+                {
+                    self.last_echo = echo.index;
+                    let sent = ep.sent_us[(echo.index as usize) % SENT_RING];
+                    if let Some(rtt) = echo.rtt_us(now_us, sent) {
+                        self.rtt_us = rtt;
+                    }
+                }
+                sample = ep.rx.tick(t.tick);
+                let st = ep.rx.stats();
+                snap.rx = *st;
+                snap.lost = ep.rx.last_index().saturating_sub(st.accepted + st.stale);
+                snap.session = ep.session;
+                if let Some(csm) = ep.rx.csm() {
+                    let r = csm.report();
+                    snap.buffer_fill = r.fill;
+                    snap.compressions = r.compressions;
+                    snap.expansions = r.expansions;
+                }
+                if let Some(wi) = ep.rx.wave_integral() {
+                    snap.margin_j = (0..6).map(|d| wi.energy_received(d) - wi.energy_out(d)).sum();
+                }
+            }
+            None => while self.rx.pop().is_ok() {},
+        }
+        let state = self.link.update(now_us);
+        let lost = state == LinkState::Lost;
+        if lost && !self.was_lost {
+            self.ctrl.restart(false);
+        }
+        self.was_lost = lost;
+        let gated = match state {
+            LinkState::Engaged | LinkState::Degraded => sample,
+            _ => None,
+        };
+        if self.ctrl.local_estop() {
+            sh.local_estop.store(true, Ordering::Relaxed);
+        }
+        let estop = sh.local_estop.load(Ordering::Relaxed) || sh.remote_estop.load(Ordering::Relaxed);
+        let out = self.ctrl.tick(t.tick, gated.as_ref(), estop, &mut snap);
+        if let Some(ep) = self.ep.as_deref_mut()
+            && sh.hello_ok.load(Ordering::Relaxed)
+        {
+            let echo = ep.rx.echo(now_us);
+            let mut d = Datagram {
+                len: 0,
+                at_ns: t.start_ns,
+                bytes: [0; crate::queue::SLOT_BYTES],
+            };
+            if let Ok(n) = ep.tx.encode(t.tick, now_us, &out, echo, &mut d.bytes) {
+                d.len = n as u16;
+                ep.sent_us[((t.tick + 1) as usize) % SENT_RING] = now_us;
+                if push_or_drop(&mut self.tx, d, &sh.tx_drops) {
+                    self.sent += 1;
+                }
+                self.pump.unpark();
+            }
+        }
+        sh.estopped.store(snap.mode == Mode::EStopped, Ordering::Relaxed);
+        snap.link = state;
+        snap.estop = snap.mode == Mode::EStopped;
+        snap.rtt_us = self.rtt_us;
+        snap.since_packet_us = self.link.age_us(now_us).unwrap_or(u64::MAX);
+        snap.sent = self.sent;
+        snap.send_queue_drops = sh.tx_drops.get();
+        snap.compute_ns = monotonic_ns()
+            .saturating_sub(t.start_ns)
+            .saturating_sub(snap.device_ns);
+        push_or_drop(&mut self.snaps, snap, &sh.snap_drops);
+        Flow::Continue
+    }
+
+}
+
+/// Everything a site needs besides its controller.
+#[derive(Debug, Clone)]
+pub struct SiteSpec {
+    /// Which site.
+    pub role: Role,
+    /// The cell name.
+    pub cell: String,
+    /// The loop.
+    pub loop_cfg: LoopConfig,
+    /// The Zenoh session.
+    pub zenoh: ZenohSection,
+    /// Metrics endpoint.
+    pub metrics: Option<std::net::SocketAddr>,
+    /// Per-tick series file.
+    pub series: Option<PathBuf>,
+    /// Our Hello.
+    pub hello: Hello,
+    /// What we send.
+    pub ours: EndpointConfig,
+    /// What the peer sends.
+    pub theirs: EndpointConfig,
+    /// Watchdog (µs): no valid packet this long → lost.
+    pub watchdog_us: u64,
+    /// Degraded threshold (µs).
+    pub degraded_us: u64,
+    /// Stop after this long (none: until a signal).
+    pub duration: Option<Duration>,
+    /// State JSON rate (Hz).
+    pub state_hz: f64,
+    /// Print a one-line progress to stderr every second.
+    pub progress: bool,
+}
+
+/// How a site run ended.
+#[derive(Debug, Clone)]
+pub struct SiteReport {
+    /// The last snapshot.
+    pub last: Snapshot,
+    /// Loop timing.
+    pub timing: LoopTiming,
+    /// Snapshots received by the async side.
+    pub snapshots: u64,
+    /// Warnings of the real-time set-up.
+    pub rt_warnings: Vec<String>,
+}
+
+fn ctrl_packet(session: u64, index: u64, payload: Payload) -> Vec<u8> {
+    let p = Packet {
+        header: Header {
+            flags: wire::Flags::default(),
+            dof: teleop_net::endpoint::ENDPOINT_DOF,
+            session,
+            index,
+            sent_us: monotonic_ns() / 1000,
+            echo: None,
+        },
+        payload,
+    };
+    let mut buf = [0u8; wire::MAX_PACKET_LEN];
+    match wire::encode(&p, &mut buf) {
+        Ok(n) => buf[..n].to_vec(),
+        Err(_) => Vec::new(),
+    }
+}
+
+/// A random 64-bit session id (from the OS's entropy via std's hasher seed, the
+/// clock and the process id), never 0.
+pub fn random_session() -> u64 {
+    use std::hash::{BuildHasher, Hasher};
+    let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+    h.write_u64(monotonic_ns());
+    h.write_u32(std::process::id());
+    h.finish() | 1
+}
+
+enum CtrlMsg {
+    Packet(Vec<u8>),
+    PeerAlive(bool),
+}
+
+/// Runs a site until `duration`, SIGINT/SIGTERM or a fatal error. Must run inside a
+/// multi-threaded tokio runtime (Zenoh panics in a current-thread one).
+pub async fn run_site<C: SiteController>(spec: SiteSpec, ctrl: C) -> Result<SiteReport, ShellError> {
+    let role = spec.role;
+    let keys = CellKeys::new(&spec.cell);
+    // Bind the metrics port first: a port in use is a start-up error.
+    let metrics_listener = match spec.metrics {
+        Some(a) => Some(crate::metrics::bind(a).await?),
+        None => None,
+    };
+    let mut series = match &spec.series {
+        Some(p) => Some(SeriesWriter::create(p).map_err(|e| ShellError::io(format!("cannot create series {}", p.display()), e))?),
+        None => None,
+    };
+    let session = spec.zenoh.open().await?;
+    let zerr = |what: &str, e: zenoh::Error| ShellError::Zenoh(format!("{what}: {e}"));
+    let (own_key, peer_key, state_key) = match role {
+        Role::Master => (&keys.m2s, &keys.s2m, &keys.state_master),
+        Role::Slave => (&keys.s2m, &keys.m2s, &keys.state),
+    };
+    let data_pub = session
+        .declare_publisher(own_key.clone())
+        .congestion_control(CongestionControl::Drop)
+        .priority(Priority::RealTime)
+        .express(true)
+        .reliability(Reliability::BestEffort)
+        .await
+        .map_err(|e| zerr("declaring the data publisher", e))?;
+    let ctrl_pub = session
+        .declare_publisher(keys.ctrl.clone())
+        .congestion_control(CongestionControl::Block)
+        .priority(Priority::InteractiveHigh)
+        .reliability(Reliability::Reliable)
+        .await
+        .map_err(|e| zerr("declaring the ctrl publisher", e))?;
+    let state_pub = session
+        .declare_publisher(state_key.clone())
+        .congestion_control(CongestionControl::Drop)
+        .priority(Priority::Data)
+        .reliability(Reliability::BestEffort)
+        .await
+        .map_err(|e| zerr("declaring the state publisher", e))?;
+
+    let (rx_prod, rx_cons) = RingBuffer::<Datagram>::new(1024);
+    let rx_prod = Arc::new(SharedProducer::new(rx_prod));
+    let rxp = rx_prod.clone();
+    let _data_sub = session
+        .declare_subscriber(peer_key.clone())
+        .callback(move |s| {
+            let bytes = s.payload().to_bytes();
+            rxp.push(Datagram::from_bytes(monotonic_ns(), &bytes));
+        })
+        .await
+        .map_err(|e| zerr("subscribing to the peer's data", e))?;
+    let (ctrl_tx, mut ctrl_rx) = tokio::sync::mpsc::channel::<CtrlMsg>(256);
+    let ct = ctrl_tx.clone();
+    let _ctrl_sub = session
+        .declare_subscriber(keys.ctrl.clone())
+        .callback(move |s| {
+            let _ = ct.try_send(CtrlMsg::Packet(s.payload().to_bytes().into_owned()));
+        })
+        .await
+        .map_err(|e| zerr("subscribing to ctrl", e))?;
+    let _token = session
+        .liveliness()
+        .declare_token(format!("{}/{}", keys.alive, role.as_str()))
+        .await
+        .map_err(|e| zerr("declaring the liveliness token", e))?;
+    let ct = ctrl_tx.clone();
+    let _alive_sub = session
+        .liveliness()
+        .declare_subscriber(format!("{}/{}", keys.alive, role.peer().as_str()))
+        .history(true)
+        .callback(move |s| {
+            let alive = s.kind() == zenoh::sample::SampleKind::Put;
+            let _ = ct.try_send(CtrlMsg::PeerAlive(alive));
+        })
+        .await
+        .map_err(|e| zerr("subscribing to the peer's liveliness", e))?;
+
+    // Queues and the loop.
+    let shared = Arc::new(Shared::default());
+    let (tx_prod, mut tx_cons) = RingBuffer::<Datagram>::new(1024);
+    let (snap_prod, mut snap_cons) = RingBuffer::<Snapshot>::new(8192);
+    let (mut ep_prod, ep_cons) = RingBuffer::<Box<Endpoints>>::new(4);
+    let (ep_ret_prod, mut ep_ret_cons) = RingBuffer::<Box<Endpoints>>::new(8);
+    let pump_stop = Arc::new(AtomicBool::new(false));
+    let ps = pump_stop.clone();
+    let pump = std::thread::Builder::new()
+        .name(format!("teleop-{}-pump", role.as_str()))
+        .spawn(move || {
+            while !ps.load(Ordering::Relaxed) {
+                while let Ok(d) = tx_cons.pop() {
+                    let _ = data_pub.put(d.as_slice().to_vec()).wait();
+                }
+                std::thread::park_timeout(Duration::from_millis(5));
+            }
+        })
+        .map_err(|e| ShellError::Loop(format!("cannot start the send thread: {e}")))?;
+    let (watchdog, degraded) = (spec.watchdog_us, spec.degraded_us);
+    let mut my_session = 0u64;
+    if role == Role::Master {
+        my_session = random_session();
+        let ep = Endpoints::new(my_session, &spec.ours, &spec.theirs).map_err(ShellError::Loop)?;
+        let _ = ep_prod.push(Box::new(ep));
+    }
+    let state = LoopState {
+        ctrl,
+        link: LinkSupervisor::new(watchdog, degraded),
+        ep: None,
+        rx: rx_cons,
+        tx: tx_prod,
+        snaps: snap_prod,
+        ep_in: ep_cons,
+        ep_out: ep_ret_prod,
+        shared: shared.clone(),
+        pump: pump.thread().clone(),
+        clears_seen: 0,
+        was_lost: false,
+        rtt_us: 0,
+        last_echo: 0,
+        sent: 0,
+        watchdog_us: watchdog,
+        degraded_us: degraded,
+    };
+    let stop = shared.stop.clone();
+    let (handle, rt_warnings) = crate::rt::spawn_loop(
+        &format!("teleop-{}-loop", role.as_str()),
+        spec.loop_cfg.clone(),
+        stop.clone(),
+        {
+            let mut state = state;
+            move |t, timing| state.tick(t, timing)
+        },
+    )
+    .map_err(|e| ShellError::Loop(format!("cannot start the loop thread: {e}")))?;
+    for w in &rt_warnings {
+        tracing::warn!(site = role.as_str(), "{w}");
+    }
+
+    let mut metrics = SiteMetrics::new(&spec.cell, role);
+    let registry = Arc::new(metrics.registry.clone());
+    let metrics_task = metrics_listener.map(|l| tokio::spawn(crate::metrics::serve(l, registry)));
+
+    use tokio::signal::unix::{SignalKind, signal};
+    let sig = |k| signal(k).map_err(|e| ShellError::io("installing a signal handler", e));
+    let mut sigint = sig(SignalKind::interrupt())?;
+    let mut sigterm = sig(SignalKind::terminate())?;
+    let mut sigusr1 = sig(SignalKind::user_defined1())?;
+    let mut sigusr2 = sig(SignalKind::user_defined2())?;
+
+    let mut drain = tokio::time::interval(Duration::from_millis(10));
+    drain.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut hello_timer = tokio::time::interval(Duration::from_millis(250));
+    let state_every = Duration::from_secs_f64(1.0 / spec.state_hz.clamp(1.0, 1000.0));
+    let mut state_timer = tokio::time::interval(state_every);
+    state_timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut progress_timer = tokio::time::interval(Duration::from_secs(1));
+    let deadline = spec.duration.map(|d| tokio::time::Instant::now() + d);
+    let sleep_end = async move {
+        match deadline {
+            Some(d) => tokio::time::sleep_until(d).await,
+            None => std::future::pending().await,
+        }
+    };
+    tokio::pin!(sleep_end);
+    let mut last = Snapshot::default();
+    let mut snapshots = 0u64;
+    let mut ctrl_index = 0u64;
+    let mut peer_session: u64 = 0; // slave: the session it engaged
+    let mut refused_sessions: std::collections::HashSet<u64> = Default::default();
+    let mut first_hello_logged = false;
+    let mut logged_link = LinkState::Connecting;
+    let mut logged_mode = Mode::WaitingForStart;
+    let mut estop_logged = false;
+    let result: Result<(), ShellError> = loop {
+        tokio::select! {
+            _ = &mut sleep_end => break Ok(()),
+            _ = sigint.recv() => { tracing::info!(site = role.as_str(), "SIGINT: stopping"); break Ok(()) }
+            _ = sigterm.recv() => { tracing::info!(site = role.as_str(), "SIGTERM: stopping"); break Ok(()) }
+            _ = sigusr1.recv() => {
+                tracing::warn!(site = role.as_str(), "local e-stop (SIGUSR1): latched until cleared here (SIGUSR2)");
+                shared.local_estop.store(true, Ordering::Relaxed);
+            }
+            _ = sigusr2.recv() => {
+                tracing::warn!(site = role.as_str(), "local e-stop clear (SIGUSR2): restarting through start-up");
+                shared.clears.fetch_add(1, Ordering::AcqRel);
+                estop_logged = false;
+            }
+            msg = ctrl_rx.recv() => {
+                let Some(msg) = msg else { continue };
+                match msg {
+                    CtrlMsg::PeerAlive(alive) => {
+                        let was = shared.peer_alive.swap(alive, Ordering::Relaxed);
+                        if was != alive {
+                            tracing::info!(site = role.as_str(), peer = role.peer().as_str(), alive, "peer liveliness");
+                        }
+                        if !alive {
+                            shared.hello_ok.store(false, Ordering::Release);
+                            if role == Role::Master {
+                                // A new session when the slave comes back: its indices restart.
+                                my_session = random_session();
+                                if let Ok(ep) = Endpoints::new(my_session, &spec.ours, &spec.theirs) {
+                                    let _ = ep_prod.push(Box::new(ep));
+                                }
+                            }
+                        }
+                    }
+                    CtrlMsg::Packet(bytes) => {
+                        let Ok(p) = wire::decode(&bytes) else {
+                            metrics.ctrl_refused.inc();
+                            continue;
+                        };
+                        match p.payload {
+                            Payload::Hello(_) => {
+                                // Our own Hellos come back on the same key: only the peer's matter.
+                                let from_peer = match role {
+                                    Role::Master => p.header.index & 1 == 1,
+                                    Role::Slave => p.header.index & 1 == 0,
+                                };
+                                if !from_peer { continue; }
+                                match wire::check_hello(&spec.hello, spec.ours_dof(), &p) {
+                                    Ok(()) => match role {
+                                        Role::Master => {
+                                            if p.header.session == my_session && !shared.hello_ok.load(Ordering::Relaxed) {
+                                                tracing::info!(site = "master", session = format!("{my_session:016x}"), "slave's hello accepted: engaging");
+                                                shared.hello_ok.store(true, Ordering::Release);
+                                            } else if p.header.session != my_session {
+                                                metrics.hello_refused.with_label_values(&["other_session"]).inc();
+                                            }
+                                        }
+                                        Role::Slave => {
+                                            let s = p.header.session;
+                                            if s != peer_session {
+                                                match Endpoints::new(s, &spec.ours, &spec.theirs) {
+                                                    Ok(ep) => {
+                                                        if ep_prod.push(Box::new(ep)).is_ok() {
+                                                            tracing::info!(site = "slave", session = format!("{s:016x}"), "master's hello accepted: engaging");
+                                                            peer_session = s;
+                                                            shared.hello_ok.store(true, Ordering::Release);
+                                                        }
+                                                    }
+                                                    Err(e) => tracing::error!(site = "slave", "cannot build endpoints: {e}"),
+                                                }
+                                            }
+                                            ctrl_index += 2;
+                                            let reply = ctrl_packet(s, ctrl_index, Payload::Hello(spec.hello));
+                                            let _ = ctrl_pub.put(reply).await;
+                                        }
+                                    },
+                                    Err(m) => {
+                                        metrics.hello_refused.with_label_values(&["mismatch"]).inc();
+                                        if refused_sessions.insert(p.header.session) {
+                                            tracing::error!(site = role.as_str(), session = format!("{:016x}", p.header.session), "refusing the {}'s hello: {m}", role.peer().as_str());
+                                        }
+                                        if role == Role::Slave {
+                                            ctrl_index += 2;
+                                            let reply = ctrl_packet(p.header.session, ctrl_index, Payload::Hello(spec.hello));
+                                            let _ = ctrl_pub.put(reply).await;
+                                        }
+                                    }
+                                }
+                            }
+                            Payload::EStop(reason) => {
+                                let current = shared.session.load(Ordering::Relaxed);
+                                if p.header.session == current && current != 0 {
+                                    let from_peer = match role {
+                                        Role::Master => p.header.index & 1 == 1,
+                                        Role::Slave => p.header.index & 1 == 0,
+                                    };
+                                    if from_peer && !shared.remote_estop.swap(true, Ordering::Relaxed) {
+                                        tracing::warn!(site = role.as_str(), reason = reason.0, "e-stop from the {}: latched until cleared here", role.peer().as_str());
+                                    }
+                                } else {
+                                    metrics.ctrl_refused.inc();
+                                }
+                            }
+                            _ => metrics.ctrl_refused.inc(),
+                        }
+                    }
+                }
+            }
+            _ = hello_timer.tick() => {
+                if role == Role::Master {
+                    // Until engaged every 250 ms, then every second.
+                    let engaged = shared.hello_ok.load(Ordering::Relaxed);
+                    if !engaged || ctrl_index % 8 == 0 {
+                        if !first_hello_logged {
+                            tracing::info!(site = "master", session = format!("{my_session:016x}"), "sending hello");
+                            first_hello_logged = true;
+                        }
+                        let pkt = ctrl_packet(my_session, ctrl_index * 2 + 1, Payload::Hello(spec.hello));
+                        let _ = ctrl_pub.put(pkt).await;
+                    }
+                    ctrl_index += 1;
+                }
+                if shared.estopped.load(Ordering::Relaxed) && shared.local_estop.load(Ordering::Relaxed) {
+                    let s = shared.session.load(Ordering::Relaxed);
+                    let idx = match role { Role::Master => ctrl_index * 2 + 1, Role::Slave => { ctrl_index += 2; ctrl_index } };
+                    let pkt = ctrl_packet(s, idx, Payload::EStop(EStopReason::OPERATOR));
+                    let _ = ctrl_pub.put(pkt).await;
+                }
+            }
+            _ = drain.tick() => {
+                while let Ok(old) = ep_ret_cons.pop() { drop(old); }
+                while let Ok(s) = snap_cons.pop() {
+                    metrics.observe(&s);
+                    if let Some(w) = series.as_mut() && w.row(&s).is_err() {
+                        tracing::error!(site = role.as_str(), "cannot write the series file; series stopped");
+                        series = None;
+                    }
+                    last = s;
+                    snapshots += 1;
+                }
+                metrics.set_latest(&last);
+                metrics.rx_queue_drops.set(rx_prod.drops.get() as i64);
+                metrics.snapshot_drops.set(shared.snap_drops.get() as i64);
+                if last.link != logged_link {
+                    tracing::info!(site = role.as_str(), from = logged_link.as_str(), to = last.link.as_str(), "link state");
+                    logged_link = last.link;
+                }
+                if last.mode != logged_mode {
+                    tracing::info!(site = role.as_str(), from = mode_name(logged_mode), to = mode_name(last.mode), "mode");
+                    logged_mode = last.mode;
+                }
+                if last.estop && !estop_logged {
+                    tracing::warn!(site = role.as_str(), "e-stop latched");
+                    estop_logged = true;
+                }
+            }
+            _ = state_timer.tick() => {
+                let doc = state_json(role, &spec.cell, &last);
+                let _ = state_pub.put(doc.to_string()).encoding(zenoh::bytes::Encoding::APPLICATION_JSON).await;
+            }
+            _ = progress_timer.tick(), if spec.progress => {
+                let l = &last;
+                let loss = if l.rx.accepted + l.lost > 0 { 100.0 * l.lost as f64 / (l.rx.accepted + l.lost) as f64 } else { 0.0 };
+                eprintln!("{}: t {:.1} s  link {}  mode {}  rtt {:.1} ms  loss {:.1} %  fill {:.2}  err {:.2} cm  force {:.2} N  E {:.4} J",
+                    role.as_str(), l.tick as f64 / spec.loop_cfg.rate_hz, l.link.as_str(), mode_name(l.mode), l.rtt_us as f64 / 1000.0, loss, l.buffer_fill,
+                    norm3(&l.tracking_error), norm3(&l.force), l.port_energy_j);
+            }
+        }
+    };
+    stop.store(true, Ordering::Relaxed);
+    let timing = handle.join().unwrap_or_default();
+    pump_stop.store(true, Ordering::Relaxed);
+    pump.thread().unpark();
+    let _ = pump.join();
+    while let Ok(s) = snap_cons.pop() {
+        metrics.observe(&s);
+        if let Some(w) = series.as_mut() {
+            let _ = w.row(&s);
+        }
+        last = s;
+        snapshots += 1;
+    }
+    if let Some(w) = series.as_mut() {
+        w.flush().map_err(|e| ShellError::io("flushing the series file", e))?;
+    }
+    if let Some(t) = metrics_task {
+        t.abort();
+    }
+    let _ = session.close().await;
+    result?;
+    Ok(SiteReport {
+        last,
+        timing,
+        snapshots,
+        rt_warnings,
+    })
+}
+
+impl SiteSpec {
+    fn ours_dof(&self) -> u8 {
+        teleop_net::endpoint::ENDPOINT_DOF
+    }
+}
+
+fn norm3(v: &[f64; 6]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
+/// The state document published on `teleop/<cell>/state` (slave) and
+/// `teleop/<cell>/state/master` (master); the README documents every field.
+pub fn state_json(role: Role, cell: &str, s: &Snapshot) -> serde_json::Value {
+    let loss = if s.rx.accepted + s.lost > 0 {
+        s.lost as f64 / (s.rx.accepted + s.lost) as f64
+    } else {
+        0.0
+    };
+    let finite = |x: f64| if x.is_finite() { json!(x) } else { serde_json::Value::Null };
+    json!({
+        "site": role.as_str(),
+        "cell": cell,
+        "tick": s.tick,
+        "t_ns": s.t_ns,
+        "mode": mode_name(s.mode),
+        "link": s.link.as_str(),
+        "session": format!("{:016x}", s.session),
+        "estop": s.estop,
+        "rtt_ms": s.rtt_us as f64 / 1000.0,
+        "since_packet_ms": if s.since_packet_us == u64::MAX { serde_json::Value::Null } else { json!(s.since_packet_us as f64 / 1000.0) },
+        "packets": {
+            "sent": s.sent,
+            "received": s.rx.datagrams,
+            "accepted": s.rx.accepted,
+            "lost": s.lost,
+            "refused": s.rx.refused(),
+        },
+        "loss": loss,
+        "buffer_fill": s.buffer_fill,
+        "port_energy_j": s.port_energy_j,
+        "passivity_margin_j": finite(s.margin_j),
+        "pose": s.pose,
+        "force": s.force,
+        "tracking_error": s.tracking_error,
+        "contact": s.contact,
+        "deadline_misses": s.deadline_misses,
+    })
+}

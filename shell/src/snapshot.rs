@@ -1,0 +1,113 @@
+//! What the loop thread reports after every tick: one [`Snapshot`], copied into a
+//! ring (no allocation), from which the async side feeds the metrics, the state
+//! stream, the series file and the live view.
+
+use crate::link::LinkState;
+use teleop_core::scheme::{Mode, SafetyEvents};
+use teleop_net::endpoint::ReceiveStats;
+
+/// Which site.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Role {
+    /// The operator's site (haptic master).
+    #[default]
+    Master,
+    /// The robot's site (slave arm).
+    Slave,
+}
+
+impl Role {
+    /// `master` or `slave` (keys, labels, file names).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Role::Master => "master",
+            Role::Slave => "slave",
+        }
+    }
+    /// The other site.
+    pub fn peer(self) -> Role {
+        match self {
+            Role::Master => Role::Slave,
+            Role::Slave => Role::Master,
+        }
+    }
+}
+
+/// The mode as a lower-case name.
+pub fn mode_name(m: Mode) -> &'static str {
+    match m {
+        Mode::WaitingForStart => "waiting_for_start",
+        Mode::Following => "following",
+        Mode::Clutched => "clutched",
+        Mode::Holding => "holding",
+        Mode::EStopped => "estopped",
+    }
+}
+
+/// One tick as the loop saw it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Snapshot {
+    /// Tick index.
+    pub tick: u64,
+    /// Start of the tick (ns, monotonic clock shared by the host's processes).
+    pub t_ns: u64,
+    /// Time since the previous tick's start (ns).
+    pub period_ns: u64,
+    /// Controller compute time this tick: receive, scheme, send (ns).
+    pub compute_ns: u64,
+    /// Device time this tick: read and write (for the simulated devices, the
+    /// simulation step) (ns).
+    pub device_ns: u64,
+    /// Deadline misses so far.
+    pub deadline_misses: u64,
+    /// Overruns so far.
+    pub overruns: u64,
+    /// The side's mode.
+    pub mode: Mode,
+    /// The link's state.
+    pub link: LinkState,
+    /// Session id in use (0: none).
+    pub session: u64,
+    /// E-stop latched at this site.
+    pub estop: bool,
+    /// Power into the channel at this port (master) or out of it (slave), W.
+    pub port_power_w: f64,
+    /// Cumulative port energy (J): T·Σ port power since the site started.
+    pub port_energy_j: f64,
+    /// Local passivity margin of the receiving block (J): wave integral: energy
+    /// received minus energy released, summed over DOF; NaN where the block keeps
+    /// no ledger.
+    pub margin_j: f64,
+    /// Device pose by forward kinematics of its encoders: x y z (cm), yaw pitch roll (rad).
+    pub pose: [f64; 6],
+    /// Master: the force displayed at the handle (N, N·m). Slave: the F/T reading,
+    /// bias removed by the supervisor's estimate (N, N·m).
+    pub force: [f64; 6],
+    /// Slave: the true environment wrench of the simulated environment (N, N·m);
+    /// the F/T reading on real hardware. Master: zero.
+    pub f_env: [f64; 6],
+    /// Slave: tool in contact (simulation) or |F| above the contact threshold.
+    pub contact: bool,
+    /// The scheme's own tracking error (cm, rad; slave).
+    pub tracking_error: [f64; 6],
+    /// Latest round-trip time (µs), 0 before the first.
+    pub rtt_us: u64,
+    /// µs since the newest valid packet (u64::MAX before the first).
+    pub since_packet_us: u64,
+    /// Packets sent.
+    pub sent: u64,
+    /// Outgoing datagrams dropped because the send queue was full.
+    pub send_queue_drops: u64,
+    /// What the receive endpoint did with the datagrams.
+    pub rx: ReceiveStats,
+    /// Packets the peer sent that never arrived, from index gaps.
+    pub lost: u64,
+    /// CSM jitter-buffer fill fraction (0 ..= 1); 0 without CSM.
+    pub buffer_fill: f64,
+    /// CSM compressions (1.15) so far.
+    pub compressions: u64,
+    /// CSM expansions (1.16) so far.
+    pub expansions: u64,
+    /// Safety event counters.
+    pub events: SafetyEvents,
+}
