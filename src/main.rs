@@ -4,6 +4,7 @@
 
 mod bench;
 mod kin;
+mod sites;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
@@ -43,6 +44,10 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// The operator's site: the haptic master (simulated by default) over Zenoh.
+    Master(sites::SiteFlags),
+    /// The robot's site: the arm (simulated by default) over Zenoh, with its own safety.
+    Slave(sites::SiteFlags),
     /// In-process speed figures, one JSON line per figure.
     Bench {
         /// What to time.
@@ -61,6 +66,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Kin { device, op } => kin::run(device, op),
+        Command::Master(f) => sites::master(f),
+        Command::Slave(f) => sites::slave(f),
         Command::Lab {
             scenarios,
             out,

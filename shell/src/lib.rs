@@ -30,6 +30,7 @@ pub mod queue;
 pub mod relay;
 pub mod rt;
 pub mod series;
+pub mod session;
 pub mod site;
 pub mod snapshot;
 

@@ -57,7 +57,7 @@ use zenoh::qos::{CongestionControl, Priority, Reliability};
 /// What a site runs on its loop thread: the device and the scheme's side.
 pub trait SiteController: Send + 'static {
     /// One tick: `rx` is the sample for the scheme (`None`: nothing, or the link
-    /// is not up), `estop` the site's latched e-stop. Reads the device, steps the
+    /// is not up), `estop` the site's latched e-stop, `snap.link` the link state. Reads the device, steps the
     /// scheme, writes the device; fills the controller's part of `snap` (mode,
     /// pose, force, port, events, `device_ns`) and returns the sample to send.
     fn tick(&mut self, tick: u64, rx: Option<&Sample>, estop: bool, snap: &mut Snapshot) -> Sample;
@@ -137,6 +137,7 @@ struct LoopState<C: SiteController> {
     rtt_us: u64,
     last_echo: u64,
     sent: u64,
+    first_index: u64,
     watchdog_us: u64,
     degraded_us: u64,
 }
@@ -154,6 +155,7 @@ impl<C: SiteController> LoopState<C> {
             self.was_lost = false;
             self.rtt_us = 0;
             self.last_echo = 0;
+            self.first_index = 0;
             self.ctrl.restart(false);
         }
         let clears = sh.clears.load(Ordering::Acquire);
@@ -180,6 +182,10 @@ impl<C: SiteController> LoopState<C> {
                 while let Ok(d) = self.rx.pop() {
                     if ep.rx.on_datagram(now_us, d.as_slice()) == Received::Accepted {
                         self.link.on_valid_packet(now_us);
+                        if self.first_index == 0 {
+                            // The peer's indices count its ticks since it started.
+                            self.first_index = ep.rx.last_index();
+                        }
                     }
                 }
                 if let Some(echo) = ep.rx.peer_echo()
@@ -195,7 +201,8 @@ impl<C: SiteController> LoopState<C> {
                 sample = ep.rx.tick(t.tick);
                 let st = ep.rx.stats();
                 snap.rx = *st;
-                snap.lost = ep.rx.last_index().saturating_sub(st.accepted + st.stale);
+                let span = (ep.rx.last_index() + 1).saturating_sub(self.first_index.max(1));
+                snap.lost = span.saturating_sub(st.accepted + st.stale);
                 snap.session = ep.session;
                 if let Some(csm) = ep.rx.csm() {
                     let r = csm.report();
@@ -223,6 +230,7 @@ impl<C: SiteController> LoopState<C> {
             sh.local_estop.store(true, Ordering::Relaxed);
         }
         let estop = sh.local_estop.load(Ordering::Relaxed) || sh.remote_estop.load(Ordering::Relaxed);
+        snap.link = state;
         let out = self.ctrl.tick(t.tick, gated.as_ref(), estop, &mut snap);
         if let Some(ep) = self.ep.as_deref_mut()
             && sh.hello_ok.load(Ordering::Relaxed)
@@ -243,7 +251,6 @@ impl<C: SiteController> LoopState<C> {
             }
         }
         sh.estopped.store(snap.mode == Mode::EStopped, Ordering::Relaxed);
-        snap.link = state;
         snap.estop = snap.mode == Mode::EStopped;
         snap.rtt_us = self.rtt_us;
         snap.since_packet_us = self.link.age_us(now_us).unwrap_or(u64::MAX);
@@ -256,6 +263,86 @@ impl<C: SiteController> LoopState<C> {
         Flow::Continue
     }
 
+}
+
+/// `[site]`: what every site's configuration shares. Defaults in brackets.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SiteSection {
+    /// The cell: the pair of sites, and the `<cell>` of every key [`default`].
+    pub cell: String,
+    /// Prometheus endpoint address, like `127.0.0.1:9101` [none].
+    pub metrics: Option<String>,
+    /// Per-tick series CSV file [none].
+    pub series: Option<String>,
+    /// Watchdog (ms): no valid packet this long and the link is lost: the robot
+    /// holds, the master's force goes, following resumes only through start-up
+    /// [30].
+    pub watchdog_ms: f64,
+    /// The link is degraded past this packet age (ms) [10].
+    pub degraded_ms: f64,
+    /// Stop after this long (s) [run until SIGINT/SIGTERM].
+    pub duration_s: Option<f64>,
+    /// State JSON rate (Hz) [100].
+    pub state_hz: f64,
+    /// One progress line per second on stderr [false].
+    pub progress: bool,
+}
+
+impl Default for SiteSection {
+    fn default() -> Self {
+        SiteSection {
+            cell: "default".into(),
+            metrics: None,
+            series: None,
+            watchdog_ms: 30.0,
+            degraded_ms: 10.0,
+            duration_s: None,
+            state_hz: 100.0,
+            progress: false,
+        }
+    }
+}
+
+impl SiteSection {
+    /// Checks values; `Err((key, message))`.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        if !crate::net::valid_cell(&self.cell) {
+            return Err((
+                "site.cell".into(),
+                format!("site.cell must be 1–64 characters of A–Z a–z 0–9 _ -, got {:?}", self.cell),
+            ));
+        }
+        if let Some(m) = &self.metrics
+            && m.parse::<std::net::SocketAddr>().is_err()
+        {
+            return Err((
+                "site.metrics".into(),
+                format!("site.metrics must be an address like \"127.0.0.1:9101\", got {m:?}"),
+            ));
+        }
+        if !(self.watchdog_ms.is_finite() && (2.0..=10_000.0).contains(&self.watchdog_ms)) {
+            return Err((
+                "site.watchdog_ms".into(),
+                format!("site.watchdog_ms must be in [2, 10000] ms, got {}", self.watchdog_ms),
+            ));
+        }
+        if !(self.degraded_ms.is_finite() && self.degraded_ms > 0.0 && self.degraded_ms <= self.watchdog_ms) {
+            return Err((
+                "site.degraded_ms".into(),
+                format!("site.degraded_ms must be in (0, watchdog_ms = {}] ms, got {}", self.watchdog_ms, self.degraded_ms),
+            ));
+        }
+        if let Some(d) = self.duration_s
+            && !(d.is_finite() && d > 0.0)
+        {
+            return Err(("site.duration_s".into(), format!("site.duration_s must be > 0 s, got {d}")));
+        }
+        if !(self.state_hz.is_finite() && (1.0..=1000.0).contains(&self.state_hz)) {
+            return Err(("site.state_hz".into(), format!("site.state_hz must be in [1, 1000] Hz, got {}", self.state_hz)));
+        }
+        Ok(())
+    }
 }
 
 /// Everything a site needs besides its controller.
@@ -460,6 +547,7 @@ pub async fn run_site<C: SiteController>(spec: SiteSpec, ctrl: C) -> Result<Site
         rtt_us: 0,
         last_echo: 0,
         sent: 0,
+        first_index: 0,
         watchdog_us: watchdog,
         degraded_us: degraded,
     };
@@ -555,8 +643,8 @@ pub async fn run_site<C: SiteController>(spec: SiteSpec, ctrl: C) -> Result<Site
                             Payload::Hello(_) => {
                                 // Our own Hellos come back on the same key: only the peer's matter.
                                 let from_peer = match role {
-                                    Role::Master => p.header.index & 1 == 1,
-                                    Role::Slave => p.header.index & 1 == 0,
+                                    Role::Master => p.header.index & 1 == 0,
+                                    Role::Slave => p.header.index & 1 == 1,
                                 };
                                 if !from_peer { continue; }
                                 match wire::check_hello(&spec.hello, spec.ours_dof(), &p) {
@@ -605,8 +693,8 @@ pub async fn run_site<C: SiteController>(spec: SiteSpec, ctrl: C) -> Result<Site
                                 let current = shared.session.load(Ordering::Relaxed);
                                 if p.header.session == current && current != 0 {
                                     let from_peer = match role {
-                                        Role::Master => p.header.index & 1 == 1,
-                                        Role::Slave => p.header.index & 1 == 0,
+                                        Role::Master => p.header.index & 1 == 0,
+                                        Role::Slave => p.header.index & 1 == 1,
                                     };
                                     if from_peer && !shared.remote_estop.swap(true, Ordering::Relaxed) {
                                         tracing::warn!(site = role.as_str(), reason = reason.0, "e-stop from the {}: latched until cleared here", role.peer().as_str());

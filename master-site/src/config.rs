@@ -1,0 +1,219 @@
+//! `teleop master --config FILE`: the operator site's TOML.
+//!
+//! Sections: `[site]` (cell, metrics, series, watchdog; teleop-shell's
+//! `SiteSection`), `[loop]`, `[zenoh]`, `[scheme]`, `[supervisor]`, `[channel]`
+//! (the same sections as the robot's, which must match: the Hello compares them),
+//! `[device]` (the simulated pantograph's `params`, an optional scripted
+//! `estop_at_s`) and `[operator]` (preset or script, hand). Unknown keys are
+//! refused; every error names the file, line and key. `examples/sites/master.toml`
+//! is a commented example.
+
+use crate::controller::MasterController;
+use crate::device::SimMaster;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+use teleop_core::kinematics::crs::Crs;
+use teleop_core::kinematics::pantograph::Pantograph;
+use teleop_core::scheme::{self, SchemeConfig, SupervisorConfig};
+use teleop_core::sim::{HandParams, MasterParams, OperatorScript};
+use teleop_shell::config::{ConfigError, invalid};
+use teleop_shell::net::ZenohSection;
+use teleop_shell::rt::LoopConfig;
+use teleop_shell::session::{self, ChannelSection};
+use teleop_shell::site::{SiteSection, SiteSpec};
+use teleop_shell::snapshot::Role;
+
+/// `[device]`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DeviceSection {
+    /// `sim` (the only driver shipped) [`sim`].
+    pub kind: Option<String>,
+    /// `[device.params]`: the simulated pantograph (teleop-core's `MasterParams`).
+    pub params: MasterParams,
+    /// Scripted e-stop press, s after the operator's script starts [never].
+    pub estop_at_s: Option<f64>,
+}
+
+/// A shipped operator motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum OperatorPreset {
+    /// Press the box lid at three places.
+    CompliantPress,
+    /// Press a stiff surface and hold.
+    StiffPress,
+    /// Press, glide, release.
+    PressAndGlide,
+    /// Free sinusoid along x.
+    FreeSinusoid,
+    /// Hold still after start-up.
+    Idle,
+}
+
+/// `[operator]`: the scripted operator of the simulated device.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OperatorSection {
+    /// A shipped motion [`press-and-glide`]; ignored when `script` is given.
+    pub preset: OperatorPreset,
+    /// Travel of each press (cm) [2].
+    pub depth_cm: f64,
+    /// Amplitude of `free-sinusoid` (cm) [3].
+    pub amplitude_cm: f64,
+    /// An explicit script (teleop-core's `OperatorScript`).
+    pub script: Option<OperatorScript>,
+    /// The hand (teleop-core's `HandParams`).
+    pub hand: HandParams,
+}
+
+impl Default for OperatorSection {
+    fn default() -> Self {
+        OperatorSection {
+            preset: OperatorPreset::PressAndGlide,
+            depth_cm: 2.0,
+            amplitude_cm: 3.0,
+            script: None,
+            hand: HandParams::default(),
+        }
+    }
+}
+
+impl OperatorSection {
+    /// The script to play.
+    pub fn script(&self) -> OperatorScript {
+        if let Some(s) = &self.script {
+            return s.clone();
+        }
+        match self.preset {
+            OperatorPreset::CompliantPress => OperatorScript::compliant_press(self.depth_cm),
+            OperatorPreset::StiffPress => OperatorScript::stiff_press(self.depth_cm),
+            OperatorPreset::PressAndGlide => OperatorScript::press_and_glide(self.depth_cm),
+            OperatorPreset::FreeSinusoid => OperatorScript::free_sinusoid(self.amplitude_cm),
+            OperatorPreset::Idle => {
+                let mut s = OperatorScript::free_sinusoid(0.0);
+                s.button_held_s.truncate(1);
+                s
+            }
+        }
+    }
+}
+
+/// The operator site's configuration.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MasterConfig {
+    /// `[site]`.
+    #[serde(default)]
+    pub site: SiteSection,
+    /// `[loop]`.
+    #[serde(default, rename = "loop")]
+    pub loop_cfg: LoopConfig,
+    /// `[zenoh]`.
+    #[serde(default)]
+    pub zenoh: ZenohSection,
+    /// `[scheme]`.
+    pub scheme: SchemeConfig,
+    /// `[supervisor]`.
+    #[serde(default)]
+    pub supervisor: SupervisorConfig,
+    /// `[channel]`.
+    #[serde(default)]
+    pub channel: ChannelSection,
+    /// `[device]`.
+    #[serde(default)]
+    pub device: DeviceSection,
+    /// `[operator]`.
+    #[serde(default)]
+    pub operator: OperatorSection,
+    /// The file it came from.
+    #[serde(skip)]
+    pub file: PathBuf,
+    /// Its text.
+    #[serde(skip)]
+    pub source: String,
+}
+
+impl MasterConfig {
+    /// Reads and validates `file`.
+    pub fn load(file: &Path) -> Result<Self, ConfigError> {
+        let (mut c, source): (MasterConfig, String) = teleop_shell::config::load(file)?;
+        c.file = file.to_path_buf();
+        c.source = source;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Checks every value; the error names the key and its line.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let fail = |(key, msg): (String, String)| invalid(&self.file, &self.source, &key, msg);
+        self.site.validate().map_err(fail)?;
+        self.loop_cfg.validate().map_err(fail)?;
+        self.zenoh.validate().map_err(fail)?;
+        self.scheme
+            .validate()
+            .map_err(|e| fail(("scheme".into(), e.to_string())))?;
+        self.supervisor
+            .validate()
+            .map_err(|e| fail(("supervisor".into(), e.to_string())))?;
+        session::check_channel(&self.scheme, &self.channel, self.loop_cfg.rate_hz).map_err(fail)?;
+        if let Some(k) = &self.device.kind
+            && k != "sim"
+        {
+            return Err(fail((
+                "device.kind".into(),
+                format!("device.kind {k:?} is not a known driver (known: \"sim\")"),
+            )));
+        }
+        self.device
+            .params
+            .validate()
+            .map_err(|e| fail(("device.params".into(), e.to_string())))?;
+        self.operator
+            .hand
+            .validate()
+            .map_err(|e| fail(("operator.hand".into(), e.to_string())))?;
+        self.operator
+            .script()
+            .validate()
+            .map_err(|e| fail(("operator.script".into(), e.to_string())))?;
+        Ok(())
+    }
+
+    /// The site spec and the controller.
+    pub fn build(&self) -> Result<(SiteSpec, MasterController<SimMaster>), ConfigError> {
+        let fail = |key: &str, msg: String| invalid(&self.file, &self.source, key, msg);
+        let rate = self.loop_cfg.rate_hz;
+        let mut sup = self.supervisor.clone();
+        sup.stale_timeout_s = sup.stale_timeout_s.min(self.site.watchdog_ms * 1e-3);
+        let (master, _slave) = scheme::build(&self.scheme, rate, &sup, Pantograph::default(), Crs::default())
+            .map_err(|e| fail("scheme", e.to_string()))?;
+        let driver = SimMaster::new(
+            self.device.params.clone(),
+            self.operator.script(),
+            self.operator.hand.clone(),
+            rate,
+            self.device.estop_at_s,
+        )
+        .map_err(|e| fail("device", e))?;
+        let (m2s, s2m) = session::endpoint_configs(&self.scheme, &self.channel, rate);
+        let spec = SiteSpec {
+            role: Role::Master,
+            cell: self.site.cell.clone(),
+            loop_cfg: self.loop_cfg.clone(),
+            zenoh: self.zenoh.clone(),
+            metrics: self.site.metrics.as_ref().and_then(|m| m.parse().ok()),
+            series: self.site.series.as_ref().map(PathBuf::from),
+            hello: session::hello(&self.scheme, &self.supervisor, &self.channel, rate),
+            ours: m2s,
+            theirs: s2m,
+            watchdog_us: (self.site.watchdog_ms * 1000.0) as u64,
+            degraded_us: (self.site.degraded_ms * 1000.0) as u64,
+            duration: self.site.duration_s.map(Duration::from_secs_f64),
+            state_hz: self.site.state_hz,
+            progress: self.site.progress,
+        };
+        Ok((spec, MasterController::new(driver, master, 1.0 / rate)))
+    }
+}

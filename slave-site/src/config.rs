@@ -1,0 +1,165 @@
+//! `teleop slave --config FILE`: the robot site's TOML.
+//!
+//! Sections: `[site]` (cell, metrics, series, watchdog; teleop-shell's
+//! `SiteSection`), `[loop]`, `[zenoh]`, `[scheme]`, `[supervisor]`, `[channel]`
+//! (the same sections as the robot's, which must match: the Hello compares them),
+//! `[device]` (the simulated arm: `q0`, `params`, `[device.sensor]`, `seed`) and
+//! `[environment]`. Unknown keys are refused; every error names the file, line
+//! and key. `examples/sites/slave.toml` is a commented example.
+
+use crate::controller::SlaveController;
+use crate::device::SimSlave;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+use teleop_core::kinematics::crs::Crs;
+use teleop_core::kinematics::pantograph::Pantograph;
+use teleop_core::scheme::{self, SchemeConfig, SupervisorConfig};
+use teleop_core::sim::{ArmParams, EnvironmentConfig, FtSensorConfig};
+use teleop_shell::config::{ConfigError, invalid};
+use teleop_shell::net::ZenohSection;
+use teleop_shell::rt::LoopConfig;
+use teleop_shell::session::{self, ChannelSection};
+use teleop_shell::site::{SiteSection, SiteSpec};
+use teleop_shell::snapshot::Role;
+
+/// `[device]`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DeviceSection {
+    /// `sim` (the only driver shipped) [`sim`].
+    pub kind: Option<String>,
+    /// Initial joint angles θ1…θ6 (rad) [tool pointing down at about (37, 0, 55) cm].
+    pub q0: Option<[f64; 6]>,
+    /// `[device.params]`: the simulated arm (teleop-core's `ArmParams`).
+    pub params: ArmParams,
+    /// `[device.sensor]`: the force/torque sensor (teleop-core's `FtSensorConfig`).
+    pub sensor: FtSensorConfig,
+    /// Seed of the sensor's noise [1].
+    pub seed: Option<u64>,
+}
+
+/// The robot site's configuration.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SlaveConfig {
+    /// `[site]`.
+    #[serde(default)]
+    pub site: SiteSection,
+    /// `[loop]`.
+    #[serde(default, rename = "loop")]
+    pub loop_cfg: LoopConfig,
+    /// `[zenoh]`.
+    #[serde(default)]
+    pub zenoh: ZenohSection,
+    /// `[scheme]`.
+    pub scheme: SchemeConfig,
+    /// `[supervisor]`.
+    #[serde(default)]
+    pub supervisor: SupervisorConfig,
+    /// `[channel]`.
+    #[serde(default)]
+    pub channel: ChannelSection,
+    /// `[device]`.
+    #[serde(default)]
+    pub device: DeviceSection,
+    /// `[environment]`: `kind = "free_space" | "box_lid" | "stiff_surface"` and its
+    /// parameters (teleop-core's `EnvironmentConfig`).
+    #[serde(default)]
+    pub environment: EnvironmentConfig,
+    /// The file it came from.
+    #[serde(skip)]
+    pub file: PathBuf,
+    /// Its text.
+    #[serde(skip)]
+    pub source: String,
+}
+
+impl SlaveConfig {
+    /// Reads and validates `file`.
+    pub fn load(file: &Path) -> Result<Self, ConfigError> {
+        let (mut c, source): (SlaveConfig, String) = teleop_shell::config::load(file)?;
+        c.file = file.to_path_buf();
+        c.source = source;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Checks every value; the error names the key and its line.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let fail = |(key, msg): (String, String)| invalid(&self.file, &self.source, &key, msg);
+        self.site.validate().map_err(fail)?;
+        self.loop_cfg.validate().map_err(fail)?;
+        self.zenoh.validate().map_err(fail)?;
+        self.scheme
+            .validate()
+            .map_err(|e| fail(("scheme".into(), e.to_string())))?;
+        self.supervisor
+            .validate()
+            .map_err(|e| fail(("supervisor".into(), e.to_string())))?;
+        session::check_channel(&self.scheme, &self.channel, self.loop_cfg.rate_hz).map_err(fail)?;
+        if let Some(k) = &self.device.kind
+            && k != "sim"
+        {
+            return Err(fail((
+                "device.kind".into(),
+                format!("device.kind {k:?} is not a known driver (known: \"sim\")"),
+            )));
+        }
+        self.device
+            .params
+            .validate()
+            .map_err(|e| fail(("device.params".into(), e.to_string())))?;
+        self.device
+            .sensor
+            .validate()
+            .map_err(|e| fail(("device.sensor".into(), e.to_string())))?;
+        if let Some(q0) = self.device.q0
+            && let Some(v) = q0.iter().find(|v| !v.is_finite() || v.abs() > std::f64::consts::TAU)
+        {
+            return Err(fail(("device.q0".into(), format!("device.q0 must hold finite angles within ±2π rad, got {v}"))));
+        }
+        self.environment
+            .validate()
+            .map_err(|e| fail(("environment".into(), e.to_string())))?;
+        Ok(())
+    }
+
+    /// The site spec and the controller.
+    pub fn build(&self) -> Result<(SiteSpec, SlaveController<SimSlave>), ConfigError> {
+        let fail = |key: &str, msg: String| invalid(&self.file, &self.source, key, msg);
+        let rate = self.loop_cfg.rate_hz;
+        let mut sup = self.supervisor.clone();
+        sup.stale_timeout_s = sup.stale_timeout_s.min(self.site.watchdog_ms * 1e-3);
+        let (_master, slave) = scheme::build(&self.scheme, rate, &sup, Pantograph::default(), Crs::default())
+            .map_err(|e| fail("scheme", e.to_string()))?;
+        let driver = SimSlave::new(
+            self.device.params.clone(),
+            self.device.q0.unwrap_or_else(teleop_core::sim::arm::tool_down_q0),
+            &self.environment,
+            self.device.sensor.clone(),
+            self.device.seed.unwrap_or(1),
+            rate,
+            sup.joint_torque_max,
+        )
+        .map_err(|e| fail("device", e))?;
+        let (m2s, s2m) = session::endpoint_configs(&self.scheme, &self.channel, rate);
+        let spec = SiteSpec {
+            role: Role::Slave,
+            cell: self.site.cell.clone(),
+            loop_cfg: self.loop_cfg.clone(),
+            zenoh: self.zenoh.clone(),
+            metrics: self.site.metrics.as_ref().and_then(|m| m.parse().ok()),
+            series: self.site.series.as_ref().map(PathBuf::from),
+            hello: session::hello(&self.scheme, &self.supervisor, &self.channel, rate),
+            ours: s2m,
+            theirs: m2s,
+            watchdog_us: (self.site.watchdog_ms * 1000.0) as u64,
+            degraded_us: (self.site.degraded_ms * 1000.0) as u64,
+            duration: self.site.duration_s.map(Duration::from_secs_f64),
+            state_hz: self.site.state_hz,
+            progress: self.site.progress,
+        };
+        Ok((spec, SlaveController::new(driver, slave, 1.0 / rate)))
+    }
+}

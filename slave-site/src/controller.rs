@@ -1,0 +1,73 @@
+//! The robot's loop body: device → scheme slave side (with its safety) → device.
+
+use crate::device::SlaveDriver;
+use teleop_core::channel::Sample;
+use teleop_core::energy::port_power;
+use teleop_core::kinematics::crs::Crs;
+use teleop_core::scheme::{BoxedSlave, pose_to_values};
+use teleop_shell::clock::monotonic_ns;
+use teleop_shell::site::SiteController;
+use teleop_shell::snapshot::Snapshot;
+
+/// The robot site's controller.
+pub struct SlaveController<D: SlaveDriver> {
+    driver: D,
+    side: BoxedSlave,
+    crs: Crs,
+    dt: f64,
+    energy: f64,
+    bias: [f64; 6],
+}
+
+impl<D: SlaveDriver> SlaveController<D> {
+    /// The arm `driver` and the scheme's slave side `side` at period `dt` (s).
+    pub fn new(driver: D, side: BoxedSlave, dt: f64) -> Self {
+        SlaveController {
+            driver,
+            side,
+            crs: Crs::default(),
+            dt,
+            energy: 0.0,
+            bias: [0.0; 6],
+        }
+    }
+}
+
+impl<D: SlaveDriver> SiteController for SlaveController<D> {
+    fn tick(&mut self, tick: u64, rx: Option<&Sample>, estop: bool, snap: &mut Snapshot) -> Sample {
+        let d0 = monotonic_ns();
+        let mut reading = self.driver.read();
+        let d1 = monotonic_ns();
+        reading.estop |= estop || self.driver.fault();
+        let (cmd, out) = self.side.step(tick, &reading, rx);
+        let status = self.side.status();
+        let d2 = monotonic_ns();
+        self.driver.write(&cmd);
+        let d3 = monotonic_ns();
+        snap.device_ns = (d1 - d0) + (d3 - d2);
+        let port = self.side.port();
+        let p = port_power(&port);
+        if p.is_finite() {
+            self.energy += self.dt * p;
+        }
+        if tick == 0 {
+            self.bias = reading.wrench;
+        }
+        snap.mode = status.mode;
+        snap.events = status.events;
+        snap.tracking_error = status.tracking_error;
+        snap.port_power_w = p;
+        snap.port_energy_j = self.energy;
+        snap.f_env = self.driver.environment_wrench();
+        snap.contact = self.driver.in_contact();
+        for i in 0..6 {
+            snap.force[i] = reading.wrench[i] - self.bias[i];
+        }
+        snap.pose = pose_to_values(&self.crs.fk(&reading.q));
+        out
+    }
+
+    fn restart(&mut self, clear_estop: bool) {
+        self.side.restart(clear_estop);
+    }
+}
