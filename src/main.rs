@@ -3,7 +3,9 @@
 //! and the site and lab crates).
 
 mod bench;
+mod demo;
 mod kin;
+mod netem;
 mod sites;
 
 use anyhow::Context;
@@ -44,6 +46,12 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// The whole service on this machine: robot site, relay and operator site
+    /// (scripted) as child processes over Zenoh through an emulated internet link;
+    /// live progress, then a summary and plots in the output folder.
+    Demo(demo::DemoFlags),
+    /// A UDP/TCP relay running the link emulator in real time between two sites.
+    Netem(netem::NetemFlags),
     /// The operator's site: the haptic master (simulated by default) over Zenoh.
     Master(sites::SiteFlags),
     /// The robot's site: the arm (simulated by default) over Zenoh, with its own safety.
@@ -66,6 +74,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Kin { device, op } => kin::run(device, op),
+        Command::Demo(f) => demo::run(f),
+        Command::Netem(f) => netem::run(f),
         Command::Master(f) => sites::master(f),
         Command::Slave(f) => sites::slave(f),
         Command::Lab {

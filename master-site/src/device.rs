@@ -101,7 +101,7 @@ impl MasterDriver for SimMaster {
     }
 
     fn write(&mut self, cmd: &MasterCommand, mode: Mode, link: LinkState) {
-        if self.script_t0.is_none() && link == LinkState::Engaged {
+        if self.script_t0.is_none() && matches!(link, LinkState::Engaged | LinkState::Degraded) {
             self.script_t0 = Some(self.t);
         }
         // Start-up again after following: press, then release, like a person would.
@@ -110,7 +110,10 @@ impl MasterDriver for SimMaster {
                 self.was_following = true;
                 self.waiting_since = None;
             }
-            Mode::WaitingForStart if self.was_following && link == LinkState::Engaged => {
+            Mode::WaitingForStart
+                if self.was_following
+                    && matches!(link, LinkState::Engaged | LinkState::Degraded) =>
+            {
                 let since = *self.waiting_since.get_or_insert(self.t);
                 if self.t - since >= 0.5 && self.t >= self.repress_until + 0.5 {
                     self.repress_until = self.t + 0.3;

@@ -40,6 +40,7 @@ pub struct SiteMetrics {
     contact_force: Gauge,
     safety: GaugeVec,
     link_state: IntGauge,
+    link_losses: IntGauge,
     estop: IntGauge,
     mode: IntGauge,
     since_packet: Gauge,
@@ -188,6 +189,10 @@ impl SiteMetrics {
                 "teleop_link_state",
                 "Link state: 0 connecting, 1 engaged, 2 degraded, 3 lost",
             ),
+            link_losses: ig(
+                "teleop_link_losses_total",
+                "Times the link went to lost (watchdog or liveliness)",
+            ),
             estop: ig("teleop_estop_latched", "1 while the e-stop is latched"),
             mode: ig(
                 "teleop_mode",
@@ -284,6 +289,7 @@ impl SiteMetrics {
             self.safety.with_label_values(&[name]).set(v as f64);
         }
         self.link_state.set(s.link as i64);
+        self.link_losses.set(s.link_losses as i64);
         self.estop.set(s.estop as i64);
         self.mode.set(mode_code(s.mode));
         self.since_packet.set(if s.since_packet_us == u64::MAX {

@@ -1,1 +1,526 @@
-//! placeholder
+//! `teleop netem`: the link emulator of `teleop-net`, run on real time between two
+//! hosts' Zenoh endpoints.
+//!
+//! UDP: for each `listen → forward` pair the relay binds `listen`; each client
+//! address that sends to it gets its own upstream socket connected to `forward`
+//! and its own pair of seeded emulators (client → forward, forward → client), so
+//! both directions see the configured delay, loss, duplication, reordering,
+//! corruption, rate limit and blackouts. TCP: each accepted connection is
+//! spliced to `forward` with the configured mean delay only (a reliable byte
+//! stream cannot lose); it carries Zenoh's own session and declaration traffic
+//! beside the lossy UDP link (docs/links.md).
+//!
+//! Timing: a datagram is handed to the emulator when it arrives (emulator time is
+//! the relay's monotonic clock); a delivery thread per direction sleeps on a
+//! condition variable until the emulator's next due time and sends what is due.
+//! The delivery-time error (sent at − due at) is measured per delivery and
+//! reported in the statistics and metrics.
+
+use prometheus::{Histogram, HistogramOpts, IntGaugeVec, Opts, Registry};
+use std::collections::{HashMap, VecDeque};
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+use teleop_net::emulator::{LinkConfig, LinkEmulator, LinkStats};
+
+/// A relay's configuration.
+#[derive(Debug, Clone)]
+pub struct RelayConfig {
+    /// UDP `listen → forward` pairs.
+    pub udp: Vec<(SocketAddr, SocketAddr)>,
+    /// TCP `listen → forward` pairs (delay only).
+    pub tcp: Vec<(SocketAddr, SocketAddr)>,
+    /// The emulated link, the same model each way (seeded apart).
+    pub link: LinkConfig,
+    /// Seed.
+    pub seed: u64,
+}
+
+/// One emulated direction and its counters.
+struct Direction {
+    name: String,
+    emu: Mutex<LinkEmulator>,
+    wake: Condvar,
+}
+
+/// Statistics of a direction at the end.
+#[derive(Debug, Clone)]
+pub struct DirectionReport {
+    /// `udp <listen> <client> →` or `←`.
+    pub name: String,
+    /// The emulator's counters.
+    pub stats: LinkStats,
+}
+
+/// Relay metrics.
+#[derive(Clone)]
+pub struct RelayMetrics {
+    /// The registry.
+    pub registry: Registry,
+    datagrams: IntGaugeVec,
+    delivery_error: Histogram,
+    tcp_bytes: IntGaugeVec,
+}
+
+impl RelayMetrics {
+    fn new() -> Self {
+        let registry = Registry::new();
+        let datagrams = IntGaugeVec::new(
+            Opts::new("teleop_netem_datagrams_total", "Datagrams through the relay by direction and outcome"),
+            &["direction", "outcome"],
+        )
+        .unwrap();
+        let delivery_error = Histogram::with_opts(
+            HistogramOpts::new(
+                "teleop_netem_delivery_error_seconds",
+                "Actual minus scheduled delivery time of each datagram",
+            )
+            .buckets(vec![1e-6, 5e-6, 1e-5, 2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3, 5e-3]),
+        )
+        .unwrap();
+        let tcp_bytes = IntGaugeVec::new(
+            Opts::new("teleop_netem_tcp_bytes_total", "Bytes spliced through the TCP relay by direction"),
+            &["direction"],
+        )
+        .unwrap();
+        registry.register(Box::new(datagrams.clone())).unwrap();
+        registry.register(Box::new(delivery_error.clone())).unwrap();
+        registry.register(Box::new(tcp_bytes.clone())).unwrap();
+        RelayMetrics {
+            registry,
+            datagrams,
+            delivery_error,
+            tcp_bytes,
+        }
+    }
+}
+
+/// A running relay.
+pub struct Relay {
+    stop: Arc<AtomicBool>,
+    threads: Arc<Mutex<Vec<JoinHandle<()>>>>,
+    directions: Arc<Mutex<Vec<Arc<Direction>>>>,
+    errors: Arc<Mutex<ErrorStats>>,
+    /// Its metrics.
+    pub metrics: RelayMetrics,
+}
+
+/// Delivery-time errors (ns), all of them, for the final quantiles.
+#[derive(Default)]
+struct ErrorStats {
+    ns: Vec<u64>,
+}
+
+struct Ctx {
+    stop: Arc<AtomicBool>,
+    threads: Arc<Mutex<Vec<JoinHandle<()>>>>,
+    directions: Arc<Mutex<Vec<Arc<Direction>>>>,
+    errors: Arc<Mutex<ErrorStats>>,
+    metrics: RelayMetrics,
+    epoch: Instant,
+    link: LinkConfig,
+    seed: u64,
+}
+
+impl Ctx {
+    fn spawn(&self, name: String, f: impl FnOnce() + Send + 'static) {
+        if let Ok(h) = std::thread::Builder::new().name(name).spawn(f)
+            && let Ok(mut t) = self.threads.lock()
+        {
+            t.push(h);
+        }
+    }
+}
+
+impl Relay {
+    /// Binds every listen address and starts the threads. A bad address or a port
+    /// in use is an error naming it.
+    pub fn start(cfg: RelayConfig) -> std::io::Result<Relay> {
+        let mut link = cfg.link.clone();
+        link.max_datagram = link.max_datagram.max(65_507);
+        // Check the model once, so a bad config fails here and not per client.
+        LinkEmulator::new(link.clone(), cfg.seed).map_err(|e| std::io::Error::other(e.to_string()))?;
+        let ctx = Arc::new(Ctx {
+            stop: Arc::new(AtomicBool::new(false)),
+            threads: Default::default(),
+            directions: Default::default(),
+            errors: Default::default(),
+            metrics: RelayMetrics::new(),
+            epoch: Instant::now(),
+            link,
+            seed: cfg.seed,
+        });
+        let mut n = 0u64;
+        for (listen, forward) in &cfg.udp {
+            let sock = UdpSocket::bind(listen).map_err(|e| named(e, &format!("cannot bind UDP {listen}")))?;
+            sock.set_read_timeout(Some(Duration::from_millis(100)))?;
+            let c = ctx.clone();
+            let (l, f) = (*listen, *forward);
+            n += 1;
+            let base = n;
+            ctx.spawn(format!("netem-udp-{l}"), move || udp_listener(c, sock, l, f, base));
+        }
+        for (listen, forward) in &cfg.tcp {
+            let lst = TcpListener::bind(listen).map_err(|e| named(e, &format!("cannot bind TCP {listen}")))?;
+            lst.set_nonblocking(true)?;
+            let c = ctx.clone();
+            let f = *forward;
+            let delay = Duration::from_secs_f64(cfg.link.delay.mean_ms.max(0.0) * 1e-3);
+            ctx.spawn(format!("netem-tcp-{listen}"), move || tcp_listener(c, lst, f, delay));
+        }
+        Ok(Relay {
+            stop: ctx.stop.clone(),
+            threads: ctx.threads.clone(),
+            directions: ctx.directions.clone(),
+            errors: ctx.errors.clone(),
+            metrics: ctx.metrics.clone(),
+        })
+    }
+
+    /// Updates the datagram gauges from the emulators' counters.
+    pub fn refresh_metrics(&self) {
+        if let Ok(dirs) = self.directions.lock() {
+            for d in dirs.iter() {
+                if let Ok(e) = d.emu.lock() {
+                    let s = e.stats();
+                    for (outcome, v) in [
+                        ("sent", s.sent),
+                        ("delivered", s.delivered),
+                        ("lost", s.lost.total()),
+                        ("duplicated", s.duplicated),
+                        ("reordered", s.reordered),
+                        ("corrupted", s.corrupted),
+                    ] {
+                        self.metrics
+                            .datagrams
+                            .with_label_values(&[d.name.as_str(), outcome])
+                            .set(v as i64);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Stops every thread and returns each direction's statistics and the
+    /// delivery-time error quantiles (p50, p99, p99.9, max; µs).
+    pub fn stop(self) -> (Vec<DirectionReport>, [f64; 4]) {
+        self.refresh_metrics();
+        self.stop.store(true, Ordering::Relaxed);
+        if let Ok(dirs) = self.directions.lock() {
+            for d in dirs.iter() {
+                d.wake.notify_all();
+            }
+        }
+        loop {
+            let h = self.threads.lock().ok().and_then(|mut t| t.pop());
+            match h {
+                Some(h) => {
+                    let _ = h.join();
+                }
+                None => break,
+            }
+        }
+        let reports = self
+            .directions
+            .lock()
+            .map(|dirs| {
+                dirs.iter()
+                    .filter_map(|d| {
+                        d.emu.lock().ok().map(|e| DirectionReport {
+                            name: d.name.clone(),
+                            stats: e.stats().clone(),
+                        })
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        let mut ns = self.errors.lock().map(|e| e.ns.clone()).unwrap_or_default();
+        ns.sort_unstable();
+        let q = |p: f64| {
+            if ns.is_empty() {
+                f64::NAN
+            } else {
+                ns[((ns.len() - 1) as f64 * p).round() as usize] as f64 / 1000.0
+            }
+        };
+        (reports, [q(0.5), q(0.99), q(0.999), q(1.0)])
+    }
+}
+
+fn named(e: std::io::Error, what: &str) -> std::io::Error {
+    std::io::Error::new(e.kind(), format!("{what}: {e}"))
+}
+
+fn new_direction(ctx: &Ctx, name: String, seed: u64) -> Arc<Direction> {
+    let emu = LinkEmulator::new(ctx.link.clone(), seed).expect("checked at start");
+    let d = Arc::new(Direction {
+        name,
+        emu: Mutex::new(emu),
+        wake: Condvar::new(),
+    });
+    if let Ok(mut dirs) = ctx.directions.lock() {
+        dirs.push(d.clone());
+    }
+    d
+}
+
+fn offer(ctx: &Ctx, d: &Direction, bytes: &[u8]) {
+    if let Ok(mut e) = d.emu.lock() {
+        e.send(ctx.epoch.elapsed(), bytes);
+    }
+    d.wake.notify_one();
+}
+
+/// Delivers what is due on `d` through `send` until the relay stops.
+fn deliver(ctx: Arc<Ctx>, d: Arc<Direction>, send: impl Fn(&[u8])) {
+    let mut buf = vec![0u8; 65_536];
+    let Ok(mut g) = d.emu.lock() else { return };
+    // The due time we last slept for: `next_event` says `now` once it has passed.
+    let mut target: Option<Duration> = None;
+    while !ctx.stop.load(Ordering::Relaxed) {
+        let now = ctx.epoch.elapsed();
+        let due = g.next_event(now);
+        match due {
+            Some(t) if t <= now => {
+                let late = now.saturating_sub(target.take().unwrap_or(t).min(now));
+                while let Some(n) = g.poll(now, &mut buf) {
+                    send(&buf[..n]);
+                    ctx.metrics.delivery_error.observe(late.as_secs_f64());
+                    if let Ok(mut e) = ctx.errors.lock()
+                        && e.ns.len() < 10_000_000
+                    {
+                        e.ns.push(late.as_nanos() as u64);
+                    }
+                }
+            }
+            Some(t) => {
+                target = Some(t);
+                let wait = (t - now).min(Duration::from_millis(100));
+                match d.wake.wait_timeout(g, wait) {
+                    Ok((ng, _)) => g = ng,
+                    Err(_) => return,
+                }
+            }
+            None => match d.wake.wait_timeout(g, Duration::from_millis(100)) {
+                Ok((ng, _)) => g = ng,
+                Err(_) => return,
+            },
+        }
+    }
+}
+
+fn udp_listener(ctx: Arc<Ctx>, down: UdpSocket, listen: SocketAddr, forward: SocketAddr, base: u64) {
+    let down = Arc::new(down);
+    let mut clients: HashMap<SocketAddr, (Arc<Direction>, Arc<UdpSocket>)> = HashMap::new();
+    let mut buf = vec![0u8; 65_536];
+    let mut count = 0u64;
+    while !ctx.stop.load(Ordering::Relaxed) {
+        let (n, from) = match down.recv_from(&mut buf) {
+            Ok(x) => x,
+            Err(_) => continue, // timeout: check stop
+        };
+        if !clients.contains_key(&from) {
+            let bind: SocketAddr = if forward.is_ipv4() {
+                "0.0.0.0:0".parse().unwrap()
+            } else {
+                "[::]:0".parse().unwrap()
+            };
+            let Ok(up) = UdpSocket::bind(bind).and_then(|s| s.connect(forward).map(|()| s)) else {
+                tracing::error!("netem: cannot open an upstream socket to {forward}");
+                continue;
+            };
+            let _ = up.set_read_timeout(Some(Duration::from_millis(100)));
+            let up = Arc::new(up);
+            count += 1;
+            let seed = ctx.seed ^ (base << 32) ^ (count << 1);
+            let fwd = new_direction(&ctx, format!("udp {listen} {from} ->"), seed);
+            let back = new_direction(&ctx, format!("udp {listen} {from} <-"), seed ^ 0x9E37_79B9_7F4A_7C15);
+            tracing::info!("netem: new UDP client {from} on {listen}, upstream {forward}");
+            // client → forward delivery
+            {
+                let (c, d, u) = (ctx.clone(), fwd.clone(), up.clone());
+                ctx.spawn(format!("netem-fwd-{from}"), move || {
+                    deliver(c, d, move |b| {
+                        let _ = u.send(b);
+                    })
+                });
+            }
+            // forward → client: receive upstream, deliver downstream
+            {
+                let (c, d, u) = (ctx.clone(), back.clone(), up.clone());
+                ctx.spawn(format!("netem-up-{from}"), move || {
+                    let mut b = vec![0u8; 65_536];
+                    while !c.stop.load(Ordering::Relaxed) {
+                        if let Ok(n) = u.recv(&mut b) {
+                            offer(&c, &d, &b[..n]);
+                        }
+                    }
+                });
+                let (c, d, s) = (ctx.clone(), back.clone(), down.clone());
+                ctx.spawn(format!("netem-back-{from}"), move || {
+                    deliver(c, d, move |b| {
+                        let _ = s.send_to(b, from);
+                    })
+                });
+            }
+            clients.insert(from, (fwd, up));
+        }
+        if let Some((fwd, _)) = clients.get(&from) {
+            offer(&ctx, fwd, &buf[..n]);
+        }
+    }
+}
+
+fn tcp_listener(ctx: Arc<Ctx>, lst: TcpListener, forward: SocketAddr, delay: Duration) {
+    let mut k = 0u64;
+    while !ctx.stop.load(Ordering::Relaxed) {
+        match lst.accept() {
+            Ok((a, from)) => {
+                let Ok(b) = TcpStream::connect_timeout(&forward, Duration::from_secs(2)) else {
+                    tracing::warn!("netem: TCP {forward} refused; closing {from}");
+                    continue;
+                };
+                let _ = a.set_nodelay(true);
+                let _ = b.set_nodelay(true);
+                let _ = a.set_nonblocking(false);
+                k += 1;
+                for (dir, r, w) in [
+                    ("->", a.try_clone(), b.try_clone()),
+                    ("<-", b.try_clone(), a.try_clone()),
+                ] {
+                    if let (Ok(r), Ok(w)) = (r, w) {
+                        splice(&ctx, format!("tcp {from} {dir}"), r, w, delay, k);
+                    }
+                }
+            }
+            Err(_) => std::thread::sleep(Duration::from_millis(20)),
+        }
+    }
+}
+
+/// One TCP direction: a reader stamps chunks, a writer sends each `delay` later.
+fn splice(ctx: &Arc<Ctx>, name: String, mut r: TcpStream, mut w: TcpStream, delay: Duration, k: u64) {
+    let q: Arc<(Mutex<VecDeque<(Instant, Vec<u8>)>>, Condvar)> = Default::default();
+    let done = Arc::new(AtomicBool::new(false));
+    let _ = r.set_read_timeout(Some(Duration::from_millis(100)));
+    {
+        let (c, q, done) = (ctx.clone(), q.clone(), done.clone());
+        ctx.spawn(format!("netem-tcp-r{k}"), move || {
+            let mut buf = vec![0u8; 65_536];
+            while !c.stop.load(Ordering::Relaxed) {
+                match r.read(&mut buf) {
+                    Ok(0) => break,
+                    Ok(n) => {
+                        if let Ok(mut g) = q.0.lock() {
+                            g.push_back((Instant::now() + delay, buf[..n].to_vec()));
+                        }
+                        q.1.notify_one();
+                    }
+                    Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {}
+                    Err(_) => break,
+                }
+            }
+            done.store(true, Ordering::Relaxed);
+            q.1.notify_one();
+        });
+    }
+    let (c, metrics) = (ctx.clone(), ctx.metrics.clone());
+    ctx.spawn(format!("netem-tcp-w{k}"), move || {
+        let gauge = metrics.tcp_bytes.with_label_values(&[name.as_str()]);
+        let Ok(mut g) = q.0.lock() else { return };
+        loop {
+            if c.stop.load(Ordering::Relaxed) {
+                break;
+            }
+            let now = Instant::now();
+            match g.front() {
+                Some((due, _)) if *due <= now => {
+                    let (_, bytes) = g.pop_front().unwrap();
+                    drop(g);
+                    if w.write_all(&bytes).is_err() {
+                        break;
+                    }
+                    gauge.add(bytes.len() as i64);
+                    g = match q.0.lock() {
+                        Ok(g) => g,
+                        Err(_) => break,
+                    };
+                }
+                Some((due, _)) => {
+                    let wait = *due - now;
+                    g = match q.1.wait_timeout(g, wait) {
+                        Ok((g, _)) => g,
+                        Err(_) => break,
+                    };
+                }
+                None if done.load(Ordering::Relaxed) => break,
+                None => {
+                    g = match q.1.wait_timeout(g, Duration::from_millis(100)) {
+                        Ok((g, _)) => g,
+                        Err(_) => break,
+                    };
+                }
+            }
+        }
+        let _ = w.shutdown(std::net::Shutdown::Both);
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn udp_relay_delays_each_way_and_counts_what_it_drops() {
+        let echo = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let echo_addr = echo.local_addr().unwrap();
+        std::thread::spawn(move || {
+            let mut b = [0u8; 2048];
+            while let Ok((n, from)) = echo.recv_from(&mut b) {
+                let _ = echo.send_to(&b[..n], from);
+            }
+        });
+        let probe = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let listen: SocketAddr = {
+            let s = UdpSocket::bind("127.0.0.1:0").unwrap();
+            s.local_addr().unwrap()
+        };
+        let mut link = LinkConfig::default();
+        link.delay.mean_ms = 20.0;
+        link.loss = teleop_net::emulator::LossConfig::Bernoulli {
+            p: 0.2,
+            correlation: 0.0,
+        };
+        let relay = Relay::start(RelayConfig {
+            udp: vec![(listen, echo_addr)],
+            tcp: vec![],
+            link,
+            seed: 3,
+        })
+        .unwrap();
+        probe.set_read_timeout(Some(Duration::from_millis(300))).unwrap();
+        let mut rtts = Vec::new();
+        for i in 0..100u32 {
+            let t = Instant::now();
+            probe.send_to(&i.to_le_bytes(), listen).unwrap();
+            let mut b = [0u8; 16];
+            if let Ok((4, _)) = probe.recv_from(&mut b)
+                && u32::from_le_bytes([b[0], b[1], b[2], b[3]]) == i
+            {
+                rtts.push(t.elapsed());
+            }
+        }
+        let (reports, err) = relay.stop();
+        // Two 20 ms legs: no echo comes back sooner than 40 ms.
+        assert!(rtts.iter().all(|r| *r >= Duration::from_millis(40)), "{rtts:?}");
+        // 20 % each way: about 64 % come back.
+        assert!((45..=80).contains(&rtts.len()), "{} came back", rtts.len());
+        let sent: u64 = reports.iter().map(|r| r.stats.sent).sum();
+        let lost: u64 = reports.iter().map(|r| r.stats.lost.total()).sum();
+        assert!(sent >= 100 && lost > 0, "sent {sent} lost {lost}");
+        assert!(err[1].is_finite() && err[1] < 5_000.0, "p99 delivery error {} µs", err[1]);
+    }
+}

@@ -151,7 +151,9 @@ impl<C: SiteController> LoopState<C> {
             if let Some(old) = self.ep.replace(new) {
                 let _ = self.ep_out.push(old); // dropped on the async side
             }
+            let losses = self.link.losses;
             self.link = LinkSupervisor::new(self.watchdog_us, self.degraded_us);
+            self.link.losses = losses;
             self.was_lost = false;
             self.rtt_us = 0;
             self.last_echo = 0;
@@ -253,6 +255,7 @@ impl<C: SiteController> LoopState<C> {
         sh.estopped.store(snap.mode == Mode::EStopped, Ordering::Relaxed);
         snap.estop = snap.mode == Mode::EStopped;
         snap.rtt_us = self.rtt_us;
+        snap.link_losses = self.link.losses;
         snap.since_packet_us = self.link.age_us(now_us).unwrap_or(u64::MAX);
         snap.sent = self.sent;
         snap.send_queue_drops = sh.tx_drops.get();
@@ -599,6 +602,7 @@ pub async fn run_site<C: SiteController>(spec: SiteSpec, ctrl: C) -> Result<Site
     let mut refused_sessions: std::collections::HashSet<u64> = Default::default();
     let mut first_hello_logged = false;
     let mut logged_link = LinkState::Connecting;
+    let mut logged_losses = 0u64;
     let mut logged_mode = Mode::WaitingForStart;
     let mut estop_logged = false;
     let result: Result<(), ShellError> = loop {
@@ -743,7 +747,15 @@ pub async fn run_site<C: SiteController>(spec: SiteSpec, ctrl: C) -> Result<Site
                 metrics.set_latest(&last);
                 metrics.rx_queue_drops.set(rx_prod.drops.get() as i64);
                 metrics.snapshot_drops.set(shared.snap_drops.get() as i64);
-                if last.link != logged_link {
+                // Engaged ⇄ degraded flips are frequent on a jittery path: counted in the
+                // metrics, not logged. Losses are counted on the loop, so a short one
+                // between two drains is still logged.
+                if last.link_losses > logged_losses {
+                    tracing::warn!(site = role.as_str(), losses = last.link_losses, "link lost (no valid packet within the watchdog): holding, start-up needed");
+                    logged_losses = last.link_losses;
+                }
+                let up = |l: LinkState| matches!(l, LinkState::Engaged | LinkState::Degraded);
+                if up(last.link) != up(logged_link) {
                     tracing::info!(site = role.as_str(), from = logged_link.as_str(), to = last.link.as_str(), "link state");
                     logged_link = last.link;
                 }

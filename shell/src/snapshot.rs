@@ -66,6 +66,8 @@ pub struct Snapshot {
     pub mode: Mode,
     /// The link's state.
     pub link: LinkState,
+    /// Times the link went to `lost` in this session.
+    pub link_losses: u64,
     /// Session id in use (0: none).
     pub session: u64,
     /// E-stop latched at this site.

@@ -6,6 +6,7 @@
 //! | `lan`           | 0.2 ms ± 0.05 ms uniform, FIFO          | none                                         | 125 MB/s (1 Gbit/s), 256 kB queue            |
 //! | `wifi`          | 3 ms ± 2 ms Pareto-normal, ρ 0.25, FIFO | Gilbert–Elliott p 0.5 %, r 30 %, 1−k 0.1 %   | 1 % reorder, 2.5 MB/s (20 Mbit/s), 64 kB     |
 //! | `transatlantic` | 40 ms ± 2 ms normal, FIFO               | Bernoulli 0.1 %                              | —                                            |
+//! | `internet`      | 40 ms ± 10 ms normal, ρ 0.95, FIFO      | Bernoulli 2 %                                | — (`teleop demo`'s default path; the jitter drifts over tens of ms, as queueing delay does) |
 //! | `mobile-bad`    | 80 ms ± 40 ms Pareto-normal, ρ 0.25, FIFO | Gilbert–Elliott p 2 %, r 20 %, 1−h 80 %, 1−k 0.5 % | 0.5 % dup, 125 kB/s (1 Mbit/s), 32 kB  |
 //! | `satellite`     | 300 ms ± 10 ms normal, FIFO             | Bernoulli 0.5 %                              | 1.25 MB/s (10 Mbit/s), 256 kB queue          |
 //! | `lossy-ci`      | 20 ms ± 10 ms normal                    | Gilbert–Elliott p 2.5 %, r 25 % (≈ 9 %, bursts of 4) | 1 % dup, 2 % reorder, 1 % corrupt     |
@@ -36,11 +37,12 @@ use super::queue::RateConfig;
 use super::trace::TraceConfig;
 
 /// Names accepted by [`LinkConfig::profile`].
-pub const PROFILE_NAMES: [&str; 7] = [
+pub const PROFILE_NAMES: [&str; 8] = [
     "ideal",
     "lan",
     "wifi",
     "transatlantic",
+    "internet",
     "mobile-bad",
     "satellite",
     "lossy-ci",
@@ -109,6 +111,14 @@ impl LinkConfig {
                 delay: delay(40.0, 2.0, 0.0, Normal, Fifo),
                 loss: LossConfig::Bernoulli {
                     p: 0.001,
+                    correlation: 0.0,
+                },
+                ..base
+            },
+            "internet" => LinkConfig {
+                delay: delay(40.0, 10.0, 0.95, Normal, Fifo),
+                loss: LossConfig::Bernoulli {
+                    p: 0.02,
                     correlation: 0.0,
                 },
                 ..base

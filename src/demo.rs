@@ -1,0 +1,588 @@
+//! `teleop demo`: the whole service on this machine. Starts `teleop slave`,
+//! `teleop netem` and `teleop master` (scripted operator) as child processes of
+//! this binary — exactly what a deployment runs —, with the master's Zenoh links
+//! going through the relay (UDP for the real-time data with the profile's delay
+//! and loss, TCP for Zenoh's own traffic with the delay only). Shows live progress
+//! scraped from the sites' Prometheus endpoints, then merges the two sites'
+//! per-tick series into a summary table, `summary.json`, `series.csv` and the
+//! lab's plots under the output folder.
+
+use anyhow::{Context, bail};
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use teleop_lab::record::Row;
+use teleop_shell::series::{self, SeriesRow};
+
+/// Flags of `teleop demo`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct DemoFlags {
+    /// Scheme: kfb, peb, wave, wave_matrix, tdpa.
+    #[arg(long, default_value = "wave")]
+    pub scheme: String,
+    /// Channel: plain, csm, wave-integral (the last two for wave schemes).
+    #[arg(long, default_value = "csm")]
+    pub channel: String,
+    /// The relay's link profile (ideal, lan, wifi, transatlantic, internet, mobile-bad, satellite, lossy-ci).
+    #[arg(long, default_value = "internet")]
+    pub profile: String,
+    /// Or explicit `[link.emulator]` keys for the relay (as `teleop netem --set`).
+    #[arg(long = "set", conflicts_with = "profile")]
+    pub set: Vec<String>,
+    /// Seconds the operator works (the press-and-glide script takes about 18 s).
+    #[arg(long, default_value_t = 20.0)]
+    pub duration: f64,
+    /// Output folder.
+    #[arg(long, default_value = "demo-out")]
+    pub out: PathBuf,
+    /// Seed of the relay's emulator.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// First of 7 consecutive ports to use (default: free ports chosen by the OS).
+    #[arg(long)]
+    pub base_port: Option<u16>,
+    /// Cell name (keys `teleop/<cell>/…`).
+    #[arg(long, default_value = "demo")]
+    pub cell: String,
+    /// No live progress.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+struct Ports {
+    slave_tcp: u16,
+    slave_udp: u16,
+    relay_udp: u16,
+    relay_tcp: u16,
+    slave_metrics: u16,
+    master_metrics: u16,
+    relay_metrics: u16,
+}
+
+fn free_port(udp: bool) -> anyhow::Result<u16> {
+    Ok(if udp {
+        std::net::UdpSocket::bind("127.0.0.1:0")?.local_addr()?.port()
+    } else {
+        std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port()
+    })
+}
+
+impl Ports {
+    fn choose(base: Option<u16>) -> anyhow::Result<Ports> {
+        Ok(match base {
+            Some(b) => {
+                if b > u16::MAX - 7 {
+                    bail!("--base-port {b}: needs 7 ports below 65536");
+                }
+                Ports {
+                    slave_tcp: b,
+                    slave_udp: b + 1,
+                    relay_udp: b + 2,
+                    relay_tcp: b + 3,
+                    slave_metrics: b + 4,
+                    master_metrics: b + 5,
+                    relay_metrics: b + 6,
+                }
+            }
+            None => Ports {
+                slave_tcp: free_port(false)?,
+                slave_udp: free_port(true)?,
+                relay_udp: free_port(true)?,
+                relay_tcp: free_port(false)?,
+                slave_metrics: free_port(false)?,
+                master_metrics: free_port(false)?,
+                relay_metrics: free_port(false)?,
+            },
+        })
+    }
+}
+
+/// Children that are stopped (SIGINT, then SIGKILL) when dropped.
+struct Children(Vec<(String, Child)>);
+
+impl Children {
+    fn stop(&mut self, name: &str, grace: Duration) -> Option<std::process::ExitStatus> {
+        let i = self.0.iter().position(|(n, _)| n == name)?;
+        let (_, mut c) = self.0.remove(i);
+        signal(&c, libc::SIGINT);
+        let t0 = Instant::now();
+        loop {
+            if let Ok(Some(s)) = c.try_wait() {
+                return Some(s);
+            }
+            if t0.elapsed() > grace {
+                let _ = c.kill();
+                return c.wait().ok();
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+    fn exited(&mut self) -> Option<(String, std::process::ExitStatus)> {
+        for (n, c) in &mut self.0 {
+            if let Ok(Some(s)) = c.try_wait() {
+                return Some((n.clone(), s));
+            }
+        }
+        None
+    }
+}
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for (_, c) in &mut self.0 {
+            signal(c, libc::SIGINT);
+        }
+        std::thread::sleep(Duration::from_millis(300));
+        for (_, c) in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn signal(c: &Child, sig: i32) {
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe {
+        libc::kill(c.id() as i32, sig);
+    }
+}
+
+fn spawn(out: &Path, name: &str, args: &[String]) -> anyhow::Result<Child> {
+    let exe = std::env::current_exe().context("cannot find this program's path")?;
+    let log = std::fs::File::create(out.join(format!("{name}.log")))
+        .with_context(|| format!("cannot create {name}.log"))?;
+    Command::new(exe)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(log.try_clone()?)
+        .stderr(log)
+        .env("NO_COLOR", "1")
+        .spawn()
+        .with_context(|| format!("cannot start teleop {name}"))
+}
+
+/// GET /metrics on `port`, as (name{labels}, value) pairs.
+fn scrape(port: u16) -> Option<Vec<(String, f64)>> {
+    let addr: SocketAddr = ([127, 0, 0, 1], port).into();
+    let mut s = TcpStream::connect_timeout(&addr, Duration::from_millis(200)).ok()?;
+    s.set_read_timeout(Some(Duration::from_millis(500))).ok()?;
+    s.write_all(b"GET /metrics HTTP/1.1\r\nHost: localhost\r\n\r\n").ok()?;
+    let mut text = String::new();
+    s.read_to_string(&mut text).ok()?;
+    let body = text.split_once("\r\n\r\n")?.1;
+    Some(
+        body.lines()
+            .filter(|l| !l.starts_with('#') && !l.is_empty())
+            .filter_map(|l| {
+                let (k, v) = l.rsplit_once(' ')?;
+                Some((k.to_string(), v.parse().ok()?))
+            })
+            .collect(),
+    )
+}
+
+fn metric(m: &[(String, f64)], name: &str, label: Option<&str>) -> f64 {
+    m.iter()
+        .filter(|(k, _)| {
+            (k == name || k.starts_with(&format!("{name}{{")))
+                && label.is_none_or(|l| k.contains(l))
+        })
+        .map(|(_, v)| *v)
+        .sum()
+}
+
+fn link_name(code: f64) -> &'static str {
+    match code as i64 {
+        0 => "connecting",
+        1 => "engaged",
+        2 => "degraded",
+        3 => "lost",
+        _ => "?",
+    }
+}
+
+fn site_toml(role: &str, f: &DemoFlags, p: &Ports, out: &Path) -> String {
+    let scale = if f.scheme == "kfb" || f.scheme == "peb" { 0.25 } else { 0.25 };
+    let common = format!(
+        "[site]\ncell = {cell:?}\nmetrics = \"127.0.0.1:{metrics}\"\nseries = {series:?}\nwatchdog_ms = 30\ndegraded_ms = 10\n\n[loop]\nrate_hz = 1000\n\n[scheme]\nkind = {scheme:?}\n\n[supervisor]\nforce_scale = {scale}\n\n[channel]\nkind = {channel:?}\n\n",
+        cell = f.cell,
+        metrics = if role == "slave" { p.slave_metrics } else { p.master_metrics },
+        series = out.join(format!("{role}-series.csv")).display().to_string(),
+        scheme = f.scheme,
+        channel = f.channel,
+    );
+    if role == "slave" {
+        format!(
+            "# Written by `teleop demo`: the robot site as the demo ran it.\n{common}[zenoh]\nmode = \"peer\"\nlisten = [\"tcp/127.0.0.1:{}\", \"udp/127.0.0.1:{}\"]\n\n[environment]\nkind = \"stiff_surface\"\npoint_cm = [35.0, 0.0, 33.86]\nstiffness_n_per_m = 30000.0\n",
+            p.slave_tcp, p.slave_udp
+        )
+    } else {
+        format!(
+            "# Written by `teleop demo`: the operator site as the demo ran it. Both links go\n# through `teleop netem`: TCP (delay only) for Zenoh's session, UDP (delay and loss)\n# for the real-time data.\n{common}[zenoh]\nmode = \"peer\"\nconnect = [\"tcp/127.0.0.1:{}\", \"udp/127.0.0.1:{}?prio=1-1;rel=0\"]\nconnect_timeout_ms = 10000\n\n[operator]\npreset = \"press-and-glide\"\ndepth_cm = 2.0\n",
+            p.relay_tcp, p.relay_udp
+        )
+    }
+}
+
+fn wait_for_metrics(port: u16, child: &mut Child, name: &str, out: &Path) -> anyhow::Result<()> {
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(15) {
+        if scrape(port).is_some() {
+            return Ok(());
+        }
+        if let Ok(Some(s)) = child.try_wait() {
+            bail!(
+                "teleop {name} exited ({s}) before it was up:\n{}",
+                tail(&out.join(format!("{name}.log")))
+            );
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    bail!("teleop {name} did not come up within 15 s:\n{}", tail(&out.join(format!("{name}.log"))))
+}
+
+fn tail(p: &Path) -> String {
+    let t = std::fs::read_to_string(p).unwrap_or_default();
+    let lines: Vec<&str> = t.lines().collect();
+    lines[lines.len().saturating_sub(15)..].join("\n")
+}
+
+/// `teleop demo`.
+pub fn run(f: DemoFlags) -> anyhow::Result<()> {
+    let valid_schemes = ["kfb", "peb", "wave", "wave_matrix", "tdpa"];
+    if !valid_schemes.contains(&f.scheme.as_str()) {
+        bail!("--scheme {:?}: must be one of {}", f.scheme, valid_schemes.join(", "));
+    }
+    if !["plain", "csm", "wave-integral"].contains(&f.channel.as_str()) {
+        bail!("--channel {:?}: must be plain, csm or wave-integral", f.channel);
+    }
+    if !f.scheme.starts_with("wave") && f.channel != "plain" {
+        bail!("--channel {} carries waves; --scheme {} sends none (use --channel plain)", f.channel, f.scheme);
+    }
+    if !(f.duration.is_finite() && (1.0..=3600.0).contains(&f.duration)) {
+        bail!("--duration must be in [1, 3600] s, got {}", f.duration);
+    }
+    // Check the relay's link before starting anything.
+    let netem_flags = crate::netem::NetemFlags {
+        listen: vec![],
+        forward: vec![],
+        profile: f.set.is_empty().then(|| f.profile.clone()),
+        link: None,
+        set: f.set.clone(),
+        seed: f.seed,
+        metrics: None,
+        duration: None,
+        log_json: false,
+    };
+    let link = crate::netem::link_from_flags(&netem_flags)?;
+    std::fs::create_dir_all(&f.out).with_context(|| format!("cannot create {}", f.out.display()))?;
+    let out = f.out.canonicalize()?;
+    let p = Ports::choose(f.base_port)?;
+    let slave_cfg = out.join("slave.toml");
+    let master_cfg = out.join("master.toml");
+    std::fs::write(&slave_cfg, site_toml("slave", &f, &p, &out))?;
+    std::fs::write(&master_cfg, site_toml("master", &f, &p, &out))?;
+    // Parse them the way the sites will, so a mistake shows here, named.
+    teleop_slave_site::SlaveConfig::load(&slave_cfg)?;
+    teleop_master_site::MasterConfig::load(&master_cfg)?;
+    for name in ["master-series.csv", "slave-series.csv"] {
+        let _ = std::fs::remove_file(out.join(name));
+    }
+
+    let mut kids = Children(Vec::new());
+    println!(
+        "teleop demo: {} over {} through `teleop netem` ({} ms ± {} ms one way, {}), {} s; output in {}",
+        f.scheme,
+        f.channel,
+        link.delay.mean_ms,
+        link.delay.jitter_ms,
+        if f.set.is_empty() { format!("profile {}", f.profile) } else { "custom link".into() },
+        f.duration,
+        out.display()
+    );
+    let s = |v: &str| v.to_string();
+    let mut slave = spawn(&out, "slave", &[s("slave"), s("--config"), slave_cfg.display().to_string()])?;
+    wait_for_metrics(p.slave_metrics, &mut slave, "slave", &out)?;
+    kids.0.push((s("slave"), slave));
+    let mut netem_args = vec![
+        s("netem"),
+        s("--listen"),
+        format!("udp/127.0.0.1:{}", p.relay_udp),
+        s("--forward"),
+        format!("udp/127.0.0.1:{}", p.slave_udp),
+        s("--listen"),
+        format!("tcp/127.0.0.1:{}", p.relay_tcp),
+        s("--forward"),
+        format!("tcp/127.0.0.1:{}", p.slave_tcp),
+        s("--seed"),
+        f.seed.to_string(),
+        s("--metrics"),
+        format!("127.0.0.1:{}", p.relay_metrics),
+    ];
+    if f.set.is_empty() {
+        netem_args.extend([s("--profile"), f.profile.clone()]);
+    } else {
+        for kv in &f.set {
+            netem_args.extend([s("--set"), kv.clone()]);
+        }
+    }
+    let mut netem = spawn(&out, "netem", &netem_args)?;
+    wait_for_metrics(p.relay_metrics, &mut netem, "netem", &out)?;
+    kids.0.push((s("netem"), netem));
+    let master = spawn(
+        &out,
+        "master",
+        &[s("master"), s("--config"), master_cfg.display().to_string()],
+    )?;
+    kids.0.push((s("master"), master));
+
+    // Ctrl-C: stop waiting, stop the children, still write what was recorded.
+    let interrupted = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    {
+        let i = interrupted.clone();
+        // SAFETY: the handler only stores to an atomic.
+        unsafe {
+            INTERRUPTED = Some(i);
+            libc::signal(libc::SIGINT, on_sigint as *const () as libc::sighandler_t);
+        }
+    }
+    let t0 = Instant::now();
+    let mut engaged_at: Option<Instant> = None;
+    let mut last_print = Instant::now() - Duration::from_secs(2);
+    let mut failure: Option<String> = None;
+    loop {
+        if interrupted.load(std::sync::atomic::Ordering::Relaxed) {
+            println!("interrupted: stopping the sites and the relay");
+            break;
+        }
+        if let Some((name, st)) = kids.exited() {
+            failure = Some(format!(
+                "teleop {name} exited early ({st}):\n{}",
+                tail(&out.join(format!("{name}.log")))
+            ));
+            break;
+        }
+        if let Some(at) = engaged_at
+            && at.elapsed().as_secs_f64() >= f.duration
+        {
+            break;
+        }
+        if engaged_at.is_none() && t0.elapsed() > Duration::from_secs(30) {
+            failure = Some(format!(
+                "the sites did not engage within 30 s:\n--- master.log\n{}\n--- slave.log\n{}",
+                tail(&out.join("master.log")),
+                tail(&out.join("slave.log"))
+            ));
+            break;
+        }
+        if last_print.elapsed() >= Duration::from_secs(1) {
+            last_print = Instant::now();
+            let (m, sl) = (scrape(p.master_metrics), scrape(p.slave_metrics));
+            if let (Some(m), Some(sl)) = (&m, &sl) {
+                let up = |x: &[(String, f64)]| matches!(metric(x, "teleop_link_state", None) as i64, 1 | 2);
+                if engaged_at.is_none() && up(m) && up(sl) {
+                    engaged_at = Some(Instant::now());
+                }
+                if !f.quiet {
+                    let loss = |x: &[(String, f64)]| {
+                        let lost = metric(x, "teleop_packets_lost_total", None);
+                        let acc = metric(x, "teleop_packets_accepted_total", None);
+                        if lost + acc > 0.0 { 100.0 * lost / (lost + acc) } else { 0.0 }
+                    };
+                    println!(
+                        "t {:5.1} s | link {}/{} | rtt {:6.1} ms | loss m→s {:4.1} % s→m {:4.1} % | buffer {:4.2} | err {:5.2} cm | force {:5.2} N | port energy m {:7.3} J s {:7.3} J | slave {}",
+                        engaged_at.map_or(0.0, |a| a.elapsed().as_secs_f64()),
+                        link_name(metric(m, "teleop_link_state", None)),
+                        link_name(metric(sl, "teleop_link_state", None)),
+                        metric(m, "teleop_rtt_seconds", None) * 1e3,
+                        loss(sl),
+                        loss(m),
+                        metric(sl, "teleop_jitter_buffer_fill_ratio", None),
+                        metric(sl, "teleop_tracking_error_cm", None),
+                        metric(sl, "teleop_contact_force_newtons", None),
+                        metric(m, "teleop_port_energy_joules", None),
+                        metric(sl, "teleop_port_energy_joules", None),
+                        mode_name(metric(sl, "teleop_mode", None)),
+                    );
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let grace = Duration::from_secs(5);
+    kids.stop("master", grace);
+    kids.stop("slave", grace);
+    kids.stop("netem", grace);
+    if let Some(msg) = failure {
+        bail!("{msg}");
+    }
+    let netem_log = std::fs::read_to_string(out.join("netem.log")).unwrap_or_default();
+    summarize(&f, &out, &netem_log)
+}
+
+static mut INTERRUPTED: Option<std::sync::Arc<std::sync::atomic::AtomicBool>> = None;
+
+extern "C" fn on_sigint(_: i32) {
+    // SAFETY: set once before the handler is installed, only read here.
+    #[allow(static_mut_refs)]
+    if let Some(i) = unsafe { INTERRUPTED.as_ref() } {
+        i.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+}
+
+fn mode_name(code: f64) -> &'static str {
+    match code as i64 {
+        0 => "waiting",
+        1 => "following",
+        2 => "clutched",
+        3 => "holding",
+        4 => "e-stopped",
+        _ => "?",
+    }
+}
+
+/// The master's row at or before `t_ns` (series sorted by time).
+fn at_or_before(rows: &[SeriesRow], t_ns: u64) -> Option<&SeriesRow> {
+    let i = rows.partition_point(|r| r.t_ns <= t_ns);
+    (i > 0).then(|| &rows[i - 1])
+}
+
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+/// Merged figures of a demo run.
+#[derive(Debug, serde::Serialize)]
+pub struct DemoSummary {
+    scheme: String,
+    channel: String,
+    link: String,
+    following_s: f64,
+    min_channel_energy_j: f64,
+    passive: bool,
+    rtt_ms_p50: f64,
+    rtt_ms_p99: f64,
+    loss_m2s: f64,
+    loss_s2m: f64,
+    max_contact_force_n: f64,
+    contact_s: f64,
+    rmse_fk_cm: f64,
+    rmse_ctrl_cm: f64,
+    loop_period_us_p50: f64,
+    loop_period_us_p99: f64,
+    loop_period_us_p999: f64,
+    compute_us_p99: f64,
+    master_ticks: usize,
+    slave_ticks: usize,
+}
+
+fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<()> {
+    let m = series::read(&out.join("master-series.csv")).context("cannot read the master's series")?;
+    let s = series::read(&out.join("slave-series.csv")).context("cannot read the slave's series")?;
+    if m.is_empty() || s.is_empty() {
+        bail!("a site wrote no series (master {} rows, slave {} rows)", m.len(), s.len());
+    }
+    // S(t) = energy into the channel at the master port up to t minus energy out
+    // at the slave port up to t, on the host's shared monotonic clock, at every
+    // slave tick.
+    let mut min_e = 0.0f64;
+    let mut rows = Vec::new();
+    let mut anchors: Option<([f64; 6], [f64; 6])> = None;
+    let t_first = s.iter().find(|r| r.following).map_or(s[0].t_ns, |r| r.t_ns);
+    let (mut fk_sq, mut fk_n, mut ctrl_sq, mut following_ticks, mut contact_ticks) = (0.0, 0u64, 0.0, 0u64, 0u64);
+    let mut max_force = 0.0f64;
+    for (k, sr) in s.iter().enumerate() {
+        let Some(mr) = at_or_before(&m, sr.t_ns) else { continue };
+        let e = mr.port_energy_j - sr.port_energy_j;
+        min_e = min_e.min(e);
+        let both = sr.following && mr.following;
+        if both && anchors.is_none() {
+            anchors = Some((mr.pose, sr.pose));
+        }
+        if !both {
+            anchors = None;
+        }
+        let mapped = anchors.map_or(sr.pose, |(am, as_)| core::array::from_fn(|i| as_[i] + (mr.pose[i] - am[i])));
+        let err_fk: [f64; 6] = core::array::from_fn(|i| mapped[i] - sr.pose[i]);
+        if both {
+            following_ticks += 1;
+            fk_sq += err_fk[..3].iter().map(|x| x * x).sum::<f64>();
+            ctrl_sq += sr.err.iter().map(|x| x * x).sum::<f64>();
+            fk_n += 1;
+        }
+        if sr.contact {
+            contact_ticks += 1;
+            max_force = max_force.max((sr.f_env[0].powi(2) + sr.f_env[1].powi(2) + sr.f_env[2].powi(2)).sqrt());
+        }
+        if k % 10 == 0 {
+            rows.push(Row {
+                t: (sr.t_ns as f64 - t_first as f64) * 1e-9,
+                master: mapped,
+                slave: sr.pose,
+                err_ctrl: [sr.err[0], sr.err[1], sr.err[2], 0.0, 0.0, 0.0],
+                err_fk,
+                f_env: [sr.f_env[0], sr.f_env[1], sr.f_env[2], 0.0, 0.0, 0.0],
+                f_display: [mr.force[0], mr.force[1], mr.force[2], 0.0, 0.0, 0.0],
+                energy_j: e,
+                contact: sr.contact,
+                following: both,
+            });
+        }
+    }
+    let mut rtt: Vec<f64> = m.iter().filter(|r| r.rtt_us > 0).map(|r| r.rtt_us as f64 / 1000.0).collect();
+    let loss = |rows: &[SeriesRow]| {
+        let l = rows.last().map_or((0, 0), |r| (r.lost, r.accepted));
+        if l.0 + l.1 > 0 { l.0 as f64 / (l.0 + l.1) as f64 } else { 0.0 }
+    };
+    let mut period: Vec<f64> = s.iter().chain(m.iter()).filter(|r| r.period_ns > 0).map(|r| r.period_ns as f64 / 1000.0).collect();
+    let mut compute: Vec<f64> = s.iter().chain(m.iter()).map(|r| r.compute_ns as f64 / 1000.0).collect();
+    let sum = DemoSummary {
+        scheme: f.scheme.clone(),
+        channel: f.channel.clone(),
+        link: if f.set.is_empty() { f.profile.clone() } else { f.set.join(" ") },
+        following_s: following_ticks as f64 * 1e-3,
+        min_channel_energy_j: min_e,
+        passive: min_e >= -1e-9,
+        rtt_ms_p50: quantile(&mut rtt, 0.5),
+        rtt_ms_p99: quantile(&mut rtt, 0.99),
+        loss_m2s: loss(&s),
+        loss_s2m: loss(&m),
+        max_contact_force_n: max_force,
+        contact_s: contact_ticks as f64 * 1e-3,
+        rmse_fk_cm: if fk_n > 0 { (fk_sq / fk_n as f64).sqrt() } else { f64::NAN },
+        rmse_ctrl_cm: if fk_n > 0 { (ctrl_sq / fk_n as f64).sqrt() } else { f64::NAN },
+        loop_period_us_p50: quantile(&mut period, 0.5),
+        loop_period_us_p99: quantile(&mut period, 0.99),
+        loop_period_us_p999: quantile(&mut period, 0.999),
+        compute_us_p99: quantile(&mut compute, 0.99),
+        master_ticks: m.len(),
+        slave_ticks: s.len(),
+    };
+    teleop_lab::output::csv::write_file(&out.join("series.csv"), &rows)?;
+    teleop_lab::output::plot::write_all(out, "teleop demo", &rows, 0.25)?;
+    std::fs::write(out.join("summary.json"), serde_json::to_string_pretty(&sum)? + "\n")?;
+    let mut t = String::new();
+    use std::fmt::Write as _;
+    let _ = writeln!(t, "| figure | value |\n|---|---|");
+    let _ = writeln!(t, "| scheme / channel / link | {} / {} / {} |", sum.scheme, sum.channel, sum.link);
+    let _ = writeln!(t, "| time following | {:.1} s |", sum.following_s);
+    let _ = writeln!(t, "| min channel energy S(k) over {} slave ticks | {:.3e} J ({}) |", sum.slave_ticks, sum.min_channel_energy_j, if sum.passive { "passive" } else { "NOT passive" });
+    let _ = writeln!(t, "| RTT p50 / p99 | {:.1} / {:.1} ms |", sum.rtt_ms_p50, sum.rtt_ms_p99);
+    let _ = writeln!(t, "| loss m→s / s→m | {:.1} % / {:.1} % |", 100.0 * sum.loss_m2s, 100.0 * sum.loss_s2m);
+    let _ = writeln!(t, "| contact: time / max force | {:.1} s / {:.2} N |", sum.contact_s, sum.max_contact_force_n);
+    let _ = writeln!(t, "| RMSE position (FK) / controller | {:.2} / {:.2} cm |", sum.rmse_fk_cm, sum.rmse_ctrl_cm);
+    let _ = writeln!(t, "| loop period p50 / p99 / p99.9 | {:.1} / {:.1} / {:.1} µs |", sum.loop_period_us_p50, sum.loop_period_us_p99, sum.loop_period_us_p999);
+    let _ = writeln!(t, "| controller compute p99 | {:.2} µs |", sum.compute_us_p99);
+    for line in netem_log.lines().filter(|l| l.starts_with('{')) {
+        let _ = writeln!(t, "| relay | `{line}` |");
+    }
+    std::fs::write(out.join("summary.md"), &t)?;
+    println!("\n{t}\nwritten to {}: summary.md, summary.json, series.csv, positions.svg, errors.svg, forces.svg, energy.svg, the sites' configs, series and logs", out.display());
+    Ok(())
+}

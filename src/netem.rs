@@ -1,0 +1,165 @@
+//! `teleop netem`: the lab's link emulator on real time, as a UDP (and TCP) relay
+//! between two sites' Zenoh endpoints.
+
+use anyhow::{Context, bail};
+use std::net::SocketAddr;
+use std::time::Duration;
+use teleop_net::emulator::LinkConfig;
+use teleop_shell::relay::{Relay, RelayConfig};
+
+/// Flags of `teleop netem`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct NetemFlags {
+    /// Address to listen on, `udp/HOST:PORT` or `tcp/HOST:PORT` (repeatable; the
+    /// n-th `--listen` pairs with the n-th `--forward`).
+    #[arg(long, required = true)]
+    pub listen: Vec<String>,
+    /// Where to forward what arrives on the matching `--listen`.
+    #[arg(long, required = true)]
+    pub forward: Vec<String>,
+    /// A named link profile (`teleop netem --list-profiles`); default `internet`.
+    #[arg(long, conflicts_with = "link")]
+    pub profile: Option<String>,
+    /// A TOML file holding the lab's `[link.emulator]` keys (the table itself).
+    #[arg(long)]
+    pub link: Option<std::path::PathBuf>,
+    /// One `[link.emulator]` key, as TOML: `--set delay.mean_ms=100 --set
+    /// 'loss={model="bernoulli",p=0.2}'` (on top of an ideal link; not with a profile).
+    #[arg(long = "set", conflicts_with_all = ["profile", "link"])]
+    pub set: Vec<String>,
+    /// Seed of the emulator.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Prometheus endpoint address.
+    #[arg(long)]
+    pub metrics: Option<SocketAddr>,
+    /// Stop after this many seconds (default: until SIGINT/SIGTERM).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Logs as JSON lines.
+    #[arg(long)]
+    pub log_json: bool,
+}
+
+fn parse_locator(s: &str) -> anyhow::Result<(bool, SocketAddr)> {
+    let (proto, addr) = s
+        .split_once('/')
+        .with_context(|| format!("{s:?}: expected udp/HOST:PORT or tcp/HOST:PORT"))?;
+    let udp = match proto {
+        "udp" => true,
+        "tcp" => false,
+        _ => bail!("{s:?}: protocol must be udp or tcp, got {proto:?}"),
+    };
+    let a = addr
+        .parse::<SocketAddr>()
+        .with_context(|| format!("{s:?}: {addr:?} is not an IP:port address"))?;
+    Ok((udp, a))
+}
+
+/// The link the flags describe.
+pub fn link_from_flags(f: &NetemFlags) -> anyhow::Result<LinkConfig> {
+    let cfg = if let Some(path) = &f.link {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read link file {}", path.display()))?;
+        toml::from_str::<LinkConfig>(&text)
+            .map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e.message()))?
+    } else if !f.set.is_empty() {
+        let doc = f.set.join("\n");
+        toml::from_str::<LinkConfig>(&doc).map_err(|e| anyhow::anyhow!("--set: {}", e.message()))?
+    } else {
+        let name = f.profile.as_deref().unwrap_or("internet");
+        LinkConfig::profile(name)?
+    };
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+/// `teleop netem`.
+pub fn run(f: NetemFlags) -> anyhow::Result<()> {
+    teleop_shell::logging::init(f.log_json);
+    if f.listen.len() != f.forward.len() {
+        bail!(
+            "{} --listen but {} --forward: each --listen needs its --forward",
+            f.listen.len(),
+            f.forward.len()
+        );
+    }
+    let mut udp = Vec::new();
+    let mut tcp = Vec::new();
+    for (l, w) in f.listen.iter().zip(&f.forward) {
+        let (lu, la) = parse_locator(l)?;
+        let (wu, wa) = parse_locator(w)?;
+        if lu != wu {
+            bail!("--listen {l} and --forward {w} use different protocols");
+        }
+        if lu { udp.push((la, wa)) } else { tcp.push((la, wa)) }
+    }
+    let link = link_from_flags(&f)?;
+    let relay = Relay::start(RelayConfig {
+        udp,
+        tcp,
+        link: link.clone(),
+        seed: f.seed,
+    })
+    .context("cannot start the relay")?;
+    tracing::info!(
+        delay_ms = link.delay.mean_ms,
+        jitter_ms = link.delay.jitter_ms,
+        "netem relay running"
+    );
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()?;
+    rt.block_on(async {
+        let registry = std::sync::Arc::new(relay.metrics.registry.clone());
+        if let Some(a) = f.metrics {
+            let l = teleop_shell::metrics::bind(a).await?;
+            tokio::spawn(teleop_shell::metrics::serve(l, registry));
+        }
+        use tokio::signal::unix::{SignalKind, signal};
+        let mut int = signal(SignalKind::interrupt())?;
+        let mut term = signal(SignalKind::terminate())?;
+        let end = async {
+            match f.duration {
+                Some(d) => tokio::time::sleep(Duration::from_secs_f64(d)).await,
+                None => std::future::pending().await,
+            }
+        };
+        tokio::pin!(end);
+        let mut tick = tokio::time::interval(Duration::from_millis(500));
+        loop {
+            tokio::select! {
+                _ = &mut end => break,
+                _ = int.recv() => break,
+                _ = term.recv() => break,
+                _ = tick.tick() => relay.refresh_metrics(),
+            }
+        }
+        anyhow::Ok(())
+    })?;
+    let (reports, err) = relay.stop();
+    for r in &reports {
+        let s = &r.stats;
+        println!(
+            "{}",
+            serde_json::json!({
+                "direction": r.name,
+                "sent": s.sent,
+                "delivered": s.delivered,
+                "lost": s.lost.total(),
+                "duplicated": s.duplicated,
+                "reordered": s.reordered,
+                "corrupted": s.corrupted,
+                "loss_rate": s.loss_rate(),
+            })
+        );
+    }
+    println!(
+        "{}",
+        serde_json::json!({
+            "delivery_error_us": { "p50": err[0], "p99": err[1], "p999": err[2], "max": err[3] }
+        })
+    );
+    Ok(())
+}
