@@ -63,9 +63,13 @@ struct Ports {
 
 fn free_port(udp: bool) -> anyhow::Result<u16> {
     Ok(if udp {
-        std::net::UdpSocket::bind("127.0.0.1:0")?.local_addr()?.port()
+        std::net::UdpSocket::bind("127.0.0.1:0")?
+            .local_addr()?
+            .port()
     } else {
-        std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port()
+        std::net::TcpListener::bind("127.0.0.1:0")?
+            .local_addr()?
+            .port()
     })
 }
 
@@ -168,7 +172,8 @@ fn scrape(port: u16) -> Option<Vec<(String, f64)>> {
     let addr: SocketAddr = ([127, 0, 0, 1], port).into();
     let mut s = TcpStream::connect_timeout(&addr, Duration::from_millis(200)).ok()?;
     s.set_read_timeout(Some(Duration::from_millis(500))).ok()?;
-    s.write_all(b"GET /metrics HTTP/1.1\r\nHost: localhost\r\n\r\n").ok()?;
+    s.write_all(b"GET /metrics HTTP/1.1\r\nHost: localhost\r\n\r\n")
+        .ok()?;
     let mut text = String::new();
     s.read_to_string(&mut text).ok()?;
     let body = text.split_once("\r\n\r\n")?.1;
@@ -204,11 +209,19 @@ fn link_name(code: f64) -> &'static str {
 }
 
 fn site_toml(role: &str, f: &DemoFlags, p: &Ports, out: &Path) -> String {
-    let scale = if f.scheme == "kfb" || f.scheme == "peb" { 0.25 } else { 0.25 };
+    let scale = if f.scheme == "kfb" || f.scheme == "peb" {
+        0.25
+    } else {
+        0.25
+    };
     let common = format!(
         "[site]\ncell = {cell:?}\nmetrics = \"127.0.0.1:{metrics}\"\nseries = {series:?}\nwatchdog_ms = 30\ndegraded_ms = 10\n\n[loop]\nrate_hz = 1000\n\n[scheme]\nkind = {scheme:?}\n\n[supervisor]\nforce_scale = {scale}\n\n[channel]\nkind = {channel:?}\n\n",
         cell = f.cell,
-        metrics = if role == "slave" { p.slave_metrics } else { p.master_metrics },
+        metrics = if role == "slave" {
+            p.slave_metrics
+        } else {
+            p.master_metrics
+        },
         series = out.join(format!("{role}-series.csv")).display().to_string(),
         scheme = f.scheme,
         channel = f.channel,
@@ -220,7 +233,7 @@ fn site_toml(role: &str, f: &DemoFlags, p: &Ports, out: &Path) -> String {
         )
     } else {
         format!(
-            "# Written by `teleop demo`: the operator site as the demo ran it. Both links go\n# through `teleop netem`: TCP (delay only) for Zenoh's session, UDP (delay and loss)\n# for the real-time data.\n{common}[zenoh]\nmode = \"peer\"\nconnect = [\"tcp/127.0.0.1:{}\", \"udp/127.0.0.1:{}?prio=1-1;rel=0\"]\nconnect_timeout_ms = 10000\n\n[operator]\npreset = \"press-and-glide\"\ndepth_cm = 2.0\n",
+            "# Written by `teleop demo`: the operator site as the demo ran it. Both links go\n# through `teleop netem`: TCP (delay only) for Zenoh's session, UDP (delay and loss)\n# for the real-time data.\n{common}[zenoh]\nmode = \"peer\"\nconnect = [\"tcp/127.0.0.1:{}\", \"udp/127.0.0.1:{}?prio=1-1;rel=0#exit_on_failure=false;retry_period_init_ms=200;retry_period_max_ms=1000\"]\nconnect_timeout_ms = 10000\n\n[operator]\npreset = \"press-and-glide\"\ndepth_cm = 2.0\n",
             p.relay_tcp, p.relay_udp
         )
     }
@@ -240,7 +253,10 @@ fn wait_for_metrics(port: u16, child: &mut Child, name: &str, out: &Path) -> any
         }
         std::thread::sleep(Duration::from_millis(100));
     }
-    bail!("teleop {name} did not come up within 15 s:\n{}", tail(&out.join(format!("{name}.log"))))
+    bail!(
+        "teleop {name} did not come up within 15 s:\n{}",
+        tail(&out.join(format!("{name}.log")))
+    )
 }
 
 fn tail(p: &Path) -> String {
@@ -253,13 +269,24 @@ fn tail(p: &Path) -> String {
 pub fn run(f: DemoFlags) -> anyhow::Result<()> {
     let valid_schemes = ["kfb", "peb", "wave", "wave_matrix", "tdpa"];
     if !valid_schemes.contains(&f.scheme.as_str()) {
-        bail!("--scheme {:?}: must be one of {}", f.scheme, valid_schemes.join(", "));
+        bail!(
+            "--scheme {:?}: must be one of {}",
+            f.scheme,
+            valid_schemes.join(", ")
+        );
     }
     if !["plain", "csm", "wave-integral"].contains(&f.channel.as_str()) {
-        bail!("--channel {:?}: must be plain, csm or wave-integral", f.channel);
+        bail!(
+            "--channel {:?}: must be plain, csm or wave-integral",
+            f.channel
+        );
     }
     if !f.scheme.starts_with("wave") && f.channel != "plain" {
-        bail!("--channel {} carries waves; --scheme {} sends none (use --channel plain)", f.channel, f.scheme);
+        bail!(
+            "--channel {} carries waves; --scheme {} sends none (use --channel plain)",
+            f.channel,
+            f.scheme
+        );
     }
     if !(f.duration.is_finite() && (1.0..=3600.0).contains(&f.duration)) {
         bail!("--duration must be in [1, 3600] s, got {}", f.duration);
@@ -277,7 +304,8 @@ pub fn run(f: DemoFlags) -> anyhow::Result<()> {
         log_json: false,
     };
     let link = crate::netem::link_from_flags(&netem_flags)?;
-    std::fs::create_dir_all(&f.out).with_context(|| format!("cannot create {}", f.out.display()))?;
+    std::fs::create_dir_all(&f.out)
+        .with_context(|| format!("cannot create {}", f.out.display()))?;
     let out = f.out.canonicalize()?;
     let p = Ports::choose(f.base_port)?;
     let slave_cfg = out.join("slave.toml");
@@ -298,12 +326,20 @@ pub fn run(f: DemoFlags) -> anyhow::Result<()> {
         f.channel,
         link.delay.mean_ms,
         link.delay.jitter_ms,
-        if f.set.is_empty() { format!("profile {}", f.profile) } else { "custom link".into() },
+        if f.set.is_empty() {
+            format!("profile {}", f.profile)
+        } else {
+            "custom link".into()
+        },
         f.duration,
         out.display()
     );
     let s = |v: &str| v.to_string();
-    let mut slave = spawn(&out, "slave", &[s("slave"), s("--config"), slave_cfg.display().to_string()])?;
+    let mut slave = spawn(
+        &out,
+        "slave",
+        &[s("slave"), s("--config"), slave_cfg.display().to_string()],
+    )?;
     wait_for_metrics(p.slave_metrics, &mut slave, "slave", &out)?;
     kids.0.push((s("slave"), slave));
     let mut netem_args = vec![
@@ -381,7 +417,9 @@ pub fn run(f: DemoFlags) -> anyhow::Result<()> {
             last_print = Instant::now();
             let (m, sl) = (scrape(p.master_metrics), scrape(p.slave_metrics));
             if let (Some(m), Some(sl)) = (&m, &sl) {
-                let up = |x: &[(String, f64)]| matches!(metric(x, "teleop_link_state", None) as i64, 1 | 2);
+                let up = |x: &[(String, f64)]| {
+                    matches!(metric(x, "teleop_link_state", None) as i64, 1 | 2)
+                };
                 if engaged_at.is_none() && up(m) && up(sl) {
                     engaged_at = Some(Instant::now());
                 }
@@ -389,7 +427,11 @@ pub fn run(f: DemoFlags) -> anyhow::Result<()> {
                     let loss = |x: &[(String, f64)]| {
                         let lost = metric(x, "teleop_packets_lost_total", None);
                         let acc = metric(x, "teleop_packets_accepted_total", None);
-                        if lost + acc > 0.0 { 100.0 * lost / (lost + acc) } else { 0.0 }
+                        if lost + acc > 0.0 {
+                            100.0 * lost / (lost + acc)
+                        } else {
+                            0.0
+                        }
                     };
                     println!(
                         "t {:5.1} s | link {}/{} | rtt {:6.1} ms | loss m→s {:4.1} % s→m {:4.1} % | buffer {:4.2} | err {:5.2} cm | force {:5.2} N | port energy m {:7.3} J s {:7.3} J | slave {}",
@@ -483,10 +525,16 @@ pub struct DemoSummary {
 }
 
 fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<()> {
-    let m = series::read(&out.join("master-series.csv")).context("cannot read the master's series")?;
-    let s = series::read(&out.join("slave-series.csv")).context("cannot read the slave's series")?;
+    let m =
+        series::read(&out.join("master-series.csv")).context("cannot read the master's series")?;
+    let s =
+        series::read(&out.join("slave-series.csv")).context("cannot read the slave's series")?;
     if m.is_empty() || s.is_empty() {
-        bail!("a site wrote no series (master {} rows, slave {} rows)", m.len(), s.len());
+        bail!(
+            "a site wrote no series (master {} rows, slave {} rows)",
+            m.len(),
+            s.len()
+        );
     }
     // S(t) = energy into the channel at the master port up to t minus energy out
     // at the slave port up to t, on the host's shared monotonic clock, at every
@@ -495,10 +543,13 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<()> {
     let mut rows = Vec::new();
     let mut anchors: Option<([f64; 6], [f64; 6])> = None;
     let t_first = s.iter().find(|r| r.following).map_or(s[0].t_ns, |r| r.t_ns);
-    let (mut fk_sq, mut fk_n, mut ctrl_sq, mut following_ticks, mut contact_ticks) = (0.0, 0u64, 0.0, 0u64, 0u64);
+    let (mut fk_sq, mut fk_n, mut ctrl_sq, mut following_ticks, mut contact_ticks) =
+        (0.0, 0u64, 0.0, 0u64, 0u64);
     let mut max_force = 0.0f64;
     for (k, sr) in s.iter().enumerate() {
-        let Some(mr) = at_or_before(&m, sr.t_ns) else { continue };
+        let Some(mr) = at_or_before(&m, sr.t_ns) else {
+            continue;
+        };
         let e = mr.port_energy_j - sr.port_energy_j;
         min_e = min_e.min(e);
         let both = sr.following && mr.following;
@@ -508,7 +559,9 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<()> {
         if !both {
             anchors = None;
         }
-        let mapped = anchors.map_or(sr.pose, |(am, as_)| core::array::from_fn(|i| as_[i] + (mr.pose[i] - am[i])));
+        let mapped = anchors.map_or(sr.pose, |(am, as_)| {
+            core::array::from_fn(|i| as_[i] + (mr.pose[i] - am[i]))
+        });
         let err_fk: [f64; 6] = core::array::from_fn(|i| mapped[i] - sr.pose[i]);
         if both {
             following_ticks += 1;
@@ -518,7 +571,8 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<()> {
         }
         if sr.contact {
             contact_ticks += 1;
-            max_force = max_force.max((sr.f_env[0].powi(2) + sr.f_env[1].powi(2) + sr.f_env[2].powi(2)).sqrt());
+            max_force = max_force
+                .max((sr.f_env[0].powi(2) + sr.f_env[1].powi(2) + sr.f_env[2].powi(2)).sqrt());
         }
         if k % 10 == 0 {
             rows.push(Row {
@@ -535,17 +589,38 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<()> {
             });
         }
     }
-    let mut rtt: Vec<f64> = m.iter().filter(|r| r.rtt_us > 0).map(|r| r.rtt_us as f64 / 1000.0).collect();
+    let mut rtt: Vec<f64> = m
+        .iter()
+        .filter(|r| r.rtt_us > 0)
+        .map(|r| r.rtt_us as f64 / 1000.0)
+        .collect();
     let loss = |rows: &[SeriesRow]| {
         let l = rows.last().map_or((0, 0), |r| (r.lost, r.accepted));
-        if l.0 + l.1 > 0 { l.0 as f64 / (l.0 + l.1) as f64 } else { 0.0 }
+        if l.0 + l.1 > 0 {
+            l.0 as f64 / (l.0 + l.1) as f64
+        } else {
+            0.0
+        }
     };
-    let mut period: Vec<f64> = s.iter().chain(m.iter()).filter(|r| r.period_ns > 0).map(|r| r.period_ns as f64 / 1000.0).collect();
-    let mut compute: Vec<f64> = s.iter().chain(m.iter()).map(|r| r.compute_ns as f64 / 1000.0).collect();
+    let mut period: Vec<f64> = s
+        .iter()
+        .chain(m.iter())
+        .filter(|r| r.period_ns > 0)
+        .map(|r| r.period_ns as f64 / 1000.0)
+        .collect();
+    let mut compute: Vec<f64> = s
+        .iter()
+        .chain(m.iter())
+        .map(|r| r.compute_ns as f64 / 1000.0)
+        .collect();
     let sum = DemoSummary {
         scheme: f.scheme.clone(),
         channel: f.channel.clone(),
-        link: if f.set.is_empty() { f.profile.clone() } else { f.set.join(" ") },
+        link: if f.set.is_empty() {
+            f.profile.clone()
+        } else {
+            f.set.join(" ")
+        },
         following_s: following_ticks as f64 * 1e-3,
         min_channel_energy_j: min_e,
         passive: min_e >= -1e-9,
@@ -555,8 +630,16 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<()> {
         loss_s2m: loss(&m),
         max_contact_force_n: max_force,
         contact_s: contact_ticks as f64 * 1e-3,
-        rmse_fk_cm: if fk_n > 0 { (fk_sq / fk_n as f64).sqrt() } else { f64::NAN },
-        rmse_ctrl_cm: if fk_n > 0 { (ctrl_sq / fk_n as f64).sqrt() } else { f64::NAN },
+        rmse_fk_cm: if fk_n > 0 {
+            (fk_sq / fk_n as f64).sqrt()
+        } else {
+            f64::NAN
+        },
+        rmse_ctrl_cm: if fk_n > 0 {
+            (ctrl_sq / fk_n as f64).sqrt()
+        } else {
+            f64::NAN
+        },
         loop_period_us_p50: quantile(&mut period, 0.5),
         loop_period_us_p99: quantile(&mut period, 0.99),
         loop_period_us_p999: quantile(&mut period, 0.999),
@@ -566,23 +649,68 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<()> {
     };
     teleop_lab::output::csv::write_file(&out.join("series.csv"), &rows)?;
     teleop_lab::output::plot::write_all(out, "teleop demo", &rows, 0.25)?;
-    std::fs::write(out.join("summary.json"), serde_json::to_string_pretty(&sum)? + "\n")?;
+    std::fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(&sum)? + "\n",
+    )?;
     let mut t = String::new();
     use std::fmt::Write as _;
     let _ = writeln!(t, "| figure | value |\n|---|---|");
-    let _ = writeln!(t, "| scheme / channel / link | {} / {} / {} |", sum.scheme, sum.channel, sum.link);
+    let _ = writeln!(
+        t,
+        "| scheme / channel / link | {} / {} / {} |",
+        sum.scheme, sum.channel, sum.link
+    );
     let _ = writeln!(t, "| time following | {:.1} s |", sum.following_s);
-    let _ = writeln!(t, "| min channel energy S(k) over {} slave ticks | {:.3e} J ({}) |", sum.slave_ticks, sum.min_channel_energy_j, if sum.passive { "passive" } else { "NOT passive" });
-    let _ = writeln!(t, "| RTT p50 / p99 | {:.1} / {:.1} ms |", sum.rtt_ms_p50, sum.rtt_ms_p99);
-    let _ = writeln!(t, "| loss m→s / s→m | {:.1} % / {:.1} % |", 100.0 * sum.loss_m2s, 100.0 * sum.loss_s2m);
-    let _ = writeln!(t, "| contact: time / max force | {:.1} s / {:.2} N |", sum.contact_s, sum.max_contact_force_n);
-    let _ = writeln!(t, "| RMSE position (FK) / controller | {:.2} / {:.2} cm |", sum.rmse_fk_cm, sum.rmse_ctrl_cm);
-    let _ = writeln!(t, "| loop period p50 / p99 / p99.9 | {:.1} / {:.1} / {:.1} µs |", sum.loop_period_us_p50, sum.loop_period_us_p99, sum.loop_period_us_p999);
-    let _ = writeln!(t, "| controller compute p99 | {:.2} µs |", sum.compute_us_p99);
+    let _ = writeln!(
+        t,
+        "| min channel energy S(k) over {} slave ticks | {:.3e} J ({}) |",
+        sum.slave_ticks,
+        sum.min_channel_energy_j,
+        if sum.passive {
+            "passive"
+        } else {
+            "NOT passive"
+        }
+    );
+    let _ = writeln!(
+        t,
+        "| RTT p50 / p99 | {:.1} / {:.1} ms |",
+        sum.rtt_ms_p50, sum.rtt_ms_p99
+    );
+    let _ = writeln!(
+        t,
+        "| loss m→s / s→m | {:.1} % / {:.1} % |",
+        100.0 * sum.loss_m2s,
+        100.0 * sum.loss_s2m
+    );
+    let _ = writeln!(
+        t,
+        "| contact: time / max force | {:.1} s / {:.2} N |",
+        sum.contact_s, sum.max_contact_force_n
+    );
+    let _ = writeln!(
+        t,
+        "| RMSE position (FK) / controller | {:.2} / {:.2} cm |",
+        sum.rmse_fk_cm, sum.rmse_ctrl_cm
+    );
+    let _ = writeln!(
+        t,
+        "| loop period p50 / p99 / p99.9 | {:.1} / {:.1} / {:.1} µs |",
+        sum.loop_period_us_p50, sum.loop_period_us_p99, sum.loop_period_us_p999
+    );
+    let _ = writeln!(
+        t,
+        "| controller compute p99 | {:.2} µs |",
+        sum.compute_us_p99
+    );
     for line in netem_log.lines().filter(|l| l.starts_with('{')) {
         let _ = writeln!(t, "| relay | `{line}` |");
     }
     std::fs::write(out.join("summary.md"), &t)?;
-    println!("\n{t}\nwritten to {}: summary.md, summary.json, series.csv, positions.svg, errors.svg, forces.svg, energy.svg, the sites' configs, series and logs", out.display());
+    println!(
+        "\n{t}\nwritten to {}: summary.md, summary.json, series.csv, positions.svg, errors.svg, forces.svg, energy.svg, the sites' configs, series and logs",
+        out.display()
+    );
     Ok(())
 }

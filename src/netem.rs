@@ -92,7 +92,11 @@ pub fn run(f: NetemFlags) -> anyhow::Result<()> {
         if lu != wu {
             bail!("--listen {l} and --forward {w} use different protocols");
         }
-        if lu { udp.push((la, wa)) } else { tcp.push((la, wa)) }
+        if lu {
+            udp.push((la, wa))
+        } else {
+            tcp.push((la, wa))
+        }
     }
     let link = link_from_flags(&f)?;
     let relay = Relay::start(RelayConfig {

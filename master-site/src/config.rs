@@ -187,8 +187,14 @@ impl MasterConfig {
         let rate = self.loop_cfg.rate_hz;
         let mut sup = self.supervisor.clone();
         sup.stale_timeout_s = sup.stale_timeout_s.min(self.site.watchdog_ms * 1e-3);
-        let (master, _slave) = scheme::build(&self.scheme, rate, &sup, Pantograph::default(), Crs::default())
-            .map_err(|e| fail("scheme", e.to_string()))?;
+        let (master, _slave) = scheme::build(
+            &self.scheme,
+            rate,
+            &sup,
+            Pantograph::default(),
+            Crs::default(),
+        )
+        .map_err(|e| fail("scheme", e.to_string()))?;
         let driver = SimMaster::new(
             self.device.params.clone(),
             self.operator.script(),

@@ -91,8 +91,11 @@ impl SimMaster {
 impl MasterDriver for SimMaster {
     fn read(&mut self) -> MasterReading {
         let st = self.script_t();
-        let button = self.operator.button(st) || self.t < self.repress_until || self.script_t0.is_none();
-        let estop = self.estop_at_s.is_some_and(|at| st >= at && self.script_t0.is_some());
+        let button =
+            self.operator.button(st) || self.t < self.repress_until || self.script_t0.is_none();
+        let estop = self
+            .estop_at_s
+            .is_some_and(|at| st >= at && self.script_t0.is_some());
         MasterReading {
             q: self.device.encoders(),
             button,

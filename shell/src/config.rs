@@ -188,7 +188,10 @@ mod tests {
     fn invalid_value_points_at_its_line() {
         let src = "[site]\ncell = \"a\"\nrate = 1.0\n";
         let e = invalid(Path::new("x.toml"), src, "site.rate", "too slow".into());
-        assert_eq!(e.to_string(), "x.toml:3: key `site.rate`: invalid value: too slow");
+        assert_eq!(
+            e.to_string(),
+            "x.toml:3: key `site.rate`: invalid value: too slow"
+        );
         let e = invalid(Path::new("x.toml"), src, "loop.rate_hz", "m".into());
         assert!(e.to_string().starts_with("x.toml:0:"));
     }

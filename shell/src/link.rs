@@ -142,5 +142,4 @@ mod tests {
         assert_eq!(l.update(40_600), LinkState::Lost, "liveliness gone");
         assert_eq!(l.losses, 2);
     }
-
 }

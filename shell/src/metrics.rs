@@ -7,8 +7,8 @@
 
 use crate::snapshot::{Role, Snapshot};
 use prometheus::{
-    Encoder, Gauge, GaugeVec, Histogram, HistogramOpts, IntCounter, IntCounterVec, IntGauge,
-    Opts, Registry, TextEncoder,
+    Encoder, Gauge, GaugeVec, Histogram, HistogramOpts, IntCounter, IntCounterVec, IntGauge, Opts,
+    Registry, TextEncoder,
 };
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -205,10 +205,7 @@ impl SiteMetrics {
             hello_refused: reg(
                 r,
                 IntCounterVec::new(
-                    Opts::new(
-                        "teleop_hello_refused_total",
-                        "Hellos refused, by reason",
-                    ),
+                    Opts::new("teleop_hello_refused_total", "Hellos refused, by reason"),
                     &["reason"],
                 )
                 .unwrap(),

@@ -25,8 +25,13 @@
 //! configuration listens on TCP and UDP, and an endpoint's metadata
 //! (`udp/host:port?prio=1-1;rel=0`) tells Zenoh which priorities and which
 //! reliability it carries, so the real-time best-effort data ride UDP while
-//! Zenoh's own session and declaration traffic ride TCP (DESIGN notes in
-//! `docs/links.md`).
+//! Zenoh's own session and declaration traffic ride TCP (docs/links.md).
+//!
+//! Connecting: `zenoh.connect` endpoints are tried in order and the session opens
+//! only when each has connected within `connect_timeout_ms` — so a peer that is
+//! not there fails fast with an error. An endpoint carrying Zenoh's
+//! `#exit_on_failure=false` (the UDP link over a lossy path) is connected in the
+//! background instead, retried until its handshake gets through.
 
 use crate::ShellError;
 use serde::Deserialize;
@@ -53,6 +58,9 @@ pub struct ZenohSection {
     pub connect_timeout_ms: u64,
     /// Links per transport (multilink) [4].
     pub max_links: u32,
+    /// Timeout of one link's handshake (ms): a handshake over a lossy UDP path that
+    /// lost a message is retried after this [2000].
+    pub open_timeout_ms: u64,
     /// A Zenoh JSON5 configuration file loaded first; the keys above override it.
     pub config_file: Option<String>,
     /// Zenoh JSON5 configuration inline, used instead of `config_file`.
@@ -70,6 +78,7 @@ impl Default for ZenohSection {
             lease_ms: 1000,
             connect_timeout_ms: 5000,
             max_links: 4,
+            open_timeout_ms: 2000,
             config_file: None,
             json5: None,
         }
@@ -82,15 +91,23 @@ impl ZenohSection {
         if !matches!(self.mode.as_str(), "peer" | "client") {
             return Err((
                 "zenoh.mode".into(),
-                format!("zenoh.mode must be \"peer\" or \"client\", got {:?}", self.mode),
+                format!(
+                    "zenoh.mode must be \"peer\" or \"client\", got {:?}",
+                    self.mode
+                ),
             ));
         }
-        for (key, list) in [("zenoh.listen", &self.listen), ("zenoh.connect", &self.connect)] {
+        for (key, list) in [
+            ("zenoh.listen", &self.listen),
+            ("zenoh.connect", &self.connect),
+        ] {
             for e in list {
                 if e.parse::<zenoh::config::EndPoint>().is_err() {
                     return Err((
                         key.into(),
-                        format!("{key}: {e:?} is not a Zenoh endpoint (like \"tcp/127.0.0.1:7447\")"),
+                        format!(
+                            "{key}: {e:?} is not a Zenoh endpoint (like \"tcp/127.0.0.1:7447\")"
+                        ),
                     ));
                 }
             }
@@ -104,7 +121,10 @@ impl ZenohSection {
         if !(100..=60_000).contains(&self.lease_ms) {
             return Err((
                 "zenoh.lease_ms".into(),
-                format!("zenoh.lease_ms must be in [100, 60000], got {}", self.lease_ms),
+                format!(
+                    "zenoh.lease_ms must be in [100, 60000], got {}",
+                    self.lease_ms
+                ),
             ));
         }
         if !(1..=16).contains(&self.max_links) {
@@ -120,7 +140,9 @@ impl ZenohSection {
     pub fn to_config(&self) -> Result<zenoh::Config, ShellError> {
         let z = |what: &str, e: zenoh::Error| ShellError::Zenoh(format!("{what}: {e}"));
         let mut c = match &self.config_file {
-            Some(f) => zenoh::Config::from_file(f).map_err(|e| z(&format!("config file {f}"), e))?,
+            Some(f) => {
+                zenoh::Config::from_file(f).map_err(|e| z(&format!("config file {f}"), e))?
+            }
             None => zenoh::Config::default(),
         };
         if let Some(j) = &self.json5 {
@@ -137,18 +159,44 @@ impl ZenohSection {
         set(&mut c, "mode", json(&self.mode))?;
         set(&mut c, "listen/endpoints", json(&self.listen))?;
         set(&mut c, "connect/endpoints", json(&self.connect))?;
-        set(&mut c, "scouting/multicast/enabled", self.scouting.to_string())?;
+        set(
+            &mut c,
+            "scouting/multicast/enabled",
+            self.scouting.to_string(),
+        )?;
         set(&mut c, "scouting/gossip/enabled", self.scouting.to_string())?;
         set(&mut c, "transport/link/tx/lease", self.lease_ms.to_string())?;
-        set(&mut c, "transport/unicast/max_links", self.max_links.to_string())?;
-        set(&mut c, "transport/unicast/lowlatency", self.lowlatency.to_string())?;
+        set(
+            &mut c,
+            "transport/unicast/max_links",
+            self.max_links.to_string(),
+        )?;
+        set(
+            &mut c,
+            "transport/unicast/open_timeout",
+            self.open_timeout_ms.to_string(),
+        )?;
+        set(
+            &mut c,
+            "transport/unicast/accept_timeout",
+            self.open_timeout_ms.to_string(),
+        )?;
+        set(
+            &mut c,
+            "transport/unicast/lowlatency",
+            self.lowlatency.to_string(),
+        )?;
         set(
             &mut c,
             "transport/unicast/qos/enabled",
             (!self.lowlatency).to_string(),
         )?;
         if !self.connect.is_empty() {
-            set(&mut c, "connect/timeout_ms", self.connect_timeout_ms.to_string())?;
+            set(
+                &mut c,
+                "connect/timeout_ms",
+                self.connect_timeout_ms.to_string(),
+            )?;
             set(&mut c, "connect/exit_on_failure", "true".into())?;
         }
         Ok(c)

@@ -69,7 +69,10 @@ impl RelayMetrics {
     fn new() -> Self {
         let registry = Registry::new();
         let datagrams = IntGaugeVec::new(
-            Opts::new("teleop_netem_datagrams_total", "Datagrams through the relay by direction and outcome"),
+            Opts::new(
+                "teleop_netem_datagrams_total",
+                "Datagrams through the relay by direction and outcome",
+            ),
             &["direction", "outcome"],
         )
         .unwrap();
@@ -78,11 +81,16 @@ impl RelayMetrics {
                 "teleop_netem_delivery_error_seconds",
                 "Actual minus scheduled delivery time of each datagram",
             )
-            .buckets(vec![1e-6, 5e-6, 1e-5, 2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3, 5e-3]),
+            .buckets(vec![
+                1e-6, 5e-6, 1e-5, 2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3, 5e-3,
+            ]),
         )
         .unwrap();
         let tcp_bytes = IntGaugeVec::new(
-            Opts::new("teleop_netem_tcp_bytes_total", "Bytes spliced through the TCP relay by direction"),
+            Opts::new(
+                "teleop_netem_tcp_bytes_total",
+                "Bytes spliced through the TCP relay by direction",
+            ),
             &["direction"],
         )
         .unwrap();
@@ -142,7 +150,8 @@ impl Relay {
         let mut link = cfg.link.clone();
         link.max_datagram = link.max_datagram.max(65_507);
         // Check the model once, so a bad config fails here and not per client.
-        LinkEmulator::new(link.clone(), cfg.seed).map_err(|e| std::io::Error::other(e.to_string()))?;
+        LinkEmulator::new(link.clone(), cfg.seed)
+            .map_err(|e| std::io::Error::other(e.to_string()))?;
         let ctx = Arc::new(Ctx {
             stop: Arc::new(AtomicBool::new(false)),
             threads: Default::default(),
@@ -155,21 +164,27 @@ impl Relay {
         });
         let mut n = 0u64;
         for (listen, forward) in &cfg.udp {
-            let sock = UdpSocket::bind(listen).map_err(|e| named(e, &format!("cannot bind UDP {listen}")))?;
+            let sock = UdpSocket::bind(listen)
+                .map_err(|e| named(e, &format!("cannot bind UDP {listen}")))?;
             sock.set_read_timeout(Some(Duration::from_millis(100)))?;
             let c = ctx.clone();
             let (l, f) = (*listen, *forward);
             n += 1;
             let base = n;
-            ctx.spawn(format!("netem-udp-{l}"), move || udp_listener(c, sock, l, f, base));
+            ctx.spawn(format!("netem-udp-{l}"), move || {
+                udp_listener(c, sock, l, f, base)
+            });
         }
         for (listen, forward) in &cfg.tcp {
-            let lst = TcpListener::bind(listen).map_err(|e| named(e, &format!("cannot bind TCP {listen}")))?;
+            let lst = TcpListener::bind(listen)
+                .map_err(|e| named(e, &format!("cannot bind TCP {listen}")))?;
             lst.set_nonblocking(true)?;
             let c = ctx.clone();
             let f = *forward;
             let delay = Duration::from_secs_f64(cfg.link.delay.mean_ms.max(0.0) * 1e-3);
-            ctx.spawn(format!("netem-tcp-{listen}"), move || tcp_listener(c, lst, f, delay));
+            ctx.spawn(format!("netem-tcp-{listen}"), move || {
+                tcp_listener(c, lst, f, delay)
+            });
         }
         Ok(Relay {
             stop: ctx.stop.clone(),
@@ -312,7 +327,13 @@ fn deliver(ctx: Arc<Ctx>, d: Arc<Direction>, send: impl Fn(&[u8])) {
     }
 }
 
-fn udp_listener(ctx: Arc<Ctx>, down: UdpSocket, listen: SocketAddr, forward: SocketAddr, base: u64) {
+fn udp_listener(
+    ctx: Arc<Ctx>,
+    down: UdpSocket,
+    listen: SocketAddr,
+    forward: SocketAddr,
+    base: u64,
+) {
     let down = Arc::new(down);
     let mut clients: HashMap<SocketAddr, (Arc<Direction>, Arc<UdpSocket>)> = HashMap::new();
     let mut buf = vec![0u8; 65_536];
@@ -337,7 +358,11 @@ fn udp_listener(ctx: Arc<Ctx>, down: UdpSocket, listen: SocketAddr, forward: Soc
             count += 1;
             let seed = ctx.seed ^ (base << 32) ^ (count << 1);
             let fwd = new_direction(&ctx, format!("udp {listen} {from} ->"), seed);
-            let back = new_direction(&ctx, format!("udp {listen} {from} <-"), seed ^ 0x9E37_79B9_7F4A_7C15);
+            let back = new_direction(
+                &ctx,
+                format!("udp {listen} {from} <-"),
+                seed ^ 0x9E37_79B9_7F4A_7C15,
+            );
             tracing::info!("netem: new UDP client {from} on {listen}, upstream {forward}");
             // client → forward delivery
             {
@@ -402,7 +427,14 @@ fn tcp_listener(ctx: Arc<Ctx>, lst: TcpListener, forward: SocketAddr, delay: Dur
 }
 
 /// One TCP direction: a reader stamps chunks, a writer sends each `delay` later.
-fn splice(ctx: &Arc<Ctx>, name: String, mut r: TcpStream, mut w: TcpStream, delay: Duration, k: u64) {
+fn splice(
+    ctx: &Arc<Ctx>,
+    name: String,
+    mut r: TcpStream,
+    mut w: TcpStream,
+    delay: Duration,
+    k: u64,
+) {
     let q: Arc<(Mutex<VecDeque<(Instant, Vec<u8>)>>, Condvar)> = Default::default();
     let done = Arc::new(AtomicBool::new(false));
     let _ = r.set_read_timeout(Some(Duration::from_millis(100)));
@@ -419,7 +451,11 @@ fn splice(ctx: &Arc<Ctx>, name: String, mut r: TcpStream, mut w: TcpStream, dela
                         }
                         q.1.notify_one();
                     }
-                    Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {}
+                    Err(e)
+                        if matches!(
+                            e.kind(),
+                            std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                        ) => {}
                     Err(_) => break,
                 }
             }
@@ -501,7 +537,9 @@ mod tests {
             seed: 3,
         })
         .unwrap();
-        probe.set_read_timeout(Some(Duration::from_millis(300))).unwrap();
+        probe
+            .set_read_timeout(Some(Duration::from_millis(300)))
+            .unwrap();
         let mut rtts = Vec::new();
         for i in 0..100u32 {
             let t = Instant::now();
@@ -515,12 +553,19 @@ mod tests {
         }
         let (reports, err) = relay.stop();
         // Two 20 ms legs: no echo comes back sooner than 40 ms.
-        assert!(rtts.iter().all(|r| *r >= Duration::from_millis(40)), "{rtts:?}");
+        assert!(
+            rtts.iter().all(|r| *r >= Duration::from_millis(40)),
+            "{rtts:?}"
+        );
         // 20 % each way: about 64 % come back.
         assert!((45..=80).contains(&rtts.len()), "{} came back", rtts.len());
         let sent: u64 = reports.iter().map(|r| r.stats.sent).sum();
         let lost: u64 = reports.iter().map(|r| r.stats.lost.total()).sum();
         assert!(sent >= 100 && lost > 0, "sent {sent} lost {lost}");
-        assert!(err[1].is_finite() && err[1] < 5_000.0, "p99 delivery error {} µs", err[1]);
+        assert!(
+            err[1].is_finite() && err[1] < 5_000.0,
+            "p99 delivery error {} µs",
+            err[1]
+        );
     }
 }

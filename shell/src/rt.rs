@@ -170,7 +170,8 @@ pub fn apply_realtime(cfg: &LoopConfig) -> Vec<String> {
             sched_priority: cfg.fifo_priority,
         };
         // SAFETY: valid param for the calling thread.
-        let r = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+        let r =
+            unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
         if r != 0 {
             warnings.push(format!(
                 "cannot use SCHED_FIFO priority {} ({}); the loop runs on the normal scheduler (grant CAP_SYS_NICE or an rtprio limit)",

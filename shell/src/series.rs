@@ -50,7 +50,11 @@ impl SeriesWriter {
             s.tracking_error[1],
             s.tracking_error[2],
             s.rtt_us,
-            if s.since_packet_us == u64::MAX { -1 } else { s.since_packet_us as i64 },
+            if s.since_packet_us == u64::MAX {
+                -1
+            } else {
+                s.since_packet_us as i64
+            },
             s.rx.accepted,
             s.lost,
             s.buffer_fill,

@@ -70,7 +70,11 @@ pub fn payloads(s: &SchemeConfig) -> (PlainPayload, PlainPayload) {
 }
 
 /// Checks the channel against the scheme: CSM and wave integral carry waves.
-pub fn check_channel(scheme: &SchemeConfig, ch: &ChannelSection, rate_hz: f64) -> Result<(), (String, String)> {
+pub fn check_channel(
+    scheme: &SchemeConfig,
+    ch: &ChannelSection,
+    rate_hz: f64,
+) -> Result<(), (String, String)> {
     let wave = matches!(scheme, SchemeConfig::Wave(_) | SchemeConfig::WaveMatrix(_));
     if ch.kind != ChannelKind::Plain && !wave {
         return Err((
@@ -166,17 +170,26 @@ mod tests {
         let ch = ChannelSection::default();
         let base = hello(&wave(), &sup, &ch, 1000.0);
         assert_eq!(base, hello(&wave(), &sup, &ch, 1000.0));
-        assert_ne!(base.params_hash, hello(&wave(), &sup, &ch, 2000.0).params_hash);
+        assert_ne!(
+            base.params_hash,
+            hello(&wave(), &sup, &ch, 2000.0).params_hash
+        );
         let csm = ChannelSection {
             kind: ChannelKind::Csm,
             ..ch
         };
-        assert_ne!(base.params_hash, hello(&wave(), &sup, &csm, 1000.0).params_hash);
+        assert_ne!(
+            base.params_hash,
+            hello(&wave(), &sup, &csm, 1000.0).params_hash
+        );
         let scaled = SupervisorConfig {
             force_scale: 0.5,
             ..sup.clone()
         };
-        assert_ne!(base.params_hash, hello(&wave(), &scaled, &ch, 1000.0).params_hash);
+        assert_ne!(
+            base.params_hash,
+            hello(&wave(), &scaled, &ch, 1000.0).params_hash
+        );
         let kfb = SchemeConfig::Kfb(Default::default());
         assert_ne!(base.scheme, hello(&kfb, &sup, &ch, 1000.0).scheme);
     }
@@ -188,7 +201,10 @@ mod tests {
             ..Default::default()
         };
         let kfb = SchemeConfig::Kfb(Default::default());
-        assert_eq!(check_channel(&kfb, &ch, 1000.0).unwrap_err().0, "channel.kind");
+        assert_eq!(
+            check_channel(&kfb, &ch, 1000.0).unwrap_err().0,
+            "channel.kind"
+        );
         assert!(check_channel(&wave(), &ch, 1000.0).is_ok());
     }
 }

@@ -31,14 +31,20 @@
 //! E-stop: a local e-stop (SIGUSR1, or the device's input) latches here and goes
 //! out in every data packet's flags and as EStop packets on `ctrl`; a received
 //! EStop of the current session latches here too. Only a local clear (SIGUSR2)
-//! unlatches, and it restarts the controller through start-up.
+//! unlatches, and it restarts the controller through start-up. After a clear the
+//! peer's (still latched) e-stop flag is ignored until the peer's samples show it
+//! cleared as well, so each site is cleared by its own action, in either order;
+//! while one site is still stopped the other cannot follow (a stopped master
+//! sends the clutch flag, a stopped slave holds).
 
 use crate::ShellError;
 use crate::clock::monotonic_ns;
 use crate::link::{LinkState, LinkSupervisor};
 use crate::metrics::SiteMetrics;
 use crate::net::{CellKeys, ZenohSection};
-use crate::queue::{Consumer, Datagram, DropCounter, Producer, RingBuffer, SharedProducer, push_or_drop};
+use crate::queue::{
+    Consumer, Datagram, DropCounter, Producer, RingBuffer, SharedProducer, push_or_drop,
+};
 use crate::rt::{Flow, LoopConfig, LoopTiming, TickTiming};
 use crate::series::SeriesWriter;
 use crate::snapshot::{Role, Snapshot, mode_name};
@@ -84,7 +90,11 @@ const SENT_RING: usize = 8192;
 
 impl Endpoints {
     /// Endpoints for `session`: `ours` for what we send, `theirs` for what we receive.
-    pub fn new(session: u64, ours: &EndpointConfig, theirs: &EndpointConfig) -> Result<Self, String> {
+    pub fn new(
+        session: u64,
+        ours: &EndpointConfig,
+        theirs: &EndpointConfig,
+    ) -> Result<Self, String> {
         let ours = EndpointConfig { session, ..*ours };
         let theirs = EndpointConfig { session, ..*theirs };
         Ok(Endpoints {
@@ -111,6 +121,10 @@ pub struct Shared {
     pub remote_estop: AtomicBool,
     /// Count of local clear requests.
     pub clears: AtomicU64,
+    /// After a local clear, the peer's e-stop flag is ignored until the peer's
+    /// samples show it cleared too (otherwise the two latches would re-latch each
+    /// other forever); a new press at the peer then latches again.
+    pub peer_estop_masked: AtomicBool,
     /// The loop's e-stop state (for the async side's EStop packets).
     pub estopped: AtomicBool,
     /// The loop's current session.
@@ -165,10 +179,13 @@ impl<C: SiteController> LoopState<C> {
             self.clears_seen = clears;
             sh.remote_estop.store(false, Ordering::Relaxed);
             sh.local_estop.store(false, Ordering::Relaxed);
+            sh.peer_estop_masked.store(true, Ordering::Relaxed);
             self.ctrl.restart(true);
         }
-        self.link.set_hello(sh.hello_ok.load(Ordering::Acquire) && self.ep.is_some());
-        self.link.set_peer_alive(sh.peer_alive.load(Ordering::Relaxed));
+        self.link
+            .set_hello(sh.hello_ok.load(Ordering::Acquire) && self.ep.is_some());
+        self.link
+            .set_peer_alive(sh.peer_alive.load(Ordering::Relaxed));
         let mut sample = None;
         let mut snap = Snapshot {
             tick: t.tick,
@@ -213,7 +230,9 @@ impl<C: SiteController> LoopState<C> {
                     snap.expansions = r.expansions;
                 }
                 if let Some(wi) = ep.rx.wave_integral() {
-                    snap.margin_j = (0..6).map(|d| wi.energy_received(d) - wi.energy_out(d)).sum();
+                    snap.margin_j = (0..6)
+                        .map(|d| wi.energy_received(d) - wi.energy_out(d))
+                        .sum();
                 }
             }
             None => while self.rx.pop().is_ok() {},
@@ -224,14 +243,26 @@ impl<C: SiteController> LoopState<C> {
             self.ctrl.restart(false);
         }
         self.was_lost = lost;
-        let gated = match state {
+        let mut gated = match state {
             LinkState::Engaged | LinkState::Degraded => sample,
             _ => None,
         };
+        if let Some(g) = gated.as_mut()
+            && sh.peer_estop_masked.load(Ordering::Relaxed)
+        {
+            if g.flags.estop {
+                // The peer is still stopped: stay in start-up until it clears too.
+                g.flags.estop = false;
+                self.ctrl.restart(false);
+            } else {
+                sh.peer_estop_masked.store(false, Ordering::Relaxed);
+            }
+        }
         if self.ctrl.local_estop() {
             sh.local_estop.store(true, Ordering::Relaxed);
         }
-        let estop = sh.local_estop.load(Ordering::Relaxed) || sh.remote_estop.load(Ordering::Relaxed);
+        let estop =
+            sh.local_estop.load(Ordering::Relaxed) || sh.remote_estop.load(Ordering::Relaxed);
         snap.link = state;
         let out = self.ctrl.tick(t.tick, gated.as_ref(), estop, &mut snap);
         if let Some(ep) = self.ep.as_deref_mut()
@@ -252,7 +283,8 @@ impl<C: SiteController> LoopState<C> {
                 self.pump.unpark();
             }
         }
-        sh.estopped.store(snap.mode == Mode::EStopped, Ordering::Relaxed);
+        sh.estopped
+            .store(snap.mode == Mode::EStopped, Ordering::Relaxed);
         snap.estop = snap.mode == Mode::EStopped;
         snap.rtt_us = self.rtt_us;
         snap.link_losses = self.link.losses;
@@ -265,7 +297,6 @@ impl<C: SiteController> LoopState<C> {
         push_or_drop(&mut self.snaps, snap, &sh.snap_drops);
         Flow::Continue
     }
-
 }
 
 /// `[site]`: what every site's configuration shares. Defaults in brackets.
@@ -313,7 +344,10 @@ impl SiteSection {
         if !crate::net::valid_cell(&self.cell) {
             return Err((
                 "site.cell".into(),
-                format!("site.cell must be 1–64 characters of A–Z a–z 0–9 _ -, got {:?}", self.cell),
+                format!(
+                    "site.cell must be 1–64 characters of A–Z a–z 0–9 _ -, got {:?}",
+                    self.cell
+                ),
             ));
         }
         if let Some(m) = &self.metrics
@@ -327,22 +361,40 @@ impl SiteSection {
         if !(self.watchdog_ms.is_finite() && (2.0..=10_000.0).contains(&self.watchdog_ms)) {
             return Err((
                 "site.watchdog_ms".into(),
-                format!("site.watchdog_ms must be in [2, 10000] ms, got {}", self.watchdog_ms),
+                format!(
+                    "site.watchdog_ms must be in [2, 10000] ms, got {}",
+                    self.watchdog_ms
+                ),
             ));
         }
-        if !(self.degraded_ms.is_finite() && self.degraded_ms > 0.0 && self.degraded_ms <= self.watchdog_ms) {
+        if !(self.degraded_ms.is_finite()
+            && self.degraded_ms > 0.0
+            && self.degraded_ms <= self.watchdog_ms)
+        {
             return Err((
                 "site.degraded_ms".into(),
-                format!("site.degraded_ms must be in (0, watchdog_ms = {}] ms, got {}", self.watchdog_ms, self.degraded_ms),
+                format!(
+                    "site.degraded_ms must be in (0, watchdog_ms = {}] ms, got {}",
+                    self.watchdog_ms, self.degraded_ms
+                ),
             ));
         }
         if let Some(d) = self.duration_s
             && !(d.is_finite() && d > 0.0)
         {
-            return Err(("site.duration_s".into(), format!("site.duration_s must be > 0 s, got {d}")));
+            return Err((
+                "site.duration_s".into(),
+                format!("site.duration_s must be > 0 s, got {d}"),
+            ));
         }
         if !(self.state_hz.is_finite() && (1.0..=1000.0).contains(&self.state_hz)) {
-            return Err(("site.state_hz".into(), format!("site.state_hz must be in [1, 1000] Hz, got {}", self.state_hz)));
+            return Err((
+                "site.state_hz".into(),
+                format!(
+                    "site.state_hz must be in [1, 1000] Hz, got {}",
+                    self.state_hz
+                ),
+            ));
         }
         Ok(())
     }
@@ -430,7 +482,10 @@ enum CtrlMsg {
 
 /// Runs a site until `duration`, SIGINT/SIGTERM or a fatal error. Must run inside a
 /// multi-threaded tokio runtime (Zenoh panics in a current-thread one).
-pub async fn run_site<C: SiteController>(spec: SiteSpec, ctrl: C) -> Result<SiteReport, ShellError> {
+pub async fn run_site<C: SiteController>(
+    spec: SiteSpec,
+    ctrl: C,
+) -> Result<SiteReport, ShellError> {
     let role = spec.role;
     let keys = CellKeys::new(&spec.cell);
     // Bind the metrics port first: a port in use is a start-up error.
@@ -439,7 +494,10 @@ pub async fn run_site<C: SiteController>(spec: SiteSpec, ctrl: C) -> Result<Site
         None => None,
     };
     let mut series = match &spec.series {
-        Some(p) => Some(SeriesWriter::create(p).map_err(|e| ShellError::io(format!("cannot create series {}", p.display()), e))?),
+        Some(p) => Some(
+            SeriesWriter::create(p)
+                .map_err(|e| ShellError::io(format!("cannot create series {}", p.display()), e))?,
+        ),
         None => None,
     };
     let session = spec.zenoh.open().await?;
@@ -700,7 +758,10 @@ pub async fn run_site<C: SiteController>(spec: SiteSpec, ctrl: C) -> Result<Site
                                         Role::Master => p.header.index & 1 == 0,
                                         Role::Slave => p.header.index & 1 == 1,
                                     };
-                                    if from_peer && !shared.remote_estop.swap(true, Ordering::Relaxed) {
+                                    if from_peer
+                                        && !shared.peer_estop_masked.load(Ordering::Relaxed)
+                                        && !shared.remote_estop.swap(true, Ordering::Relaxed)
+                                    {
                                         tracing::warn!(site = role.as_str(), reason = reason.0, "e-stop from the {}: latched until cleared here", role.peer().as_str());
                                     }
                                 } else {
@@ -795,7 +856,8 @@ pub async fn run_site<C: SiteController>(spec: SiteSpec, ctrl: C) -> Result<Site
         snapshots += 1;
     }
     if let Some(w) = series.as_mut() {
-        w.flush().map_err(|e| ShellError::io("flushing the series file", e))?;
+        w.flush()
+            .map_err(|e| ShellError::io("flushing the series file", e))?;
     }
     if let Some(t) = metrics_task {
         t.abort();
@@ -828,7 +890,13 @@ pub fn state_json(role: Role, cell: &str, s: &Snapshot) -> serde_json::Value {
     } else {
         0.0
     };
-    let finite = |x: f64| if x.is_finite() { json!(x) } else { serde_json::Value::Null };
+    let finite = |x: f64| {
+        if x.is_finite() {
+            json!(x)
+        } else {
+            serde_json::Value::Null
+        }
+    };
     json!({
         "site": role.as_str(),
         "cell": cell,

@@ -115,9 +115,14 @@ impl SlaveConfig {
             .validate()
             .map_err(|e| fail(("device.sensor".into(), e.to_string())))?;
         if let Some(q0) = self.device.q0
-            && let Some(v) = q0.iter().find(|v| !v.is_finite() || v.abs() > std::f64::consts::TAU)
+            && let Some(v) = q0
+                .iter()
+                .find(|v| !v.is_finite() || v.abs() > std::f64::consts::TAU)
         {
-            return Err(fail(("device.q0".into(), format!("device.q0 must hold finite angles within ±2π rad, got {v}"))));
+            return Err(fail((
+                "device.q0".into(),
+                format!("device.q0 must hold finite angles within ±2π rad, got {v}"),
+            )));
         }
         self.environment
             .validate()
@@ -131,11 +136,19 @@ impl SlaveConfig {
         let rate = self.loop_cfg.rate_hz;
         let mut sup = self.supervisor.clone();
         sup.stale_timeout_s = sup.stale_timeout_s.min(self.site.watchdog_ms * 1e-3);
-        let (_master, slave) = scheme::build(&self.scheme, rate, &sup, Pantograph::default(), Crs::default())
-            .map_err(|e| fail("scheme", e.to_string()))?;
+        let (_master, slave) = scheme::build(
+            &self.scheme,
+            rate,
+            &sup,
+            Pantograph::default(),
+            Crs::default(),
+        )
+        .map_err(|e| fail("scheme", e.to_string()))?;
         let driver = SimSlave::new(
             self.device.params.clone(),
-            self.device.q0.unwrap_or_else(teleop_core::sim::arm::tool_down_q0),
+            self.device
+                .q0
+                .unwrap_or_else(teleop_core::sim::arm::tool_down_q0),
             &self.environment,
             self.device.sensor.clone(),
             self.device.seed.unwrap_or(1),

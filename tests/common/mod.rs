@@ -1,0 +1,199 @@
+//! Helpers of the end-to-end tests: real `teleop` processes, real Zenoh sessions
+//! on loopback, free ports, Prometheus scrapes. Every child is killed when its
+//! guard drops, so a failing test leaves no process behind.
+
+#![allow(dead_code)]
+
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+pub const TELEOP: &str = env!("CARGO_BIN_EXE_teleop");
+
+/// A child process killed on drop.
+pub struct Proc {
+    pub child: Child,
+    pub log: PathBuf,
+}
+
+impl Proc {
+    pub fn spawn(dir: &Path, name: &str, args: &[&str]) -> Proc {
+        let log = dir.join(format!("{name}.log"));
+        let f = std::fs::File::create(&log).unwrap();
+        let child = Command::new(TELEOP)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(f.try_clone().unwrap())
+            .stderr(f)
+            .env("NO_COLOR", "1")
+            .spawn()
+            .expect("spawn teleop");
+        Proc { child, log }
+    }
+    pub fn signal(&self, sig: i32) {
+        unsafe {
+            libc::kill(self.child.id() as i32, sig);
+        }
+    }
+    pub fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+    /// SIGINT and wait (SIGKILL after 5 s).
+    pub fn stop(mut self) -> String {
+        self.signal(libc::SIGINT);
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(5) {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        self.log_text()
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+pub fn free_tcp() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+pub fn free_udp() -> u16 {
+    std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+pub fn tempdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("teleop-e2e-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Prometheus text of `port`'s /metrics, as (series, value) pairs.
+pub fn scrape(port: u16) -> Option<Vec<(String, f64)>> {
+    let addr: SocketAddr = ([127, 0, 0, 1], port).into();
+    let mut s = TcpStream::connect_timeout(&addr, Duration::from_millis(300)).ok()?;
+    s.set_read_timeout(Some(Duration::from_secs(1))).ok()?;
+    s.write_all(b"GET /metrics HTTP/1.1\r\nHost: x\r\n\r\n")
+        .ok()?;
+    let mut t = String::new();
+    s.read_to_string(&mut t).ok()?;
+    let body = t.split_once("\r\n\r\n")?.1.to_string();
+    Some(
+        body.lines()
+            .filter(|l| !l.starts_with('#') && !l.is_empty())
+            .filter_map(|l| {
+                let (k, v) = l.rsplit_once(' ')?;
+                Some((k.to_string(), v.parse().ok()?))
+            })
+            .collect(),
+    )
+}
+
+/// The sum of the series of `name` whose labels contain `label`.
+pub fn metric(m: &[(String, f64)], name: &str, label: &str) -> f64 {
+    m.iter()
+        .filter(|(k, _)| (k == name || k.starts_with(&format!("{name}{{"))) && k.contains(label))
+        .map(|(_, v)| *v)
+        .sum()
+}
+
+/// Polls `cond` on `port`'s metrics every 100 ms until it holds or `timeout` passes.
+pub fn wait_metrics(port: u16, timeout: Duration, cond: impl Fn(&[(String, f64)]) -> bool) -> bool {
+    let t0 = Instant::now();
+    while t0.elapsed() < timeout {
+        if let Some(m) = scrape(port)
+            && cond(&m)
+        {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    false
+}
+
+/// A pair of site configs on loopback, peer to peer (no relay).
+pub struct Pair {
+    pub dir: PathBuf,
+    pub master_cfg: PathBuf,
+    pub slave_cfg: PathBuf,
+    pub master_metrics: u16,
+    pub slave_metrics: u16,
+    pub slave_tcp: u16,
+}
+
+pub fn pair(name: &str, scheme: &str, preset: &str, extra_slave: &str) -> Pair {
+    let dir = tempdir(name);
+    let (tcp, udp, mm, sm) = (free_tcp(), free_udp(), free_tcp(), free_tcp());
+    let cell = format!("{name}{}", std::process::id());
+    let common = format!(
+        "[loop]\nrate_hz = 1000\n\n[scheme]\nkind = {scheme:?}\n\n[supervisor]\nforce_scale = 0.25\n\n"
+    );
+    let slave = format!(
+        "[site]\ncell = {cell:?}\nmetrics = \"127.0.0.1:{sm}\"\nseries = {:?}\n\n{common}[zenoh]\nlisten = [\"tcp/127.0.0.1:{tcp}\", \"udp/127.0.0.1:{udp}\"]\n\n{extra_slave}\n",
+        dir.join("slave.csv").display().to_string()
+    );
+    let master = format!(
+        "[site]\ncell = {cell:?}\nmetrics = \"127.0.0.1:{mm}\"\nseries = {:?}\n\n{common}[zenoh]\nconnect = [\"tcp/127.0.0.1:{tcp}\", \"udp/127.0.0.1:{udp}?prio=1-1;rel=0#exit_on_failure=false\"]\n\n[operator]\npreset = {preset:?}\n",
+        dir.join("master.csv").display().to_string()
+    );
+    let slave_cfg = dir.join("slave.toml");
+    let master_cfg = dir.join("master.toml");
+    std::fs::write(&slave_cfg, slave).unwrap();
+    std::fs::write(&master_cfg, master).unwrap();
+    Pair {
+        dir,
+        master_cfg,
+        slave_cfg,
+        master_metrics: mm,
+        slave_metrics: sm,
+        slave_tcp: tcp,
+    }
+}
+
+/// `teleop demo` with `args` into a fresh folder; returns the folder and summary.json.
+pub fn demo(name: &str, args: &[&str]) -> (PathBuf, serde_json::Value, String) {
+    let dir = tempdir(name);
+    let out = Command::new(TELEOP)
+        .arg("demo")
+        .arg("--out")
+        .arg(&dir)
+        .arg("--quiet")
+        .arg("--cell")
+        .arg(format!("{name}{}", std::process::id()))
+        .args(args)
+        .env("NO_COLOR", "1")
+        .output()
+        .expect("run teleop demo");
+    let text =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "teleop demo {args:?} failed:\n{text}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    (dir, summary, text)
+}
+
+/// `CLOCK_MONOTONIC` in ns (the clock of the sites' series).
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}

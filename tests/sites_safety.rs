@@ -1,0 +1,375 @@
+//! What must be shown, 4–7: a killed master (the slave holds within 50 ms; a
+//! restarted master is followed only after its start-up), the e-stop from either
+//! site, hostile packets on the data and control keys, bad configurations.
+
+mod common;
+use common::*;
+use std::time::{Duration, Instant};
+use teleop_shell::series;
+
+fn following(port: u16) -> impl Fn(&[(String, f64)]) -> bool {
+    let _ = port;
+    |m: &[(String, f64)]| metric(m, "teleop_mode", "") == 1.0
+}
+
+#[test]
+fn killed_master_the_slave_holds_within_50_ms_and_resumes_only_after_start_up() {
+    let p = pair("kill", "wave", "free-sinusoid", "");
+    let slave = Proc::spawn(
+        &p.dir,
+        "slave",
+        &["slave", "--config", p.slave_cfg.to_str().unwrap()],
+    );
+    let mut master = Proc::spawn(
+        &p.dir,
+        "master",
+        &["master", "--config", p.master_cfg.to_str().unwrap()],
+    );
+    assert!(
+        wait_metrics(
+            p.slave_metrics,
+            Duration::from_secs(30),
+            following(p.slave_metrics)
+        ),
+        "the slave never followed\n{}\n{}",
+        slave.log_text(),
+        master.log_text()
+    );
+    std::thread::sleep(Duration::from_millis(1500));
+    let t_kill = monotonic_ns();
+    master.signal(libc::SIGKILL);
+    let _ = master.child.wait();
+    // The slave holds (not following) within 50 ms of the kill, and stays holding.
+    std::thread::sleep(Duration::from_millis(1500));
+    let master2 = Proc::spawn(
+        &p.dir,
+        "master2",
+        &["master", "--config", p.master_cfg.to_str().unwrap()],
+    );
+    assert!(
+        wait_metrics(p.slave_metrics, Duration::from_secs(30), |m| {
+            metric(m, "teleop_mode", "") == 1.0 && metric(m, "teleop_link_state", "") == 1.0
+        }),
+        "the slave never followed the restarted master\n{}",
+        slave.log_text()
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    let slave_log = slave.stop();
+    let _ = master2.stop();
+    let rows = series::read(&p.dir.join("slave.csv")).unwrap();
+    let after: Vec<_> = rows.iter().filter(|r| r.t_ns > t_kill).collect();
+    let first_hold = after
+        .iter()
+        .find(|r| !r.following)
+        .expect("the slave never stopped following");
+    let latency_ms = (first_hold.t_ns - t_kill) as f64 * 1e-6;
+    assert!(
+        latency_ms <= 50.0,
+        "the slave held {latency_ms:.1} ms after the kill\n{slave_log}"
+    );
+    // It resumed only after the new master's start-up: between the kill and the
+    // resume there is a stretch of not following of at least the operator's
+    // button press (the restarted master starts with the button held 1.5 s).
+    let resume = after
+        .iter()
+        .skip_while(|r| r.following)
+        .find(|r| r.following)
+        .expect("no resume");
+    let gap_s = (resume.t_ns - first_hold.t_ns) as f64 * 1e-9;
+    assert!(
+        gap_s > 1.5,
+        "resumed {gap_s:.2} s after holding: without a start-up?"
+    );
+    assert!(slave_log.contains("master's hello accepted"), "{slave_log}");
+}
+
+#[test]
+fn estop_at_either_site_stops_both_and_clearing_needs_each_site() {
+    let p = pair("estop", "wave", "idle", "");
+    let slave = Proc::spawn(
+        &p.dir,
+        "slave",
+        &["slave", "--config", p.slave_cfg.to_str().unwrap()],
+    );
+    let master = Proc::spawn(
+        &p.dir,
+        "master",
+        &["master", "--config", p.master_cfg.to_str().unwrap()],
+    );
+    assert!(wait_metrics(
+        p.slave_metrics,
+        Duration::from_secs(30),
+        |m| metric(m, "teleop_mode", "") == 1.0
+    ));
+    let latched = |m: &[(String, f64)]| metric(m, "teleop_estop_latched", "") == 1.0;
+    // Pressed at the master: both stop.
+    master.signal(libc::SIGUSR1);
+    assert!(wait_metrics(
+        p.master_metrics,
+        Duration::from_secs(3),
+        latched
+    ));
+    assert!(
+        wait_metrics(p.slave_metrics, Duration::from_secs(3), latched),
+        "the slave did not stop"
+    );
+    // Clearing at the master alone leaves the slave stopped.
+    master.signal(libc::SIGUSR2);
+    assert!(wait_metrics(
+        p.master_metrics,
+        Duration::from_secs(3),
+        |m| metric(m, "teleop_estop_latched", "") == 0.0
+    ));
+    std::thread::sleep(Duration::from_millis(1000));
+    let m = scrape(p.slave_metrics).unwrap();
+    assert_eq!(
+        metric(&m, "teleop_estop_latched", ""),
+        1.0,
+        "the slave cleared without local action"
+    );
+    // Cleared at the slave too: both follow again (after the operator's start-up).
+    slave.signal(libc::SIGUSR2);
+    assert!(
+        wait_metrics(p.slave_metrics, Duration::from_secs(15), |m| metric(
+            m,
+            "teleop_estop_latched",
+            ""
+        ) == 0.0
+            && metric(m, "teleop_mode", "") == 1.0),
+        "{}",
+        slave.log_text()
+    );
+    // Pressed at the slave: both stop.
+    slave.signal(libc::SIGUSR1);
+    assert!(wait_metrics(
+        p.slave_metrics,
+        Duration::from_secs(3),
+        latched
+    ));
+    assert!(
+        wait_metrics(p.master_metrics, Duration::from_secs(3), latched),
+        "the master did not stop"
+    );
+    let _ = (slave.stop(), master.stop());
+}
+
+#[test]
+fn garbage_replayed_foreign_and_mismatched_packets_are_counted_and_never_move_the_robot() {
+    use teleop_net::wire;
+    let p = pair("hostile", "wave", "idle", "");
+    let slave = Proc::spawn(
+        &p.dir,
+        "slave",
+        &["slave", "--config", p.slave_cfg.to_str().unwrap()],
+    );
+    let master = Proc::spawn(
+        &p.dir,
+        "master",
+        &["master", "--config", p.master_cfg.to_str().unwrap()],
+    );
+    assert!(wait_metrics(
+        p.slave_metrics,
+        Duration::from_secs(30),
+        |m| metric(m, "teleop_mode", "") == 1.0
+    ));
+    let cell = std::fs::read_to_string(&p.slave_cfg).unwrap();
+    let cell = cell
+        .lines()
+        .find(|l| l.starts_with("cell"))
+        .unwrap()
+        .split('"')
+        .nth(1)
+        .unwrap()
+        .to_string();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    let before = scrape(p.slave_metrics).unwrap();
+    let pose_before = std::fs::metadata(p.dir.join("slave.csv")).is_ok();
+    assert!(pose_before);
+    rt.block_on(async {
+        let mut c = zenoh::Config::default();
+        c.insert_json5("mode", "\"peer\"").unwrap();
+        c.insert_json5(
+            "connect/endpoints",
+            &format!("[\"tcp/127.0.0.1:{}\"]", p.slave_tcp),
+        )
+        .unwrap();
+        c.insert_json5("scouting/multicast/enabled", "false")
+            .unwrap();
+        let z = zenoh::open(c).await.unwrap();
+        // The slave's state names its session; a packet of that session with an
+        // old index is what a replay looks like to it.
+        let sub = z
+            .declare_subscriber(format!("teleop/{cell}/state"))
+            .await
+            .unwrap();
+        let state: serde_json::Value = loop {
+            let s = sub.recv_async().await.unwrap();
+            let v: serde_json::Value = serde_json::from_slice(&s.payload().to_bytes()).unwrap();
+            if v["link"] == "engaged" {
+                break v;
+            }
+        };
+        let session = u64::from_str_radix(state["session"].as_str().unwrap(), 16).unwrap();
+        let pkt = wire::Packet {
+            header: wire::Header {
+                flags: wire::Flags::default(),
+                dof: 6,
+                session,
+                index: 5,
+                sent_us: 1,
+                echo: None,
+            },
+            payload: wire::Payload::Wave([0.5; 6]),
+        };
+        let mut rb = [0u8; wire::MAX_PACKET_LEN];
+        let n = wire::encode(&pkt, &mut rb).unwrap();
+        let real = rb[..n].to_vec();
+        let data = format!("teleop/{cell}/m2s");
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        for i in 0..50u32 {
+            // garbage
+            z.put(&data, vec![0xAB; 7 + i as usize]).await.unwrap();
+            // a corrupted copy (CRC)
+            let mut bad = real.clone();
+            bad[50] ^= 0x10;
+            z.put(&data, bad).await.unwrap();
+            // a replay (stale or duplicate)
+            z.put(&data, real.clone()).await.unwrap();
+            // another session's packet, well formed
+            let mut foreign = pkt;
+            foreign.header.session ^= 0xDEAD_BEEF;
+            foreign.header.index += 1_000_000;
+            let mut buf = [0u8; wire::MAX_PACKET_LEN];
+            let n = wire::encode(&foreign, &mut buf).unwrap();
+            z.put(&data, buf[..n].to_vec()).await.unwrap();
+        }
+        // A Hello of another scheme on ctrl.
+        let hello = wire::Packet {
+            header: wire::Header {
+                dof: 6,
+                session: 77,
+                index: 1,
+                ..pkt.header
+            },
+            payload: wire::Payload::Hello(wire::Hello {
+                scheme: 1,
+                protocol: wire::PROTOCOL_VERSION,
+                params_hash: 5,
+            }),
+        };
+        let mut buf = [0u8; wire::MAX_PACKET_LEN];
+        let mut h = hello;
+        h.header.echo = None;
+        h.header.flags = wire::Flags::default();
+        let n = wire::encode(&h, &mut buf).unwrap();
+        z.put(format!("teleop/{cell}/ctrl"), buf[..n].to_vec())
+            .await
+            .unwrap();
+        tokio::time::sleep(Duration::from_millis(800)).await;
+        z.close().await.unwrap();
+    });
+    let after = scrape(p.slave_metrics).unwrap();
+    let d = |cause: &str| {
+        metric(
+            &after,
+            "teleop_packets_refused_total",
+            &format!("cause=\"{cause}\""),
+        ) - metric(
+            &before,
+            "teleop_packets_refused_total",
+            &format!("cause=\"{cause}\""),
+        )
+    };
+    assert!(d("malformed") >= 50.0, "malformed {}", d("malformed"));
+    assert!(d("crc") + d("malformed") >= 100.0, "crc {}", d("crc"));
+    assert!(
+        d("wrong_session") >= 50.0,
+        "wrong session {}",
+        d("wrong_session")
+    );
+    assert!(
+        d("stale") + d("duplicate") >= 50.0,
+        "replays {} {}",
+        d("stale"),
+        d("duplicate")
+    );
+    assert!(metric(&after, "teleop_hello_refused_total", "mismatch") >= 1.0);
+    assert!(
+        slave.log_text().contains("refusing the master's hello"),
+        "{}",
+        slave.log_text()
+    );
+    let _ = (slave.stop(), master.stop());
+    // No motion: the master held still (idle), and so did the arm through all of it.
+    let rows = series::read(&p.dir.join("slave.csv")).unwrap();
+    let following: Vec<_> = rows.iter().filter(|r| r.following).collect();
+    let (lo, hi) = following.iter().fold((f64::MAX, f64::MIN), |(lo, hi), r| {
+        (lo.min(r.pose[2]), hi.max(r.pose[2]))
+    });
+    assert!(following.len() > 1000);
+    assert!(hi - lo < 0.2, "the arm moved {} cm in z", hi - lo);
+}
+
+fn run_bad(args: &[&str]) -> (i32, String, Duration) {
+    let t0 = Instant::now();
+    let out = std::process::Command::new(TELEOP)
+        .args(args)
+        .env("NO_COLOR", "1")
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).to_string(),
+        t0.elapsed(),
+    )
+}
+
+#[test]
+fn bad_configs_fail_fast_with_an_error_naming_file_line_and_key() {
+    let dir = tempdir("badcfg");
+    let unknown = dir.join("unknown.toml");
+    std::fs::write(
+        &unknown,
+        "[site]\ncell = \"x\"\ngian = 3\n\n[scheme]\nkind = \"wave\"\n",
+    )
+    .unwrap();
+    let (code, err, _) = run_bad(&["slave", "--config", unknown.to_str().unwrap()]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("unknown.toml:3") && err.contains("gian"),
+        "{err}"
+    );
+
+    let rate = dir.join("rate.toml");
+    std::fs::write(
+        &rate,
+        "[loop]\nrate_hz = 50000\n\n[scheme]\nkind = \"wave\"\n",
+    )
+    .unwrap();
+    let (code, err, _) = run_bad(&["master", "--config", rate.to_str().unwrap()]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("rate.toml:2") && err.contains("loop.rate_hz"),
+        "{err}"
+    );
+
+    let unreachable = dir.join("unreachable.toml");
+    let port = free_tcp();
+    std::fs::write(
+        &unreachable,
+        format!("[zenoh]\nconnect = [\"tcp/127.0.0.1:{port}\"]\nconnect_timeout_ms = 1500\n\n[scheme]\nkind = \"wave\"\n"),
+    )
+    .unwrap();
+    let (code, err, took) = run_bad(&["master", "--config", unreachable.to_str().unwrap()]);
+    assert_ne!(code, 0, "{err}");
+    assert!(err.contains(&port.to_string()), "{err}");
+    assert!(took < Duration::from_secs(10), "took {took:?}");
+
+    let (code, err, _) = run_bad(&["demo", "--scheme", "kfb", "--channel", "csm"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("--channel csm"), "{err}");
+}
