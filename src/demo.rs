@@ -209,11 +209,9 @@ fn link_name(code: f64) -> &'static str {
 }
 
 fn site_toml(role: &str, f: &DemoFlags, p: &Ports, out: &Path) -> String {
-    let scale = if f.scheme == "kfb" || f.scheme == "peb" {
-        0.25
-    } else {
-        0.25
-    };
+    // The pantograph renders at most 2.25 / 0.5 / 2.6 N (table 5.1): contacts of
+    // 5–10 N at the robot are shown scaled by 1/4, as in the lab's scenarios.
+    let scale = 0.25;
     let common = format!(
         "[site]\ncell = {cell:?}\nmetrics = \"127.0.0.1:{metrics}\"\nseries = {series:?}\nwatchdog_ms = 30\ndegraded_ms = 10\n\n[loop]\nrate_hz = 1000\n\n[scheme]\nkind = {scheme:?}\n\n[supervisor]\nforce_scale = {scale}\n\n[channel]\nkind = {channel:?}\n\n",
         cell = f.cell,

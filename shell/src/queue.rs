@@ -136,7 +136,7 @@ mod tests {
         let big = vec![7u8; 1000];
         let d = Datagram::from_bytes(5, &big);
         assert_eq!(d.as_slice().len(), SLOT_BYTES);
-        assert!(SLOT_BYTES > teleop_net::wire::MAX_PACKET_LEN);
+        const { assert!(SLOT_BYTES > teleop_net::wire::MAX_PACKET_LEN) };
         assert_eq!(d.at_ns, 5);
     }
 }

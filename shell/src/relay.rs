@@ -162,15 +162,13 @@ impl Relay {
             link,
             seed: cfg.seed,
         });
-        let mut n = 0u64;
-        for (listen, forward) in &cfg.udp {
+        for (n, (listen, forward)) in cfg.udp.iter().enumerate() {
             let sock = UdpSocket::bind(listen)
                 .map_err(|e| named(e, &format!("cannot bind UDP {listen}")))?;
             sock.set_read_timeout(Some(Duration::from_millis(100)))?;
             let c = ctx.clone();
             let (l, f) = (*listen, *forward);
-            n += 1;
-            let base = n;
+            let base = n as u64 + 1;
             ctx.spawn(format!("netem-udp-{l}"), move || {
                 udp_listener(c, sock, l, f, base)
             });
@@ -343,6 +341,7 @@ fn udp_listener(
             Ok(x) => x,
             Err(_) => continue, // timeout: check stop
         };
+        #[allow(clippy::map_entry)] // the new entry needs threads started first
         if !clients.contains_key(&from) {
             let bind: SocketAddr = if forward.is_ipv4() {
                 "0.0.0.0:0".parse().unwrap()
@@ -426,6 +425,9 @@ fn tcp_listener(ctx: Arc<Ctx>, lst: TcpListener, forward: SocketAddr, delay: Dur
     }
 }
 
+/// Chunks waiting for their due time, and the writer's wake-up.
+type DelayQueue = (Mutex<VecDeque<(Instant, Vec<u8>)>>, Condvar);
+
 /// One TCP direction: a reader stamps chunks, a writer sends each `delay` later.
 fn splice(
     ctx: &Arc<Ctx>,
@@ -435,7 +437,7 @@ fn splice(
     delay: Duration,
     k: u64,
 ) {
-    let q: Arc<(Mutex<VecDeque<(Instant, Vec<u8>)>>, Condvar)> = Default::default();
+    let q: Arc<DelayQueue> = Default::default();
     let done = Arc::new(AtomicBool::new(false));
     let _ = r.set_read_timeout(Some(Duration::from_millis(100)));
     {

@@ -777,7 +777,7 @@ pub async fn run_site<C: SiteController>(
                 if role == Role::Master {
                     // Until engaged every 250 ms, then every second.
                     let engaged = shared.hello_ok.load(Ordering::Relaxed);
-                    if !engaged || ctrl_index % 8 == 0 {
+                    if !engaged || ctrl_index.is_multiple_of(8) {
                         if !first_hello_logged {
                             tracing::info!(site = "master", session = format!("{my_session:016x}"), "sending hello");
                             first_hello_logged = true;

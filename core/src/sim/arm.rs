@@ -752,6 +752,26 @@ impl ClampInto for JointLimits {
     }
 }
 
+/// The default start of the arm in the lab and the robot site: θ = (0, 0.2, 0.3,
+/// 0, θ5, 0) with θ5 chosen so the tool points straight down (−z), found by a fine
+/// scan; the tool is then at about (37, 0, 55) cm.
+pub fn tool_down_q0() -> [f64; 6] {
+    let crs = Crs::default();
+    let mut best = [0.0, 0.2, 0.3, 0.0, 0.0, 0.0];
+    let mut best_dot = 2.0;
+    for k in 0..=3600 {
+        let q5 = -std::f64::consts::PI + k as f64 * std::f64::consts::PI / 1800.0;
+        let q = [0.0, 0.2, 0.3, 0.0, q5, 0.0];
+        let z = crs.fk(&q).rotation.matrix().column(2).into_owned();
+        let d = z[2];
+        if d < best_dot {
+            best_dot = d;
+            best = q;
+        }
+    }
+    best
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -809,24 +829,4 @@ mod tests {
             "{lhs} vs {rhs}"
         );
     }
-}
-
-/// The default start of the arm in the lab and the robot site: θ = (0, 0.2, 0.3,
-/// 0, θ5, 0) with θ5 chosen so the tool points straight down (−z), found by a fine
-/// scan; the tool is then at about (37, 0, 55) cm.
-pub fn tool_down_q0() -> [f64; 6] {
-    let crs = Crs::default();
-    let mut best = [0.0, 0.2, 0.3, 0.0, 0.0, 0.0];
-    let mut best_dot = 2.0;
-    for k in 0..=3600 {
-        let q5 = -std::f64::consts::PI + k as f64 * std::f64::consts::PI / 1800.0;
-        let q = [0.0, 0.2, 0.3, 0.0, q5, 0.0];
-        let z = crs.fk(&q).rotation.matrix().column(2).into_owned();
-        let d = z[2];
-        if d < best_dot {
-            best_dot = d;
-            best = q;
-        }
-    }
-    best
 }
