@@ -13,6 +13,7 @@ fn f(v: &serde_json::Value, k: &str) -> f64 {
 
 #[test]
 fn slave_follows_the_master_for_every_scheme_and_channel() {
+    let _serial = serial();
     for (scheme, channel) in [
         ("kfb", "plain"),
         ("peb", "plain"),
@@ -71,6 +72,7 @@ fn slave_follows_the_master_for_every_scheme_and_channel() {
 
 #[test]
 fn through_100ms_jitter_and_20_percent_loss_the_channel_stays_passive_and_metrics_show_the_loss() {
+    let _serial = serial();
     let dir = tempdir("lossy");
     let base = free_tcp().saturating_sub(10).max(20_000);
     let base_s = base.to_string();

@@ -14,6 +14,7 @@ fn following(port: u16) -> impl Fn(&[(String, f64)]) -> bool {
 
 #[test]
 fn killed_master_the_slave_holds_within_50_ms_and_resumes_only_after_start_up() {
+    let _serial = serial();
     let p = pair("kill", "wave", "free-sinusoid", "");
     let slave = Proc::spawn(
         &p.dir,
@@ -85,6 +86,7 @@ fn killed_master_the_slave_holds_within_50_ms_and_resumes_only_after_start_up() 
 
 #[test]
 fn estop_at_either_site_stops_both_and_clearing_needs_each_site() {
+    let _serial = serial();
     let p = pair("estop", "wave", "idle", "");
     let slave = Proc::spawn(
         &p.dir,
@@ -155,6 +157,7 @@ fn estop_at_either_site_stops_both_and_clearing_needs_each_site() {
 
 #[test]
 fn garbage_replayed_foreign_and_mismatched_packets_are_counted_and_never_move_the_robot() {
+    let _serial = serial();
     use teleop_net::wire;
     let p = pair("hostile", "wave", "idle", "");
     let slave = Proc::spawn(
@@ -330,6 +333,7 @@ fn run_bad(args: &[&str]) -> (i32, String, Duration) {
 
 #[test]
 fn bad_configs_fail_fast_with_an_error_naming_file_line_and_key() {
+    let _serial = serial();
     let dir = tempdir("badcfg");
     let unknown = dir.join("unknown.toml");
     std::fs::write(
