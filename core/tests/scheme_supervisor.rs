@@ -328,11 +328,45 @@ fn following_slave(scheme: &SchemeConfig, q: [f64; 6]) -> BoxedSlave {
         ..SupervisorConfig::default()
     };
     let (_, mut s) = sides(scheme, &sup);
-    for tick in 0..50 {
+    // The master's start-up first (clutch flag set), as a real master sends it:
+    // the slave follows only after it has seen it.
+    let mut startup = cmd([0.0; 6]);
+    startup.flags.clutch = true;
+    for tick in 0..10 {
+        s.step(tick, &sr(q), Some(&startup));
+    }
+    for tick in 10..50 {
         s.step(tick, &sr(q), Some(&cmd([0.0; 6])));
     }
     assert_eq!(s.status().mode, Mode::Following);
     s
+}
+
+#[test]
+fn slave_does_not_follow_a_master_whose_start_up_it_never_saw() {
+    for scheme in all_schemes() {
+        let sup = SupervisorConfig {
+            bias_time_s: 0.0,
+            ..SupervisorConfig::default()
+        };
+        let (_, mut s) = sides(&scheme, &sup);
+        let q = [0.0, 0.2, 0.3, 0.0, 1.2, 0.0];
+        for tick in 0..50 {
+            s.step(tick, &sr(q), Some(&cmd([0.0; 6])));
+        }
+        assert_eq!(s.status().mode, Mode::WaitingForStart, "{}", scheme.name());
+        // After a restart (link lost), following needs the start-up again.
+        let mut startup = cmd([0.0; 6]);
+        startup.flags.clutch = true;
+        s.step(50, &sr(q), Some(&startup));
+        s.step(51, &sr(q), Some(&cmd([0.0; 6])));
+        assert_eq!(s.status().mode, Mode::Following, "{}", scheme.name());
+        s.restart(false);
+        for tick in 52..80 {
+            s.step(tick, &sr(q), Some(&cmd([0.0; 6])));
+        }
+        assert_eq!(s.status().mode, Mode::WaitingForStart, "{}", scheme.name());
+    }
 }
 
 #[test]
