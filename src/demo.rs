@@ -49,6 +49,17 @@ pub struct DemoFlags {
     /// No live progress.
     #[arg(long)]
     pub quiet: bool,
+    /// A `[loop]` key for both sites, as TOML: `--loop wait=\"sleep-spin\"`,
+    /// `--loop fifo_priority=10` (repeatable).
+    #[arg(long = "loop")]
+    pub loop_keys: Vec<String>,
+    /// No relay: the operator site connects straight to the robot site (no
+    /// emulated delay or loss; for measuring the sites' own latency).
+    #[arg(long, conflicts_with_all = ["profile", "set"])]
+    pub direct: bool,
+    /// Do not print the summary table (the bench reads the returned figures).
+    #[arg(skip)]
+    pub quiet_summary: bool,
 }
 
 struct Ports {
@@ -213,7 +224,7 @@ fn site_toml(role: &str, f: &DemoFlags, p: &Ports, out: &Path) -> String {
     // 5–10 N at the robot are shown scaled by 1/4, as in the lab's scenarios.
     let scale = 0.25;
     let common = format!(
-        "[site]\ncell = {cell:?}\nmetrics = \"127.0.0.1:{metrics}\"\nseries = {series:?}\nwatchdog_ms = 30\ndegraded_ms = 10\n\n[loop]\nrate_hz = 1000\n\n[scheme]\nkind = {scheme:?}\n\n[supervisor]\nforce_scale = {scale}\n\n[channel]\nkind = {channel:?}\n\n",
+        "[site]\ncell = {cell:?}\nmetrics = \"127.0.0.1:{metrics}\"\nseries = {series:?}\nwatchdog_ms = 30\ndegraded_ms = 10\n\n[loop]\nrate_hz = 1000\n{loop_keys}\n[scheme]\nkind = {scheme:?}\n\n[supervisor]\nforce_scale = {scale}\n\n[channel]\nkind = {channel:?}\n\n",
         cell = f.cell,
         metrics = if role == "slave" {
             p.slave_metrics
@@ -223,7 +234,13 @@ fn site_toml(role: &str, f: &DemoFlags, p: &Ports, out: &Path) -> String {
         series = out.join(format!("{role}-series.csv")).display().to_string(),
         scheme = f.scheme,
         channel = f.channel,
+        loop_keys = f.loop_keys.iter().map(|k| format!("{k}\n")).collect::<String>(),
     );
+    let (via_tcp, via_udp) = if f.direct {
+        (p.slave_tcp, p.slave_udp)
+    } else {
+        (p.relay_tcp, p.relay_udp)
+    };
     if role == "slave" {
         format!(
             "# Written by `teleop demo`: the robot site as the demo ran it.\n{common}[zenoh]\nmode = \"peer\"\nlisten = [\"tcp/127.0.0.1:{}\", \"udp/127.0.0.1:{}\"]\n\n[environment]\nkind = \"stiff_surface\"\npoint_cm = [35.0, 0.0, 33.86]\nstiffness_n_per_m = 30000.0\n",
@@ -231,8 +248,8 @@ fn site_toml(role: &str, f: &DemoFlags, p: &Ports, out: &Path) -> String {
         )
     } else {
         format!(
-            "# Written by `teleop demo`: the operator site as the demo ran it. Both links go\n# through `teleop netem`: TCP (delay only) for Zenoh's session, UDP (delay and loss)\n# for the real-time data.\n{common}[zenoh]\nmode = \"peer\"\nconnect = [\"tcp/127.0.0.1:{}\", \"udp/127.0.0.1:{}?prio=1-1;rel=0#exit_on_failure=false;retry_period_init_ms=200;retry_period_max_ms=1000\"]\nconnect_timeout_ms = 10000\n\n[operator]\npreset = \"press-and-glide\"\ndepth_cm = 2.0\n",
-            p.relay_tcp, p.relay_udp
+            "# Written by `teleop demo`: the operator site as the demo ran it. Both links go\n# through `teleop netem` (unless --direct): TCP (delay only) for Zenoh's session,\n# UDP (delay and loss) for the real-time data.\n{common}[zenoh]\nmode = \"peer\"\nconnect = [\"tcp/127.0.0.1:{}\", \"udp/127.0.0.1:{}?prio=1-1;rel=0#exit_on_failure=false;retry_period_init_ms=200;retry_period_max_ms=1000\"]\nconnect_timeout_ms = 10000\n\n[operator]\npreset = \"press-and-glide\"\ndepth_cm = 2.0\n",
+            via_tcp, via_udp
         )
     }
 }
@@ -265,6 +282,11 @@ fn tail(p: &Path) -> String {
 
 /// `teleop demo`.
 pub fn run(f: DemoFlags) -> anyhow::Result<()> {
+    run_summary(f).map(|_| ())
+}
+
+/// `teleop demo`, returning its merged figures.
+pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
     let valid_schemes = ["kfb", "peb", "wave", "wave_matrix", "tdpa"];
     if !valid_schemes.contains(&f.scheme.as_str()) {
         bail!(
@@ -301,7 +323,11 @@ pub fn run(f: DemoFlags) -> anyhow::Result<()> {
         duration: None,
         log_json: false,
     };
-    let link = crate::netem::link_from_flags(&netem_flags)?;
+    let link = if f.direct {
+        teleop_net::emulator::LinkConfig::default()
+    } else {
+        crate::netem::link_from_flags(&netem_flags)?
+    };
     std::fs::create_dir_all(&f.out)
         .with_context(|| format!("cannot create {}", f.out.display()))?;
     let out = f.out.canonicalize()?;
@@ -318,17 +344,24 @@ pub fn run(f: DemoFlags) -> anyhow::Result<()> {
     }
 
     let mut kids = Children(Vec::new());
+    let path = if f.direct {
+        "straight to the robot site (no relay)".to_string()
+    } else {
+        format!(
+            "through `teleop netem` ({} ms ± {} ms one way, {})",
+            link.delay.mean_ms,
+            link.delay.jitter_ms,
+            if f.set.is_empty() {
+                format!("profile {}", f.profile)
+            } else {
+                "custom link".into()
+            }
+        )
+    };
     println!(
-        "teleop demo: {} over {} through `teleop netem` ({} ms ± {} ms one way, {}), {} s; output in {}",
+        "teleop demo: {} over {} {path}, {} s; output in {}",
         f.scheme,
         f.channel,
-        link.delay.mean_ms,
-        link.delay.jitter_ms,
-        if f.set.is_empty() {
-            format!("profile {}", f.profile)
-        } else {
-            "custom link".into()
-        },
         f.duration,
         out.display()
     );
@@ -362,9 +395,11 @@ pub fn run(f: DemoFlags) -> anyhow::Result<()> {
             netem_args.extend([s("--set"), kv.clone()]);
         }
     }
-    let mut netem = spawn(&out, "netem", &netem_args)?;
-    wait_for_metrics(p.relay_metrics, &mut netem, "netem", &out)?;
-    kids.0.push((s("netem"), netem));
+    if !f.direct {
+        let mut netem = spawn(&out, "netem", &netem_args)?;
+        wait_for_metrics(p.relay_metrics, &mut netem, "netem", &out)?;
+        kids.0.push((s("netem"), netem));
+    }
     let master = spawn(
         &out,
         "master",
@@ -458,7 +493,11 @@ pub fn run(f: DemoFlags) -> anyhow::Result<()> {
     if let Some(msg) = failure {
         bail!("{msg}");
     }
-    let netem_log = std::fs::read_to_string(out.join("netem.log")).unwrap_or_default();
+    let netem_log = if f.direct {
+        String::new()
+    } else {
+        std::fs::read_to_string(out.join("netem.log")).unwrap_or_default()
+    };
     summarize(&f, &out, &netem_log)
 }
 
@@ -500,12 +539,13 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
 /// Merged figures of a demo run.
 #[derive(Debug, serde::Serialize)]
 pub struct DemoSummary {
-    scheme: String,
+    /// Scheme.
+    pub scheme: String,
     channel: String,
     link: String,
     following_s: f64,
     min_channel_energy_j: f64,
-    passive: bool,
+    pub passive: bool,
     rtt_ms_p50: f64,
     rtt_ms_p99: f64,
     loss_m2s: f64,
@@ -517,12 +557,31 @@ pub struct DemoSummary {
     loop_period_us_p50: f64,
     loop_period_us_p99: f64,
     loop_period_us_p999: f64,
-    compute_us_p99: f64,
-    master_ticks: usize,
+    /// |period − nominal| quantiles, µs.
+    pub jitter_us_p50: f64,
+    /// p99.
+    pub jitter_us_p99: f64,
+    /// p99.9.
+    pub jitter_us_p999: f64,
+    /// Deadline misses and overruns, both sites.
+    pub deadline_misses: u64,
+    /// Per-tick compute (without the device) quantiles, µs.
+    pub compute_us_p50: f64,
+    /// p99.
+    pub compute_us_p99: f64,
+    /// p99.9.
+    pub compute_us_p999: f64,
+    /// The simulated devices' read + write per tick, p99, µs.
+    pub device_us_p99: f64,
+    /// RTT quantiles in µs (the echo's, without the peer's hold).
+    pub rtt_us: [f64; 3],
+    /// The relay's delivery-time error p50 / p99 / p99.9 (µs), if a relay ran.
+    pub relay_delivery_error_us: Option<[f64; 3]>,
+    pub master_ticks: usize,
     slave_ticks: usize,
 }
 
-fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<()> {
+fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<DemoSummary> {
     let m =
         series::read(&out.join("master-series.csv")).context("cannot read the master's series")?;
     let s =
@@ -611,6 +670,23 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<()> {
         .chain(m.iter())
         .map(|r| r.compute_ns as f64 / 1000.0)
         .collect();
+    let mut device: Vec<f64> = s
+        .iter()
+        .chain(m.iter())
+        .map(|r| r.device_ns as f64 / 1000.0)
+        .collect();
+    let nominal_us = 1000.0;
+    let mut jitter: Vec<f64> = period.iter().map(|p| (p - nominal_us).abs()).collect();
+    let mut rtt_us: Vec<f64> = rtt.iter().map(|ms| ms * 1000.0).collect();
+    let misses = m.last().map_or(0, |r| r.deadline_misses) + s.last().map_or(0, |r| r.deadline_misses);
+    let relay_err = netem_log
+        .lines()
+        .filter(|l| l.starts_with('{'))
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .find_map(|v| {
+            let e = v.get("delivery_error_us")?;
+            Some([e["p50"].as_f64()?, e["p99"].as_f64()?, e["p999"].as_f64()?])
+        });
     let sum = DemoSummary {
         scheme: f.scheme.clone(),
         channel: f.channel.clone(),
@@ -641,7 +717,20 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<()> {
         loop_period_us_p50: quantile(&mut period, 0.5),
         loop_period_us_p99: quantile(&mut period, 0.99),
         loop_period_us_p999: quantile(&mut period, 0.999),
+        jitter_us_p50: quantile(&mut jitter, 0.5),
+        jitter_us_p99: quantile(&mut jitter, 0.99),
+        jitter_us_p999: quantile(&mut jitter, 0.999),
+        deadline_misses: misses,
+        compute_us_p50: quantile(&mut compute, 0.5),
         compute_us_p99: quantile(&mut compute, 0.99),
+        compute_us_p999: quantile(&mut compute, 0.999),
+        device_us_p99: quantile(&mut device, 0.99),
+        rtt_us: [
+            quantile(&mut rtt_us, 0.5),
+            quantile(&mut rtt_us, 0.99),
+            quantile(&mut rtt_us, 0.999),
+        ],
+        relay_delivery_error_us: relay_err,
         master_ticks: m.len(),
         slave_ticks: s.len(),
     };
@@ -699,16 +788,25 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<()> {
     );
     let _ = writeln!(
         t,
-        "| controller compute p99 | {:.2} µs |",
-        sum.compute_us_p99
+        "| loop jitter p50 / p99 / p99.9 (\\|period − 1 ms\\|) | {:.1} / {:.1} / {:.1} µs |",
+        sum.jitter_us_p50, sum.jitter_us_p99, sum.jitter_us_p999
     );
+    let _ = writeln!(t, "| deadline misses (both sites) | {} |", sum.deadline_misses);
+    let _ = writeln!(
+        t,
+        "| compute per tick p50 / p99 / p99.9 (without the device) | {:.2} / {:.2} / {:.2} µs |",
+        sum.compute_us_p50, sum.compute_us_p99, sum.compute_us_p999
+    );
+    let _ = writeln!(t, "| simulated devices per tick p99 | {:.2} µs |", sum.device_us_p99);
     for line in netem_log.lines().filter(|l| l.starts_with('{')) {
         let _ = writeln!(t, "| relay | `{line}` |");
     }
     std::fs::write(out.join("summary.md"), &t)?;
-    println!(
-        "\n{t}\nwritten to {}: summary.md, summary.json, series.csv, positions.svg, errors.svg, forces.svg, energy.svg, the sites' configs, series and logs",
-        out.display()
-    );
-    Ok(())
+    if !f.quiet_summary {
+        println!(
+            "\n{t}\nwritten to {}: summary.md, summary.json, series.csv, positions.svg, errors.svg, forces.svg, energy.svg, the sites' configs, series and logs",
+            out.display()
+        );
+    }
+    Ok(sum)
 }

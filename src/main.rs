@@ -3,13 +3,14 @@
 //! and the site and lab crates).
 
 mod bench;
+mod bench_sites;
 mod demo;
 mod kin;
 mod netem;
 mod sites;
 
 use anyhow::Context;
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
 use std::io::Write;
 use std::process::ExitCode;
 
@@ -56,18 +57,19 @@ enum Command {
     Master(sites::SiteFlags),
     /// The robot's site: the arm (simulated by default) over Zenoh, with its own safety.
     Slave(sites::SiteFlags),
-    /// In-process speed figures, one JSON line per figure.
-    Bench {
-        /// What to time.
-        #[arg(value_enum)]
-        what: BenchWhat,
-    },
+    /// Speed figures, one JSON line per figure.
+    #[command(subcommand)]
+    Bench(BenchWhat),
 }
 
-#[derive(Clone, Copy, ValueEnum)]
+#[derive(Subcommand)]
 enum BenchWhat {
     /// FK, FK+Jacobian and IK of the CRS A465; FK+Jᵀ of the pantograph.
     Kin,
+    /// The sites: round trips against bare Zenoh and raw UDP, the loop's jitter and
+    /// compute while the demo runs (per wait strategy and scheduler), the relay's
+    /// throughput and delivery-time error. Takes about 2 minutes.
+    Sites(bench_sites::SitesBenchFlags),
 }
 
 fn main() -> ExitCode {
@@ -96,8 +98,9 @@ fn main() -> ExitCode {
                 .and_then(|()| out.flush())
                 .context("cannot write to stdout")
         }),
-        Command::Bench { what } => match what {
+        Command::Bench(what) => match what {
             BenchWhat::Kin => bench::kin(),
+            BenchWhat::Sites(f) => bench_sites::run(f),
         },
     };
     match result {

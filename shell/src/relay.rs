@@ -135,6 +135,11 @@ struct Ctx {
 
 impl Ctx {
     fn spawn(&self, name: String, f: impl FnOnce() + Send + 'static) {
+        // Delivery on time needs wake-ups on time: no 50 µs timer slack.
+        let f = move || {
+            let _ = crate::rt::set_timer_slack(1);
+            f()
+        };
         if let Ok(h) = std::thread::Builder::new().name(name).spawn(f)
             && let Ok(mut t) = self.threads.lock()
         {

@@ -53,6 +53,10 @@ pub struct LoopConfig {
     pub lock_memory: bool,
     /// Pin the loop thread to this CPU [none].
     pub cpu: Option<usize>,
+    /// The loop and send threads' timer slack (ns), 1 ..= 1 000 000: how late
+    /// the kernel may wake a sleep to batch timers. Linux gives ordinary threads
+    /// 50 000 (50 µs), which shows directly as loop jitter [1].
+    pub timer_slack_ns: u64,
 }
 
 impl Default for LoopConfig {
@@ -64,6 +68,7 @@ impl Default for LoopConfig {
             fifo_priority: 0,
             lock_memory: false,
             cpu: None,
+            timer_slack_ns: 1,
         }
     }
 }
@@ -92,6 +97,15 @@ impl LoopConfig {
                 format!(
                     "loop.fifo_priority must be 0 (off) or 1..=99, got {}",
                     self.fifo_priority
+                ),
+            ));
+        }
+        if !(1..=1_000_000).contains(&self.timer_slack_ns) {
+            return Err((
+                "loop.timer_slack_ns".into(),
+                format!(
+                    "loop.timer_slack_ns must be in [1, 1000000] ns, got {}",
+                    self.timer_slack_ns
                 ),
             ));
         }
@@ -141,6 +155,12 @@ pub enum Flow {
 /// warning per setting that could not be applied.
 pub fn apply_realtime(cfg: &LoopConfig) -> Vec<String> {
     let mut warnings = Vec::new();
+    if let Err(e) = set_timer_slack(cfg.timer_slack_ns) {
+        warnings.push(format!(
+            "cannot set the loop thread's timer slack to {} ns ({e}); wake-ups may be up to 50 µs late",
+            cfg.timer_slack_ns
+        ));
+    }
     if cfg.lock_memory {
         // SAFETY: plain syscall with constant flags.
         let r = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
@@ -181,6 +201,16 @@ pub fn apply_realtime(cfg: &LoopConfig) -> Vec<String> {
         }
     }
     warnings
+}
+
+/// Sets the calling thread's timer slack (`prctl(PR_SET_TIMERSLACK)`), in ns.
+pub fn set_timer_slack(ns: u64) -> std::io::Result<()> {
+    // SAFETY: prctl with PR_SET_TIMERSLACK takes one integer argument.
+    let r = unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, ns as libc::c_ulong, 0, 0, 0) };
+    if r != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(())
 }
 
 /// Runs the loop on the calling thread until `body` returns [`Flow::Stop`] or

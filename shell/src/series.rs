@@ -6,7 +6,7 @@ use crate::snapshot::{Snapshot, mode_name};
 use std::io::Write;
 
 /// The CSV header.
-pub const HEADER: &str = "t_ns,tick,mode,link,estop,port_energy_j,x,y,z,yaw,pitch,roll,fx,fy,fz,env_fx,env_fy,env_fz,contact,err_x,err_y,err_z,rtt_us,since_packet_us,accepted,lost,buffer_fill,period_ns,compute_ns";
+pub const HEADER: &str = "t_ns,tick,mode,link,estop,port_energy_j,x,y,z,yaw,pitch,roll,fx,fy,fz,env_fx,env_fy,env_fz,contact,err_x,err_y,err_z,rtt_us,since_packet_us,accepted,lost,buffer_fill,period_ns,compute_ns,device_ns,deadline_misses";
 
 /// Writes rows.
 pub struct SeriesWriter {
@@ -26,7 +26,7 @@ impl SeriesWriter {
         let p = &s.pose;
         writeln!(
             self.out,
-            "{},{},{},{},{},{:e},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{:e},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             s.t_ns,
             s.tick,
             mode_name(s.mode),
@@ -60,6 +60,8 @@ impl SeriesWriter {
             s.buffer_fill,
             s.period_ns,
             s.compute_ns,
+            s.device_ns,
+            s.deadline_misses,
         )
     }
 
@@ -102,8 +104,12 @@ pub struct SeriesRow {
     pub buffer_fill: f64,
     /// Period (ns).
     pub period_ns: u64,
-    /// Compute (ns).
+    /// Compute (ns): the tick without the device's read and write.
     pub compute_ns: u64,
+    /// The device's read and write (ns).
+    pub device_ns: u64,
+    /// The loop's deadline misses so far.
+    pub deadline_misses: u64,
 }
 
 /// Parses a series file written by [`SeriesWriter`]; a row that does not parse
@@ -136,6 +142,8 @@ pub fn read(path: &std::path::Path) -> std::io::Result<Vec<SeriesRow>> {
                 buffer_fill: num(26)?,
                 period_ns: int(27)?,
                 compute_ns: int(28)?,
+                device_ns: int(29)?,
+                deadline_misses: int(30)?,
             })
         })() else {
             break;

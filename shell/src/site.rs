@@ -133,6 +133,74 @@ pub struct Shared {
     pub tx_drops: DropCounter,
     /// Snapshot-queue drops.
     pub snap_drops: DropCounter,
+    /// The loop's next release (ns), for the send thread's pacing.
+    pub next_release_ns: AtomicU64,
+    /// Datagrams pushed into the send ring so far.
+    pub pushed: AtomicU64,
+    /// When the last one was pushed (ns).
+    pub pushed_at_ns: AtomicU64,
+}
+
+/// The send thread's pacing: it wakes on its own timer just after the loop is
+/// expected to have pushed the tick's datagram, instead of being woken by the loop
+/// (a wake-up is a syscall on the loop thread, and on two cores the woken thread
+/// preempts the loop mid-tick). The expected offset after the release is learnt
+/// from the push times, tracking an upper quantile (fast up, slow down); when the
+/// datagram is not there yet the thread polls in short sleeps until it is, for at
+/// most a period. Without a session it just sleeps.
+struct SendPacer {
+    period_ns: u64,
+    lag_ns: u64,
+    seen: u64,
+}
+
+const PACER_STEP_NS: u64 = 5_000;
+
+impl SendPacer {
+    fn new(period_ns: u64) -> Self {
+        SendPacer {
+            period_ns,
+            lag_ns: 20_000,
+            seen: 0,
+        }
+    }
+
+    /// Returns when a new datagram is (probably) in the ring, or `stop` is set.
+    fn wait(&mut self, sh: &Shared, stop: &AtomicBool) {
+        if !sh.hello_ok.load(Ordering::Relaxed) {
+            crate::clock::sleep_until_ns(monotonic_ns() + 2_000_000);
+            return;
+        }
+        let release = sh.next_release_ns.load(Ordering::Relaxed);
+        if sh.pushed.load(Ordering::Acquire) == self.seen {
+            crate::clock::sleep_until_ns(release + self.lag_ns);
+        }
+        let give_up = release + self.period_ns;
+        loop {
+            let n = sh.pushed.load(Ordering::Acquire);
+            if n != self.seen {
+                self.seen = n;
+                let at = sh.pushed_at_ns.load(Ordering::Relaxed);
+                // Learn the push's offset after its release (a tick's release is
+                // at most one period before its push).
+                if at >= release.saturating_sub(self.period_ns) {
+                    let x = at.saturating_sub(release.min(at)) + 2_000;
+                    let x = x.min(self.period_ns / 2);
+                    if x > self.lag_ns {
+                        self.lag_ns += (x - self.lag_ns) / 4;
+                    } else {
+                        self.lag_ns -= (self.lag_ns - x) / 64;
+                    }
+                }
+                return;
+            }
+            let now = monotonic_ns();
+            if now > give_up || stop.load(Ordering::Relaxed) {
+                return;
+            }
+            crate::clock::sleep_until_ns(now + PACER_STEP_NS);
+        }
+    }
 }
 
 struct LoopState<C: SiteController> {
@@ -145,7 +213,7 @@ struct LoopState<C: SiteController> {
     ep_in: Consumer<Box<Endpoints>>,
     ep_out: Producer<Box<Endpoints>>,
     shared: Arc<Shared>,
-    pump: std::thread::Thread,
+    period_ns: u64,
     clears_seen: u64,
     was_lost: bool,
     rtt_us: u64,
@@ -160,6 +228,8 @@ impl<C: SiteController> LoopState<C> {
     fn tick(&mut self, t: &TickTiming, timing: &LoopTiming) -> Flow {
         let now_us = t.start_ns / 1000;
         let sh = &*self.shared;
+        sh.next_release_ns
+            .store(t.release_ns + self.period_ns, Ordering::Relaxed);
         if let Ok(new) = self.ep_in.pop() {
             sh.session.store(new.session, Ordering::Relaxed);
             if let Some(old) = self.ep.replace(new) {
@@ -198,9 +268,15 @@ impl<C: SiteController> LoopState<C> {
         };
         match self.ep.as_deref_mut() {
             Some(ep) => {
+                let mut arrived_us = now_us;
                 while let Ok(d) = self.rx.pop() {
-                    if ep.rx.on_datagram(now_us, d.as_slice()) == Received::Accepted {
+                    // The arrival time (stamped by the subscriber) is the receive
+                    // time for the echo: the RTT then measures the path and both
+                    // stacks, not the wait for the next tick.
+                    let at_us = (d.at_ns / 1000).min(now_us);
+                    if ep.rx.on_datagram(at_us, d.as_slice()) == Received::Accepted {
                         self.link.on_valid_packet(now_us);
+                        arrived_us = at_us;
                         if self.first_index == 0 {
                             // The peer's indices count its ticks since it started.
                             self.first_index = ep.rx.last_index();
@@ -213,7 +289,7 @@ impl<C: SiteController> LoopState<C> {
                 {
                     self.last_echo = echo.index;
                     let sent = ep.sent_us[(echo.index as usize) % SENT_RING];
-                    if let Some(rtt) = echo.rtt_us(now_us, sent) {
+                    if let Some(rtt) = echo.rtt_us(arrived_us, sent) {
                         self.rtt_us = rtt;
                     }
                 }
@@ -279,8 +355,9 @@ impl<C: SiteController> LoopState<C> {
                 ep.sent_us[((t.tick + 1) as usize) % SENT_RING] = now_us;
                 if push_or_drop(&mut self.tx, d, &sh.tx_drops) {
                     self.sent += 1;
+                    sh.pushed_at_ns.store(monotonic_ns(), Ordering::Relaxed);
+                    sh.pushed.fetch_add(1, Ordering::Release);
                 }
-                self.pump.unpark();
             }
         }
         sh.estopped
@@ -574,14 +651,19 @@ pub async fn run_site<C: SiteController>(
     let (ep_ret_prod, mut ep_ret_cons) = RingBuffer::<Box<Endpoints>>::new(8);
     let pump_stop = Arc::new(AtomicBool::new(false));
     let ps = pump_stop.clone();
+    let psh = shared.clone();
+    let slack = spec.loop_cfg.timer_slack_ns;
+    let period_ns = spec.loop_cfg.period_ns();
     let pump = std::thread::Builder::new()
-        .name(format!("teleop-{}-pump", role.as_str()))
+        .name(format!("teleop-{}-send", role.as_str()))
         .spawn(move || {
+            let _ = crate::rt::set_timer_slack(slack);
+            let mut pacer = SendPacer::new(period_ns);
             while !ps.load(Ordering::Relaxed) {
                 while let Ok(d) = tx_cons.pop() {
                     let _ = data_pub.put(d.as_slice().to_vec()).wait();
                 }
-                std::thread::park_timeout(Duration::from_millis(5));
+                pacer.wait(&psh, &ps);
             }
         })
         .map_err(|e| ShellError::Loop(format!("cannot start the send thread: {e}")))?;
@@ -602,7 +684,7 @@ pub async fn run_site<C: SiteController>(
         ep_in: ep_cons,
         ep_out: ep_ret_prod,
         shared: shared.clone(),
-        pump: pump.thread().clone(),
+        period_ns,
         clears_seen: 0,
         was_lost: false,
         rtt_us: 0,
@@ -845,7 +927,6 @@ pub async fn run_site<C: SiteController>(
     stop.store(true, Ordering::Relaxed);
     let timing = handle.join().unwrap_or_default();
     pump_stop.store(true, Ordering::Relaxed);
-    pump.thread().unpark();
     let _ = pump.join();
     while let Ok(s) = snap_cons.pop() {
         metrics.observe(&s);
