@@ -140,7 +140,10 @@ fn zenoh_pingpong(n: usize, links: ZenohLinks) -> anyhow::Result<Vec<f64>> {
         let (tcp, udp) = (free_port(false)?, free_port(true)?);
         let (listen, connect, low) = match links {
             ZenohLinks::Multilink => (
-                vec![format!("tcp/127.0.0.1:{tcp}"), format!("udp/127.0.0.1:{udp}")],
+                vec![
+                    format!("tcp/127.0.0.1:{tcp}"),
+                    format!("udp/127.0.0.1:{udp}"),
+                ],
                 vec![
                     format!("tcp/127.0.0.1:{tcp}"),
                     format!("udp/127.0.0.1:{udp}?prio=1-1;rel=0"),
@@ -321,11 +324,20 @@ const VARIANTS: &[Variant] = &[
     },
     Variant {
         name: "sleep-spin 50 µs, SCHED_FIFO 10",
-        keys: &["wait = \"sleep-spin\"", "spin_us = 50", "fifo_priority = 10"],
+        keys: &[
+            "wait = \"sleep-spin\"",
+            "spin_us = 50",
+            "fifo_priority = 10",
+        ],
     },
 ];
 
-fn demo_flags(f: &SitesBenchFlags, dir: &str, keys: &[&str], direct: bool) -> crate::demo::DemoFlags {
+fn demo_flags(
+    f: &SitesBenchFlags,
+    dir: &str,
+    keys: &[&str],
+    direct: bool,
+) -> crate::demo::DemoFlags {
     crate::demo::DemoFlags {
         scheme: "wave".into(),
         channel: "csm".into(),
@@ -351,14 +363,18 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
     if f.pings < 100 {
         bail!("--pings must be at least 100, got {}", f.pings);
     }
-    std::fs::create_dir_all(&f.out).with_context(|| format!("cannot create {}", f.out.display()))?;
+    std::fs::create_dir_all(&f.out)
+        .with_context(|| format!("cannot create {}", f.out.display()))?;
     let mut figures = Vec::<Value>::new();
     let mut md = String::new();
     use std::fmt::Write as _;
     let machine = machine();
     let _ = writeln!(md, "Machine: {machine}\n");
 
-    eprintln!("bench sites: round trips at 1 kHz on loopback ({} each)", f.pings);
+    eprintln!(
+        "bench sites: round trips at 1 kHz on loopback ({} each)",
+        f.pings
+    );
     let _ = writeln!(
         md,
         "### Round trip on loopback, 1 kHz, {PING_BYTES}-byte payloads\n\n| path | p50 | p99 | p99.9 | samples |\n|---|---|---|---|---|"
@@ -399,7 +415,10 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
         &mut figures,
         &mut md,
     );
-    eprintln!("bench sites: the two sites straight to each other ({} s)", f.duration);
+    eprintln!(
+        "bench sites: the two sites straight to each other ({} s)",
+        f.duration
+    );
     let direct = crate::demo::run_summary(demo_flags(&f, "direct", &[], true))?;
     let q = direct.rtt_us;
     let _ = writeln!(
@@ -422,7 +441,10 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
         f.duration
     );
     for (k, v) in VARIANTS.iter().enumerate() {
-        eprintln!("bench sites: demo with the loop as {} ({} s)", v.name, f.duration);
+        eprintln!(
+            "bench sites: demo with the loop as {} ({} s)",
+            v.name, f.duration
+        );
         let stop = Arc::new(AtomicBool::new(false));
         let c = canary(stop.clone());
         let s = crate::demo::run_summary(demo_flags(&f, &format!("loop-{k}"), v.keys, false));

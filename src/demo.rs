@@ -234,7 +234,11 @@ fn site_toml(role: &str, f: &DemoFlags, p: &Ports, out: &Path) -> String {
         series = out.join(format!("{role}-series.csv")).display().to_string(),
         scheme = f.scheme,
         channel = f.channel,
-        loop_keys = f.loop_keys.iter().map(|k| format!("{k}\n")).collect::<String>(),
+        loop_keys = f
+            .loop_keys
+            .iter()
+            .map(|k| format!("{k}\n"))
+            .collect::<String>(),
     );
     let (via_tcp, via_udp) = if f.direct {
         (p.slave_tcp, p.slave_udp)
@@ -678,7 +682,8 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<DemoS
     let nominal_us = 1000.0;
     let mut jitter: Vec<f64> = period.iter().map(|p| (p - nominal_us).abs()).collect();
     let mut rtt_us: Vec<f64> = rtt.iter().map(|ms| ms * 1000.0).collect();
-    let misses = m.last().map_or(0, |r| r.deadline_misses) + s.last().map_or(0, |r| r.deadline_misses);
+    let misses =
+        m.last().map_or(0, |r| r.deadline_misses) + s.last().map_or(0, |r| r.deadline_misses);
     let relay_err = netem_log
         .lines()
         .filter(|l| l.starts_with('{'))
@@ -791,13 +796,21 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<DemoS
         "| loop jitter p50 / p99 / p99.9 (\\|period − 1 ms\\|) | {:.1} / {:.1} / {:.1} µs |",
         sum.jitter_us_p50, sum.jitter_us_p99, sum.jitter_us_p999
     );
-    let _ = writeln!(t, "| deadline misses (both sites) | {} |", sum.deadline_misses);
+    let _ = writeln!(
+        t,
+        "| deadline misses (both sites) | {} |",
+        sum.deadline_misses
+    );
     let _ = writeln!(
         t,
         "| compute per tick p50 / p99 / p99.9 (without the device) | {:.2} / {:.2} / {:.2} µs |",
         sum.compute_us_p50, sum.compute_us_p99, sum.compute_us_p999
     );
-    let _ = writeln!(t, "| simulated devices per tick p99 | {:.2} µs |", sum.device_us_p99);
+    let _ = writeln!(
+        t,
+        "| simulated devices per tick p99 | {:.2} µs |",
+        sum.device_us_p99
+    );
     for line in netem_log.lines().filter(|l| l.starts_with('{')) {
         let _ = writeln!(t, "| relay | `{line}` |");
     }

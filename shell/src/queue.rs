@@ -87,6 +87,21 @@ pub fn push_or_drop<T>(p: &mut Producer<T>, item: T, drops: &DropCounter) -> boo
     }
 }
 
+/// A ring of `capacity` slots whose memory has been written once, so the loop
+/// thread never takes a page fault on a slot it reaches for the first time (a
+/// fresh allocation is mapped lazily: an 8192-slot snapshot ring is about a
+/// thousand pages, one fault every few ticks during its first lap).
+pub fn prefaulted<T: Copy>(capacity: usize, filler: T) -> (Producer<T>, Consumer<T>) {
+    let (mut p, mut c) = RingBuffer::new(capacity);
+    for _ in 0..2 {
+        // Twice round: rtrb's slots are reached through its read/write indices,
+        // so one lap of pushes and pops touches every slot.
+        while p.push(filler).is_ok() {}
+        while c.pop().is_ok() {}
+    }
+    (p, c)
+}
+
 /// The producer end of a ring fed from several threads (Zenoh's): a mutex that
 /// only those threads take. The consumer end stays lock-free.
 pub struct SharedProducer<T> {
@@ -129,6 +144,17 @@ mod tests {
         assert_eq!(drops.get(), 6);
         let got: Vec<u32> = std::iter::from_fn(|| c.pop().ok()).collect();
         assert_eq!(got, vec![0, 1, 2, 3]);
+    }
+
+    #[test]
+    fn a_prefaulted_ring_starts_empty_with_its_whole_capacity() {
+        let (mut p, mut c) = prefaulted(16, 0u64);
+        assert!(c.pop().is_err());
+        for i in 0..16 {
+            assert!(p.push(i).is_ok());
+        }
+        assert!(p.push(99).is_err());
+        assert_eq!(c.pop().ok(), Some(0));
     }
 
     #[test]

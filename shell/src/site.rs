@@ -97,11 +97,18 @@ impl Endpoints {
     ) -> Result<Self, String> {
         let ours = EndpointConfig { session, ..*ours };
         let theirs = EndpointConfig { session, ..*theirs };
+        let mut sent_us = Box::new([0; SENT_RING]);
+        // Written once here (volatile, so not elided), so the loop never faults a
+        // lazily mapped page of it in.
+        for x in sent_us.iter_mut() {
+            // SAFETY: `x` is a valid, aligned, exclusive reference.
+            unsafe { std::ptr::write_volatile(x, 0) };
+        }
         Ok(Endpoints {
             session,
             tx: SendEndpoint::new(&ours).map_err(|e| e.to_string())?,
             rx: ReceiveEndpoint::new(&theirs).map_err(|e| e.to_string())?,
-            sent_us: Box::new([0; SENT_RING]),
+            sent_us,
         })
     }
 }
@@ -300,10 +307,8 @@ impl<C: SiteController> LoopState<C> {
                 snap.lost = span.saturating_sub(st.accepted + st.stale);
                 snap.session = ep.session;
                 if let Some(csm) = ep.rx.csm() {
-                    let r = csm.report();
-                    snap.buffer_fill = r.fill;
-                    snap.compressions = r.compressions;
-                    snap.expansions = r.expansions;
+                    snap.buffer_fill = csm.fill();
+                    (snap.compressions, snap.expansions) = csm.compand_events();
                 }
                 if let Some(wi) = ep.rx.wave_integral() {
                     snap.margin_j = (0..6)
@@ -606,7 +611,7 @@ pub async fn run_site<C: SiteController>(
         .await
         .map_err(|e| zerr("declaring the state publisher", e))?;
 
-    let (rx_prod, rx_cons) = RingBuffer::<Datagram>::new(1024);
+    let (rx_prod, rx_cons) = crate::queue::prefaulted(1024, Datagram::from_bytes(0, &[]));
     let rx_prod = Arc::new(SharedProducer::new(rx_prod));
     let rxp = rx_prod.clone();
     let _data_sub = session
@@ -645,8 +650,8 @@ pub async fn run_site<C: SiteController>(
 
     // Queues and the loop.
     let shared = Arc::new(Shared::default());
-    let (tx_prod, mut tx_cons) = RingBuffer::<Datagram>::new(1024);
-    let (snap_prod, mut snap_cons) = RingBuffer::<Snapshot>::new(8192);
+    let (tx_prod, mut tx_cons) = crate::queue::prefaulted(1024, Datagram::from_bytes(0, &[]));
+    let (snap_prod, mut snap_cons) = crate::queue::prefaulted(8192, Snapshot::default());
     let (mut ep_prod, ep_cons) = RingBuffer::<Box<Endpoints>>::new(4);
     let (ep_ret_prod, mut ep_ret_cons) = RingBuffer::<Box<Endpoints>>::new(8);
     let pump_stop = Arc::new(AtomicBool::new(false));

@@ -197,6 +197,12 @@ impl<const N: usize> CsmReceiver<N> {
         self.sub.stale()
     }
 
+    /// Compress and expand events so far (thesis (1.20)–(1.21)), without the
+    /// buffer scan of [`CsmReceiver::report`]: cheap enough for every tick.
+    pub fn compand_events(&self) -> (u64, u64) {
+        (self.compressions, self.expansions)
+    }
+
     /// Everything measured so far; O(buffer length), for reporting rather than
     /// every tick.
     pub fn report(&self) -> CsmReport<N> {
