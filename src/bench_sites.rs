@@ -32,14 +32,20 @@ use zenoh::qos::{CongestionControl, Priority, Reliability};
 #[derive(clap::Args, Debug, Clone)]
 pub struct SitesBenchFlags {
     /// Seconds of each demo run (one per loop variant, plus the direct one).
-    #[arg(long, default_value_t = 15.0)]
+    #[arg(long, default_value_t = 10.0)]
     pub duration: f64,
     /// Round trips per ping-pong baseline (at 1 kHz, after 500 of warm-up).
     #[arg(long, default_value_t = 5000)]
     pub pings: usize,
+    /// Rounds: every loop variant and the direct run once per round.
+    #[arg(long, default_value_t = 3)]
+    pub rounds: usize,
     /// Output folder.
     #[arg(long, default_value = "bench-out")]
     pub out: PathBuf,
+    /// Only one part: `loop`, `rtt` or `relay` [all].
+    #[arg(long)]
+    pub only: Option<String>,
 }
 
 /// Payload size of the ping-pongs: a 6-DOF CSM packet of the wire format.
@@ -186,7 +192,7 @@ fn zenoh_pingpong(n: usize, links: ZenohLinks) -> anyhow::Result<Vec<f64>> {
             })
             .wait()
             .map_err(z)?;
-        let (tx, rx) = std::sync::mpsc::sync_channel::<(u64, u64)>(4096);
+        let (tx, rx) = std::sync::mpsc::sync_channel::<(u64, u64)>(n + 1000);
         let _got = ping
             .declare_subscriber("teleop/bench/pong")
             .callback(move |s| {
@@ -259,44 +265,68 @@ fn canary(stop: Arc<AtomicBool>) -> std::thread::JoinHandle<Vec<f64>> {
     })
 }
 
-/// Datagrams per second through an ideal UDP relay at full speed (a sender thread
-/// and a sink thread), and the relay's delivery-time error then.
-fn relay_throughput(total: usize) -> anyhow::Result<(f64, f64, [f64; 4])> {
+/// The relay at a paced offered load: `rate` datagrams per second for `secs`, in
+/// bursts every 100 µs, through a 1 ms fixed-delay UDP relay to a sink thread.
+/// Returns the delivered fraction and the relay's delivery-time error quantiles.
+fn relay_at(rate: f64, secs: f64) -> anyhow::Result<(f64, [f64; 4])> {
     use teleop_shell::relay::{Relay, RelayConfig};
     let sink = UdpSocket::bind("127.0.0.1:0")?;
     sink.set_read_timeout(Some(Duration::from_millis(300)))?;
+    set_rcvbuf(&sink, 8 << 20);
     let sink_addr = sink.local_addr()?;
     let listen: SocketAddr = format!("127.0.0.1:{}", free_port(true)?).parse()?;
+    let mut link = teleop_net::emulator::LinkConfig::default();
+    link.delay.mean_ms = 1.0;
     let relay = Relay::start(RelayConfig {
         udp: vec![(listen, sink_addr)],
         tcp: vec![],
-        link: teleop_net::emulator::LinkConfig::default(),
+        link,
         seed: 1,
     })?;
     let recv = std::thread::spawn(move || {
         let mut b = [0u8; 2048];
-        let (mut n, mut first, mut last) = (0u64, 0u64, 0u64);
-        while let Ok(_k) = sink.recv(&mut b) {
-            let now = monotonic_ns();
-            if n == 0 {
-                first = now;
-            }
-            last = now;
+        let mut n = 0u64;
+        while sink.recv(&mut b).is_ok() {
             n += 1;
         }
-        (n, first, last)
+        n
     });
     let s = UdpSocket::bind("127.0.0.1:0")?;
     s.connect(listen)?;
+    let _ = teleop_shell::rt::set_timer_slack(1);
     let p = [7u8; PING_BYTES];
-    for _ in 0..total {
-        let _ = s.send(&p);
+    let bursts = (secs * 10_000.0) as u64;
+    let per_burst = rate / 10_000.0;
+    let (mut sent, mut owed) = (0u64, 0.0f64);
+    let mut next = monotonic_ns();
+    for _ in 0..bursts {
+        sleep_until_ns(next);
+        next += 100_000;
+        owed += per_burst;
+        while owed >= 1.0 {
+            if s.send(&p).is_ok() {
+                sent += 1;
+            }
+            owed -= 1.0;
+        }
     }
-    let (n, first, last) = recv.join().map_err(|_| anyhow::anyhow!("sink panicked"))?;
+    let n = recv.join().map_err(|_| anyhow::anyhow!("sink panicked"))?;
     let (_, err) = relay.stop();
-    let secs = (last.saturating_sub(first)) as f64 * 1e-9;
-    let rate = if secs > 0.0 { n as f64 / secs } else { 0.0 };
-    Ok((rate, n as f64 / total as f64, err))
+    Ok((n as f64 / sent.max(1) as f64, err))
+}
+
+fn set_rcvbuf(s: &UdpSocket, bytes: i32) {
+    use std::os::fd::AsRawFd;
+    // SAFETY: setsockopt on an open socket with a pointer to an int of the right size.
+    unsafe {
+        libc::setsockopt(
+            s.as_raw_fd(),
+            libc::SOL_SOCKET,
+            libc::SO_RCVBUF,
+            &bytes as *const i32 as *const libc::c_void,
+            std::mem::size_of::<i32>() as libc::socklen_t,
+        );
+    }
 }
 
 /// One loop variant: `[loop]` keys for both sites.
@@ -307,28 +337,28 @@ struct Variant {
 
 const VARIANTS: &[Variant] = &[
     Variant {
-        name: "sleep, Linux's 50 µs timer slack",
-        keys: &["timer_slack_ns = 50000"],
+        name: "sleep, normal scheduler, Linux's 50 µs timer slack",
+        keys: &[
+            "fifo_priority = 0",
+            "wait = \"sleep\"",
+            "timer_slack_ns = 50000",
+        ],
     },
     Variant {
-        name: "sleep (default)",
-        keys: &[],
+        name: "sleep, normal scheduler",
+        keys: &["fifo_priority = 0", "wait = \"sleep\""],
     },
     Variant {
-        name: "sleep-spin 50 µs",
-        keys: &["wait = \"sleep-spin\"", "spin_us = 50"],
+        name: "sleep-spin 50 µs, normal scheduler",
+        keys: &["fifo_priority = 0", "wait = \"sleep-spin\""],
     },
     Variant {
         name: "sleep, SCHED_FIFO 10",
-        keys: &["fifo_priority = 10"],
+        keys: &["wait = \"sleep\""],
     },
     Variant {
-        name: "sleep-spin 50 µs, SCHED_FIFO 10",
-        keys: &[
-            "wait = \"sleep-spin\"",
-            "spin_us = 50",
-            "fifo_priority = 10",
-        ],
+        name: "sleep-spin 50 µs, SCHED_FIFO 10 (the default)",
+        keys: &[],
     },
 ];
 
@@ -355,6 +385,44 @@ fn demo_flags(
     }
 }
 
+fn median(mut v: Vec<f64>) -> f64 {
+    v.retain(|x| x.is_finite());
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// One demo run's loop figures.
+struct LoopFigures {
+    jitter: [f64; 3],
+    misses: f64,
+    compute: [f64; 3],
+    device_p99: f64,
+    relay_p99: f64,
+    canary_p99: f64,
+    passive: bool,
+}
+
+fn loop_run(f: &SitesBenchFlags, dir: &str, keys: &[&str]) -> anyhow::Result<LoopFigures> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let c = canary(stop.clone());
+    let s = crate::demo::run_summary(demo_flags(f, dir, keys, false));
+    stop.store(true, Ordering::Relaxed);
+    let late = quantiles(c.join().unwrap_or_default());
+    let s = s?;
+    Ok(LoopFigures {
+        jitter: [s.jitter_us_p50, s.jitter_us_p99, s.jitter_us_p999],
+        misses: s.deadline_misses as f64,
+        compute: [s.compute_us_p50, s.compute_us_p99, s.compute_us_p999],
+        device_p99: s.device_us_p99,
+        relay_p99: s.relay_delivery_error_us.map_or(f64::NAN, |e| e[1]),
+        canary_p99: late[1],
+        passive: s.passive,
+    })
+}
+
 /// `teleop bench sites`.
 pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
     if !(f.duration.is_finite() && (3.0..=600.0).contains(&f.duration)) {
@@ -363,140 +431,184 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
     if f.pings < 100 {
         bail!("--pings must be at least 100, got {}", f.pings);
     }
+    if !(1..=20).contains(&f.rounds) {
+        bail!("--rounds must be in [1, 20], got {}", f.rounds);
+    }
+    if let Some(o) = &f.only
+        && !["loop", "rtt", "relay"].contains(&o.as_str())
+    {
+        bail!("--only must be loop, rtt or relay, got {o:?}");
+    }
+    let part = |p: &str| f.only.as_deref().is_none_or(|o| o == p);
     std::fs::create_dir_all(&f.out)
         .with_context(|| format!("cannot create {}", f.out.display()))?;
     let mut figures = Vec::<Value>::new();
     let mut md = String::new();
     use std::fmt::Write as _;
     let machine = machine();
-    let _ = writeln!(md, "Machine: {machine}\n");
+    let _ = writeln!(
+        md,
+        "Machine: {machine}. `teleop bench sites --duration {} --pings {} --rounds {}`; each figure is the median over the rounds, the variants interleaved within a round.\n",
+        f.duration, f.pings, f.rounds
+    );
 
-    eprintln!(
-        "bench sites: round trips at 1 kHz on loopback ({} each)",
-        f.pings
-    );
-    let _ = writeln!(
-        md,
-        "### Round trip on loopback, 1 kHz, {PING_BYTES}-byte payloads\n\n| path | p50 | p99 | p99.9 | samples |\n|---|---|---|---|---|"
-    );
-    let rtt_row = |name: &str, v: Vec<f64>, figures: &mut Vec<Value>, md: &mut String| {
-        let n = v.len();
-        let q = quantiles(v);
-        let _ = writeln!(
-            md,
-            "| {name} | {:.1} µs | {:.1} µs | {:.1} µs | {n} |",
-            q[0], q[1], q[2]
-        );
-        let fig = json!({"name": format!("rtt {name}"), "p50_us": r1(q[0]), "p99_us": r1(q[1]), "p999_us": r1(q[2]), "samples": n});
-        println!("{fig}");
-        figures.push(fig);
-        q
-    };
-    let udp = udp_pingpong(f.pings)?;
-    rtt_row("raw UDP ping-pong", udp, &mut figures, &mut md);
-    let zmulti = zenoh_pingpong(f.pings, ZenohLinks::Multilink)?;
-    let zq = rtt_row(
-        "bare Zenoh ping-pong, sites' links (TCP + UDP, QoS)",
-        zmulti,
-        &mut figures,
-        &mut md,
-    );
-    let ztcp = zenoh_pingpong(f.pings, ZenohLinks::LowLatencyTcp)?;
-    rtt_row(
-        "bare Zenoh ping-pong, low-latency mode, TCP",
-        ztcp,
-        &mut figures,
-        &mut md,
-    );
-    let zudp = zenoh_pingpong(f.pings, ZenohLinks::LowLatencyUdp)?;
-    rtt_row(
-        "bare Zenoh ping-pong, low-latency mode, UDP",
-        zudp,
-        &mut figures,
-        &mut md,
-    );
-    eprintln!(
-        "bench sites: the two sites straight to each other ({} s)",
-        f.duration
-    );
-    let direct = crate::demo::run_summary(demo_flags(&f, "direct", &[], true))?;
-    let q = direct.rtt_us;
-    let _ = writeln!(
-        md,
-        "| the two sites (`teleop demo --direct`, echo RTT) | {:.1} µs | {:.1} µs | {:.1} µs | {} ticks |",
-        q[0], q[1], q[2], direct.master_ticks
-    );
-    let added = 100.0 * (q[0] - zq[0]) / zq[0];
-    let _ = writeln!(
-        md,
-        "\nThe sites add {added:+.0} % at p50 to the bare Zenoh ping-pong over the same links (goal ≤ 10 %)."
-    );
-    let fig = json!({"name": "rtt the two sites", "p50_us": r1(q[0]), "p99_us": r1(q[1]), "p999_us": r1(q[2]), "added_to_bare_zenoh_p50_percent": r1(added)});
-    println!("{fig}");
-    figures.push(fig);
-
-    let _ = writeln!(
-        md,
-        "\n### The loop while the demo runs (both sites and the relay, `internet` profile, {} s each)\n\n| loop | jitter p50 | p99 | p99.9 | deadline misses | compute p50 | p99 | p99.9 | relay delivery error p99 | ordinary thread's 1 ms wake-up, late by p99 |\n|---|---|---|---|---|---|---|---|---|---|",
-        f.duration
-    );
-    for (k, v) in VARIANTS.iter().enumerate() {
+    // 1. The loop while the demo runs, the variants interleaved round by round so
+    // that a disturbance of the machine does not fall on one variant only.
+    let mut runs: Vec<Vec<LoopFigures>> = VARIANTS.iter().map(|_| Vec::new()).collect();
+    let mut direct_rtt: Vec<[f64; 3]> = Vec::new();
+    for r in 0..f.rounds {
+        for (k, v) in VARIANTS.iter().enumerate().filter(|_| part("loop")) {
+            eprintln!(
+                "bench sites: round {}/{}: the demo with the loop as {} ({} s)",
+                r + 1,
+                f.rounds,
+                v.name,
+                f.duration
+            );
+            runs[k].push(loop_run(&f, &format!("loop-{k}-{r}"), v.keys)?);
+        }
+        if !part("rtt") {
+            continue;
+        }
         eprintln!(
-            "bench sites: demo with the loop as {} ({} s)",
-            v.name, f.duration
+            "bench sites: round {}/{}: the two sites straight to each other ({} s)",
+            r + 1,
+            f.rounds,
+            f.duration
         );
-        let stop = Arc::new(AtomicBool::new(false));
-        let c = canary(stop.clone());
-        let s = crate::demo::run_summary(demo_flags(&f, &format!("loop-{k}"), v.keys, false));
-        stop.store(true, Ordering::Relaxed);
-        let late = quantiles(c.join().unwrap_or_default());
-        let s = s?;
-        let relay = s.relay_delivery_error_us.unwrap_or([f64::NAN; 3]);
+        let d = crate::demo::run_summary(demo_flags(&f, &format!("direct-{r}"), &[], true))?;
+        direct_rtt.push(d.rtt_us);
+    }
+    if part("loop") {
         let _ = writeln!(
             md,
-            "| {} | {:.1} µs | {:.1} µs | {:.1} µs | {} | {:.2} µs | {:.2} µs | {:.2} µs | {:.1} µs | {:.1} µs |",
-            v.name,
-            s.jitter_us_p50,
-            s.jitter_us_p99,
-            s.jitter_us_p999,
-            s.deadline_misses,
-            s.compute_us_p50,
-            s.compute_us_p99,
-            s.compute_us_p999,
-            relay[1],
-            late[1]
+            "### The loop while the demo runs (both sites and the relay, `internet` profile, {} s a run)\n\n| loop | jitter p50 | p99 | p99.9 | deadline misses | compute p50 | p99 | p99.9 | devices p99 | relay delivery error p99 | ordinary thread's 1 ms sleep, late by p99 |\n|---|---|---|---|---|---|---|---|---|---|---|",
+            f.duration
         );
-        let fig = json!({
-            "name": format!("loop {}", v.name),
-            "keys": v.keys,
-            "jitter_us": [r1(s.jitter_us_p50), r1(s.jitter_us_p99), r1(s.jitter_us_p999)],
-            "deadline_misses": s.deadline_misses,
-            "compute_us": [s.compute_us_p50, s.compute_us_p99, s.compute_us_p999],
-            "device_us_p99": s.device_us_p99,
-            "relay_delivery_error_us": relay,
-            "canary_late_us": late,
-            "passive": s.passive,
-        });
+        for (v, rs) in VARIANTS.iter().zip(&runs) {
+            let m = |g: &dyn Fn(&LoopFigures) -> f64| median(rs.iter().map(g).collect());
+            let jitter = [
+                m(&|x| x.jitter[0]),
+                m(&|x| x.jitter[1]),
+                m(&|x| x.jitter[2]),
+            ];
+            let compute = [
+                m(&|x| x.compute[0]),
+                m(&|x| x.compute[1]),
+                m(&|x| x.compute[2]),
+            ];
+            let (misses, dev, relay, canary) = (
+                m(&|x| x.misses),
+                m(&|x| x.device_p99),
+                m(&|x| x.relay_p99),
+                m(&|x| x.canary_p99),
+            );
+            let _ = writeln!(
+                md,
+                "| {} | {:.1} µs | {:.1} µs | {:.1} µs | {misses:.0} | {:.2} µs | {:.2} µs | {:.2} µs | {dev:.1} µs | {relay:.1} µs | {canary:.1} µs |",
+                v.name, jitter[0], jitter[1], jitter[2], compute[0], compute[1], compute[2]
+            );
+            let fig = json!({
+                "name": format!("loop {}", v.name),
+                "keys": v.keys,
+                "jitter_us": jitter.map(r1),
+                "jitter_us_p99_per_round": rs.iter().map(|x| r1(x.jitter[1])).collect::<Vec<_>>(),
+                "deadline_misses": misses,
+                "compute_us": compute,
+                "device_us_p99": dev,
+                "relay_delivery_error_us_p99": relay,
+                "canary_late_us_p99": canary,
+                "passive_every_round": rs.iter().all(|x| x.passive),
+            });
+            println!("{fig}");
+            figures.push(fig);
+        }
+    }
+    if part("rtt") {
+        // 2. Round trips: the ping-pongs after the demos, in this process.
+        eprintln!(
+            "bench sites: round trips at 1 kHz on loopback ({} each)",
+            f.pings
+        );
+        let _ = writeln!(
+            md,
+            "\n### Round trip on loopback, 1 kHz, {PING_BYTES}-byte payloads\n\n| path | p50 | p99 | p99.9 | samples |\n|---|---|---|---|---|"
+        );
+        let rtt_row = |name: &str, v: Vec<f64>, figures: &mut Vec<Value>, md: &mut String| {
+            let n = v.len();
+            let q = quantiles(v);
+            let _ = writeln!(
+                md,
+                "| {name} | {:.1} µs | {:.1} µs | {:.1} µs | {n} |",
+                q[0], q[1], q[2]
+            );
+            let fig = json!({"name": format!("rtt {name}"), "p50_us": r1(q[0]), "p99_us": r1(q[1]), "p999_us": r1(q[2]), "samples": n});
+            println!("{fig}");
+            figures.push(fig);
+            q
+        };
+        rtt_row(
+            "raw UDP ping-pong",
+            udp_pingpong(f.pings)?,
+            &mut figures,
+            &mut md,
+        );
+        let zq = rtt_row(
+            "bare Zenoh ping-pong, the sites' links (TCP + UDP, QoS)",
+            zenoh_pingpong(f.pings, ZenohLinks::Multilink)?,
+            &mut figures,
+            &mut md,
+        );
+        rtt_row(
+            "bare Zenoh ping-pong, low-latency mode, TCP",
+            zenoh_pingpong(f.pings, ZenohLinks::LowLatencyTcp)?,
+            &mut figures,
+            &mut md,
+        );
+        rtt_row(
+            "bare Zenoh ping-pong, low-latency mode, UDP",
+            zenoh_pingpong(f.pings, ZenohLinks::LowLatencyUdp)?,
+            &mut figures,
+            &mut md,
+        );
+        let q = [0, 1, 2].map(|i| median(direct_rtt.iter().map(|r| r[i]).collect()));
+        let _ = writeln!(
+            md,
+            "| the two sites (`teleop demo --direct`, echo RTT) | {:.1} µs | {:.1} µs | {:.1} µs | {} runs |",
+            q[0], q[1], q[2], f.rounds
+        );
+        let added = 100.0 * (q[0] - zq[0]) / zq[0];
+        let _ = writeln!(
+            md,
+            "\nAt p50 the sites' round trip is {added:+.0} % of the bare Zenoh ping-pong's over the same links (goal: at most +10 %)."
+        );
+        let fig = json!({"name": "rtt the two sites", "p50_us": r1(q[0]), "p99_us": r1(q[1]), "p999_us": r1(q[2]), "added_to_bare_zenoh_p50_percent": r1(added)});
         println!("{fig}");
         figures.push(fig);
     }
-
-    eprintln!("bench sites: relay throughput");
-    let total = 400_000;
-    let (rate, delivered, err) = relay_throughput(total)?;
-    let _ = writeln!(
-        md,
-        "\n### The relay alone (ideal link, {total} datagrams of {PING_BYTES} bytes sent at full speed)\n\n| figure | value |\n|---|---|\n| delivered per second | {:.0} |\n| delivered of sent | {:.1} % |\n| delivery-time error p50 / p99 / p99.9 | {:.1} / {:.1} / {:.1} µs |",
-        rate,
-        100.0 * delivered,
-        err[0],
-        err[1],
-        err[2]
-    );
-    let fig = json!({"name": "relay throughput", "datagrams_per_s": rate.round(), "delivered_fraction": delivered, "delivery_error_us": [err[0], err[1], err[2]]});
-    println!("{fig}");
-    figures.push(fig);
-
+    if part("relay") {
+        // 3. The relay alone.
+        eprintln!("bench sites: the relay at 50k, 100k, 200k and 400k datagrams/s");
+        let _ = writeln!(
+            md,
+            "\n### The relay alone (UDP, 1 ms fixed delay, {PING_BYTES}-byte datagrams, 2 s at each offered rate)\n\n| offered | delivered | delivery-time error p50 | p99 | p99.9 |\n|---|---|---|---|---|"
+        );
+        for rate in [50_000.0, 100_000.0, 200_000.0, 400_000.0] {
+            let (delivered, err) = relay_at(rate, 2.0)?;
+            let _ = writeln!(
+                md,
+                "| {:.0} k/s | {:.2} % | {:.1} µs | {:.1} µs | {:.1} µs |",
+                rate / 1000.0,
+                100.0 * delivered,
+                err[0],
+                err[1],
+                err[2]
+            );
+            let fig = json!({"name": format!("relay at {} k/s", rate / 1000.0), "delivered_fraction": delivered, "delivery_error_us": [err[0], err[1], err[2]]});
+            println!("{fig}");
+            figures.push(fig);
+        }
+    }
     std::fs::write(f.out.join("sites.md"), &md)?;
     std::fs::write(
         f.out.join("sites.json"),

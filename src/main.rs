@@ -68,7 +68,7 @@ enum BenchWhat {
     Kin,
     /// The sites: round trips against bare Zenoh and raw UDP, the loop's jitter and
     /// compute while the demo runs (per wait strategy and scheduler), the relay's
-    /// throughput and delivery-time error. Takes about 2 minutes.
+    /// throughput and delivery-time error. Takes about 5 minutes.
     Sites(bench_sites::SitesBenchFlags),
 }
 

@@ -25,7 +25,7 @@ use teleop_shell::site::{SiteSection, SiteSpec};
 use teleop_shell::snapshot::Role;
 
 /// `[device]`.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DeviceSection {
     /// `sim` (the only driver shipped) [`sim`].
@@ -34,6 +34,20 @@ pub struct DeviceSection {
     pub params: MasterParams,
     /// Scripted e-stop press, s after the operator's script starts [never].
     pub estop_at_s: Option<f64>,
+    /// When the link goes, the displayed force fades to zero over this long (ms),
+    /// 0 ..= 2000; 0 drops it in one tick [100].
+    pub force_fade_ms: f64,
+}
+
+impl Default for DeviceSection {
+    fn default() -> Self {
+        DeviceSection {
+            kind: None,
+            params: MasterParams::default(),
+            estop_at_s: None,
+            force_fade_ms: 100.0,
+        }
+    }
 }
 
 /// A shipped operator motion.
@@ -166,6 +180,17 @@ impl MasterConfig {
                 format!("device.kind {k:?} is not a known driver (known: \"sim\")"),
             )));
         }
+        if !(self.device.force_fade_ms.is_finite()
+            && (0.0..=2000.0).contains(&self.device.force_fade_ms))
+        {
+            return Err(fail((
+                "device.force_fade_ms".into(),
+                format!(
+                    "device.force_fade_ms must be in [0, 2000] ms, got {}",
+                    self.device.force_fade_ms
+                ),
+            )));
+        }
         self.device
             .params
             .validate()
@@ -220,6 +245,8 @@ impl MasterConfig {
             state_hz: self.site.state_hz,
             progress: self.site.progress,
         };
-        Ok((spec, MasterController::new(driver, master, 1.0 / rate)))
+        let ctrl = MasterController::new(driver, master, 1.0 / rate)
+            .with_force_fade(self.device.force_fade_ms * 1e-3);
+        Ok((spec, ctrl))
     }
 }

@@ -1,13 +1,77 @@
-//! The master's loop body: device → scheme master side → device, nothing else.
+//! The master's loop body: device → scheme master side → device, and the fade of
+//! the force when the link goes (the only thing the site adds to the scheme).
 
 use crate::device::MasterDriver;
 use teleop_core::channel::Sample;
 use teleop_core::energy::port_power;
 use teleop_core::kinematics::pantograph::Pantograph;
-use teleop_core::scheme::{BoxedMaster, pose_to_values};
+use teleop_core::scheme::{BoxedMaster, Mode, pose_to_values};
 use teleop_shell::clock::monotonic_ns;
+use teleop_shell::link::LinkState;
 use teleop_shell::site::SiteController;
 use teleop_shell::snapshot::Snapshot;
+
+/// When the link goes, the force the operator felt fades to zero instead of
+/// vanishing in one tick (a step in the displayed force jolts the hand): the
+/// torques of the last tick with the link up are added to the scheme's start-up
+/// output with a weight falling linearly from 1 to 0 over the fade, saturated to
+/// the device's limits. An e-stop cuts them at once. The fade never holds a
+/// received sample: it only releases what was already displayed.
+#[derive(Debug, Clone)]
+pub struct ForceFade {
+    ticks: u64,
+    held: [f64; 7],
+    fading: Option<(u64, [f64; 7])>,
+    was_up: bool,
+}
+
+impl ForceFade {
+    /// A fade over `ticks` loop ticks (0: none).
+    pub fn new(ticks: u64) -> Self {
+        ForceFade {
+            ticks,
+            held: [0.0; 7],
+            fading: None,
+            was_up: false,
+        }
+    }
+
+    /// Applies the fade to this tick's torques `tau`; `up`: the link is engaged or
+    /// degraded; `estop`: the site is e-stopped; `limits`: per-joint |τ| limits.
+    pub fn apply(&mut self, tau: &mut [f64; 7], up: bool, estop: bool, limits: &[f64; 7]) {
+        if estop {
+            self.fading = None;
+            self.held = [0.0; 7];
+        } else if self.was_up && !up && self.ticks > 0 {
+            self.fading = Some((0, self.held));
+        }
+        if let Some((k, tau0)) = self.fading.as_mut() {
+            if *k >= self.ticks {
+                self.fading = None;
+            } else {
+                let w = 1.0 - *k as f64 / self.ticks as f64;
+                for i in 0..7 {
+                    let v = tau[i] + w * tau0[i];
+                    tau[i] = if v.is_finite() {
+                        v.clamp(-limits[i], limits[i])
+                    } else {
+                        0.0
+                    };
+                }
+                *k += 1;
+            }
+        }
+        if up {
+            self.held = *tau;
+        }
+        self.was_up = up;
+    }
+
+    /// A fade is in progress.
+    pub fn active(&self) -> bool {
+        self.fading.is_some()
+    }
+}
 
 /// The operator site's controller.
 pub struct MasterController<D: MasterDriver> {
@@ -16,18 +80,29 @@ pub struct MasterController<D: MasterDriver> {
     panto: Pantograph,
     dt: f64,
     energy: f64,
+    fade: ForceFade,
+    limits: [f64; 7],
 }
 
 impl<D: MasterDriver> MasterController<D> {
     /// The device `driver` and the scheme's master side `side` at period `dt` (s).
     pub fn new(driver: D, side: BoxedMaster, dt: f64) -> Self {
+        let limits = driver.torque_limits();
         MasterController {
             driver,
             side,
             panto: Pantograph::default(),
             dt,
             energy: 0.0,
+            fade: ForceFade::new(0),
+            limits,
         }
+    }
+
+    /// Fades the force over `fade_s` seconds when the link goes.
+    pub fn with_force_fade(mut self, fade_s: f64) -> Self {
+        self.fade = ForceFade::new((fade_s / self.dt).round().max(0.0) as u64);
+        self
     }
 }
 
@@ -37,8 +112,15 @@ impl<D: MasterDriver> SiteController for MasterController<D> {
         let mut reading = self.driver.read();
         let d1 = monotonic_ns();
         reading.estop |= estop || self.driver.fault();
-        let (cmd, out) = self.side.step(tick, &reading, rx);
+        let (mut cmd, out) = self.side.step(tick, &reading, rx);
         let status = self.side.status();
+        let up = matches!(snap.link, LinkState::Engaged | LinkState::Degraded);
+        self.fade.apply(
+            &mut cmd.tau,
+            up,
+            status.mode == Mode::EStopped,
+            &self.limits,
+        );
         let d2 = monotonic_ns();
         self.driver.write(&cmd, status.mode, snap.link);
         let d3 = monotonic_ns();
@@ -61,5 +143,54 @@ impl<D: MasterDriver> SiteController for MasterController<D> {
 
     fn restart(&mut self, clear_estop: bool) {
         self.side.restart(clear_estop);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LIM: [f64; 7] = [1.0; 7];
+
+    #[test]
+    fn the_force_fades_linearly_to_zero_when_the_link_goes() {
+        let mut f = ForceFade::new(100);
+        let mut tau = [0.5; 7];
+        f.apply(&mut tau, true, false, &LIM);
+        assert_eq!(tau, [0.5; 7]);
+        // Link lost: the scheme's start-up output is zero; the held torque fades.
+        let mut felt = Vec::new();
+        for _ in 0..120 {
+            let mut t = [0.0; 7];
+            f.apply(&mut t, false, false, &LIM);
+            felt.push(t[0]);
+        }
+        assert!((felt[0] - 0.5).abs() < 1e-12, "first tick {}", felt[0]);
+        assert!((felt[50] - 0.25).abs() < 1e-12, "half-way {}", felt[50]);
+        assert!(felt.windows(2).all(|w| w[1] <= w[0]), "not monotone");
+        assert_eq!(felt[100], 0.0);
+        assert!(felt[100..].iter().all(|&x| x == 0.0));
+        assert!(!f.active());
+    }
+
+    #[test]
+    fn an_estop_cuts_the_force_at_once_and_a_fade_never_exceeds_the_limits() {
+        let mut f = ForceFade::new(100);
+        let mut tau = [0.9; 7];
+        f.apply(&mut tau, true, false, &LIM);
+        let mut t = [0.8; 7]; // start-up output on top of the held 0.9
+        f.apply(&mut t, false, false, &LIM);
+        assert_eq!(t, [1.0; 7], "saturated to the limits");
+        let mut t = [0.0; 7];
+        f.apply(&mut t, false, true, &LIM);
+        assert_eq!(t, [0.0; 7], "e-stop: no fade");
+        assert!(!f.active());
+        // No fade configured: the force goes in one tick, as before.
+        let mut g = ForceFade::new(0);
+        let mut t = [0.5; 7];
+        g.apply(&mut t, true, false, &LIM);
+        let mut t = [0.0; 7];
+        g.apply(&mut t, false, false, &LIM);
+        assert_eq!(t, [0.0; 7]);
     }
 }

@@ -20,7 +20,7 @@ use prometheus::{Histogram, HistogramOpts, IntGaugeVec, Opts, Registry};
 use std::collections::{HashMap, VecDeque};
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -44,6 +44,10 @@ struct Direction {
     name: String,
     emu: Mutex<LinkEmulator>,
     wake: Condvar,
+    /// What the delivery thread sleeps until (ns since the relay's epoch; 0: it
+    /// is not sleeping), written under `emu`'s lock: a new datagram due no earlier
+    /// needs no wake-up, which saves a futex call per datagram at high rates.
+    sleeping_until_ns: AtomicU64,
 }
 
 /// Statistics of a direction at the end.
@@ -170,6 +174,7 @@ impl Relay {
         for (n, (listen, forward)) in cfg.udp.iter().enumerate() {
             let sock = UdpSocket::bind(listen)
                 .map_err(|e| named(e, &format!("cannot bind UDP {listen}")))?;
+            big_buffers(&sock);
             sock.set_read_timeout(Some(Duration::from_millis(100)))?;
             let c = ctx.clone();
             let (l, f) = (*listen, *forward);
@@ -268,6 +273,34 @@ impl Relay {
     }
 }
 
+/// Socket buffers of 4 MiB each way (forced past `net.core.*mem_max` when the
+/// process may): bursts of 100 k datagrams/s must not overflow while a relay
+/// thread waits for a core.
+fn big_buffers(s: &UdpSocket) {
+    use std::os::fd::AsRawFd;
+    let bytes: libc::c_int = 4 << 20;
+    for (force, plain) in [
+        (libc::SO_RCVBUFFORCE, libc::SO_RCVBUF),
+        (libc::SO_SNDBUFFORCE, libc::SO_SNDBUF),
+    ] {
+        for opt in [force, plain] {
+            // SAFETY: setsockopt on an open socket with a pointer to a c_int.
+            let r = unsafe {
+                libc::setsockopt(
+                    s.as_raw_fd(),
+                    libc::SOL_SOCKET,
+                    opt,
+                    &bytes as *const libc::c_int as *const libc::c_void,
+                    std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+                )
+            };
+            if r == 0 {
+                break;
+            }
+        }
+    }
+}
+
 fn named(e: std::io::Error, what: &str) -> std::io::Error {
     std::io::Error::new(e.kind(), format!("{what}: {e}"))
 }
@@ -278,6 +311,7 @@ fn new_direction(ctx: &Ctx, name: String, seed: u64) -> Arc<Direction> {
         name,
         emu: Mutex::new(emu),
         wake: Condvar::new(),
+        sleeping_until_ns: AtomicU64::new(0),
     });
     if let Ok(mut dirs) = ctx.directions.lock() {
         dirs.push(d.clone());
@@ -286,10 +320,20 @@ fn new_direction(ctx: &Ctx, name: String, seed: u64) -> Arc<Direction> {
 }
 
 fn offer(ctx: &Ctx, d: &Direction, bytes: &[u8]) {
-    if let Ok(mut e) = d.emu.lock() {
-        e.send(ctx.epoch.elapsed(), bytes);
+    let wake = match d.emu.lock() {
+        Ok(mut e) => {
+            let now = ctx.epoch.elapsed();
+            e.send(now, bytes);
+            let sleeping = d.sleeping_until_ns.load(Ordering::Relaxed);
+            sleeping != 0
+                && e.next_event(now)
+                    .is_some_and(|t| (t.as_nanos() as u64) < sleeping)
+        }
+        Err(_) => true,
+    };
+    if wake {
+        d.wake.notify_one();
     }
-    d.wake.notify_one();
 }
 
 /// Delivers what is due on `d` through `send` until the relay stops.
@@ -317,15 +361,22 @@ fn deliver(ctx: Arc<Ctx>, d: Arc<Direction>, send: impl Fn(&[u8])) {
             Some(t) => {
                 target = Some(t);
                 let wait = (t - now).min(Duration::from_millis(100));
+                d.sleeping_until_ns
+                    .store((now + wait).as_nanos() as u64, Ordering::Relaxed);
                 match d.wake.wait_timeout(g, wait) {
                     Ok((ng, _)) => g = ng,
                     Err(_) => return,
                 }
+                d.sleeping_until_ns.store(0, Ordering::Relaxed);
             }
-            None => match d.wake.wait_timeout(g, Duration::from_millis(100)) {
-                Ok((ng, _)) => g = ng,
-                Err(_) => return,
-            },
+            None => {
+                d.sleeping_until_ns.store(u64::MAX, Ordering::Relaxed);
+                match d.wake.wait_timeout(g, Duration::from_millis(100)) {
+                    Ok((ng, _)) => g = ng,
+                    Err(_) => return,
+                }
+                d.sleeping_until_ns.store(0, Ordering::Relaxed);
+            }
         }
     }
 }
@@ -358,6 +409,7 @@ fn udp_listener(
                 continue;
             };
             let _ = up.set_read_timeout(Some(Duration::from_millis(100)));
+            big_buffers(&up);
             let up = Arc::new(up);
             count += 1;
             let seed = ctx.seed ^ (base << 32) ^ (count << 1);

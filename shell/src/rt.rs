@@ -4,7 +4,11 @@
 //! Timing: tick k is released at t₀ + k·T (absolute deadlines, no drift). The
 //! wait strategy ([`WaitStrategy`]) is configuration:
 //! - `sleep`: `clock_nanosleep(TIMER_ABSTIME)` to the release time;
-//! - `sleep-spin`: sleep to `spin_us` before the release, then spin on the clock.
+//! - `sleep-spin`: sleep to `spin_us` before the release, then spin on the clock;
+//! - `auto` (the default): `sleep-spin` under SCHED_FIFO, `sleep` otherwise.
+//!
+//! The loop and send threads run with a timer slack of 1 ns (`timer_slack_ns`):
+//! Linux's default 50 µs slack on ordinary threads shows directly as jitter.
 //!
 //! A tick whose body ends after the next release is a **deadline miss**; a tick
 //! released more than one whole period late is an **overrun**, and the schedule is
@@ -15,9 +19,12 @@
 //! Privileges: SCHED_FIFO, `mlockall` and CPU affinity are applied on the loop
 //! thread when configured and when the process may; each failure becomes one
 //! warning (returned to the caller to log once), never an error: the loop then
-//! runs as an ordinary thread. On a 2-core machine a FIFO thread that spins can
-//! starve everything else, so the default is `sleep` without FIFO (BENCHMARKS.md
-//! has the measurements behind that choice).
+//! runs as an ordinary thread. The default is SCHED_FIFO priority 10 with a
+//! 50 µs spin before each release: on this project's 2-core machine, with both
+//! sites and the relay running, that gave the lowest jitter and compute tails,
+//! and an ordinary thread's wake-ups were no later than with the plain `sleep`
+//! (BENCHMARKS.md, "Sites"); a spin is bounded to `spin_us` per period, so a
+//! FIFO loop uses at most 5 % of a core at 1 kHz and cannot starve the machine.
 //!
 //! The loop itself allocates nothing, takes no lock and logs nothing.
 
@@ -30,8 +37,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum WaitStrategy {
-    /// Sleep to the release time (absolute `clock_nanosleep`).
+    /// `sleep-spin` when the loop got SCHED_FIFO, else `sleep`: a spinning
+    /// thread on the normal scheduler is preempted mid-spin and does worse than
+    /// sleeping (BENCHMARKS.md, "Sites").
     #[default]
+    Auto,
+    /// Sleep to the release time (absolute `clock_nanosleep`).
     Sleep,
     /// Sleep to `spin_us` before the release, then spin.
     SleepSpin,
@@ -43,11 +54,12 @@ pub enum WaitStrategy {
 pub struct LoopConfig {
     /// Fast-loop rate (Hz), 100 ..= 10 000 [1000].
     pub rate_hz: f64,
-    /// Wait strategy [`sleep`].
+    /// Wait strategy: `auto`, `sleep` or `sleep-spin` [`auto`].
     pub wait: WaitStrategy,
     /// Spin time before each release for `sleep-spin` (µs), 0 ..= 500 [50].
     pub spin_us: u32,
-    /// SCHED_FIFO priority 1 ..= 99, or 0 for the normal scheduler [0].
+    /// SCHED_FIFO priority 1 ..= 99, or 0 for the normal scheduler; without the
+    /// privilege the loop warns once and runs on the normal scheduler [10].
     pub fifo_priority: i32,
     /// Lock the process's memory (`mlockall`) [false].
     pub lock_memory: bool,
@@ -63,9 +75,9 @@ impl Default for LoopConfig {
     fn default() -> Self {
         LoopConfig {
             rate_hz: 1000.0,
-            wait: WaitStrategy::Sleep,
+            wait: WaitStrategy::Auto,
             spin_us: 50,
-            fifo_priority: 0,
+            fifo_priority: 10,
             lock_memory: false,
             cpu: None,
             timer_slack_ns: 1,
@@ -203,6 +215,12 @@ pub fn apply_realtime(cfg: &LoopConfig) -> Vec<String> {
     warnings
 }
 
+/// The calling thread runs under SCHED_FIFO.
+pub fn on_fifo() -> bool {
+    // SAFETY: plain query of the calling thread's policy.
+    unsafe { libc::sched_getscheduler(0) == libc::SCHED_FIFO }
+}
+
 /// Sets the calling thread's timer slack (`prctl(PR_SET_TIMERSLACK)`), in ns.
 pub fn set_timer_slack(ns: u64) -> std::io::Result<()> {
     // SAFETY: prctl with PR_SET_TIMERSLACK takes one integer argument.
@@ -226,9 +244,14 @@ pub fn run_loop(
     let mut release = monotonic_ns() + period;
     let mut last_start = 0u64;
     let mut tick = 0u64;
+    let wait = match cfg.wait {
+        WaitStrategy::Auto if on_fifo() => WaitStrategy::SleepSpin,
+        WaitStrategy::Auto => WaitStrategy::Sleep,
+        w => w,
+    };
     while !stop.load(Ordering::Relaxed) {
-        match cfg.wait {
-            WaitStrategy::Sleep => sleep_until_ns(release),
+        match wait {
+            WaitStrategy::Auto | WaitStrategy::Sleep => sleep_until_ns(release),
             WaitStrategy::SleepSpin => {
                 sleep_until_ns(release.saturating_sub(spin));
                 while monotonic_ns() < release {

@@ -140,74 +140,6 @@ pub struct Shared {
     pub tx_drops: DropCounter,
     /// Snapshot-queue drops.
     pub snap_drops: DropCounter,
-    /// The loop's next release (ns), for the send thread's pacing.
-    pub next_release_ns: AtomicU64,
-    /// Datagrams pushed into the send ring so far.
-    pub pushed: AtomicU64,
-    /// When the last one was pushed (ns).
-    pub pushed_at_ns: AtomicU64,
-}
-
-/// The send thread's pacing: it wakes on its own timer just after the loop is
-/// expected to have pushed the tick's datagram, instead of being woken by the loop
-/// (a wake-up is a syscall on the loop thread, and on two cores the woken thread
-/// preempts the loop mid-tick). The expected offset after the release is learnt
-/// from the push times, tracking an upper quantile (fast up, slow down); when the
-/// datagram is not there yet the thread polls in short sleeps until it is, for at
-/// most a period. Without a session it just sleeps.
-struct SendPacer {
-    period_ns: u64,
-    lag_ns: u64,
-    seen: u64,
-}
-
-const PACER_STEP_NS: u64 = 5_000;
-
-impl SendPacer {
-    fn new(period_ns: u64) -> Self {
-        SendPacer {
-            period_ns,
-            lag_ns: 20_000,
-            seen: 0,
-        }
-    }
-
-    /// Returns when a new datagram is (probably) in the ring, or `stop` is set.
-    fn wait(&mut self, sh: &Shared, stop: &AtomicBool) {
-        if !sh.hello_ok.load(Ordering::Relaxed) {
-            crate::clock::sleep_until_ns(monotonic_ns() + 2_000_000);
-            return;
-        }
-        let release = sh.next_release_ns.load(Ordering::Relaxed);
-        if sh.pushed.load(Ordering::Acquire) == self.seen {
-            crate::clock::sleep_until_ns(release + self.lag_ns);
-        }
-        let give_up = release + self.period_ns;
-        loop {
-            let n = sh.pushed.load(Ordering::Acquire);
-            if n != self.seen {
-                self.seen = n;
-                let at = sh.pushed_at_ns.load(Ordering::Relaxed);
-                // Learn the push's offset after its release (a tick's release is
-                // at most one period before its push).
-                if at >= release.saturating_sub(self.period_ns) {
-                    let x = at.saturating_sub(release.min(at)) + 2_000;
-                    let x = x.min(self.period_ns / 2);
-                    if x > self.lag_ns {
-                        self.lag_ns += (x - self.lag_ns) / 4;
-                    } else {
-                        self.lag_ns -= (self.lag_ns - x) / 64;
-                    }
-                }
-                return;
-            }
-            let now = monotonic_ns();
-            if now > give_up || stop.load(Ordering::Relaxed) {
-                return;
-            }
-            crate::clock::sleep_until_ns(now + PACER_STEP_NS);
-        }
-    }
 }
 
 struct LoopState<C: SiteController> {
@@ -220,7 +152,8 @@ struct LoopState<C: SiteController> {
     ep_in: Consumer<Box<Endpoints>>,
     ep_out: Producer<Box<Endpoints>>,
     shared: Arc<Shared>,
-    period_ns: u64,
+    sender: std::thread::Thread,
+    wake_sender: bool,
     clears_seen: u64,
     was_lost: bool,
     rtt_us: u64,
@@ -235,8 +168,6 @@ impl<C: SiteController> LoopState<C> {
     fn tick(&mut self, t: &TickTiming, timing: &LoopTiming) -> Flow {
         let now_us = t.start_ns / 1000;
         let sh = &*self.shared;
-        sh.next_release_ns
-            .store(t.release_ns + self.period_ns, Ordering::Relaxed);
         if let Ok(new) = self.ep_in.pop() {
             sh.session.store(new.session, Ordering::Relaxed);
             if let Some(old) = self.ep.replace(new) {
@@ -349,19 +280,22 @@ impl<C: SiteController> LoopState<C> {
         if let Some(ep) = self.ep.as_deref_mut()
             && sh.hello_ok.load(Ordering::Relaxed)
         {
-            let echo = ep.rx.echo(now_us);
+            // Stamped when the datagram is made, after the controller: the echo
+            // RTT then measures the path and both sites' stacks, not the device.
+            let made_ns = monotonic_ns();
+            let made_us = made_ns / 1000;
+            let echo = ep.rx.echo(made_us);
             let mut d = Datagram {
                 len: 0,
-                at_ns: t.start_ns,
+                at_ns: made_ns,
                 bytes: [0; crate::queue::SLOT_BYTES],
             };
-            if let Ok(n) = ep.tx.encode(t.tick, now_us, &out, echo, &mut d.bytes) {
+            if let Ok(n) = ep.tx.encode(t.tick, made_us, &out, echo, &mut d.bytes) {
                 d.len = n as u16;
-                ep.sent_us[((t.tick + 1) as usize) % SENT_RING] = now_us;
+                ep.sent_us[((t.tick + 1) as usize) % SENT_RING] = made_us;
                 if push_or_drop(&mut self.tx, d, &sh.tx_drops) {
                     self.sent += 1;
-                    sh.pushed_at_ns.store(monotonic_ns(), Ordering::Relaxed);
-                    sh.pushed.fetch_add(1, Ordering::Release);
+                    self.wake_sender = true;
                 }
             }
         }
@@ -377,6 +311,13 @@ impl<C: SiteController> LoopState<C> {
             .saturating_sub(t.start_ns)
             .saturating_sub(snap.device_ns);
         push_or_drop(&mut self.snaps, snap, &sh.snap_drops);
+        // Last, once the tick's work is done: wake the send thread (one futex
+        // wake). Earlier, the woken thread could preempt the tick on a 2-core
+        // machine; a send thread pacing itself on the loop's clock instead cost
+        // about 70 µs more round trip (BENCHMARKS.md, "Sites").
+        if std::mem::take(&mut self.wake_sender) {
+            self.sender.unpark();
+        }
         Flow::Continue
     }
 }
@@ -656,19 +597,23 @@ pub async fn run_site<C: SiteController>(
     let (ep_ret_prod, mut ep_ret_cons) = RingBuffer::<Box<Endpoints>>::new(8);
     let pump_stop = Arc::new(AtomicBool::new(false));
     let ps = pump_stop.clone();
-    let psh = shared.clone();
-    let slack = spec.loop_cfg.timer_slack_ns;
-    let period_ns = spec.loop_cfg.period_ns();
+    let send_rt = crate::rt::LoopConfig {
+        // Just below the loop, so the woken sender is not queued behind ordinary
+        // threads (nothing when the loop runs on the normal scheduler).
+        fifo_priority: (spec.loop_cfg.fifo_priority - 1).max(0),
+        lock_memory: false,
+        cpu: None,
+        ..spec.loop_cfg.clone()
+    };
     let pump = std::thread::Builder::new()
         .name(format!("teleop-{}-send", role.as_str()))
         .spawn(move || {
-            let _ = crate::rt::set_timer_slack(slack);
-            let mut pacer = SendPacer::new(period_ns);
+            let _ = crate::rt::apply_realtime(&send_rt);
             while !ps.load(Ordering::Relaxed) {
                 while let Ok(d) = tx_cons.pop() {
                     let _ = data_pub.put(d.as_slice().to_vec()).wait();
                 }
-                pacer.wait(&psh, &ps);
+                std::thread::park_timeout(Duration::from_millis(5));
             }
         })
         .map_err(|e| ShellError::Loop(format!("cannot start the send thread: {e}")))?;
@@ -689,7 +634,8 @@ pub async fn run_site<C: SiteController>(
         ep_in: ep_cons,
         ep_out: ep_ret_prod,
         shared: shared.clone(),
-        period_ns,
+        sender: pump.thread().clone(),
+        wake_sender: false,
         clears_seen: 0,
         was_lost: false,
         rtt_us: 0,
@@ -932,6 +878,7 @@ pub async fn run_site<C: SiteController>(
     stop.store(true, Ordering::Relaxed);
     let timing = handle.join().unwrap_or_default();
     pump_stop.store(true, Ordering::Relaxed);
+    pump.thread().unpark();
     let _ = pump.join();
     while let Ok(s) = snap_cons.pop() {
         metrics.observe(&s);

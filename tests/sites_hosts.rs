@@ -1,0 +1,307 @@
+//! What must be shown, 3: separate hosts. Three network namespaces made by the
+//! test, each a host with its own addresses: the operator's, the relay's and the
+//! robot's, joined by two veth pairs. The operator's and the robot's hosts have no
+//! route to each other, so every packet between the sites crosses `teleop netem`
+//! on the relay host, with delay and loss. The test removes the namespaces and
+//! every process it started, also when it fails. Needs root (`ip netns`): with
+//! `CI=true` a missing privilege fails the test, elsewhere it is skipped, saying why.
+
+mod common;
+use common::*;
+use std::os::fd::AsRawFd;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The namespaces (and with them their veths), deleted on drop.
+struct Hosts {
+    names: Vec<String>,
+}
+
+impl Drop for Hosts {
+    fn drop(&mut self) {
+        for n in &self.names {
+            let _ = Command::new("ip").args(["netns", "del", n]).status();
+        }
+    }
+}
+
+fn ip(args: &[&str]) -> Result<(), String> {
+    let out = Command::new("ip")
+        .args(args)
+        .output()
+        .map_err(|e| format!("cannot run ip: {e}"))?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "ip {}: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ))
+    }
+}
+
+/// Runs `f` on a thread inside namespace `ns` (a network namespace is per thread).
+fn in_netns<T: Send + 'static>(ns: &str, f: impl FnOnce() -> T + Send + 'static) -> T {
+    let path = format!("/var/run/netns/{ns}");
+    std::thread::spawn(move || {
+        let file = std::fs::File::open(&path).expect("open the namespace");
+        // SAFETY: setns on an open namespace file, for this thread only.
+        let r = unsafe { libc::setns(file.as_raw_fd(), libc::CLONE_NEWNET) };
+        assert_eq!(r, 0, "setns {path}: {}", std::io::Error::last_os_error());
+        f()
+    })
+    .join()
+    .expect("the namespace thread panicked")
+}
+
+/// `teleop ARGS` inside namespace `ns`, killed on drop.
+fn spawn_in(ns: &str, dir: &Path, name: &str, args: &[&str]) -> Proc {
+    let log = dir.join(format!("{name}.log"));
+    let f = std::fs::File::create(&log).unwrap();
+    // `ip netns exec` enters the namespace and execs teleop: the child is teleop.
+    let child = Command::new("ip")
+        .args(["netns", "exec", ns, TELEOP])
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(f.try_clone().unwrap())
+        .stderr(f)
+        .env("NO_COLOR", "1")
+        .spawn()
+        .expect("spawn teleop in a namespace");
+    Proc { child, log }
+}
+
+/// Makes the three hosts, or says why it cannot.
+fn make_hosts(tag: &str) -> Result<Hosts, String> {
+    let (m, r, s) = (format!("{tag}m"), format!("{tag}r"), format!("{tag}s"));
+    let mut hosts = Hosts { names: Vec::new() };
+    for n in [&m, &r, &s] {
+        ip(&["netns", "add", n])?;
+        hosts.names.push(n.clone());
+        ip(&["-n", n, "link", "set", "lo", "up"])?;
+    }
+    // operator host ⟷ relay host: 10.201.0.0/24; relay host ⟷ robot host: 10.202.0.0/24.
+    for (a, b, ns_a, ns_b, net) in [
+        (format!("{tag}ma"), format!("{tag}mb"), &m, &r, "10.201.0"),
+        (format!("{tag}sa"), format!("{tag}sb"), &s, &r, "10.202.0"),
+    ] {
+        ip(&["link", "add", &a, "type", "veth", "peer", "name", &b])?;
+        ip(&["link", "set", &a, "netns", ns_a])?;
+        ip(&["link", "set", &b, "netns", ns_b])?;
+        ip(&["-n", ns_a, "addr", "add", &format!("{net}.1/24"), "dev", &a])?;
+        ip(&["-n", ns_b, "addr", "add", &format!("{net}.2/24"), "dev", &b])?;
+        ip(&["-n", ns_a, "link", "set", &a, "up"])?;
+        ip(&["-n", ns_b, "link", "set", &b, "up"])?;
+    }
+    Ok(hosts)
+}
+
+fn site_config(dir: &Path, role: &str, zenoh: &str, extra: &str) -> std::path::PathBuf {
+    let text = format!(
+        "[site]\ncell = \"hosts\"\nmetrics = \"127.0.0.1:9100\"\nseries = {:?}\n\n[loop]\nrate_hz = 1000\n\n[scheme]\nkind = \"wave\"\n\n[supervisor]\nforce_scale = 0.25\n\n[channel]\nkind = \"csm\"\n\n[zenoh]\n{zenoh}\n\n{extra}\n",
+        dir.join(format!("{role}.csv")).display().to_string()
+    );
+    let p = dir.join(format!("{role}.toml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn the_sites_on_separate_hosts_follow_through_the_relay_host() {
+    let _serial = serial();
+    let ci = std::env::var("CI").is_ok_and(|v| v == "true");
+    // Unique per run: namespace and veth names (at most 15 characters).
+    let tag = format!("tl{}", std::process::id() % 1_000_000);
+    let hosts = match make_hosts(&tag) {
+        Ok(h) => h,
+        Err(why) => {
+            assert!(
+                !ci,
+                "CI=true and the separate-hosts test cannot make its namespaces: {why}"
+            );
+            eprintln!(
+                "skipped: cannot make network namespaces here ({why}); run as root, or with CI=true to make this a failure"
+            );
+            return;
+        }
+    };
+    let (m, r, s) = (&hosts.names[0], &hosts.names[1], &hosts.names[2]);
+    let dir = tempdir("hosts");
+
+    // The operator's host cannot reach the robot's: the relay is the only path.
+    let direct = in_netns(m, || {
+        std::net::TcpStream::connect_timeout(
+            &"10.202.0.1:7447".parse().unwrap(),
+            Duration::from_millis(300),
+        )
+        .is_ok()
+    });
+    assert!(
+        !direct,
+        "the operator host reached the robot host without the relay"
+    );
+
+    let slave_cfg = site_config(
+        &dir,
+        "slave",
+        "listen = [\"tcp/10.202.0.1:7447\", \"udp/10.202.0.1:7448\"]",
+        "[environment]\nkind = \"stiff_surface\"\npoint_cm = [35.0, 0.0, 33.86]\nstiffness_n_per_m = 30000.0\n",
+    );
+    let master_cfg = site_config(
+        &dir,
+        "master",
+        "connect = [\"tcp/10.201.0.2:7447\", \"udp/10.201.0.2:7448?prio=1-1;rel=0#exit_on_failure=false;retry_period_init_ms=200;retry_period_max_ms=1000\"]\nconnect_timeout_ms = 10000",
+        "[operator]\npreset = \"press-and-glide\"\ndepth_cm = 2.0\n",
+    );
+    let slave = spawn_in(
+        s,
+        &dir,
+        "slave",
+        &[
+            "slave",
+            "--config",
+            slave_cfg.to_str().unwrap(),
+            "--duration",
+            "16",
+        ],
+    );
+    let relay = spawn_in(
+        r,
+        &dir,
+        "netem",
+        &[
+            "netem",
+            "--listen",
+            "udp/10.201.0.2:7448",
+            "--forward",
+            "udp/10.202.0.1:7448",
+            "--listen",
+            "tcp/10.201.0.2:7447",
+            "--forward",
+            "tcp/10.202.0.1:7447",
+            "--set",
+            "delay.mean_ms=20",
+            "--set",
+            "loss={model=\"bernoulli\",p=0.05}",
+            "--seed",
+            "3",
+            "--duration",
+            "18",
+        ],
+    );
+    // The robot site is up when its metrics answer, on its own host.
+    let up = in_netns(s, || wait_metrics(9100, Duration::from_secs(10), |_| true));
+    assert!(up, "the robot site did not come up:\n{}", slave.log_text());
+    std::thread::sleep(Duration::from_millis(300));
+    let master = spawn_in(
+        m,
+        &dir,
+        "master",
+        &[
+            "master",
+            "--config",
+            master_cfg.to_str().unwrap(),
+            "--duration",
+            "12",
+        ],
+    );
+    // Engaged, seen from the robot's own host.
+    let engaged = in_netns(s, || {
+        wait_metrics(9100, Duration::from_secs(15), |x| {
+            matches!(metric(x, "teleop_link_state", "") as i64, 1 | 2)
+                && metric(x, "teleop_packets_accepted_total", "") > 500.0
+        })
+    });
+    assert!(
+        engaged,
+        "the sites did not engage across the hosts:\n--- master\n{}\n--- slave\n{}\n--- relay\n{}",
+        master.log_text(),
+        slave.log_text(),
+        relay.log_text()
+    );
+
+    // Each process ends by itself (its --duration).
+    let mut procs = [master, slave, relay];
+    let t0 = Instant::now();
+    for p in procs.iter_mut() {
+        loop {
+            if let Ok(Some(st)) = p.child.try_wait() {
+                assert!(st.success(), "a process failed ({st}):\n{}", p.log_text());
+                break;
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(40),
+                "a process did not end by itself:\n{}",
+                p.log_text()
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+    let [master, slave, relay] = procs;
+    let relay_log = relay.log_text();
+
+    // The relay carried both directions of the UDP data, for a client at the
+    // operator host's own address, and dropped about 5 %.
+    let dirs: Vec<serde_json::Value> = relay_log
+        .lines()
+        .filter(|l| l.starts_with('{') && l.contains("\"direction\":\"udp"))
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    let busy: Vec<&serde_json::Value> = dirs
+        .iter()
+        .filter(|d| d["delivered"].as_u64().unwrap_or(0) > 5000)
+        .collect();
+    assert_eq!(
+        busy.len(),
+        2,
+        "expected one busy UDP path each way:\n{relay_log}"
+    );
+    for d in &busy {
+        let name = d["direction"].as_str().unwrap_or("");
+        assert!(
+            name.contains("10.201.0.1:"),
+            "the relay's client is not the operator host: {name}"
+        );
+        let loss = d["loss_rate"].as_f64().unwrap_or(0.0);
+        assert!((0.03..0.07).contains(&loss), "relay loss {loss} on {name}");
+    }
+
+    // The robot followed, and the channel stayed passive at every slave tick.
+    let ms = teleop_shell::series::read(&dir.join("master.csv")).unwrap();
+    let ss = teleop_shell::series::read(&dir.join("slave.csv")).unwrap();
+    let following: Vec<_> = ss.iter().filter(|r| r.following).collect();
+    assert!(
+        following.len() > 5000,
+        "followed for {} ticks only\n--- master\n{}\n--- slave\n{}",
+        following.len(),
+        master.log_text(),
+        slave.log_text()
+    );
+    let xs: Vec<f64> = following.iter().map(|r| r.pose[0]).collect();
+    let travel =
+        xs.iter().cloned().fold(f64::MIN, f64::max) - xs.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(travel > 2.0, "the arm travelled {travel} cm in x");
+    let mut min_s = 0.0f64;
+    for sr in &ss {
+        let i = ms.partition_point(|r| r.t_ns <= sr.t_ns);
+        if i > 0 {
+            min_s = min_s.min(ms[i - 1].port_energy_j - sr.port_energy_j);
+        }
+    }
+    assert!(min_s >= -1e-9, "channel energy went to {min_s} J");
+    // The round trip includes the relay's 2 × 20 ms.
+    let rtts: Vec<u64> = ms.iter().map(|r| r.rtt_us).filter(|&x| x > 0).collect();
+    let rtt = rtts[rtts.len() / 2];
+    assert!((40_000..60_000).contains(&rtt), "median RTT {rtt} µs");
+    eprintln!(
+        "separate hosts: followed {} ticks, travel {travel:.2} cm, min S {min_s:.3e} J, median RTT {rtt} µs, relay loss {:?}",
+        following.len(),
+        busy.iter()
+            .map(|d| d["loss_rate"].as_f64().unwrap_or(0.0))
+            .collect::<Vec<_>>()
+    );
+    drop(hosts);
+    let _ = std::fs::remove_dir_all(&dir);
+}
