@@ -268,7 +268,7 @@ fn canary(stop: Arc<AtomicBool>) -> std::thread::JoinHandle<Vec<f64>> {
 /// The relay at a paced offered load: `rate` datagrams per second for `secs`, in
 /// bursts every 100 µs, through a 1 ms fixed-delay UDP relay to a sink thread.
 /// Returns the delivered fraction and the relay's delivery-time error quantiles.
-fn relay_at(rate: f64, secs: f64) -> anyhow::Result<(f64, [f64; 4])> {
+fn relay_at(rate: f64, secs: f64) -> anyhow::Result<(f64, f64, [f64; 4])> {
     use teleop_shell::relay::{Relay, RelayConfig};
     let sink = UdpSocket::bind("127.0.0.1:0")?;
     sink.set_read_timeout(Some(Duration::from_millis(300)))?;
@@ -311,21 +311,35 @@ fn relay_at(rate: f64, secs: f64) -> anyhow::Result<(f64, [f64; 4])> {
         }
     }
     let n = recv.join().map_err(|_| anyhow::anyhow!("sink panicked"))?;
-    let (_, err) = relay.stop();
-    Ok((n as f64 / sent.max(1) as f64, err))
+    let (dirs, err) = relay.stop();
+    let reached: u64 = dirs
+        .iter()
+        .filter(|d| d.name.ends_with("->"))
+        .map(|d| d.stats.sent)
+        .sum();
+    Ok((
+        n as f64 / sent.max(1) as f64,
+        reached as f64 / sent.max(1) as f64,
+        err,
+    ))
 }
 
 fn set_rcvbuf(s: &UdpSocket, bytes: i32) {
     use std::os::fd::AsRawFd;
-    // SAFETY: setsockopt on an open socket with a pointer to an int of the right size.
-    unsafe {
-        libc::setsockopt(
-            s.as_raw_fd(),
-            libc::SOL_SOCKET,
-            libc::SO_RCVBUF,
-            &bytes as *const i32 as *const libc::c_void,
-            std::mem::size_of::<i32>() as libc::socklen_t,
-        );
+    for opt in [libc::SO_RCVBUFFORCE, libc::SO_RCVBUF] {
+        // SAFETY: setsockopt on an open socket with a pointer to an int of the right size.
+        let r = unsafe {
+            libc::setsockopt(
+                s.as_raw_fd(),
+                libc::SOL_SOCKET,
+                opt,
+                &bytes as *const i32 as *const libc::c_void,
+                std::mem::size_of::<i32>() as libc::socklen_t,
+            )
+        };
+        if r == 0 {
+            break;
+        }
     }
 }
 
@@ -591,20 +605,21 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
         eprintln!("bench sites: the relay at 50k, 100k, 200k and 400k datagrams/s");
         let _ = writeln!(
             md,
-            "\n### The relay alone (UDP, 1 ms fixed delay, {PING_BYTES}-byte datagrams, 2 s at each offered rate)\n\n| offered | delivered | delivery-time error p50 | p99 | p99.9 |\n|---|---|---|---|---|"
+            "\n### The relay alone (UDP, 1 ms fixed delay, {PING_BYTES}-byte datagrams, 2 s at each offered rate)\n\n| offered | reached the relay | delivered | delivery-time error p50 | p99 | p99.9 |\n|---|---|---|---|---|---|"
         );
         for rate in [50_000.0, 100_000.0, 200_000.0, 400_000.0] {
-            let (delivered, err) = relay_at(rate, 2.0)?;
+            let (delivered, reached, err) = relay_at(rate, 2.0)?;
             let _ = writeln!(
                 md,
-                "| {:.0} k/s | {:.2} % | {:.1} µs | {:.1} µs | {:.1} µs |",
+                "| {:.0} k/s | {:.2} % | {:.2} % | {:.1} µs | {:.1} µs | {:.1} µs |",
                 rate / 1000.0,
+                100.0 * reached,
                 100.0 * delivered,
                 err[0],
                 err[1],
                 err[2]
             );
-            let fig = json!({"name": format!("relay at {} k/s", rate / 1000.0), "delivered_fraction": delivered, "delivery_error_us": [err[0], err[1], err[2]]});
+            let fig = json!({"name": format!("relay at {} k/s", rate / 1000.0), "reached_fraction": reached, "delivered_fraction": delivered, "delivery_error_us": [err[0], err[1], err[2]]});
             println!("{fig}");
             figures.push(fig);
         }

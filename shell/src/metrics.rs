@@ -52,6 +52,10 @@ pub struct SiteMetrics {
     pub rx_queue_drops: IntGauge,
     /// Snapshots dropped because the snapshot queue was full.
     pub snapshot_drops: IntGauge,
+    /// 1 while the data may be sent (a best-effort data link exists, or none is required).
+    pub data_link_up: IntGauge,
+    /// Datagrams held back (not sent) while no best-effort data link existed.
+    pub held_back: IntGauge,
     last_rtt: u64,
 }
 
@@ -225,6 +229,14 @@ impl SiteMetrics {
             snapshot_drops: ig(
                 "teleop_snapshot_queue_drops_total",
                 "Tick snapshots dropped because the snapshot queue was full",
+            ),
+            data_link_up: ig(
+                "teleop_data_link_up",
+                "1 while a best-effort link to the peer exists for the data (or none is required)",
+            ),
+            held_back: ig(
+                "teleop_data_held_back_total",
+                "Datagrams not sent because no best-effort data link existed",
             ),
             last_rtt: 0,
             registry,

@@ -61,6 +61,11 @@ pub struct ZenohSection {
     /// Timeout of one link's handshake (ms): a handshake over a lossy UDP path that
     /// lost a message is retried after this [2000].
     pub open_timeout_ms: u64,
+    /// Which link may carry the real-time data: `best-effort` (only a link tagged
+    /// `rel=0`, UDP: until one is up the data are held back, never sent on the
+    /// reliable TCP link where one lost segment would stall every later sample),
+    /// `any`, or `auto`: `best-effort` when any endpoint is UDP [`auto`].
+    pub data_link: DataLink,
     /// A Zenoh JSON5 configuration file loaded first; the keys above override it.
     pub config_file: Option<String>,
     /// Zenoh JSON5 configuration inline, used instead of `config_file`.
@@ -79,8 +84,36 @@ impl Default for ZenohSection {
             connect_timeout_ms: 5000,
             max_links: 4,
             open_timeout_ms: 2000,
+            data_link: DataLink::Auto,
             config_file: None,
             json5: None,
+        }
+    }
+}
+
+/// `zenoh.data_link`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DataLink {
+    /// `best-effort` when any endpoint is UDP, else `any`.
+    Auto,
+    /// Only a best-effort link carries the data.
+    BestEffort,
+    /// Whatever link Zenoh picks.
+    Any,
+}
+
+impl ZenohSection {
+    /// The data wait for a best-effort link.
+    pub fn requires_best_effort_link(&self) -> bool {
+        match self.data_link {
+            DataLink::BestEffort => true,
+            DataLink::Any => false,
+            DataLink::Auto => self
+                .listen
+                .iter()
+                .chain(&self.connect)
+                .any(|e| e.starts_with("udp/")),
         }
     }
 }

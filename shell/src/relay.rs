@@ -340,15 +340,17 @@ fn offer(ctx: &Ctx, d: &Direction, bytes: &[u8]) {
 fn deliver(ctx: Arc<Ctx>, d: Arc<Direction>, send: impl Fn(&[u8])) {
     let mut buf = vec![0u8; 65_536];
     let Ok(mut g) = d.emu.lock() else { return };
-    // The due time we last slept for: `next_event` says `now` once it has passed.
-    let mut target: Option<Duration> = None;
     while !ctx.stop.load(Ordering::Relaxed) {
         let now = ctx.epoch.elapsed();
         let due = g.next_event(now);
         match due {
             Some(t) if t <= now => {
-                let late = now.saturating_sub(target.take().unwrap_or(t).min(now));
-                while let Some(n) = g.poll(now, &mut buf) {
+                // Each datagram's lateness: when it went out minus when it was due.
+                while let Some(sched) = g.next_due().filter(|&d| d <= now) {
+                    let Some(n) = g.poll(now, &mut buf) else {
+                        break;
+                    };
+                    let late = ctx.epoch.elapsed().saturating_sub(sched);
                     send(&buf[..n]);
                     ctx.metrics.delivery_error.observe(late.as_secs_f64());
                     if let Ok(mut e) = ctx.errors.lock()
@@ -359,7 +361,6 @@ fn deliver(ctx: Arc<Ctx>, d: Arc<Direction>, send: impl Fn(&[u8])) {
                 }
             }
             Some(t) => {
-                target = Some(t);
                 let wait = (t - now).min(Duration::from_millis(100));
                 d.sleeping_until_ns
                     .store((now + wait).as_nanos() as u64, Ordering::Relaxed);

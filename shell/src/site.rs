@@ -140,6 +140,11 @@ pub struct Shared {
     pub tx_drops: DropCounter,
     /// Snapshot-queue drops.
     pub snap_drops: DropCounter,
+    /// The data may be sent: a best-effort link to the peer exists (or none is
+    /// required, `zenoh.data_link`).
+    pub data_link_up: AtomicBool,
+    /// Datagrams the send thread held back while it did not.
+    pub held_back: AtomicU64,
 }
 
 struct LoopState<C: SiteController> {
@@ -597,6 +602,9 @@ pub async fn run_site<C: SiteController>(
     let (ep_ret_prod, mut ep_ret_cons) = RingBuffer::<Box<Endpoints>>::new(8);
     let pump_stop = Arc::new(AtomicBool::new(false));
     let ps = pump_stop.clone();
+    let needs_link = spec.zenoh.requires_best_effort_link();
+    shared.data_link_up.store(!needs_link, Ordering::Relaxed);
+    let psh = shared.clone();
     let send_rt = crate::rt::LoopConfig {
         // Just below the loop, so the woken sender is not queued behind ordinary
         // threads (nothing when the loop runs on the normal scheduler).
@@ -611,7 +619,11 @@ pub async fn run_site<C: SiteController>(
             let _ = crate::rt::apply_realtime(&send_rt);
             while !ps.load(Ordering::Relaxed) {
                 while let Ok(d) = tx_cons.pop() {
-                    let _ = data_pub.put(d.as_slice().to_vec()).wait();
+                    if psh.data_link_up.load(Ordering::Relaxed) {
+                        let _ = data_pub.put(d.as_slice().to_vec()).wait();
+                    } else {
+                        psh.held_back.fetch_add(1, Ordering::Relaxed);
+                    }
                 }
                 std::thread::park_timeout(Duration::from_millis(5));
             }
@@ -678,6 +690,8 @@ pub async fn run_site<C: SiteController>(
     let mut state_timer = tokio::time::interval(state_every);
     state_timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut progress_timer = tokio::time::interval(Duration::from_secs(1));
+    let mut link_timer = tokio::time::interval(Duration::from_millis(100));
+    link_timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let deadline = spec.duration.map(|d| tokio::time::Instant::now() + d);
     let sleep_end = async move {
         match deadline {
@@ -841,6 +855,8 @@ pub async fn run_site<C: SiteController>(
                 metrics.set_latest(&last);
                 metrics.rx_queue_drops.set(rx_prod.drops.get() as i64);
                 metrics.snapshot_drops.set(shared.snap_drops.get() as i64);
+                metrics.data_link_up.set(shared.data_link_up.load(Ordering::Relaxed) as i64);
+                metrics.held_back.set(shared.held_back.load(Ordering::Relaxed) as i64);
                 // Engaged ⇄ degraded flips are frequent on a jittery path: counted in the
                 // metrics, not logged. Losses are counted on the loop, so a short one
                 // between two drains is still logged.
@@ -860,6 +876,20 @@ pub async fn run_site<C: SiteController>(
                 if last.estop && !estop_logged {
                     tracing::warn!(site = role.as_str(), "e-stop latched");
                     estop_logged = true;
+                }
+            }
+            _ = link_timer.tick(), if needs_link => {
+                let up = session
+                    .info()
+                    .links()
+                    .await
+                    .any(|l| l.reliability() == Some(Reliability::BestEffort));
+                if shared.data_link_up.swap(up, Ordering::Relaxed) != up {
+                    if up {
+                        tracing::info!(site = role.as_str(), "a best-effort (UDP) link to the peer is up: the data flow");
+                    } else {
+                        tracing::warn!(site = role.as_str(), "no best-effort (UDP) link to the peer: holding the data back rather than sending them on the reliable link");
+                    }
                 }
             }
             _ = state_timer.tick() => {

@@ -275,6 +275,13 @@ impl LinkEmulator {
             .map(|due| Duration::from_nanos(due).max(now))
     }
 
+    /// The scheduled delivery time of the next datagram in flight, even when it is
+    /// already past (what [`LinkEmulator::next_event`] clamps to `now`): for
+    /// measuring how late a real-time delivery is.
+    pub fn next_due(&self) -> Option<Duration> {
+        self.queue.next_due().map(Duration::from_nanos)
+    }
+
     /// Counters and delay histogram so far.
     pub fn stats(&self) -> &LinkStats {
         &self.stats
