@@ -8,8 +8,6 @@
 //! lab's plots under the output folder.
 
 use anyhow::{Context, bail};
-use std::io::{Read, Write};
-use std::net::{SocketAddr, TcpStream};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -178,25 +176,9 @@ fn spawn(out: &Path, name: &str, args: &[String]) -> anyhow::Result<Child> {
         .with_context(|| format!("cannot start teleop {name}"))
 }
 
-/// GET /metrics on `port`, as (name{labels}, value) pairs.
+/// GET /metrics on `port` of this host.
 fn scrape(port: u16) -> Option<Vec<(String, f64)>> {
-    let addr: SocketAddr = ([127, 0, 0, 1], port).into();
-    let mut s = TcpStream::connect_timeout(&addr, Duration::from_millis(200)).ok()?;
-    s.set_read_timeout(Some(Duration::from_millis(500))).ok()?;
-    s.write_all(b"GET /metrics HTTP/1.1\r\nHost: localhost\r\n\r\n")
-        .ok()?;
-    let mut text = String::new();
-    s.read_to_string(&mut text).ok()?;
-    let body = text.split_once("\r\n\r\n")?.1;
-    Some(
-        body.lines()
-            .filter(|l| !l.starts_with('#') && !l.is_empty())
-            .filter_map(|l| {
-                let (k, v) = l.rsplit_once(' ')?;
-                Some((k.to_string(), v.parse().ok()?))
-            })
-            .collect(),
-    )
+    teleop_shell::metrics::scrape(([127, 0, 0, 1], port).into())
 }
 
 fn metric(m: &[(String, f64)], name: &str, label: Option<&str>) -> f64 {

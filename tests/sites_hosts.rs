@@ -10,7 +10,7 @@ mod common;
 use common::*;
 use std::os::fd::AsRawFd;
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 /// The namespaces (and with them their veths), deleted on drop.
@@ -58,19 +58,10 @@ fn in_netns<T: Send + 'static>(ns: &str, f: impl FnOnce() -> T + Send + 'static)
 
 /// `teleop ARGS` inside namespace `ns`, killed on drop.
 fn spawn_in(ns: &str, dir: &Path, name: &str, args: &[&str]) -> Proc {
-    let log = dir.join(format!("{name}.log"));
-    let f = std::fs::File::create(&log).unwrap();
     // `ip netns exec` enters the namespace and execs teleop: the child is teleop.
-    let child = Command::new("ip")
-        .args(["netns", "exec", ns, TELEOP])
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(f.try_clone().unwrap())
-        .stderr(f)
-        .env("NO_COLOR", "1")
-        .spawn()
-        .expect("spawn teleop in a namespace");
-    Proc { child, log }
+    let mut cmd = Command::new("ip");
+    cmd.args(["netns", "exec", ns, TELEOP]);
+    Proc::spawn_with(cmd, dir, name, args)
 }
 
 /// Makes the three hosts, or says why it cannot.

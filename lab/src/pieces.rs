@@ -73,21 +73,7 @@ pub struct MasterSection {
     pub params: MasterParams,
 }
 
-/// A scripted motion shipped with teleop-core's operator.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum OperatorPreset {
-    /// 5.1/5.4: press the box lid at three places with a 7 N push limit (28 s).
-    CompliantPress,
-    /// 5.2/5.5: press a stiff surface with a 10 N push limit and hold (10 s).
-    StiffPress,
-    /// 5.2/5.5: press, glide along the surface like writing, release (16 s).
-    PressAndGlide,
-    /// 5.3: free sinusoidal motion along x, then a clutch (14 s).
-    FreeSinusoid,
-    /// Hold still after start-up.
-    Idle,
-}
+pub use teleop_core::sim::OperatorPreset;
 
 /// `[operator]`: the hand and its script.
 #[derive(Debug, Clone, Deserialize)]
@@ -136,17 +122,9 @@ impl OperatorSection {
         if let Some(s) = &self.script {
             return s.clone();
         }
-        match self.preset.unwrap_or(OperatorPreset::Idle) {
-            OperatorPreset::CompliantPress => OperatorScript::compliant_press(self.depth_cm),
-            OperatorPreset::StiffPress => OperatorScript::stiff_press(self.depth_cm),
-            OperatorPreset::PressAndGlide => OperatorScript::press_and_glide(self.depth_cm),
-            OperatorPreset::FreeSinusoid => OperatorScript::free_sinusoid(self.amplitude_cm),
-            OperatorPreset::Idle => {
-                let mut s = OperatorScript::free_sinusoid(0.0);
-                s.button_held_s.truncate(1);
-                s
-            }
-        }
+        self.preset
+            .unwrap_or(OperatorPreset::Idle)
+            .script(self.depth_cm, self.amplitude_cm)
     }
 }
 

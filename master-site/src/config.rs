@@ -12,15 +12,13 @@ use crate::controller::MasterController;
 use crate::device::SimMaster;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
-use std::time::Duration;
-use teleop_core::kinematics::crs::Crs;
-use teleop_core::kinematics::pantograph::Pantograph;
-use teleop_core::scheme::{self, SchemeConfig, SupervisorConfig};
+use teleop_core::scheme::{SchemeConfig, SupervisorConfig};
 use teleop_core::sim::{HandParams, MasterParams, OperatorScript};
 use teleop_shell::config::{ConfigError, invalid};
 use teleop_shell::net::ZenohSection;
 use teleop_shell::rt::LoopConfig;
-use teleop_shell::session::{self, ChannelSection};
+use teleop_shell::sections::{SiteSections, check_device_kind};
+use teleop_shell::session::ChannelSection;
 use teleop_shell::site::{SiteSection, SiteSpec};
 use teleop_shell::snapshot::Role;
 
@@ -50,21 +48,7 @@ impl Default for DeviceSection {
     }
 }
 
-/// A shipped operator motion.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum OperatorPreset {
-    /// Press the box lid at three places.
-    CompliantPress,
-    /// Press a stiff surface and hold.
-    StiffPress,
-    /// Press, glide, release.
-    PressAndGlide,
-    /// Free sinusoid along x.
-    FreeSinusoid,
-    /// Hold still after start-up.
-    Idle,
-}
+pub use teleop_core::sim::OperatorPreset;
 
 /// `[operator]`: the scripted operator of the simulated device.
 #[derive(Debug, Clone, Deserialize)]
@@ -100,17 +84,7 @@ impl OperatorSection {
         if let Some(s) = &self.script {
             return s.clone();
         }
-        match self.preset {
-            OperatorPreset::CompliantPress => OperatorScript::compliant_press(self.depth_cm),
-            OperatorPreset::StiffPress => OperatorScript::stiff_press(self.depth_cm),
-            OperatorPreset::PressAndGlide => OperatorScript::press_and_glide(self.depth_cm),
-            OperatorPreset::FreeSinusoid => OperatorScript::free_sinusoid(self.amplitude_cm),
-            OperatorPreset::Idle => {
-                let mut s = OperatorScript::free_sinusoid(0.0);
-                s.button_held_s.truncate(1);
-                s
-            }
-        }
+        self.preset.script(self.depth_cm, self.amplitude_cm)
     }
 }
 
@@ -162,24 +136,8 @@ impl MasterConfig {
     /// Checks every value; the error names the key and its line.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let fail = |(key, msg): (String, String)| invalid(&self.file, &self.source, &key, msg);
-        self.site.validate().map_err(fail)?;
-        self.loop_cfg.validate().map_err(fail)?;
-        self.zenoh.validate().map_err(fail)?;
-        self.scheme
-            .validate()
-            .map_err(|e| fail(("scheme".into(), e.to_string())))?;
-        self.supervisor
-            .validate()
-            .map_err(|e| fail(("supervisor".into(), e.to_string())))?;
-        session::check_channel(&self.scheme, &self.channel, self.loop_cfg.rate_hz).map_err(fail)?;
-        if let Some(k) = &self.device.kind
-            && k != "sim"
-        {
-            return Err(fail((
-                "device.kind".into(),
-                format!("device.kind {k:?} is not a known driver (known: \"sim\")"),
-            )));
-        }
+        self.sections().validate().map_err(fail)?;
+        check_device_kind(self.device.kind.as_deref()).map_err(fail)?;
         if !(self.device.force_fade_ms.is_finite()
             && (0.0..=2000.0).contains(&self.device.force_fade_ms))
         {
@@ -206,20 +164,24 @@ impl MasterConfig {
         Ok(())
     }
 
+    /// The shared sections.
+    pub fn sections(&self) -> SiteSections<'_> {
+        SiteSections {
+            site: &self.site,
+            loop_cfg: &self.loop_cfg,
+            zenoh: &self.zenoh,
+            scheme: &self.scheme,
+            supervisor: &self.supervisor,
+            channel: &self.channel,
+        }
+    }
+
     /// The site spec and the controller.
     pub fn build(&self) -> Result<(SiteSpec, MasterController<SimMaster>), ConfigError> {
-        let fail = |key: &str, msg: String| invalid(&self.file, &self.source, key, msg);
+        let fail = |(key, msg): (String, String)| invalid(&self.file, &self.source, &key, msg);
         let rate = self.loop_cfg.rate_hz;
-        let mut sup = self.supervisor.clone();
-        sup.stale_timeout_s = sup.stale_timeout_s.min(self.site.watchdog_ms * 1e-3);
-        let (master, _slave) = scheme::build(
-            &self.scheme,
-            rate,
-            &sup,
-            Pantograph::default(),
-            Crs::default(),
-        )
-        .map_err(|e| fail("scheme", e.to_string()))?;
+        let sections = self.sections();
+        let (master, _slave) = sections.sides().map_err(fail)?;
         let driver = SimMaster::new(
             self.device.params.clone(),
             self.operator.script(),
@@ -227,26 +189,9 @@ impl MasterConfig {
             rate,
             self.device.estop_at_s,
         )
-        .map_err(|e| fail("device", e))?;
-        let (m2s, s2m) = session::endpoint_configs(&self.scheme, &self.channel, rate);
-        let spec = SiteSpec {
-            role: Role::Master,
-            cell: self.site.cell.clone(),
-            loop_cfg: self.loop_cfg.clone(),
-            zenoh: self.zenoh.clone(),
-            metrics: self.site.metrics.as_ref().and_then(|m| m.parse().ok()),
-            series: self.site.series.as_ref().map(PathBuf::from),
-            hello: session::hello(&self.scheme, &self.supervisor, &self.channel, rate),
-            ours: m2s,
-            theirs: s2m,
-            watchdog_us: (self.site.watchdog_ms * 1000.0) as u64,
-            degraded_us: (self.site.degraded_ms * 1000.0) as u64,
-            duration: self.site.duration_s.map(Duration::from_secs_f64),
-            state_hz: self.site.state_hz,
-            progress: self.site.progress,
-        };
+        .map_err(|e| fail(("device".into(), e)))?;
         let ctrl = MasterController::new(driver, master, 1.0 / rate)
             .with_force_fade(self.device.force_fade_ms * 1e-3);
-        Ok((spec, ctrl))
+        Ok((sections.spec(Role::Master), ctrl))
     }
 }

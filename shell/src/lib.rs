@@ -29,6 +29,7 @@ pub mod net;
 pub mod queue;
 pub mod relay;
 pub mod rt;
+pub mod sections;
 pub mod series;
 pub mod session;
 pub mod site;

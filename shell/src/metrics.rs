@@ -379,3 +379,29 @@ pub async fn serve(listener: tokio::net::TcpListener, registry: Arc<Registry>) {
         });
     }
 }
+
+/// GET /metrics from `addr`: the Prometheus text as (series with labels, value)
+/// pairs, or `None` if nothing answers within a fraction of a second. For the
+/// demo's live progress and the end-to-end tests; not a full exposition parser
+/// (comments skipped, one sample per line).
+pub fn scrape(addr: std::net::SocketAddr) -> Option<Vec<(String, f64)>> {
+    use std::io::{Read, Write};
+    let mut s =
+        std::net::TcpStream::connect_timeout(&addr, std::time::Duration::from_millis(300)).ok()?;
+    s.set_read_timeout(Some(std::time::Duration::from_secs(1)))
+        .ok()?;
+    s.write_all(b"GET /metrics HTTP/1.1\r\nHost: localhost\r\n\r\n")
+        .ok()?;
+    let mut text = String::new();
+    s.read_to_string(&mut text).ok()?;
+    let body = text.split_once("\r\n\r\n")?.1;
+    Some(
+        body.lines()
+            .filter(|l| !l.starts_with('#') && !l.is_empty())
+            .filter_map(|l| {
+                let (k, v) = l.rsplit_once(' ')?;
+                Some((k.to_string(), v.parse().ok()?))
+            })
+            .collect(),
+    )
+}

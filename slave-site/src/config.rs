@@ -11,15 +11,13 @@ use crate::controller::SlaveController;
 use crate::device::SimSlave;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
-use std::time::Duration;
-use teleop_core::kinematics::crs::Crs;
-use teleop_core::kinematics::pantograph::Pantograph;
-use teleop_core::scheme::{self, SchemeConfig, SupervisorConfig};
+use teleop_core::scheme::{SchemeConfig, SupervisorConfig};
 use teleop_core::sim::{ArmParams, EnvironmentConfig, FtSensorConfig};
 use teleop_shell::config::{ConfigError, invalid};
 use teleop_shell::net::ZenohSection;
 use teleop_shell::rt::LoopConfig;
-use teleop_shell::session::{self, ChannelSection};
+use teleop_shell::sections::{SiteSections, check_device_kind};
+use teleop_shell::session::ChannelSection;
 use teleop_shell::site::{SiteSection, SiteSpec};
 use teleop_shell::snapshot::Role;
 
@@ -88,24 +86,8 @@ impl SlaveConfig {
     /// Checks every value; the error names the key and its line.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let fail = |(key, msg): (String, String)| invalid(&self.file, &self.source, &key, msg);
-        self.site.validate().map_err(fail)?;
-        self.loop_cfg.validate().map_err(fail)?;
-        self.zenoh.validate().map_err(fail)?;
-        self.scheme
-            .validate()
-            .map_err(|e| fail(("scheme".into(), e.to_string())))?;
-        self.supervisor
-            .validate()
-            .map_err(|e| fail(("supervisor".into(), e.to_string())))?;
-        session::check_channel(&self.scheme, &self.channel, self.loop_cfg.rate_hz).map_err(fail)?;
-        if let Some(k) = &self.device.kind
-            && k != "sim"
-        {
-            return Err(fail((
-                "device.kind".into(),
-                format!("device.kind {k:?} is not a known driver (known: \"sim\")"),
-            )));
-        }
+        self.sections().validate().map_err(fail)?;
+        check_device_kind(self.device.kind.as_deref()).map_err(fail)?;
         self.device
             .params
             .validate()
@@ -130,20 +112,24 @@ impl SlaveConfig {
         Ok(())
     }
 
+    /// The shared sections.
+    pub fn sections(&self) -> SiteSections<'_> {
+        SiteSections {
+            site: &self.site,
+            loop_cfg: &self.loop_cfg,
+            zenoh: &self.zenoh,
+            scheme: &self.scheme,
+            supervisor: &self.supervisor,
+            channel: &self.channel,
+        }
+    }
+
     /// The site spec and the controller.
     pub fn build(&self) -> Result<(SiteSpec, SlaveController<SimSlave>), ConfigError> {
-        let fail = |key: &str, msg: String| invalid(&self.file, &self.source, key, msg);
+        let fail = |(key, msg): (String, String)| invalid(&self.file, &self.source, &key, msg);
         let rate = self.loop_cfg.rate_hz;
-        let mut sup = self.supervisor.clone();
-        sup.stale_timeout_s = sup.stale_timeout_s.min(self.site.watchdog_ms * 1e-3);
-        let (_master, slave) = scheme::build(
-            &self.scheme,
-            rate,
-            &sup,
-            Pantograph::default(),
-            Crs::default(),
-        )
-        .map_err(|e| fail("scheme", e.to_string()))?;
+        let sections = self.sections();
+        let (_master, slave) = sections.sides().map_err(fail)?;
         let driver = SimSlave::new(
             self.device.params.clone(),
             self.device
@@ -153,26 +139,12 @@ impl SlaveConfig {
             self.device.sensor.clone(),
             self.device.seed.unwrap_or(1),
             rate,
-            sup.joint_torque_max,
+            sections.supervisor().joint_torque_max,
         )
-        .map_err(|e| fail("device", e))?;
-        let (m2s, s2m) = session::endpoint_configs(&self.scheme, &self.channel, rate);
-        let spec = SiteSpec {
-            role: Role::Slave,
-            cell: self.site.cell.clone(),
-            loop_cfg: self.loop_cfg.clone(),
-            zenoh: self.zenoh.clone(),
-            metrics: self.site.metrics.as_ref().and_then(|m| m.parse().ok()),
-            series: self.site.series.as_ref().map(PathBuf::from),
-            hello: session::hello(&self.scheme, &self.supervisor, &self.channel, rate),
-            ours: s2m,
-            theirs: m2s,
-            watchdog_us: (self.site.watchdog_ms * 1000.0) as u64,
-            degraded_us: (self.site.degraded_ms * 1000.0) as u64,
-            duration: self.site.duration_s.map(Duration::from_secs_f64),
-            state_hz: self.site.state_hz,
-            progress: self.site.progress,
-        };
-        Ok((spec, SlaveController::new(driver, slave, 1.0 / rate)))
+        .map_err(|e| fail(("device".into(), e)))?;
+        Ok((
+            sections.spec(Role::Slave),
+            SlaveController::new(driver, slave, 1.0 / rate),
+        ))
     }
 }

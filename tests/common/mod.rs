@@ -4,8 +4,6 @@
 
 #![allow(dead_code)]
 
-use std::io::{Read, Write};
-use std::net::{SocketAddr, TcpStream};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -20,9 +18,13 @@ pub struct Proc {
 
 impl Proc {
     pub fn spawn(dir: &Path, name: &str, args: &[&str]) -> Proc {
+        Proc::spawn_with(Command::new(TELEOP), dir, name, args)
+    }
+    /// `cmd ARGS` (a `teleop` run through a wrapper such as `ip netns exec`).
+    pub fn spawn_with(mut cmd: Command, dir: &Path, name: &str, args: &[&str]) -> Proc {
         let log = dir.join(format!("{name}.log"));
         let f = std::fs::File::create(&log).unwrap();
-        let child = Command::new(TELEOP)
+        let child = cmd
             .args(args)
             .stdin(Stdio::null())
             .stdout(f.try_clone().unwrap())
@@ -86,23 +88,7 @@ pub fn tempdir(name: &str) -> PathBuf {
 
 /// Prometheus text of `port`'s /metrics, as (series, value) pairs.
 pub fn scrape(port: u16) -> Option<Vec<(String, f64)>> {
-    let addr: SocketAddr = ([127, 0, 0, 1], port).into();
-    let mut s = TcpStream::connect_timeout(&addr, Duration::from_millis(300)).ok()?;
-    s.set_read_timeout(Some(Duration::from_secs(1))).ok()?;
-    s.write_all(b"GET /metrics HTTP/1.1\r\nHost: x\r\n\r\n")
-        .ok()?;
-    let mut t = String::new();
-    s.read_to_string(&mut t).ok()?;
-    let body = t.split_once("\r\n\r\n")?.1.to_string();
-    Some(
-        body.lines()
-            .filter(|l| !l.starts_with('#') && !l.is_empty())
-            .filter_map(|l| {
-                let (k, v) = l.rsplit_once(' ')?;
-                Some((k.to_string(), v.parse().ok()?))
-            })
-            .collect(),
-    )
+    teleop_shell::metrics::scrape(([127, 0, 0, 1], port).into())
 }
 
 /// The sum of the series of `name` whose labels contain `label`.
@@ -189,14 +175,8 @@ pub fn demo(name: &str, args: &[&str]) -> (PathBuf, serde_json::Value, String) {
 }
 
 /// `CLOCK_MONOTONIC` in ns (the clock of the sites' series).
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
+#[allow(unused_imports)]
+pub use teleop_shell::clock::monotonic_ns;
 
 /// One end-to-end test at a time per test binary: each runs several real-time
 /// processes, and two vCPUs shared by more would measure the machine, not teleop.

@@ -33,7 +33,7 @@ pub use environment::{
 };
 pub use ft_sensor::{FtSensor, FtSensorConfig};
 pub use master::{HandleKinematics, InverseJacobian, MasterDevice, MasterParams};
-pub use operator::{HandParams, Operator, OperatorScript, Segment};
+pub use operator::{HandParams, Operator, OperatorPreset, OperatorScript, Segment};
 
 /// Errors of the simulation's configuration and set-up.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -642,3 +642,37 @@ impl Operator {
         }
     }
 }
+
+/// A scripted motion shipped with the operator, by name (`preset = "…"` in the
+/// lab's scenarios and the operator site's configuration).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum OperatorPreset {
+    /// 5.1/5.4: press the box lid at three places with a 7 N push limit (28 s).
+    CompliantPress,
+    /// 5.2/5.5: press a stiff surface with a 10 N push limit and hold (10 s).
+    StiffPress,
+    /// 5.2/5.5: press, glide along the surface like writing, release (16 s).
+    PressAndGlide,
+    /// 5.3: free sinusoidal motion along x, then a clutch (14 s).
+    FreeSinusoid,
+    /// Hold still after start-up.
+    Idle,
+}
+
+impl OperatorPreset {
+    /// The script: presses of `depth_cm`, a sinusoid of `amplitude_cm`.
+    pub fn script(self, depth_cm: f64, amplitude_cm: f64) -> OperatorScript {
+        match self {
+            OperatorPreset::CompliantPress => OperatorScript::compliant_press(depth_cm),
+            OperatorPreset::StiffPress => OperatorScript::stiff_press(depth_cm),
+            OperatorPreset::PressAndGlide => OperatorScript::press_and_glide(depth_cm),
+            OperatorPreset::FreeSinusoid => OperatorScript::free_sinusoid(amplitude_cm),
+            OperatorPreset::Idle => {
+                let mut s = OperatorScript::free_sinusoid(0.0);
+                s.button_held_s.truncate(1);
+                s
+            }
+        }
+    }
+}
