@@ -337,28 +337,56 @@ fn offer(ctx: &Ctx, d: &Direction, bytes: &[u8]) {
 }
 
 /// Delivers what is due on `d` through `send` until the relay stops.
-fn deliver(ctx: Arc<Ctx>, d: Arc<Direction>, send: impl Fn(&[u8])) {
+fn deliver(ctx: Arc<Ctx>, d: Arc<Direction>, send: impl Fn(&[&[u8]])) {
     let mut buf = vec![0u8; 65_536];
+    // What is due is taken out under the lock and sent after it is released, so
+    // the receiving thread never waits for a send syscall.
+    let mut batch: Vec<u8> = Vec::with_capacity(1 << 20);
+    let mut due_at: Vec<(usize, Duration)> = Vec::with_capacity(256);
+    let mut late_ns: Vec<u64> = Vec::with_capacity(256);
+    let mut slices: Vec<(usize, usize)> = Vec::with_capacity(256);
     let Ok(mut g) = d.emu.lock() else { return };
     while !ctx.stop.load(Ordering::Relaxed) {
         let now = ctx.epoch.elapsed();
         let due = g.next_event(now);
         match due {
             Some(t) if t <= now => {
-                // Each datagram's lateness: when it went out minus when it was due.
-                while let Some(sched) = g.next_due().filter(|&d| d <= now) {
+                batch.clear();
+                due_at.clear();
+                while due_at.len() < 256 && batch.len() < (1 << 20) - 65_536 {
+                    let Some(sched) = g.next_due().filter(|&d| d <= now) else {
+                        break;
+                    };
                     let Some(n) = g.poll(now, &mut buf) else {
                         break;
                     };
-                    let late = ctx.epoch.elapsed().saturating_sub(sched);
-                    send(&buf[..n]);
-                    ctx.metrics.delivery_error.observe(late.as_secs_f64());
-                    if let Ok(mut e) = ctx.errors.lock()
-                        && e.ns.len() < 10_000_000
-                    {
-                        e.ns.push(late.as_nanos() as u64);
-                    }
+                    batch.extend_from_slice(&buf[..n]);
+                    due_at.push((n, sched));
                 }
+                drop(g);
+                // Each datagram's lateness: when it goes out minus when it was due.
+                late_ns.clear();
+                let out = ctx.epoch.elapsed();
+                let mut off = 0;
+                slices.clear();
+                for &(n, sched) in &due_at {
+                    let late = out.saturating_sub(sched);
+                    ctx.metrics.delivery_error.observe(late.as_secs_f64());
+                    late_ns.push(late.as_nanos() as u64);
+                    slices.push((off, n));
+                    off += n;
+                }
+                let views: Vec<&[u8]> = slices.iter().map(|&(o, n)| &batch[o..o + n]).collect();
+                send(&views);
+                if let Ok(mut e) = ctx.errors.lock()
+                    && e.ns.len() < 10_000_000
+                {
+                    e.ns.extend_from_slice(&late_ns);
+                }
+                g = match d.emu.lock() {
+                    Ok(g) => g,
+                    Err(_) => return,
+                };
             }
             Some(t) => {
                 let wait = (t - now).min(Duration::from_millis(100));
@@ -378,6 +406,110 @@ fn deliver(ctx: Arc<Ctx>, d: Arc<Direction>, send: impl Fn(&[u8])) {
                 }
                 d.sleeping_until_ns.store(0, Ordering::Relaxed);
             }
+        }
+    }
+}
+
+/// Sends `datagrams` on `sock` (to `to`, or its connected peer) with one
+/// `sendmmsg` per call where possible, falling back to one `send` each.
+fn send_all(sock: &UdpSocket, to: Option<&SocketAddr>, datagrams: &[&[u8]]) {
+    use std::os::fd::AsRawFd;
+    if datagrams.is_empty() {
+        return;
+    }
+    let (mut addr, addr_len) = match to {
+        Some(a) => sockaddr(a),
+        // SAFETY: an all-zero sockaddr_storage is valid (and unused: no name).
+        None => (unsafe { std::mem::zeroed() }, 0),
+    };
+    let mut iov: Vec<libc::iovec> = datagrams
+        .iter()
+        .map(|b| libc::iovec {
+            iov_base: b.as_ptr() as *mut libc::c_void,
+            iov_len: b.len(),
+        })
+        .collect();
+    let mut msgs: Vec<libc::mmsghdr> = iov
+        .iter_mut()
+        .map(|v| {
+            // SAFETY: an all-zero msghdr is valid; the fields set below point into
+            // `iov` and `addr`, which outlive the sendmmsg call.
+            let mut h: libc::msghdr = unsafe { std::mem::zeroed() };
+            h.msg_iov = v as *mut libc::iovec;
+            h.msg_iovlen = 1;
+            if addr_len > 0 {
+                h.msg_name = &mut addr as *mut libc::sockaddr_storage as *mut libc::c_void;
+                h.msg_namelen = addr_len;
+            }
+            libc::mmsghdr {
+                msg_hdr: h,
+                msg_len: 0,
+            }
+        })
+        .collect();
+    let mut done = 0usize;
+    while done < msgs.len() {
+        // SAFETY: `msgs[done..]` are valid mmsghdrs whose buffers live until return.
+        let r = unsafe {
+            libc::sendmmsg(
+                sock.as_raw_fd(),
+                msgs[done..].as_mut_ptr(),
+                (msgs.len() - done) as libc::c_uint,
+                0,
+            )
+        };
+        if r <= 0 {
+            // One at a time for the rest (an error drops that datagram only).
+            for b in &datagrams[done..] {
+                let _ = match to {
+                    Some(a) => sock.send_to(b, a),
+                    None => sock.send(b),
+                };
+            }
+            return;
+        }
+        done += r as usize;
+    }
+}
+
+/// A `SocketAddr` as a C socket address.
+fn sockaddr(a: &SocketAddr) -> (libc::sockaddr_storage, libc::socklen_t) {
+    // SAFETY: all-zero is a valid sockaddr_storage; it is large enough and
+    // suitably aligned for sockaddr_in and sockaddr_in6.
+    let mut ss: libc::sockaddr_storage = unsafe { std::mem::zeroed() };
+    match a {
+        SocketAddr::V4(v4) => {
+            let sin = libc::sockaddr_in {
+                sin_family: libc::AF_INET as libc::sa_family_t,
+                sin_port: v4.port().to_be(),
+                sin_addr: libc::in_addr {
+                    s_addr: u32::from_ne_bytes(v4.ip().octets()),
+                },
+                sin_zero: [0; 8],
+            };
+            // SAFETY: see above.
+            unsafe { std::ptr::write(&mut ss as *mut _ as *mut libc::sockaddr_in, sin) };
+            (
+                ss,
+                std::mem::size_of::<libc::sockaddr_in>() as libc::socklen_t,
+            )
+        }
+        SocketAddr::V6(v6) => {
+            let sin6 = libc::sockaddr_in6 {
+                sin6_family: libc::AF_INET6 as libc::sa_family_t,
+                sin6_port: v6.port().to_be(),
+                sin6_flowinfo: v6.flowinfo(),
+                sin6_addr: libc::in6_addr {
+                    s6_addr: v6.ip().octets(),
+                },
+                sin6_scope_id: v6.scope_id(),
+            };
+            // SAFETY: see above.
+            unsafe { std::ptr::write(&mut ss as *mut _ as *mut libc::sockaddr_in6, sin6) };
+            (
+                ss,
+                std::mem::size_of::<libc::sockaddr_in6>() as libc::socklen_t,
+            )
         }
     }
 }
@@ -425,9 +557,7 @@ fn udp_listener(
             {
                 let (c, d, u) = (ctx.clone(), fwd.clone(), up.clone());
                 ctx.spawn(format!("netem-fwd-{from}"), move || {
-                    deliver(c, d, move |b| {
-                        let _ = u.send(b);
-                    })
+                    deliver(c, d, move |bs| send_all(&u, None, bs))
                 });
             }
             // forward → client: receive upstream, deliver downstream
@@ -443,9 +573,7 @@ fn udp_listener(
                 });
                 let (c, d, s) = (ctx.clone(), back.clone(), down.clone());
                 ctx.spawn(format!("netem-back-{from}"), move || {
-                    deliver(c, d, move |b| {
-                        let _ = s.send_to(b, from);
-                    })
+                    deliver(c, d, move |bs| send_all(&s, Some(&from), bs))
                 });
             }
             clients.insert(from, (fwd, up));
