@@ -198,6 +198,13 @@ impl ZenohSection {
             self.scouting.to_string(),
         )?;
         set(&mut c, "scouting/gossip/enabled", self.scouting.to_string())?;
+        // Without scouting there is nothing to wait for once the `connect`
+        // endpoints are up: do not wait the scouting delay (and warn) at open.
+        set(
+            &mut c,
+            "open/return_conditions/connect_scouted",
+            self.scouting.to_string(),
+        )?;
         set(&mut c, "transport/link/tx/lease", self.lease_ms.to_string())?;
         set(
             &mut c,

@@ -529,6 +529,16 @@ pub async fn run_site<C: SiteController>(
         None => None,
     };
     let session = spec.zenoh.open().await?;
+    tracing::info!(
+        site = role.as_str(),
+        cell = spec.cell.as_str(),
+        zid = %session.zid(),
+        listen = ?spec.zenoh.listen,
+        connect = ?spec.zenoh.connect,
+        metrics = ?spec.metrics,
+        rate_hz = spec.loop_cfg.rate_hz,
+        "Zenoh session open"
+    );
     let zerr = |what: &str, e: zenoh::Error| ShellError::Zenoh(format!("{what}: {e}"));
     let (own_key, peer_key, state_key) = match role {
         Role::Master => (&keys.m2s, &keys.s2m, &keys.state_master),
