@@ -13,15 +13,47 @@ use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-/// The namespaces (and with them their veths), deleted on drop.
+/// The namespaces (and with them the veths moved into them), deleted on drop,
+/// and any veth still in the root namespace (a set-up that failed half-way).
 struct Hosts {
     names: Vec<String>,
+    root_veths: Vec<String>,
 }
 
 impl Drop for Hosts {
     fn drop(&mut self) {
         for n in &self.names {
             let _ = Command::new("ip").args(["netns", "del", n]).status();
+        }
+        for v in &self.root_veths {
+            let _ = Command::new("ip")
+                .args(["link", "del", v])
+                .stderr(std::process::Stdio::null())
+                .status();
+        }
+    }
+}
+
+/// Removes the namespaces of earlier runs of this test that were killed before
+/// they could clean up (`tl<pid>{m,r,s}` whose process is gone).
+fn sweep_stale() {
+    let Ok(out) = Command::new("ip").args(["netns", "list"]).output() else {
+        return;
+    };
+    for line in String::from_utf8_lossy(&out.stdout).lines() {
+        let name = line.split_whitespace().next().unwrap_or("");
+        let Some(rest) = name.strip_prefix("tl") else {
+            continue;
+        };
+        let (digits, role) = rest.split_at(rest.len().saturating_sub(1));
+        if !matches!(role, "m" | "r" | "s") || digits.is_empty() {
+            continue;
+        }
+        let Ok(pid) = digits.parse::<u32>() else {
+            continue;
+        };
+        if pid != std::process::id() % 1_000_000 && !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = Command::new("ip").args(["netns", "del", name]).status();
         }
     }
 }
@@ -67,7 +99,10 @@ fn spawn_in(ns: &str, dir: &Path, name: &str, args: &[&str]) -> Proc {
 /// Makes the three hosts, or says why it cannot.
 fn make_hosts(tag: &str) -> Result<Hosts, String> {
     let (m, r, s) = (format!("{tag}m"), format!("{tag}r"), format!("{tag}s"));
-    let mut hosts = Hosts { names: Vec::new() };
+    let mut hosts = Hosts {
+        names: Vec::new(),
+        root_veths: Vec::new(),
+    };
     for n in [&m, &r, &s] {
         ip(&["netns", "add", n])?;
         hosts.names.push(n.clone());
@@ -79,8 +114,10 @@ fn make_hosts(tag: &str) -> Result<Hosts, String> {
         (format!("{tag}sa"), format!("{tag}sb"), &s, &r, "10.202.0"),
     ] {
         ip(&["link", "add", &a, "type", "veth", "peer", "name", &b])?;
+        hosts.root_veths.push(a.clone());
         ip(&["link", "set", &a, "netns", ns_a])?;
         ip(&["link", "set", &b, "netns", ns_b])?;
+        hosts.root_veths.pop();
         ip(&["-n", ns_a, "addr", "add", &format!("{net}.1/24"), "dev", &a])?;
         ip(&["-n", ns_b, "addr", "add", &format!("{net}.2/24"), "dev", &b])?;
         ip(&["-n", ns_a, "link", "set", &a, "up"])?;
@@ -105,12 +142,19 @@ fn the_sites_on_separate_hosts_follow_through_the_relay_host() {
     let ci = std::env::var("CI").is_ok_and(|v| v == "true");
     // Unique per run: namespace and veth names (at most 15 characters).
     let tag = format!("tl{}", std::process::id() % 1_000_000);
+    sweep_stale();
     let hosts = match make_hosts(&tag) {
         Ok(h) => h,
         Err(why) => {
+            // Only a missing privilege (or tool) is a reason to skip; any other
+            // failure of the set-up is a failure of the test.
+            let privilege = why.contains("Operation not permitted")
+                || why.contains("Permission denied")
+                || why.contains("cannot run ip");
             assert!(
-                !ci,
-                "CI=true and the separate-hosts test cannot make its namespaces: {why}"
+                privilege && !ci,
+                "the separate-hosts test cannot make its namespaces{}: {why}",
+                if ci { " (CI=true)" } else { "" }
             );
             eprintln!(
                 "skipped: cannot make network namespaces here ({why}); run as root, or with CI=true to make this a failure"
@@ -121,17 +165,19 @@ fn the_sites_on_separate_hosts_follow_through_the_relay_host() {
     let (m, r, s) = (&hosts.names[0], &hosts.names[1], &hosts.names[2]);
     let dir = tempdir("hosts");
 
-    // The operator's host cannot reach the robot's: the relay is the only path.
+    // The operator's host has no route to the robot's: the relay is the only path.
     let direct = in_netns(m, || {
         std::net::TcpStream::connect_timeout(
             &"10.202.0.1:7447".parse().unwrap(),
             Duration::from_millis(300),
         )
-        .is_ok()
+        .map(|_| ())
+        .map_err(|e| e.kind())
     });
-    assert!(
-        !direct,
-        "the operator host reached the robot host without the relay"
+    assert_eq!(
+        direct,
+        Err(std::io::ErrorKind::NetworkUnreachable),
+        "the operator host should have no route to the robot host"
     );
 
     let slave_cfg = site_config(
@@ -283,7 +329,9 @@ fn the_sites_on_separate_hosts_follow_through_the_relay_host() {
     }
     assert!(min_s >= -1e-9, "channel energy went to {min_s} J");
     // The round trip includes the relay's 2 × 20 ms.
-    let rtts: Vec<u64> = ms.iter().map(|r| r.rtt_us).filter(|&x| x > 0).collect();
+    let mut rtts: Vec<u64> = ms.iter().map(|r| r.rtt_us).filter(|&x| x > 0).collect();
+    assert!(!rtts.is_empty(), "the master measured no round trip");
+    rtts.sort_unstable();
     let rtt = rtts[rtts.len() / 2];
     assert!((40_000..60_000).contains(&rtt), "median RTT {rtt} µs");
     eprintln!(

@@ -13,10 +13,11 @@ use teleop_shell::snapshot::Snapshot;
 
 /// When the link goes, the force the operator felt fades to zero instead of
 /// vanishing in one tick (a step in the displayed force jolts the hand): the
-/// torques of the last tick with the link up are added to the scheme's start-up
-/// output with a weight falling linearly from 1 to 0 over the fade, saturated to
-/// the device's limits. An e-stop cuts them at once. The fade never holds a
-/// received sample: it only releases what was already displayed.
+/// scheme's own torques of the last tick with the link up are added to its
+/// start-up output with a weight falling linearly from 1 to 0 over the fade,
+/// saturated to the device's limits. The fade lasts only while the site is in
+/// start-up: following again, holding or an e-stop end it at once. It never
+/// holds a received sample: it only releases what was already displayed.
 #[derive(Debug, Clone)]
 pub struct ForceFade {
     ticks: u64,
@@ -36,12 +37,13 @@ impl ForceFade {
         }
     }
 
-    /// Applies the fade to this tick's torques `tau`; `up`: the link is engaged or
-    /// degraded; `estop`: the site is e-stopped; `limits`: per-joint |τ| limits.
-    pub fn apply(&mut self, tau: &mut [f64; 7], up: bool, estop: bool, limits: &[f64; 7]) {
-        if estop {
+    /// Applies the fade to this tick's torques `tau` (the scheme's output); `up`:
+    /// the link is engaged or degraded; `startup`: the site waits for start-up
+    /// (where a lost link puts it); `limits`: per-joint |τ| limits (finite, ≥ 0).
+    pub fn apply(&mut self, tau: &mut [f64; 7], up: bool, startup: bool, limits: &[f64; 7]) {
+        let own = *tau;
+        if !startup {
             self.fading = None;
-            self.held = [0.0; 7];
         } else if self.was_up && !up && self.ticks > 0 {
             self.fading = Some((0, self.held));
         }
@@ -62,7 +64,7 @@ impl ForceFade {
             }
         }
         if up {
-            self.held = *tau;
+            self.held = own.map(|v| if v.is_finite() { v } else { 0.0 });
         }
         self.was_up = up;
     }
@@ -87,7 +89,10 @@ pub struct MasterController<D: MasterDriver> {
 impl<D: MasterDriver> MasterController<D> {
     /// The device `driver` and the scheme's master side `side` at period `dt` (s).
     pub fn new(driver: D, side: BoxedMaster, dt: f64) -> Self {
-        let limits = driver.torque_limits();
+        // Limits as the fade needs them: finite and non-negative.
+        let limits = driver
+            .torque_limits()
+            .map(|l| if l.is_finite() { l.abs() } else { 0.0 });
         MasterController {
             driver,
             side,
@@ -118,7 +123,7 @@ impl<D: MasterDriver> SiteController for MasterController<D> {
         self.fade.apply(
             &mut cmd.tau,
             up,
-            status.mode == Mode::EStopped,
+            status.mode == Mode::WaitingForStart,
             &self.limits,
         );
         let d2 = monotonic_ns();
@@ -156,13 +161,13 @@ mod tests {
     fn the_force_fades_linearly_to_zero_when_the_link_goes() {
         let mut f = ForceFade::new(100);
         let mut tau = [0.5; 7];
-        f.apply(&mut tau, true, false, &LIM);
+        f.apply(&mut tau, true, false, &LIM); // following
         assert_eq!(tau, [0.5; 7]);
-        // Link lost: the scheme's start-up output is zero; the held torque fades.
+        // Link lost: start-up, whose output is zero; the held torque fades.
         let mut felt = Vec::new();
         for _ in 0..120 {
             let mut t = [0.0; 7];
-            f.apply(&mut t, false, false, &LIM);
+            f.apply(&mut t, false, true, &LIM);
             felt.push(t[0]);
         }
         assert!((felt[0] - 0.5).abs() < 1e-12, "first tick {}", felt[0]);
@@ -174,23 +179,44 @@ mod tests {
     }
 
     #[test]
-    fn an_estop_cuts_the_force_at_once_and_a_fade_never_exceeds_the_limits() {
+    fn leaving_start_up_ends_the_fade_and_a_fade_never_exceeds_the_limits() {
         let mut f = ForceFade::new(100);
         let mut tau = [0.9; 7];
         f.apply(&mut tau, true, false, &LIM);
         let mut t = [0.8; 7]; // start-up output on top of the held 0.9
-        f.apply(&mut t, false, false, &LIM);
-        assert_eq!(t, [1.0; 7], "saturated to the limits");
-        let mut t = [0.0; 7];
         f.apply(&mut t, false, true, &LIM);
+        assert_eq!(t, [1.0; 7], "saturated to the limits");
+        // An e-stop (not start-up) cuts it at once.
+        let mut t = [0.0; 7];
+        f.apply(&mut t, false, false, &LIM);
         assert_eq!(t, [0.0; 7], "e-stop: no fade");
         assert!(!f.active());
+        // The link back and following again mid-fade: the fade ends, nothing of
+        // the old torque is added to the live one, and the held torque is the
+        // scheme's own.
+        let mut f = ForceFade::new(1000);
+        let mut t = [0.6; 7];
+        f.apply(&mut t, true, false, &LIM);
+        for _ in 0..10 {
+            let mut t = [0.0; 7];
+            f.apply(&mut t, false, true, &LIM);
+        }
+        let mut t = [0.0; 7];
+        f.apply(&mut t, true, true, &LIM); // link back, still in start-up: fading on
+        assert!(f.active() && t[0] > 0.5);
+        let mut t = [0.2; 7];
+        f.apply(&mut t, true, false, &LIM); // start-up done: following
+        assert_eq!(t, [0.2; 7]);
+        assert!(!f.active());
+        let mut t = [0.0; 7];
+        f.apply(&mut t, false, true, &LIM); // lost again: fades from 0.2, not 0.6 + 0.2
+        assert!((t[0] - 0.2).abs() < 1e-12, "{}", t[0]);
         // No fade configured: the force goes in one tick, as before.
         let mut g = ForceFade::new(0);
         let mut t = [0.5; 7];
         g.apply(&mut t, true, false, &LIM);
         let mut t = [0.0; 7];
-        g.apply(&mut t, false, false, &LIM);
+        g.apply(&mut t, false, true, &LIM);
         assert_eq!(t, [0.0; 7]);
     }
 }

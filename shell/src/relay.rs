@@ -364,20 +364,23 @@ fn deliver(ctx: Arc<Ctx>, d: Arc<Direction>, send: impl Fn(&[&[u8]])) {
                     due_at.push((n, sched));
                 }
                 drop(g);
-                // Each datagram's lateness: when it goes out minus when it was due.
+                // Each datagram's lateness: when it has gone out minus when it was due.
                 late_ns.clear();
-                let out = ctx.epoch.elapsed();
                 let mut off = 0;
                 slices.clear();
-                for &(n, sched) in &due_at {
-                    let late = out.saturating_sub(sched);
-                    ctx.metrics.delivery_error.observe(late.as_secs_f64());
-                    late_ns.push(late.as_nanos() as u64);
+                for &(n, _) in &due_at {
                     slices.push((off, n));
                     off += n;
                 }
                 let views: Vec<&[u8]> = slices.iter().map(|&(o, n)| &batch[o..o + n]).collect();
                 send(&views);
+                // Counted once the batch is out (pessimistic for its first datagrams).
+                let out = ctx.epoch.elapsed();
+                for &(_, sched) in &due_at {
+                    let late = out.saturating_sub(sched);
+                    ctx.metrics.delivery_error.observe(late.as_secs_f64());
+                    late_ns.push(late.as_nanos() as u64);
+                }
                 if let Ok(mut e) = ctx.errors.lock()
                     && e.ns.len() < 10_000_000
                 {

@@ -701,6 +701,8 @@ pub async fn run_site<C: SiteController>(
     state_timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut progress_timer = tokio::time::interval(Duration::from_secs(1));
     let mut link_timer = tokio::time::interval(Duration::from_millis(100));
+    // Since when the data wait for their link, and when that was last said.
+    let mut link_wait: Option<(tokio::time::Instant, Option<tokio::time::Instant>)> = None;
     link_timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let deadline = spec.duration.map(|d| tokio::time::Instant::now() + d);
     let sleep_end = async move {
@@ -894,11 +896,21 @@ pub async fn run_site<C: SiteController>(
                     .links()
                     .await
                     .any(|l| l.reliability() == Some(Reliability::BestEffort));
-                if shared.data_link_up.swap(up, Ordering::Relaxed) != up {
-                    if up {
-                        tracing::info!(site = role.as_str(), "a best-effort (UDP) link to the peer is up: the data flow");
-                    } else {
-                        tracing::warn!(site = role.as_str(), "no best-effort (UDP) link to the peer: holding the data back rather than sending them on the reliable link");
+                let was = shared.data_link_up.swap(up, Ordering::Relaxed);
+                if up && !was {
+                    tracing::info!(site = role.as_str(), "a best-effort (UDP) link to the peer is up: the data flow");
+                }
+                if up {
+                    link_wait = None;
+                } else {
+                    // Said once the wait has lasted 1 s, then every 10 s while it lasts.
+                    let now = tokio::time::Instant::now();
+                    let (since, logged) = link_wait.get_or_insert((now, None));
+                    if now - *since >= Duration::from_secs(1)
+                        && logged.is_none_or(|t: tokio::time::Instant| now - t >= Duration::from_secs(10))
+                    {
+                        *logged = Some(now);
+                        tracing::warn!(site = role.as_str(), "no best-effort (UDP) link to the peer yet: the data are held back rather than sent on the reliable link (a UDP endpoint tagged ?prio=1-1;rel=0 carries them; zenoh.data_link = \"any\" sends them on whatever link exists)");
                     }
                 }
             }
