@@ -395,6 +395,7 @@ fn demo_flags(
         quiet: true,
         loop_keys: keys.iter().map(|k| k.to_string()).collect(),
         direct,
+        no_record: false,
         quiet_summary: true,
     }
 }

@@ -55,6 +55,10 @@ pub struct DemoFlags {
     /// emulated delay or loss; for measuring the sites' own latency).
     #[arg(long, conflicts_with_all = ["profile", "set"])]
     pub direct: bool,
+    /// Do not record the sites' sessions (by default each writes `<role>.mcap` in
+    /// the output folder).
+    #[arg(long)]
+    pub no_record: bool,
     /// Do not print the summary table (the bench reads the returned figures).
     #[arg(skip)]
     pub quiet_summary: bool,
@@ -222,6 +226,14 @@ fn site_toml(role: &str, f: &DemoFlags, p: &Ports, out: &Path) -> String {
             .map(|k| format!("{k}\n"))
             .collect::<String>(),
     );
+    let common = if f.no_record {
+        common
+    } else {
+        format!(
+            "{common}[record]\npath = {:?}\n\n",
+            out.join(format!("{role}.mcap")).display().to_string()
+        )
+    };
     let (via_tcp, via_udp) = if f.direct {
         (p.slave_tcp, p.slave_udp)
     } else {
@@ -325,7 +337,12 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
     // Parse them the way the sites will, so a mistake shows here, named.
     teleop_slave_site::SlaveConfig::load(&slave_cfg)?;
     teleop_master_site::MasterConfig::load(&master_cfg)?;
-    for name in ["master-series.csv", "slave-series.csv"] {
+    for name in [
+        "master-series.csv",
+        "slave-series.csv",
+        "master.mcap",
+        "slave.mcap",
+    ] {
         let _ = std::fs::remove_file(out.join(name));
     }
 

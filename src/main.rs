@@ -7,7 +7,10 @@ mod bench_sites;
 mod demo;
 mod kin;
 mod netem;
+mod record_cmd;
+mod replay;
 mod sites;
+mod watch;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
@@ -57,6 +60,16 @@ enum Command {
     Master(sites::SiteFlags),
     /// The robot's site: the arm (simulated by default) over Zenoh, with its own safety.
     Slave(sites::SiteFlags),
+    /// A live terminal view of a running cell: both sites' state and liveliness
+    /// over Zenoh, refreshed a few times a second (one plain line each when not on
+    /// a terminal).
+    Watch(watch::WatchFlags),
+    /// Session recordings: info, repair of a killed site's file, the link as a trace.
+    #[command(subcommand)]
+    Record(record_cmd::RecordWhat),
+    /// Replays a recording through the same controllers and checks the outputs are
+    /// bit-identical; with --scheme/--channel/--set, a what-if in the lab.
+    Replay(replay::ReplayFlags),
     /// Speed figures, one JSON line per figure.
     #[command(subcommand)]
     Bench(BenchWhat),
@@ -80,6 +93,9 @@ fn main() -> ExitCode {
         Command::Netem(f) => netem::run(f),
         Command::Master(f) => sites::master(f),
         Command::Slave(f) => sites::slave(f),
+        Command::Watch(f) => watch::run(f),
+        Command::Record(w) => record_cmd::run(w),
+        Command::Replay(f) => replay::run(f),
         Command::Lab {
             scenarios,
             out,

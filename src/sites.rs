@@ -31,9 +31,45 @@ pub struct SiteFlags {
     /// `[site] progress`: one line per second on stderr.
     #[arg(long)]
     pub progress: bool,
+    /// `[record] path`: record the session to this MCAP file.
+    #[arg(long)]
+    pub record: Option<String>,
     /// Logs as JSON lines.
     #[arg(long)]
     pub log_json: bool,
+}
+
+impl SiteFlags {
+    /// The flags that override the file, as `KEY = value` lines (for the recording).
+    fn overrides(&self) -> String {
+        let mut o = String::new();
+        let mut line = |k: &str, v: String| o.push_str(&format!("{k} = {v}\n"));
+        if let Some(v) = &self.cell {
+            line("site.cell", format!("{v:?}"));
+        }
+        if let Some(v) = &self.metrics {
+            line("site.metrics", format!("{v:?}"));
+        }
+        if let Some(v) = &self.series {
+            line("site.series", format!("{v:?}"));
+        }
+        if let Some(v) = self.duration {
+            line("site.duration_s", v.to_string());
+        }
+        if !self.listen.is_empty() {
+            line("zenoh.listen", format!("{:?}", self.listen));
+        }
+        if !self.connect.is_empty() {
+            line("zenoh.connect", format!("{:?}", self.connect));
+        }
+        if self.progress {
+            line("site.progress", "true".into());
+        }
+        if let Some(v) = &self.record {
+            line("record.path", format!("{v:?}"));
+        }
+        o
+    }
 }
 
 macro_rules! apply_flags {
@@ -59,6 +95,10 @@ macro_rules! apply_flags {
             c.zenoh.connect = f.connect.clone();
         }
         c.site.progress |= f.progress;
+        if let Some(v) = &f.record {
+            c.record.path = Some(v.clone());
+        }
+        c.overrides = f.overrides();
     }};
 }
 

@@ -247,16 +247,27 @@ pub fn validate(s: &Scenario) -> Result<(), (String, String)> {
     if let Some(name) = &s.link.profile {
         LinkConfig::profile(name).map_err(|e| ("link.profile".to_string(), e.to_string()))?;
     }
-    if let Some(c) = &s.link.emulator {
-        c.validate().map_err(|e| {
-            let key = match &e {
-                teleop_net::emulator::EmulatorError::InvalidField { field, .. } => {
-                    format!("link.emulator.{}", strip_field(field))
-                }
-                _ => "link.emulator".to_string(),
-            };
-            (key, e.to_string())
-        })?;
+    for (name, c) in [
+        ("link.emulator", &s.link.emulator),
+        ("link.emulator_back", &s.link.emulator_back),
+    ] {
+        if let Some(c) = c {
+            c.validate().map_err(|e| {
+                let key = match &e {
+                    teleop_net::emulator::EmulatorError::InvalidField { field, .. } => {
+                        format!("{name}.{}", strip_field(field))
+                    }
+                    _ => name.to_string(),
+                };
+                (key, e.to_string())
+            })?;
+        }
+    }
+    if s.link.emulator_back.is_some() && s.link.emulator.is_none() {
+        return Err((
+            "link.emulator_back".to_string(),
+            "link.emulator_back needs link.emulator (the master-to-slave direction)".to_string(),
+        ));
     }
     Ok(())
 }
@@ -496,7 +507,8 @@ pub fn build(s: &Scenario) -> Result<(Box<TeleopRig>, RunInfo), LabError> {
             delay_s = cfg.delay.mean_ms * 1e-3;
             let csm = s.channel.csm.unwrap_or_default();
             let wi = s.channel.wave_integral.unwrap_or_default();
-            let mk = |stream: u64, payload| {
+            let back_cfg = s.link.emulator_back.clone().unwrap_or_else(|| cfg.clone());
+            let mk = |stream: u64, payload, cfg: &LinkConfig| {
                 EmulatedChannel::new(
                     cfg.clone(),
                     Rng::fork(s.seed, stream).next_u64(),
@@ -510,8 +522,8 @@ pub fn build(s: &Scenario) -> Result<(Box<TeleopRig>, RunInfo), LabError> {
                 .map_err(|e| fail("link", e))
             };
             (
-                mk(stream::LINK_FORWARD, fwd_payload)?,
-                mk(stream::LINK_BACK, back_payload)?,
+                mk(stream::LINK_FORWARD, fwd_payload, &cfg)?,
+                mk(stream::LINK_BACK, back_payload, &back_cfg)?,
             )
         }
     };

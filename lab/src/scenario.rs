@@ -137,7 +137,8 @@ pub struct ChannelSection {
 }
 
 /// `[link]`: the network under the channel, the same model in both directions
-/// (each direction gets its own random stream).
+/// (each direction gets its own random stream) unless `emulator_back` gives the
+/// way back its own.
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LinkSection {
@@ -152,6 +153,10 @@ pub struct LinkSection {
     /// Emulator parameters (teleop-net's link emulator configuration).
     #[serde(default)]
     pub emulator: Option<pieces::EmulatorSection>,
+    /// The slave-to-master direction's own emulator, when it differs from
+    /// `emulator` (a recorded link, `teleop record trace`); needs `emulator`.
+    #[serde(default)]
+    pub emulator_back: Option<pieces::EmulatorSection>,
 }
 
 /// `[analysis]`: how a run is judged. Defaults suit the chapter 5 set.

@@ -115,9 +115,16 @@ pub struct MasterConfig {
     /// `[operator]`.
     #[serde(default)]
     pub operator: OperatorSection,
+    /// `[record]`: session recording.
+    #[serde(default)]
+    pub record: teleop_shell::record::RecordSection,
     /// The file it came from.
     #[serde(skip)]
     pub file: PathBuf,
+    /// Command-line overrides applied on top of the file (`KEY = value` lines,
+    /// for the recording).
+    #[serde(skip)]
+    pub overrides: String,
     /// Its text.
     #[serde(skip)]
     pub source: String,
@@ -173,6 +180,10 @@ impl MasterConfig {
             scheme: &self.scheme,
             supervisor: &self.supervisor,
             channel: &self.channel,
+            record: &self.record,
+            file: &self.file,
+            source: &self.source,
+            overrides: &self.overrides,
         }
     }
 
@@ -193,5 +204,19 @@ impl MasterConfig {
         let ctrl = MasterController::new(driver, master, 1.0 / rate)
             .with_force_fade(self.device.force_fade_ms * 1e-3);
         Ok((sections.spec(Role::Master), ctrl))
+    }
+
+    /// The site's controller around another driver (a real device, or the
+    /// recorded readings of `teleop replay`): the same scheme side and force fade.
+    pub fn controller_with<D: crate::device::MasterDriver>(
+        &self,
+        driver: D,
+    ) -> Result<MasterController<D>, ConfigError> {
+        let fail = |(key, msg): (String, String)| invalid(&self.file, &self.source, &key, msg);
+        let (master, _slave) = self.sections().sides().map_err(fail)?;
+        Ok(
+            MasterController::new(driver, master, 1.0 / self.loop_cfg.rate_hz)
+                .with_force_fade(self.device.force_fade_ms * 1e-3),
+        )
     }
 }

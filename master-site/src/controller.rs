@@ -116,7 +116,15 @@ impl<D: MasterDriver> SiteController for MasterController<D> {
         let d0 = monotonic_ns();
         let mut reading = self.driver.read();
         let d1 = monotonic_ns();
-        reading.estop |= estop || self.driver.fault();
+        let fault = self.driver.fault();
+        let io = &mut snap.io;
+        io.q = reading.q;
+        io.button = reading.button;
+        io.device_estop = reading.estop;
+        io.fault = fault;
+        io.estop = estop;
+        io.rx = rx.copied();
+        reading.estop |= estop || fault;
         let (mut cmd, out) = self.side.step(tick, &reading, rx);
         let status = self.side.status();
         let up = matches!(snap.link, LinkState::Engaged | LinkState::Degraded);
@@ -126,6 +134,8 @@ impl<D: MasterDriver> SiteController for MasterController<D> {
             status.mode == Mode::WaitingForStart,
             &self.limits,
         );
+        snap.io.tau = cmd.tau;
+        snap.io.out = out;
         let d2 = monotonic_ns();
         self.driver.write(&cmd, status.mode, snap.link);
         let d3 = monotonic_ns();
@@ -148,6 +158,10 @@ impl<D: MasterDriver> SiteController for MasterController<D> {
 
     fn restart(&mut self, clear_estop: bool) {
         self.side.restart(clear_estop);
+    }
+
+    fn torque_limits(&self) -> Vec<f64> {
+        self.limits.to_vec()
     }
 }
 

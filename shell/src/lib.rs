@@ -27,6 +27,7 @@ pub mod logging;
 pub mod metrics;
 pub mod net;
 pub mod queue;
+pub mod record;
 pub mod relay;
 pub mod rt;
 pub mod sections;
@@ -58,6 +59,9 @@ pub enum ShellError {
     /// The loop thread could not be started.
     #[error("real-time loop: {0}")]
     Loop(String),
+    /// The recording could not be started.
+    #[error("recording: {0}")]
+    Record(String),
 }
 
 impl ShellError {

@@ -56,6 +56,11 @@ pub struct SiteMetrics {
     pub data_link_up: IntGauge,
     /// Datagrams held back (not sent) while no best-effort data link existed.
     pub held_back: IntGauge,
+    record_messages: GaugeVec,
+    record_dropped: GaugeVec,
+    record_bytes: IntGauge,
+    record_files: IntGauge,
+    record_errors: IntGauge,
     last_rtt: u64,
 }
 
@@ -238,9 +243,70 @@ impl SiteMetrics {
                 "teleop_data_held_back_total",
                 "Datagrams not sent because no best-effort data link existed",
             ),
+            record_messages: reg(
+                r,
+                GaugeVec::new(
+                    Opts::new(
+                        "teleop_record_messages_total",
+                        "Messages written to the session recording, by topic",
+                    ),
+                    &["topic"],
+                )
+                .unwrap(),
+            ),
+            record_dropped: reg(
+                r,
+                GaugeVec::new(
+                    Opts::new(
+                        "teleop_record_dropped_total",
+                        "Items the recording lost, by cause: snapshot (ticks, loop ring full), datagram (loop ring full), batch (ticks, recorder thread behind)",
+                    ),
+                    &["cause"],
+                )
+                .unwrap(),
+            ),
+            record_bytes: ig(
+                "teleop_record_bytes_total",
+                "Message bytes written to the recording (before compression)",
+            ),
+            record_files: ig(
+                "teleop_record_files_total",
+                "Recording files started (rotation)",
+            ),
+            record_errors: ig(
+                "teleop_record_errors_total",
+                "Write errors of the recording (it stops at the first)",
+            ),
             last_rtt: 0,
             registry,
         }
+    }
+
+    /// The recorder's counters; `snapshot_drops` and `datagram_drops` are the loop's.
+    pub fn observe_recorder(
+        &self,
+        c: &crate::record::RecorderCounters,
+        snapshot_drops: u64,
+        datagram_drops: u64,
+    ) {
+        use std::sync::atomic::Ordering::Relaxed;
+        for (i, topic) in crate::record::TOPICS.iter().enumerate() {
+            self.record_messages
+                .with_label_values(&[topic])
+                .set(c.messages[i].load(Relaxed) as f64);
+        }
+        for (cause, v) in [
+            ("snapshot", snapshot_drops),
+            ("datagram", datagram_drops),
+            ("batch", c.batch_ticks_dropped.load(Relaxed)),
+        ] {
+            self.record_dropped
+                .with_label_values(&[cause])
+                .set(v as f64);
+        }
+        self.record_bytes.set(c.bytes.load(Relaxed) as i64);
+        self.record_files.set(c.files.load(Relaxed) as i64);
+        self.record_errors.set(c.errors.load(Relaxed) as i64);
     }
 
     /// Adds one tick's snapshot.

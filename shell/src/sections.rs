@@ -29,12 +29,21 @@ pub struct SiteSections<'a> {
     pub supervisor: &'a SupervisorConfig,
     /// `[channel]`.
     pub channel: &'a ChannelSection,
+    /// `[record]`.
+    pub record: &'a crate::record::RecordSection,
+    /// The file.
+    pub file: &'a std::path::Path,
+    /// Its text.
+    pub source: &'a str,
+    /// Command-line overrides applied on top of it (`KEY = value` lines).
+    pub overrides: &'a str,
 }
 
 impl SiteSections<'_> {
     /// Checks every shared value; `Err((key, message))`.
     pub fn validate(&self) -> Result<(), (String, String)> {
         self.site.validate()?;
+        self.record.validate()?;
         self.loop_cfg.validate()?;
         self.zenoh.validate()?;
         self.scheme
@@ -89,6 +98,11 @@ impl SiteSections<'_> {
             duration: self.site.duration_s.map(Duration::from_secs_f64),
             state_hz: self.site.state_hz,
             progress: self.site.progress,
+            record: self.record.clone(),
+            config_file: self.file.to_path_buf(),
+            config_text: self.source.to_string(),
+            scheme_name: self.scheme.name().to_string(),
+            overrides: self.overrides.to_string(),
         }
     }
 }

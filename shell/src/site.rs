@@ -45,9 +45,10 @@ use crate::net::{CellKeys, ZenohSection};
 use crate::queue::{
     Consumer, Datagram, DropCounter, Producer, RingBuffer, SharedProducer, push_or_drop,
 };
+use crate::record::{RecDatagram, Verdict};
 use crate::rt::{Flow, LoopConfig, LoopTiming, TickTiming};
 use crate::series::SeriesWriter;
-use crate::snapshot::{Role, Snapshot, mode_name};
+use crate::snapshot::{RESTART, RESTART_CLEAR, Role, Snapshot, mode_name};
 use serde_json::json;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -72,6 +73,10 @@ pub trait SiteController: Send + 'static {
     /// The device's own e-stop input is pressed.
     fn local_estop(&self) -> bool {
         false
+    }
+    /// The device's per-joint torque limits (N·m), for the recording.
+    fn torque_limits(&self) -> Vec<f64> {
+        Vec::new()
     }
 }
 
@@ -145,6 +150,8 @@ pub struct Shared {
     pub data_link_up: AtomicBool,
     /// Datagrams the send thread held back while it did not.
     pub held_back: AtomicU64,
+    /// Datagram records dropped because the recorder's queue was full.
+    pub rec_drops: DropCounter,
 }
 
 struct LoopState<C: SiteController> {
@@ -167,12 +174,35 @@ struct LoopState<C: SiteController> {
     first_index: u64,
     watchdog_us: u64,
     degraded_us: u64,
+    /// Every datagram in and out, for the recorder (none: not recording).
+    rec: Option<Producer<RecDatagram>>,
+}
+
+fn verdict(r: Received) -> Verdict {
+    match r {
+        Received::Accepted => Verdict::Accepted,
+        Received::CrcRejected(_) => Verdict::CrcRejected,
+        Received::Malformed(_) => Verdict::Malformed,
+        Received::WrongSession { .. } => Verdict::WrongSession,
+        Received::UnexpectedKind(_) => Verdict::UnexpectedKind,
+        Received::Duplicate { .. } => Verdict::Duplicate,
+        Received::Stale { .. } => Verdict::Stale,
+        Received::RefusedByBlock(_) => Verdict::RefusedByBlock,
+    }
 }
 
 impl<C: SiteController> LoopState<C> {
     fn tick(&mut self, t: &TickTiming, timing: &LoopTiming) -> Flow {
         let now_us = t.start_ns / 1000;
         let sh = &*self.shared;
+        let mut restarts = [0u8; 4];
+        let mut nr = 0usize;
+        let mut note = |code: u8| {
+            if nr < restarts.len() {
+                restarts[nr] = code;
+                nr += 1;
+            }
+        };
         if let Ok(new) = self.ep_in.pop() {
             sh.session.store(new.session, Ordering::Relaxed);
             if let Some(old) = self.ep.replace(new) {
@@ -186,6 +216,7 @@ impl<C: SiteController> LoopState<C> {
             self.last_echo = 0;
             self.first_index = 0;
             self.ctrl.restart(false);
+            note(RESTART);
         }
         let clears = sh.clears.load(Ordering::Acquire);
         if clears != self.clears_seen {
@@ -194,6 +225,7 @@ impl<C: SiteController> LoopState<C> {
             sh.local_estop.store(false, Ordering::Relaxed);
             sh.peer_estop_masked.store(true, Ordering::Relaxed);
             self.ctrl.restart(true);
+            note(RESTART_CLEAR);
         }
         self.link
             .set_hello(sh.hello_ok.load(Ordering::Acquire) && self.ep.is_some());
@@ -209,6 +241,7 @@ impl<C: SiteController> LoopState<C> {
             margin_j: f64::NAN,
             ..Snapshot::default()
         };
+        let rec = self.rec.is_some();
         match self.ep.as_deref_mut() {
             Some(ep) => {
                 let mut arrived_us = now_us;
@@ -217,7 +250,16 @@ impl<C: SiteController> LoopState<C> {
                     // time for the echo: the RTT then measures the path and both
                     // stacks, not the wait for the next tick.
                     let at_us = (d.at_ns / 1000).min(now_us);
-                    if ep.rx.on_datagram(at_us, d.as_slice()) == Received::Accepted {
+                    let r = ep.rx.on_datagram(at_us, d.as_slice());
+                    if rec && let Some(p) = self.rec.as_mut() {
+                        let item = RecDatagram {
+                            tick: t.tick,
+                            verdict: verdict(r),
+                            d,
+                        };
+                        push_or_drop(p, item, &sh.rec_drops);
+                    }
+                    if r == Received::Accepted {
                         self.link.on_valid_packet(now_us);
                         arrived_us = at_us;
                         if self.first_index == 0 {
@@ -252,12 +294,24 @@ impl<C: SiteController> LoopState<C> {
                         .sum();
                 }
             }
-            None => while self.rx.pop().is_ok() {},
+            None => {
+                while let Ok(d) = self.rx.pop() {
+                    if let Some(p) = self.rec.as_mut() {
+                        let item = RecDatagram {
+                            tick: t.tick,
+                            verdict: Verdict::NoSession,
+                            d,
+                        };
+                        push_or_drop(p, item, &sh.rec_drops);
+                    }
+                }
+            }
         }
         let state = self.link.update(now_us);
         let lost = state == LinkState::Lost;
         if lost && !self.was_lost {
             self.ctrl.restart(false);
+            note(RESTART);
         }
         self.was_lost = lost;
         let mut gated = match state {
@@ -271,6 +325,7 @@ impl<C: SiteController> LoopState<C> {
                 // The peer is still stopped: stay in start-up until it clears too.
                 g.flags.estop = false;
                 self.ctrl.restart(false);
+                note(RESTART);
             } else {
                 sh.peer_estop_masked.store(false, Ordering::Relaxed);
             }
@@ -281,6 +336,7 @@ impl<C: SiteController> LoopState<C> {
         let estop =
             sh.local_estop.load(Ordering::Relaxed) || sh.remote_estop.load(Ordering::Relaxed);
         snap.link = state;
+        snap.io.restarts = restarts;
         let out = self.ctrl.tick(t.tick, gated.as_ref(), estop, &mut snap);
         if let Some(ep) = self.ep.as_deref_mut()
             && sh.hello_ok.load(Ordering::Relaxed)
@@ -298,6 +354,14 @@ impl<C: SiteController> LoopState<C> {
             if let Ok(n) = ep.tx.encode(t.tick, made_us, &out, echo, &mut d.bytes) {
                 d.len = n as u16;
                 ep.sent_us[((t.tick + 1) as usize) % SENT_RING] = made_us;
+                if rec && let Some(p) = self.rec.as_mut() {
+                    let item = RecDatagram {
+                        tick: t.tick,
+                        verdict: Verdict::Sent,
+                        d,
+                    };
+                    push_or_drop(p, item, &sh.rec_drops);
+                }
                 if push_or_drop(&mut self.tx, d, &sh.tx_drops) {
                     self.sent += 1;
                     self.wake_sender = true;
@@ -459,6 +523,16 @@ pub struct SiteSpec {
     pub state_hz: f64,
     /// Print a one-line progress to stderr every second.
     pub progress: bool,
+    /// Session recording (`[record] path` set: on).
+    pub record: crate::record::RecordSection,
+    /// The configuration file and its text as it ran, for the recording.
+    pub config_file: PathBuf,
+    /// The configuration text.
+    pub config_text: String,
+    /// The scheme's name.
+    pub scheme_name: String,
+    /// Command-line overrides applied on top of the file, for the recording.
+    pub overrides: String,
 }
 
 /// How a site run ended.
@@ -472,6 +546,8 @@ pub struct SiteReport {
     pub snapshots: u64,
     /// Warnings of the real-time set-up.
     pub rt_warnings: Vec<String>,
+    /// The recording's files.
+    pub recorded: Vec<PathBuf>,
 }
 
 fn ctrl_packet(session: u64, index: u64, payload: Payload) -> Vec<u8> {
@@ -528,6 +604,31 @@ pub async fn run_site<C: SiteController>(
         ),
         None => None,
     };
+    let recorder = match &spec.record.path {
+        Some(_) => {
+            let info = crate::record::SessionInfo {
+                role: role.as_str().into(),
+                cell: spec.cell.clone(),
+                version: env!("CARGO_PKG_VERSION").into(),
+                config_file: spec.config_file.display().to_string(),
+                config: spec.config_text.clone(),
+                overrides: spec.overrides.clone(),
+                hello: crate::record::HelloInfo::new(&spec.hello, &spec.scheme_name),
+                rate_hz: spec.loop_cfg.rate_hz,
+                torque_limits: ctrl.torque_limits(),
+                wall_offset_ns: crate::record::wall_offset_ns(),
+                file_index: 0,
+                boot_id: crate::record::boot_id(),
+                host: crate::record::host_name(),
+            };
+            Some(
+                crate::record::Recorder::start(&spec.record, info)
+                    .map_err(|e| ShellError::Record(e.to_string()))?,
+            )
+        }
+        None => None,
+    };
+    let mut rec_events: Vec<(u64, &'static str, String)> = Vec::new();
     let session = spec.zenoh.open().await?;
     tracing::info!(
         site = role.as_str(),
@@ -608,6 +709,13 @@ pub async fn run_site<C: SiteController>(
     let shared = Arc::new(Shared::default());
     let (tx_prod, mut tx_cons) = crate::queue::prefaulted(1024, Datagram::from_bytes(0, &[]));
     let (snap_prod, mut snap_cons) = crate::queue::prefaulted(8192, Snapshot::default());
+    let (rec_prod, mut rec_cons) = match recorder {
+        Some(_) => {
+            let (p, c) = crate::queue::prefaulted(8192, RecDatagram::default());
+            (Some(p), Some(c))
+        }
+        None => (None, None),
+    };
     let (mut ep_prod, ep_cons) = RingBuffer::<Box<Endpoints>>::new(4);
     let (ep_ret_prod, mut ep_ret_cons) = RingBuffer::<Box<Endpoints>>::new(8);
     let pump_stop = Arc::new(AtomicBool::new(false));
@@ -666,6 +774,7 @@ pub async fn run_site<C: SiteController>(
         first_index: 0,
         watchdog_us: watchdog,
         degraded_us: degraded,
+        rec: rec_prod,
     };
     let stop = shared.stop.clone();
     let (handle, rt_warnings) = crate::rt::spawn_loop(
@@ -729,10 +838,12 @@ pub async fn run_site<C: SiteController>(
             _ = sigterm.recv() => { tracing::info!(site = role.as_str(), "SIGTERM: stopping"); break Ok(()) }
             _ = sigusr1.recv() => {
                 tracing::warn!(site = role.as_str(), "local e-stop (SIGUSR1): latched until cleared here (SIGUSR2)");
+                rec_events.push((monotonic_ns(), "estop_request", "SIGUSR1".into()));
                 shared.local_estop.store(true, Ordering::Relaxed);
             }
             _ = sigusr2.recv() => {
                 tracing::warn!(site = role.as_str(), "local e-stop clear (SIGUSR2): restarting through start-up");
+                rec_events.push((monotonic_ns(), "clear_request", "SIGUSR2".into()));
                 shared.clears.fetch_add(1, Ordering::AcqRel);
                 estop_logged = false;
             }
@@ -743,6 +854,7 @@ pub async fn run_site<C: SiteController>(
                         let was = shared.peer_alive.swap(alive, Ordering::Relaxed);
                         if was != alive {
                             tracing::info!(site = role.as_str(), peer = role.peer().as_str(), alive, "peer liveliness");
+                            rec_events.push((monotonic_ns(), "peer_alive", alive.to_string()));
                         }
                         if !alive {
                             shared.hello_ok.store(false, Ordering::Release);
@@ -773,6 +885,7 @@ pub async fn run_site<C: SiteController>(
                                         Role::Master => {
                                             if p.header.session == my_session && !shared.hello_ok.load(Ordering::Relaxed) {
                                                 tracing::info!(site = "master", session = format!("{my_session:016x}"), "slave's hello accepted: engaging");
+                                                rec_events.push((monotonic_ns(), "hello_accepted", format!("{my_session:016x}")));
                                                 shared.hello_ok.store(true, Ordering::Release);
                                             } else if p.header.session != my_session {
                                                 metrics.hello_refused.with_label_values(&["other_session"]).inc();
@@ -785,6 +898,7 @@ pub async fn run_site<C: SiteController>(
                                                     Ok(ep) => {
                                                         if ep_prod.push(Box::new(ep)).is_ok() {
                                                             tracing::info!(site = "slave", session = format!("{s:016x}"), "master's hello accepted: engaging");
+                                                            rec_events.push((monotonic_ns(), "hello_accepted", format!("{s:016x}")));
                                                             peer_session = s;
                                                             shared.hello_ok.store(true, Ordering::Release);
                                                         }
@@ -801,6 +915,7 @@ pub async fn run_site<C: SiteController>(
                                         metrics.hello_refused.with_label_values(&["mismatch"]).inc();
                                         if refused_sessions.insert(p.header.session) {
                                             tracing::error!(site = role.as_str(), session = format!("{:016x}", p.header.session), "refusing the {}'s hello: {m}", role.peer().as_str());
+                                            rec_events.push((monotonic_ns(), "hello_refused", format!("{:016x}: {m}", p.header.session)));
                                         }
                                         if role == Role::Slave {
                                             ctrl_index += 2;
@@ -822,6 +937,7 @@ pub async fn run_site<C: SiteController>(
                                         && !shared.remote_estop.swap(true, Ordering::Relaxed)
                                     {
                                         tracing::warn!(site = role.as_str(), reason = reason.0, "e-stop from the {}: latched until cleared here", role.peer().as_str());
+                                        rec_events.push((monotonic_ns(), "estop_from_peer", format!("reason {}", reason.0)));
                                     }
                                 } else {
                                     metrics.ctrl_refused.inc();
@@ -855,14 +971,28 @@ pub async fn run_site<C: SiteController>(
             }
             _ = drain.tick() => {
                 while let Ok(old) = ep_ret_cons.pop() { drop(old); }
+                let mut batch = crate::record::Batch::default();
                 while let Ok(s) = snap_cons.pop() {
                     metrics.observe(&s);
                     if let Some(w) = series.as_mut() && w.row(&s).is_err() {
                         tracing::error!(site = role.as_str(), "cannot write the series file; series stopped");
                         series = None;
                     }
+                    if recorder.is_some() {
+                        batch.snaps.push(s);
+                    }
                     last = s;
                     snapshots += 1;
+                }
+                if let Some(r) = recorder.as_ref() {
+                    if let Some(c) = rec_cons.as_mut() {
+                        while let Ok(d) = c.pop() { batch.datagrams.push(d); }
+                    }
+                    batch.events = std::mem::take(&mut rec_events);
+                    batch.snapshots_dropped = shared.snap_drops.get();
+                    batch.datagrams_dropped = shared.rec_drops.get();
+                    r.send(batch);
+                    metrics.observe_recorder(&r.counters, shared.snap_drops.get(), shared.rec_drops.get());
                 }
                 metrics.set_latest(&last);
                 metrics.rx_queue_drops.set(rx_prod.drops.get() as i64);
@@ -932,13 +1062,38 @@ pub async fn run_site<C: SiteController>(
     pump_stop.store(true, Ordering::Relaxed);
     pump.thread().unpark();
     let _ = pump.join();
+    let mut batch = crate::record::Batch::default();
     while let Ok(s) = snap_cons.pop() {
         metrics.observe(&s);
         if let Some(w) = series.as_mut() {
             let _ = w.row(&s);
         }
+        if recorder.is_some() {
+            batch.snaps.push(s);
+        }
         last = s;
         snapshots += 1;
+    }
+    let mut recorded = Vec::new();
+    if let Some(r) = recorder {
+        if let Some(c) = rec_cons.as_mut() {
+            while let Ok(d) = c.pop() {
+                batch.datagrams.push(d);
+            }
+        }
+        batch.events = std::mem::take(&mut rec_events);
+        batch.snapshots_dropped = shared.snap_drops.get();
+        batch.datagrams_dropped = shared.rec_drops.get();
+        r.send(batch);
+        match r.finish() {
+            Ok(files) => {
+                for f in &files {
+                    tracing::info!(site = role.as_str(), file = %f.display(), "recording written");
+                }
+                recorded = files;
+            }
+            Err(e) => tracing::error!(site = role.as_str(), "the recording is incomplete: {e}"),
+        }
     }
     if let Some(w) = series.as_mut() {
         w.flush()
@@ -954,6 +1109,7 @@ pub async fn run_site<C: SiteController>(
         timing,
         snapshots,
         rt_warnings,
+        recorded,
     })
 }
 

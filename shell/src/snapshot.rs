@@ -112,4 +112,39 @@ pub struct Snapshot {
     pub expansions: u64,
     /// Safety event counters.
     pub events: SafetyEvents,
+    /// The controller's inputs and outputs this tick, exactly (recording, replay).
+    pub io: ControllerIo,
+}
+
+/// A restart of the controller the loop made before this tick's step.
+pub const RESTART: u8 = 1;
+/// A restart that also clears the e-stop (a local clear).
+pub const RESTART_CLEAR: u8 = 2;
+
+/// What went into the site's controller in one tick and what came out: the
+/// device's reading (as the driver returned it), the gated sample, the e-stop and
+/// link it was given and the restarts before it; the torques written and the
+/// sample returned. A recording of these replays bit for bit (`teleop replay`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ControllerIo {
+    /// Joint angles read (rad): 7 on the master, 6 (and a 0) on the slave.
+    pub q: [f64; 7],
+    /// Slave: the F/T reading (N, N·m); master: zero.
+    pub wrench: [f64; 6],
+    /// Master: the operator's button.
+    pub button: bool,
+    /// The device's own e-stop input.
+    pub device_estop: bool,
+    /// The driver's fault flag.
+    pub fault: bool,
+    /// The site's latched e-stop given to the controller.
+    pub estop: bool,
+    /// Restarts before the step, in order ([`RESTART`], [`RESTART_CLEAR`]); 0 ends.
+    pub restarts: [u8; 4],
+    /// The gated sample given to the scheme (`None`: nothing or the link is down).
+    pub rx: Option<teleop_core::channel::Sample>,
+    /// Torques written to the device (N·m): 7 on the master, 6 (and a 0) on the slave.
+    pub tau: [f64; 7],
+    /// The sample the controller returned for sending.
+    pub out: teleop_core::channel::Sample,
 }

@@ -65,9 +65,16 @@ pub struct SlaveConfig {
     /// parameters (teleop-core's `EnvironmentConfig`).
     #[serde(default)]
     pub environment: EnvironmentConfig,
+    /// `[record]`: session recording.
+    #[serde(default)]
+    pub record: teleop_shell::record::RecordSection,
     /// The file it came from.
     #[serde(skip)]
     pub file: PathBuf,
+    /// Command-line overrides applied on top of the file (`KEY = value` lines,
+    /// for the recording).
+    #[serde(skip)]
+    pub overrides: String,
     /// Its text.
     #[serde(skip)]
     pub source: String,
@@ -121,6 +128,10 @@ impl SlaveConfig {
             scheme: &self.scheme,
             supervisor: &self.supervisor,
             channel: &self.channel,
+            record: &self.record,
+            file: &self.file,
+            source: &self.source,
+            overrides: &self.overrides,
         }
     }
 
@@ -145,6 +156,21 @@ impl SlaveConfig {
         Ok((
             sections.spec(Role::Slave),
             SlaveController::new(driver, slave, 1.0 / rate),
+        ))
+    }
+
+    /// The site's controller around another driver (a real arm, or the recorded
+    /// readings of `teleop replay`): the same scheme side with its safety.
+    pub fn controller_with<D: crate::device::SlaveDriver>(
+        &self,
+        driver: D,
+    ) -> Result<SlaveController<D>, ConfigError> {
+        let fail = |(key, msg): (String, String)| invalid(&self.file, &self.source, &key, msg);
+        let (_master, slave) = self.sections().sides().map_err(fail)?;
+        Ok(SlaveController::new(
+            driver,
+            slave,
+            1.0 / self.loop_cfg.rate_hz,
         ))
     }
 }

@@ -38,9 +38,19 @@ impl<D: SlaveDriver> SiteController for SlaveController<D> {
         let d0 = monotonic_ns();
         let mut reading = self.driver.read();
         let d1 = monotonic_ns();
-        reading.estop |= estop || self.driver.fault();
+        let fault = self.driver.fault();
+        let io = &mut snap.io;
+        io.q[..6].copy_from_slice(&reading.q);
+        io.wrench = reading.wrench;
+        io.device_estop = reading.estop;
+        io.fault = fault;
+        io.estop = estop;
+        io.rx = rx.copied();
+        reading.estop |= estop || fault;
         let (cmd, out) = self.side.step(tick, &reading, rx);
         let status = self.side.status();
+        snap.io.tau[..6].copy_from_slice(&cmd.tau);
+        snap.io.out = out;
         let d2 = monotonic_ns();
         self.driver.write(&cmd);
         let d3 = monotonic_ns();
@@ -69,5 +79,9 @@ impl<D: SlaveDriver> SiteController for SlaveController<D> {
 
     fn restart(&mut self, clear_estop: bool) {
         self.side.restart(clear_estop);
+    }
+
+    fn torque_limits(&self) -> Vec<f64> {
+        self.driver.torque_limits().to_vec()
     }
 }

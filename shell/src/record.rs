@@ -1,0 +1,1496 @@
+//! Session recording: every site writes its session to an MCAP file.
+//!
+//! ```text
+//! loop thread ── snapshot ring (with the controller's inputs and outputs) ──┐
+//!             └─ datagram ring (every datagram in and out, with its verdict) ┤ drain (async, 10 ms)
+//!                                                                           └─> bounded channel ─> recorder thread ─> MCAP
+//! ```
+//!
+//! The loop only pushes into its rings (a full ring drops and counts); the async
+//! side's drain batches what it took every 10 ms and hands the batch to the
+//! recorder thread through a bounded channel with `try_send` (a full channel drops
+//! the batch and counts its ticks); the recorder thread encodes JSON, compresses
+//! chunks and writes. Drops of every kind are themselves recorded (topic
+//! `/teleop/recorder`), so a gap in a recording is always explained in it.
+//!
+//! Topics, all JSON (`message_encoding = "json"`) with a JSON Schema each, so
+//! Foxglove plots any field (`/teleop/io.tau[0]`) and any MCAP reader opens them:
+//!
+//! | topic | rate | what |
+//! |---|---|---|
+//! | `/teleop/session` | once per file | role, cell, the configuration file as it ran, the Hello, the rate, the device's torque limits |
+//! | `/teleop/io` | every tick | the controller's inputs (reading, gated sample, e-stop, link, restarts) and outputs (torques, sample sent) |
+//! | `/teleop/state` | `[record] state_hz` (100 Hz) | pose, forces, energies, RTT, jitter-buffer fill, packet counters, timing |
+//! | `/teleop/datagram/tx` | every datagram sent | bytes (hex), decoded header, tick |
+//! | `/teleop/datagram/rx` | every datagram received | bytes (hex), arrival time, verdict, decoded header |
+//! | `/teleop/event` | on change | link state, mode, e-stop, session, link losses, restarts, safety events, hello accepted/refused |
+//! | `/teleop/recorder` | 1 Hz and at the end | drops by cause, messages written by topic |
+//!
+//! Log times are wall-clock ns (the monotonic stamp plus the offset measured at
+//! start), so a tool shows the real date; every message also carries its
+//! monotonic `t_ns`. Chunks are zstd-compressed and written whole (the writer does
+//! not seek back), so a site killed mid-run leaves a file readable up to its last
+//! complete chunk; [`repair`] writes the summary section back.
+//!
+//! Floats are written by `serde_json` in their shortest round-trip form, so a
+//! value read back has the same bits (NaN and ±∞ are written as `null`).
+
+use crate::link::LinkState;
+use crate::queue::Datagram;
+use crate::snapshot::{ControllerIo, Role, Snapshot, mode_name};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
+use teleop_core::channel::{Flags, Sample};
+use teleop_core::scheme::Mode;
+
+/// The topics, in the order their channels are declared.
+pub const TOPICS: [&str; 7] = [
+    TOPIC_SESSION,
+    TOPIC_IO,
+    TOPIC_STATE,
+    TOPIC_TX,
+    TOPIC_RX,
+    TOPIC_EVENT,
+    TOPIC_RECORDER,
+];
+/// Session description, once per file.
+pub const TOPIC_SESSION: &str = "/teleop/session";
+/// Controller inputs and outputs, every tick.
+pub const TOPIC_IO: &str = "/teleop/io";
+/// The tick's state, every tick.
+pub const TOPIC_STATE: &str = "/teleop/state";
+/// Datagrams sent.
+pub const TOPIC_TX: &str = "/teleop/datagram/tx";
+/// Datagrams received.
+pub const TOPIC_RX: &str = "/teleop/datagram/rx";
+/// Events.
+pub const TOPIC_EVENT: &str = "/teleop/event";
+/// The recorder's own counters.
+pub const TOPIC_RECORDER: &str = "/teleop/recorder";
+
+/// `[record]`: session recording. Defaults in brackets.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RecordSection {
+    /// The MCAP file [none: no recording]. With rotation, later files are
+    /// `<stem>.1.mcap`, `<stem>.2.mcap`, …
+    pub path: Option<String>,
+    /// Start a new file once this one holds this many MB [never].
+    pub rotate_mb: Option<f64>,
+    /// Start a new file after this many seconds [never].
+    pub rotate_s: Option<f64>,
+    /// Uncompressed chunk size (KiB): what a kill can lose at most [1024].
+    pub chunk_kb: u64,
+    /// `zstd` or `none` [`zstd`].
+    pub compression: String,
+    /// Rate of `/teleop/state` (Hz), up to the loop's; `/teleop/io` is always
+    /// recorded at every tick [100].
+    pub state_hz: f64,
+}
+
+impl Default for RecordSection {
+    fn default() -> Self {
+        RecordSection {
+            path: None,
+            rotate_mb: None,
+            rotate_s: None,
+            chunk_kb: 1024,
+            compression: "zstd".into(),
+            state_hz: 100.0,
+        }
+    }
+}
+
+impl RecordSection {
+    /// Checks values; `Err((key, message))`.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        if let Some(p) = &self.path
+            && !p.ends_with(".mcap")
+        {
+            return Err((
+                "record.path".into(),
+                format!("record.path must name an .mcap file, got {p:?}"),
+            ));
+        }
+        if let Some(m) = self.rotate_mb
+            && !(m.is_finite() && m >= 1.0)
+        {
+            return Err((
+                "record.rotate_mb".into(),
+                format!("record.rotate_mb must be ≥ 1 MB, got {m}"),
+            ));
+        }
+        if let Some(s) = self.rotate_s
+            && !(s.is_finite() && s >= 1.0)
+        {
+            return Err((
+                "record.rotate_s".into(),
+                format!("record.rotate_s must be ≥ 1 s, got {s}"),
+            ));
+        }
+        if !(16..=65536).contains(&self.chunk_kb) {
+            return Err((
+                "record.chunk_kb".into(),
+                format!(
+                    "record.chunk_kb must be in [16, 65536] KiB, got {}",
+                    self.chunk_kb
+                ),
+            ));
+        }
+        if !(self.state_hz.is_finite() && (1.0..=10_000.0).contains(&self.state_hz)) {
+            return Err((
+                "record.state_hz".into(),
+                format!(
+                    "record.state_hz must be in [1, 10000] Hz, got {}",
+                    self.state_hz
+                ),
+            ));
+        }
+        if !matches!(self.compression.as_str(), "zstd" | "none") {
+            return Err((
+                "record.compression".into(),
+                format!(
+                    "record.compression must be \"zstd\" or \"none\", got {:?}",
+                    self.compression
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What the receive endpoint (or the loop) did with a datagram.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Verdict {
+    /// We sent it.
+    #[default]
+    Sent,
+    /// Accepted.
+    Accepted,
+    /// CRC mismatch.
+    CrcRejected,
+    /// Failed another decode check.
+    Malformed,
+    /// Another session's.
+    WrongSession,
+    /// A kind this transmission does not carry.
+    UnexpectedKind,
+    /// An index already received.
+    Duplicate,
+    /// Not newer than the newest accepted.
+    Stale,
+    /// Refused by the receiving block.
+    RefusedByBlock,
+    /// Arrived while no session existed.
+    NoSession,
+}
+
+impl Verdict {
+    /// Lower-case name (the recording's `verdict`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Verdict::Sent => "sent",
+            Verdict::Accepted => "accepted",
+            Verdict::CrcRejected => "crc",
+            Verdict::Malformed => "malformed",
+            Verdict::WrongSession => "wrong_session",
+            Verdict::UnexpectedKind => "unexpected_kind",
+            Verdict::Duplicate => "duplicate",
+            Verdict::Stale => "stale",
+            Verdict::RefusedByBlock => "refused_by_block",
+            Verdict::NoSession => "no_session",
+        }
+    }
+}
+
+/// One datagram as the loop saw it (copied into the recorder's ring).
+#[derive(Debug, Clone, Copy)]
+pub struct RecDatagram {
+    /// The loop tick that sent or took it.
+    pub tick: u64,
+    /// What happened to it.
+    pub verdict: Verdict,
+    /// The bytes, and the creation (sent) or arrival (received) time.
+    pub d: Datagram,
+}
+
+impl Default for RecDatagram {
+    fn default() -> Self {
+        RecDatagram {
+            tick: 0,
+            verdict: Verdict::Sent,
+            d: Datagram::from_bytes(0, &[]),
+        }
+    }
+}
+
+/// The session's description (`/teleop/session`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SessionInfo {
+    /// `master` or `slave`.
+    pub role: String,
+    /// The cell.
+    pub cell: String,
+    /// teleop's version.
+    pub version: String,
+    /// The configuration file.
+    pub config_file: String,
+    /// Its text as the site ran it (flags applied as `[record] flags`).
+    pub config: String,
+    /// Command-line overrides applied on top of the file (`KEY = value` lines).
+    pub overrides: String,
+    /// The Hello: scheme, protocol, parameter hash (hex).
+    pub hello: HelloInfo,
+    /// Loop rate (Hz).
+    pub rate_hz: f64,
+    /// The device's per-joint torque limits (N·m).
+    pub torque_limits: Vec<f64>,
+    /// Wall-clock minus monotonic clock at start (ns): log time = t_ns + this.
+    pub wall_offset_ns: i64,
+    /// Index of this file in a rotated series (0 first).
+    pub file_index: u32,
+    /// The host's boot id (`/proc/sys/kernel/random/boot_id`): two recordings
+    /// with the same one share the monotonic clock.
+    #[serde(default)]
+    pub boot_id: String,
+    /// The host's name.
+    #[serde(default)]
+    pub host: String,
+}
+
+/// This host's boot id, empty where the system does not tell.
+pub fn boot_id() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/random/boot_id")
+        .map(|s| s.trim().to_string())
+        .unwrap_or_default()
+}
+
+/// This host's name, empty where the system does not tell.
+pub fn host_name() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|s| s.trim().to_string())
+        .unwrap_or_default()
+}
+
+/// The Hello as recorded.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HelloInfo {
+    /// The scheme's name.
+    pub scheme: String,
+    /// Protocol version.
+    pub protocol: u16,
+    /// Parameter hash (16 hex digits).
+    pub params_hash: String,
+}
+
+impl HelloInfo {
+    /// From the wire's Hello and the scheme's name.
+    pub fn new(h: &teleop_net::wire::Hello, scheme: &str) -> Self {
+        HelloInfo {
+            scheme: format!("{scheme} (id {})", h.scheme),
+            protocol: h.protocol,
+            params_hash: format!("{:016x}", h.params_hash),
+        }
+    }
+}
+
+/// A sample as recorded.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SampleRec {
+    /// Values per DOF.
+    #[serde(with = "floats")]
+    pub value: [f64; 6],
+    /// TDPA's energy side value.
+    #[serde(with = "float")]
+    pub energy: f64,
+    /// Clutch flag.
+    pub clutch: bool,
+    /// Start-up button flag.
+    pub button: bool,
+    /// E-stop flag.
+    pub estop: bool,
+}
+
+impl From<&Sample> for SampleRec {
+    fn from(s: &Sample) -> Self {
+        SampleRec {
+            value: s.value,
+            energy: s.energy,
+            clutch: s.flags.clutch,
+            button: s.flags.button,
+            estop: s.flags.estop,
+        }
+    }
+}
+
+impl From<&SampleRec> for Sample {
+    fn from(s: &SampleRec) -> Self {
+        Sample {
+            value: s.value,
+            energy: s.energy,
+            flags: Flags {
+                clutch: s.clutch,
+                button: s.button,
+                estop: s.estop,
+            },
+        }
+    }
+}
+
+/// `/teleop/io`: one tick of the controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IoRec {
+    /// Tick.
+    pub tick: u64,
+    /// Tick start (monotonic ns).
+    pub t_ns: u64,
+    /// Restarts before the step, in order: `restart`, `restart_clear`.
+    pub restarts: Vec<String>,
+    /// Joint angles read (rad).
+    #[serde(with = "floats")]
+    pub q: [f64; 7],
+    /// F/T reading (slave).
+    #[serde(with = "floats")]
+    pub wrench: [f64; 6],
+    /// Operator's button (master).
+    pub button: bool,
+    /// The device's e-stop input.
+    pub device_estop: bool,
+    /// The driver's fault flag.
+    pub fault: bool,
+    /// The latched e-stop given to the controller.
+    pub estop: bool,
+    /// The link state given to the controller.
+    pub link: String,
+    /// The gated sample (`null`: none).
+    pub rx: Option<SampleRec>,
+    /// Torques written (N·m).
+    #[serde(with = "floats")]
+    pub tau: [f64; 7],
+    /// The sample returned for sending.
+    pub out: SampleRec,
+    /// The side's mode after the step.
+    pub mode: String,
+}
+
+impl IoRec {
+    /// From a snapshot.
+    pub fn new(s: &Snapshot) -> Self {
+        let io = &s.io;
+        IoRec {
+            tick: s.tick,
+            t_ns: s.t_ns,
+            restarts: io
+                .restarts
+                .iter()
+                .take_while(|&&r| r != 0)
+                .map(|&r| {
+                    if r == crate::snapshot::RESTART_CLEAR {
+                        "restart_clear".to_string()
+                    } else {
+                        "restart".to_string()
+                    }
+                })
+                .collect(),
+            q: io.q,
+            wrench: io.wrench,
+            button: io.button,
+            device_estop: io.device_estop,
+            fault: io.fault,
+            estop: io.estop,
+            link: s.link.as_str().into(),
+            rx: io.rx.as_ref().map(SampleRec::from),
+            tau: io.tau,
+            out: SampleRec::from(&io.out),
+            mode: mode_name(s.mode).into(),
+        }
+    }
+
+    /// The link state it names.
+    pub fn link_state(&self) -> LinkState {
+        match self.link.as_str() {
+            "engaged" => LinkState::Engaged,
+            "degraded" => LinkState::Degraded,
+            "lost" => LinkState::Lost,
+            _ => LinkState::Connecting,
+        }
+    }
+
+    /// The restart codes ([`crate::snapshot::RESTART`], [`crate::snapshot::RESTART_CLEAR`]).
+    pub fn restart_codes(&self) -> impl Iterator<Item = bool> + '_ {
+        self.restarts.iter().map(|r| r == "restart_clear")
+    }
+
+    /// As the loop's [`ControllerIo`] (inputs only are meaningful for replay).
+    pub fn controller_io(&self) -> ControllerIo {
+        let mut restarts = [0u8; 4];
+        for (i, clear) in self.restart_codes().take(4).enumerate() {
+            restarts[i] = if clear {
+                crate::snapshot::RESTART_CLEAR
+            } else {
+                crate::snapshot::RESTART
+            };
+        }
+        ControllerIo {
+            q: self.q,
+            wrench: self.wrench,
+            button: self.button,
+            device_estop: self.device_estop,
+            fault: self.fault,
+            estop: self.estop,
+            restarts,
+            rx: self.rx.as_ref().map(Sample::from),
+            tau: self.tau,
+            out: Sample::from(&self.out),
+        }
+    }
+}
+
+/// Mode by its recorded name.
+pub fn mode_by_name(name: &str) -> Option<Mode> {
+    [
+        Mode::WaitingForStart,
+        Mode::Following,
+        Mode::Clutched,
+        Mode::Holding,
+        Mode::EStopped,
+    ]
+    .into_iter()
+    .find(|&m| mode_name(m) == name)
+}
+
+/// `/teleop/datagram/{tx,rx}`: one datagram.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DatagramRec {
+    /// The tick that sent or took it.
+    pub tick: u64,
+    /// Made (tx) or arrived (rx), monotonic ns.
+    pub at_ns: u64,
+    /// `sent`, `accepted`, or the refusal's cause.
+    pub verdict: String,
+    /// Length (bytes).
+    pub len: u16,
+    /// The bytes, hex.
+    pub hex: String,
+    /// Decoded header, `null` when the bytes do not decode.
+    pub header: Option<HeaderRec>,
+}
+
+/// A decoded packet header.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HeaderRec {
+    /// Packet kind.
+    pub kind: String,
+    /// Session id (hex).
+    pub session: String,
+    /// Index.
+    pub index: u64,
+    /// The sender's send time (µs of its own clock).
+    pub sent_us: u64,
+}
+
+impl DatagramRec {
+    fn new(r: &RecDatagram) -> Self {
+        let bytes = r.d.as_slice();
+        let mut hex = String::with_capacity(bytes.len() * 2);
+        for b in bytes {
+            use std::fmt::Write as _;
+            let _ = write!(hex, "{b:02x}");
+        }
+        let header = teleop_net::wire::decode(bytes).ok().map(|p| HeaderRec {
+            kind: format!("{:?}", p.kind()),
+            session: format!("{:016x}", p.header.session),
+            index: p.header.index,
+            sent_us: p.header.sent_us,
+        });
+        DatagramRec {
+            tick: r.tick,
+            at_ns: r.d.at_ns,
+            verdict: r.verdict.as_str().into(),
+            len: r.d.len,
+            hex,
+            header,
+        }
+    }
+}
+
+/// `/teleop/event`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EventRec {
+    /// Tick (0 for events of the async side before the first tick).
+    pub tick: u64,
+    /// Monotonic ns.
+    pub t_ns: u64,
+    /// `link`, `mode`, `estop`, `session`, `link_lost`, `restart`, `safety`,
+    /// `hello_accepted`, `hello_refused`, `peer_alive`, `estop_request`, `clear_request`.
+    pub kind: String,
+    /// Human-readable detail.
+    pub detail: String,
+}
+
+/// `/teleop/recorder`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct RecorderRec {
+    /// Monotonic ns.
+    pub t_ns: u64,
+    /// Snapshots the loop could not queue (its ring was full): ticks missing from
+    /// `/teleop/io` and `/teleop/state`.
+    pub snapshots_dropped: u64,
+    /// Datagram records the loop could not queue.
+    pub datagrams_dropped: u64,
+    /// Ticks in batches the recorder thread could not take in time.
+    pub batch_ticks_dropped: u64,
+    /// Datagrams in batches the recorder thread could not take in time.
+    pub batch_datagrams_dropped: u64,
+    /// Messages written so far by topic (this file).
+    pub messages: BTreeMap<String, u64>,
+    /// The file is complete (written at the end or at a rotation).
+    pub last: bool,
+}
+
+/// What the async side hands the recorder every drain.
+#[derive(Debug, Default)]
+pub struct Batch {
+    /// Snapshots, in tick order.
+    pub snaps: Vec<Snapshot>,
+    /// Datagrams, in the loop's order.
+    pub datagrams: Vec<RecDatagram>,
+    /// Events of the async side: (monotonic ns, kind, detail).
+    pub events: Vec<(u64, &'static str, String)>,
+    /// The loop's snapshot-ring drops so far.
+    pub snapshots_dropped: u64,
+    /// The loop's datagram-ring drops so far.
+    pub datagrams_dropped: u64,
+}
+
+/// Counters the recorder shares with the site's metrics.
+#[derive(Debug, Default)]
+pub struct RecorderCounters {
+    /// Messages written, by topic index ([`TOPICS`]), over all files.
+    pub messages: [AtomicU64; 7],
+    /// Ticks lost because the channel to the recorder thread was full.
+    pub batch_ticks_dropped: AtomicU64,
+    /// Bytes written (all files).
+    pub bytes: AtomicU64,
+    /// Files started.
+    pub files: AtomicU64,
+    /// Write errors (the recording stopped at the first).
+    pub errors: AtomicU64,
+}
+
+/// The async side's handle on the recorder thread.
+pub struct Recorder {
+    tx: Option<SyncSender<Batch>>,
+    join: Option<std::thread::JoinHandle<Result<Vec<PathBuf>, String>>>,
+    /// Shared counters (metrics).
+    pub counters: Arc<RecorderCounters>,
+}
+
+/// Recorder errors.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// File system.
+    #[error("{what} {path}: {source}")]
+    Io {
+        /// What was done.
+        what: &'static str,
+        /// The file.
+        path: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// MCAP.
+    #[error("MCAP {what} {path}: {source}")]
+    Mcap {
+        /// What was done.
+        what: &'static str,
+        /// The file.
+        path: String,
+        /// The cause.
+        source: mcap::McapError,
+    },
+    /// Not a teleop recording, or unreadable.
+    #[error("{0}")]
+    Format(String),
+}
+
+/// The wall clock minus the monotonic clock (ns).
+pub fn wall_offset_ns() -> i64 {
+    let wall = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as i64)
+        .unwrap_or(0);
+    wall - crate::clock::monotonic_ns() as i64
+}
+
+impl Recorder {
+    /// Creates the first file (an error names it) and starts the recorder thread.
+    pub fn start(section: &RecordSection, info: SessionInfo) -> Result<Self, RecordError> {
+        let path = PathBuf::from(section.path.as_deref().unwrap_or("session.mcap"));
+        if let Some(dir) = path.parent()
+            && !dir.as_os_str().is_empty()
+        {
+            std::fs::create_dir_all(dir).map_err(|e| RecordError::Io {
+                what: "cannot create the folder of",
+                path: path.display().to_string(),
+                source: e,
+            })?;
+        }
+        let counters = Arc::new(RecorderCounters::default());
+        let out = McapOut::create(&path, section, &info, &counters)?;
+        // About 2.5 s of batches (one per 10 ms drain).
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Batch>(256);
+        let c = counters.clone();
+        let sec = section.clone();
+        let join = std::thread::Builder::new()
+            .name(format!("teleop-{}-record", info.role))
+            .spawn(move || record_thread(rx, out, sec, info, path, c))
+            .map_err(|e| RecordError::Io {
+                what: "cannot start the recorder thread for",
+                path: String::new(),
+                source: e,
+            })?;
+        Ok(Recorder {
+            tx: Some(tx),
+            join: Some(join),
+            counters,
+        })
+    }
+
+    /// Hands a batch over; if the recorder thread is behind, the batch is dropped
+    /// and its ticks counted (and recorded as dropped). Never blocks.
+    pub fn send(&self, batch: Batch) {
+        let Some(tx) = &self.tx else { return };
+        match tx.try_send(batch) {
+            Ok(()) => {}
+            Err(TrySendError::Full(b)) | Err(TrySendError::Disconnected(b)) => {
+                self.counters
+                    .batch_ticks_dropped
+                    .fetch_add(b.snaps.len() as u64, Ordering::Relaxed);
+            }
+        }
+    }
+
+    /// Flushes and finishes the files (the summary section written); the files written.
+    pub fn finish(mut self) -> Result<Vec<PathBuf>, String> {
+        drop(self.tx.take());
+        match self.join.take() {
+            Some(j) => j
+                .join()
+                .unwrap_or_else(|_| Err("the recorder thread panicked".into())),
+            None => Ok(Vec::new()),
+        }
+    }
+}
+
+/// The path of file `index` of a rotated series starting at `first`.
+pub fn rotated_path(first: &Path, index: u32) -> PathBuf {
+    if index == 0 {
+        return first.to_path_buf();
+    }
+    let stem = first
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    first.with_file_name(format!("{stem}.{index}.mcap"))
+}
+
+struct McapOut {
+    w: mcap::Writer<File>,
+    path: PathBuf,
+    channels: [u16; 7],
+    seq: [u32; 7],
+    started_ns: u64,
+    written: BTreeMap<String, u64>,
+    buf: Vec<u8>,
+    wall_offset_ns: i64,
+}
+
+fn schema_of(topic: &str) -> &'static str {
+    match topic {
+        TOPIC_SESSION => SCHEMA_SESSION,
+        TOPIC_IO => SCHEMA_IO,
+        TOPIC_STATE => SCHEMA_STATE,
+        TOPIC_TX | TOPIC_RX => SCHEMA_DATAGRAM,
+        TOPIC_EVENT => SCHEMA_EVENT,
+        _ => SCHEMA_RECORDER,
+    }
+}
+
+fn schema_name(topic: &str) -> &'static str {
+    match topic {
+        TOPIC_SESSION => "teleop.Session",
+        TOPIC_IO => "teleop.ControllerIo",
+        TOPIC_STATE => "teleop.State",
+        TOPIC_TX | TOPIC_RX => "teleop.Datagram",
+        TOPIC_EVENT => "teleop.Event",
+        _ => "teleop.Recorder",
+    }
+}
+
+impl McapOut {
+    fn create(
+        path: &Path,
+        sec: &RecordSection,
+        info: &SessionInfo,
+        counters: &RecorderCounters,
+    ) -> Result<Self, RecordError> {
+        let p = path.display().to_string();
+        let file = File::create(path).map_err(|e| RecordError::Io {
+            what: "cannot create the recording",
+            path: p.clone(),
+            source: e,
+        })?;
+        let mcap_err = |what, e| RecordError::Mcap {
+            what,
+            path: p.clone(),
+            source: e,
+        };
+        let compression = match sec.compression.as_str() {
+            "none" => None,
+            _ => Some(mcap::Compression::Zstd),
+        };
+        let mut w = mcap::WriteOptions::new()
+            .profile("teleop")
+            .library(concat!("teleop ", env!("CARGO_PKG_VERSION")))
+            .compression(compression)
+            .chunk_size(Some(sec.chunk_kb * 1024))
+            // Chunks are buffered and written whole: a kill leaves whole chunks.
+            .disable_seeking(true)
+            .create(file)
+            .map_err(|e| mcap_err("cannot start", e))?;
+        let mut channels = [0u16; 7];
+        for (i, topic) in TOPICS.iter().enumerate() {
+            let sid = w
+                .add_schema(
+                    schema_name(topic),
+                    "jsonschema",
+                    schema_of(topic).as_bytes(),
+                )
+                .map_err(|e| mcap_err("cannot add a schema to", e))?;
+            channels[i] = w
+                .add_channel(sid, topic, "json", &BTreeMap::new())
+                .map_err(|e| mcap_err("cannot add a channel to", e))?;
+        }
+        let mut meta = BTreeMap::new();
+        meta.insert("role".to_string(), info.role.clone());
+        meta.insert("cell".to_string(), info.cell.clone());
+        meta.insert("version".to_string(), info.version.clone());
+        meta.insert("scheme".to_string(), info.hello.scheme.clone());
+        meta.insert("file_index".to_string(), info.file_index.to_string());
+        w.write_metadata(&mcap::records::Metadata {
+            name: "teleop.session".into(),
+            metadata: meta,
+        })
+        .map_err(|e| mcap_err("cannot write metadata to", e))?;
+        counters.files.fetch_add(1, Ordering::Relaxed);
+        let mut out = McapOut {
+            w,
+            path: path.to_path_buf(),
+            channels,
+            seq: [0; 7],
+            started_ns: crate::clock::monotonic_ns(),
+            written: BTreeMap::new(),
+            buf: Vec::with_capacity(4096),
+            wall_offset_ns: info.wall_offset_ns,
+        };
+        out.write(0, out.started_ns, info, counters)?;
+        Ok(out)
+    }
+
+    fn write<T: Serialize>(
+        &mut self,
+        topic: usize,
+        t_ns: u64,
+        msg: &T,
+        counters: &RecorderCounters,
+    ) -> Result<(), RecordError> {
+        self.buf.clear();
+        serde_json::to_writer(&mut self.buf, msg)
+            .map_err(|e| RecordError::Format(format!("cannot encode a message: {e}")))?;
+        let log_time = (t_ns as i64 + self.wall_offset_ns).max(0) as u64;
+        self.seq[topic] = self.seq[topic].wrapping_add(1);
+        let header = mcap::records::MessageHeader {
+            channel_id: self.channels[topic],
+            sequence: self.seq[topic],
+            log_time,
+            publish_time: log_time,
+        };
+        self.w
+            .write_to_known_channel(&header, &self.buf)
+            .map_err(|e| RecordError::Mcap {
+                what: "cannot write to",
+                path: self.path.display().to_string(),
+                source: e,
+            })?;
+        *self.written.entry(TOPICS[topic].to_string()).or_insert(0) += 1;
+        counters.messages[topic].fetch_add(1, Ordering::Relaxed);
+        counters
+            .bytes
+            .fetch_add(self.buf.len() as u64, Ordering::Relaxed);
+        Ok(())
+    }
+
+    fn finish(mut self) -> Result<PathBuf, RecordError> {
+        self.w.finish().map_err(|e| RecordError::Mcap {
+            what: "cannot finish",
+            path: self.path.display().to_string(),
+            source: e,
+        })?;
+        let f = self.w.into_inner();
+        f.sync_all().map_err(|e| RecordError::Io {
+            what: "cannot sync",
+            path: self.path.display().to_string(),
+            source: e,
+        })?;
+        Ok(self.path)
+    }
+}
+
+/// Derives events from consecutive snapshots.
+struct EventTracker {
+    prev: Option<Snapshot>,
+}
+
+impl EventTracker {
+    fn events(&mut self, s: &Snapshot, out: &mut Vec<EventRec>) {
+        let ev = |kind: &str, detail: String| EventRec {
+            tick: s.tick,
+            t_ns: s.t_ns,
+            kind: kind.into(),
+            detail,
+        };
+        for r in s.io.restarts.iter().take_while(|&&r| r != 0) {
+            let what = if *r == crate::snapshot::RESTART_CLEAR {
+                "restart with e-stop clear: through start-up"
+            } else {
+                "restart: through start-up"
+            };
+            out.push(ev("restart", what.into()));
+        }
+        let Some(p) = self.prev.replace(*s) else {
+            out.push(ev(
+                "start",
+                format!(
+                    "first tick: link {}, mode {}",
+                    s.link.as_str(),
+                    mode_name(s.mode)
+                ),
+            ));
+            return;
+        };
+        if p.link != s.link {
+            out.push(ev(
+                "link",
+                format!("{} -> {}", p.link.as_str(), s.link.as_str()),
+            ));
+        }
+        if p.mode != s.mode {
+            out.push(ev(
+                "mode",
+                format!("{} -> {}", mode_name(p.mode), mode_name(s.mode)),
+            ));
+        }
+        if p.estop != s.estop {
+            out.push(ev(
+                "estop",
+                if s.estop { "latched" } else { "cleared" }.into(),
+            ));
+        }
+        if p.session != s.session {
+            out.push(ev("session", format!("{:016x}", s.session)));
+        }
+        if s.link_losses > p.link_losses {
+            out.push(ev(
+                "link_lost",
+                format!(
+                    "no valid packet within the watchdog (loss {})",
+                    s.link_losses
+                ),
+            ));
+        }
+        if p.events != s.events {
+            out.push(ev("safety", format!("{:?}", s.events)));
+        }
+        if s.tick > p.tick + 1 {
+            out.push(ev(
+                "gap",
+                format!(
+                    "ticks {}..{} missing from the recording (snapshot drops)",
+                    p.tick + 1,
+                    s.tick
+                ),
+            ));
+        }
+    }
+}
+
+fn record_thread(
+    rx: Receiver<Batch>,
+    first: McapOut,
+    sec: RecordSection,
+    mut info: SessionInfo,
+    first_path: PathBuf,
+    counters: Arc<RecorderCounters>,
+) -> Result<Vec<PathBuf>, String> {
+    let mut out = first;
+    let mut done = Vec::new();
+    let mut tracker = EventTracker { prev: None };
+    let mut events = Vec::new();
+    let mut rec = RecorderRec::default();
+    let mut last_report = crate::clock::monotonic_ns();
+    let mut file_bytes_at_start = 0u64;
+    let state_every = ((info.rate_hz / sec.state_hz).round() as u64).max(1);
+    let fail = |e: RecordError, c: &RecorderCounters| {
+        c.errors.fetch_add(1, Ordering::Relaxed);
+        tracing::error!("recording stopped: {e}");
+        e.to_string()
+    };
+    let report = |out: &mut McapOut, rec: &mut RecorderRec, last: bool, c: &RecorderCounters| {
+        rec.t_ns = crate::clock::monotonic_ns();
+        rec.batch_ticks_dropped = c.batch_ticks_dropped.load(Ordering::Relaxed);
+        rec.last = last;
+        rec.messages = out.written.clone();
+        // The report counts itself.
+        *rec.messages.entry(TOPIC_RECORDER.to_string()).or_insert(0) += 1;
+        let t = rec.t_ns;
+        out.write(6, t, &*rec, c)
+    };
+    while let Ok(batch) = rx.recv() {
+        rec.snapshots_dropped = batch.snapshots_dropped;
+        rec.datagrams_dropped = batch.datagrams_dropped;
+        let step = (|| -> Result<(), RecordError> {
+            for (t, kind, detail) in &batch.events {
+                let tick = tracker.prev.map(|p| p.tick).unwrap_or(0);
+                let e = EventRec {
+                    tick,
+                    t_ns: *t,
+                    kind: (*kind).into(),
+                    detail: detail.clone(),
+                };
+                out.write(5, *t, &e, &counters)?;
+            }
+            // Datagrams and ticks interleaved in tick order.
+            let mut di = 0;
+            for s in &batch.snaps {
+                while di < batch.datagrams.len() && batch.datagrams[di].tick <= s.tick {
+                    let d = &batch.datagrams[di];
+                    let topic = if d.verdict == Verdict::Sent { 3 } else { 4 };
+                    out.write(topic, d.d.at_ns, &DatagramRec::new(d), &counters)?;
+                    di += 1;
+                }
+                out.write(1, s.t_ns, &IoRec::new(s), &counters)?;
+                if s.tick.is_multiple_of(state_every) {
+                    out.write(2, s.t_ns, &StateRec::new(s), &counters)?;
+                }
+                events.clear();
+                tracker.events(s, &mut events);
+                for e in &events {
+                    out.write(5, e.t_ns, e, &counters)?;
+                }
+            }
+            for d in &batch.datagrams[di..] {
+                let topic = if d.verdict == Verdict::Sent { 3 } else { 4 };
+                out.write(topic, d.d.at_ns, &DatagramRec::new(d), &counters)?;
+            }
+            let now = crate::clock::monotonic_ns();
+            if now - last_report >= 1_000_000_000 {
+                last_report = now;
+                report(&mut out, &mut rec, false, &counters)?;
+            }
+            Ok(())
+        })();
+        if let Err(e) = step {
+            return Err(fail(e, &counters));
+        }
+        // Rotation.
+        let bytes = counters.bytes.load(Ordering::Relaxed);
+        let by_size = sec
+            .rotate_mb
+            .is_some_and(|mb| (bytes - file_bytes_at_start) as f64 >= mb * 1e6);
+        let by_time = sec
+            .rotate_s
+            .is_some_and(|s| (crate::clock::monotonic_ns() - out.started_ns) as f64 >= s * 1e9);
+        if by_size || by_time {
+            if let Err(e) = report(&mut out, &mut rec, true, &counters) {
+                return Err(fail(e, &counters));
+            }
+            info.file_index += 1;
+            let next = rotated_path(&first_path, info.file_index);
+            match out.finish() {
+                Ok(p) => done.push(p),
+                Err(e) => return Err(fail(e, &counters)),
+            }
+            out = match McapOut::create(&next, &sec, &info, &counters) {
+                Ok(o) => o,
+                Err(e) => return Err(fail(e, &counters)),
+            };
+            file_bytes_at_start = counters.bytes.load(Ordering::Relaxed);
+        }
+    }
+    if let Err(e) = report(&mut out, &mut rec, true, &counters) {
+        return Err(fail(e, &counters));
+    }
+    match out.finish() {
+        Ok(p) => done.push(p),
+        Err(e) => return Err(fail(e, &counters)),
+    }
+    Ok(done)
+}
+
+/// `/teleop/state`: the tick's state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StateRec {
+    /// Tick.
+    pub tick: u64,
+    /// Tick start (monotonic ns).
+    pub t_ns: u64,
+    /// Period since the previous tick (ns).
+    pub period_ns: u64,
+    /// Compute time (ns).
+    pub compute_ns: u64,
+    /// Device time (ns).
+    pub device_ns: u64,
+    /// Deadline misses so far.
+    pub deadline_misses: u64,
+    /// Link state.
+    pub link: String,
+    /// Mode.
+    pub mode: String,
+    /// E-stop latched.
+    pub estop: bool,
+    /// Session id (hex).
+    pub session: String,
+    /// Pose by FK: x y z (cm), yaw pitch roll (rad).
+    #[serde(with = "floats")]
+    pub pose: [f64; 6],
+    /// Force displayed (master) or measured (slave).
+    #[serde(with = "floats")]
+    pub force: [f64; 6],
+    /// Environment wrench (slave, simulation).
+    #[serde(with = "floats")]
+    pub f_env: [f64; 6],
+    /// In contact.
+    pub contact: bool,
+    /// Tracking error (cm, rad).
+    #[serde(with = "floats")]
+    pub tracking_error: [f64; 6],
+    /// Port power (W).
+    #[serde(with = "float")]
+    pub port_power_w: f64,
+    /// Port energy (J).
+    #[serde(with = "float")]
+    pub port_energy_j: f64,
+    /// Passivity margin (J), `null` where none is kept.
+    #[serde(with = "float")]
+    pub margin_j: f64,
+    /// RTT (µs).
+    pub rtt_us: u64,
+    /// µs since the newest valid packet (`null` before the first).
+    pub since_packet_us: Option<u64>,
+    /// Jitter-buffer fill.
+    #[serde(with = "float")]
+    pub buffer_fill: f64,
+    /// Packets sent.
+    pub sent: u64,
+    /// Datagrams received.
+    pub received: u64,
+    /// Accepted.
+    pub accepted: u64,
+    /// Refused (all causes).
+    pub refused: u64,
+    /// Lost (index gaps).
+    pub lost: u64,
+    /// CSM compressions.
+    pub compressions: u64,
+    /// CSM expansions.
+    pub expansions: u64,
+}
+
+impl StateRec {
+    /// From a snapshot.
+    pub fn new(s: &Snapshot) -> Self {
+        StateRec {
+            tick: s.tick,
+            t_ns: s.t_ns,
+            period_ns: s.period_ns,
+            compute_ns: s.compute_ns,
+            device_ns: s.device_ns,
+            deadline_misses: s.deadline_misses,
+            link: s.link.as_str().into(),
+            mode: mode_name(s.mode).into(),
+            estop: s.estop,
+            session: format!("{:016x}", s.session),
+            pose: s.pose,
+            force: s.force,
+            f_env: s.f_env,
+            contact: s.contact,
+            tracking_error: s.tracking_error,
+            port_power_w: s.port_power_w,
+            port_energy_j: s.port_energy_j,
+            margin_j: s.margin_j,
+            rtt_us: s.rtt_us,
+            since_packet_us: (s.since_packet_us != u64::MAX).then_some(s.since_packet_us),
+            buffer_fill: s.buffer_fill,
+            sent: s.sent,
+            received: s.rx.datagrams,
+            accepted: s.rx.accepted,
+            refused: s.rx.refused(),
+            lost: s.lost,
+            compressions: s.compressions,
+            expansions: s.expansions,
+        }
+    }
+}
+
+/// One float: non-finite as `null`, `null` read back as NaN.
+mod float {
+    use serde::{Deserialize, Deserializer, Serializer};
+    pub fn serialize<S: Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if x.is_finite() {
+            s.serialize_f64(*x)
+        } else {
+            s.serialize_none()
+        }
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+}
+
+/// A float array: non-finite as `null`.
+mod floats {
+    use serde::ser::SerializeTuple;
+    use serde::{Deserialize, Deserializer, Serializer};
+    pub fn serialize<S: Serializer, const N: usize>(x: &[f64; N], s: S) -> Result<S::Ok, S::Error> {
+        let mut t = s.serialize_tuple(N)?;
+        for v in x {
+            t.serialize_element(&v.is_finite().then_some(*v))?;
+        }
+        t.end()
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>, const N: usize>(
+        d: D,
+    ) -> Result<[f64; N], D::Error> {
+        let v = Vec::<Option<f64>>::deserialize(d)?;
+        if v.len() != N {
+            return Err(serde::de::Error::invalid_length(
+                v.len(),
+                &"a fixed-size array",
+            ));
+        }
+        let mut out = [0.0; N];
+        for (o, x) in out.iter_mut().zip(v) {
+            *o = x.unwrap_or(f64::NAN);
+        }
+        Ok(out)
+    }
+}
+
+// ---- JSON Schemas (draft 2020-12, as Foxglove reads them) ----
+
+macro_rules! num_array {
+    ($n:literal) => {
+        concat!(
+            r#"{"type":"array","items":{"type":["number","null"]},"minItems":"#,
+            $n,
+            r#","maxItems":"#,
+            $n,
+            "}"
+        )
+    };
+}
+
+const SCHEMA_SESSION: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"teleop.Session","type":"object","properties":{"role":{"type":"string","enum":["master","slave"]},"cell":{"type":"string"},"version":{"type":"string"},"config_file":{"type":"string"},"config":{"type":"string"},"overrides":{"type":"string"},"hello":{"type":"object","properties":{"scheme":{"type":"string"},"protocol":{"type":"integer"},"params_hash":{"type":"string"}}},"rate_hz":{"type":"number"},"torque_limits":{"type":"array","items":{"type":"number"}},"wall_offset_ns":{"type":"integer"},"file_index":{"type":"integer"},"boot_id":{"type":"string"},"host":{"type":"string"}},"required":["role","cell","config","hello","rate_hz"]}"#;
+
+const SCHEMA_IO: &str = concat!(
+    r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"teleop.ControllerIo","type":"object","properties":{"tick":{"type":"integer"},"t_ns":{"type":"integer"},"restarts":{"type":"array","items":{"type":"string","enum":["restart","restart_clear"]}},"q":"#,
+    num_array!(7),
+    r#","wrench":"#,
+    num_array!(6),
+    r#","button":{"type":"boolean"},"device_estop":{"type":"boolean"},"fault":{"type":"boolean"},"estop":{"type":"boolean"},"link":{"type":"string","enum":["connecting","engaged","degraded","lost"]},"rx":{"anyOf":[{"type":"null"},"#,
+    r#"{"type":"object","properties":{"value":"#,
+    num_array!(6),
+    r#","energy":{"type":["number","null"]},"clutch":{"type":"boolean"},"button":{"type":"boolean"},"estop":{"type":"boolean"}}}"#,
+    r#"]},"tau":"#,
+    num_array!(7),
+    r#","out":"#,
+    r#"{"type":"object","properties":{"value":"#,
+    num_array!(6),
+    r#","energy":{"type":["number","null"]},"clutch":{"type":"boolean"},"button":{"type":"boolean"},"estop":{"type":"boolean"}}}"#,
+    r#","mode":{"type":"string"}},"required":["tick","t_ns","q","tau","out","mode","link"]}"#
+);
+
+const SCHEMA_STATE: &str = concat!(
+    r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"teleop.State","type":"object","properties":{"tick":{"type":"integer"},"t_ns":{"type":"integer"},"period_ns":{"type":"integer"},"compute_ns":{"type":"integer"},"device_ns":{"type":"integer"},"deadline_misses":{"type":"integer"},"link":{"type":"string"},"mode":{"type":"string"},"estop":{"type":"boolean"},"session":{"type":"string"},"pose":"#,
+    num_array!(6),
+    r#","force":"#,
+    num_array!(6),
+    r#","f_env":"#,
+    num_array!(6),
+    r#","contact":{"type":"boolean"},"tracking_error":"#,
+    num_array!(6),
+    r#","port_power_w":{"type":["number","null"]},"port_energy_j":{"type":["number","null"]},"margin_j":{"type":["number","null"]},"rtt_us":{"type":"integer"},"since_packet_us":{"type":["integer","null"]},"buffer_fill":{"type":["number","null"]},"sent":{"type":"integer"},"received":{"type":"integer"},"accepted":{"type":"integer"},"refused":{"type":"integer"},"lost":{"type":"integer"},"compressions":{"type":"integer"},"expansions":{"type":"integer"}},"required":["tick","t_ns","link","mode","pose","force"]}"#
+);
+
+const SCHEMA_DATAGRAM: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"teleop.Datagram","type":"object","properties":{"tick":{"type":"integer"},"at_ns":{"type":"integer"},"verdict":{"type":"string","enum":["sent","accepted","crc","malformed","wrong_session","unexpected_kind","duplicate","stale","refused_by_block","no_session"]},"len":{"type":"integer"},"hex":{"type":"string"},"header":{"anyOf":[{"type":"null"},{"type":"object","properties":{"kind":{"type":"string"},"session":{"type":"string"},"index":{"type":"integer"},"sent_us":{"type":"integer"}}}]}},"required":["tick","at_ns","verdict","len","hex"]}"#;
+
+const SCHEMA_EVENT: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"teleop.Event","type":"object","properties":{"tick":{"type":"integer"},"t_ns":{"type":"integer"},"kind":{"type":"string"},"detail":{"type":"string"}},"required":["tick","t_ns","kind","detail"]}"#;
+
+const SCHEMA_RECORDER: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"teleop.Recorder","type":"object","properties":{"t_ns":{"type":"integer"},"snapshots_dropped":{"type":"integer"},"datagrams_dropped":{"type":"integer"},"batch_ticks_dropped":{"type":"integer"},"batch_datagrams_dropped":{"type":"integer"},"messages":{"type":"object","additionalProperties":{"type":"integer"}},"last":{"type":"boolean"}},"required":["t_ns","messages","last"]}"#;
+
+// ---- Reading ----
+
+/// A recording read back.
+#[derive(Debug, Default)]
+pub struct Recording {
+    /// The session description(s), one per file read.
+    pub sessions: Vec<SessionInfo>,
+    /// Every tick of the controller.
+    pub io: Vec<IoRec>,
+    /// The tick states.
+    pub state: Vec<StateRec>,
+    /// Datagrams sent.
+    pub tx: Vec<DatagramRec>,
+    /// Datagrams received.
+    pub rx: Vec<DatagramRec>,
+    /// Events.
+    pub events: Vec<EventRec>,
+    /// Recorder reports.
+    pub recorder: Vec<RecorderRec>,
+    /// Messages by topic.
+    pub counts: BTreeMap<String, u64>,
+    /// Where reading stopped early (a killed writer's last chunk), if it did.
+    pub truncated: Option<String>,
+}
+
+/// Which topics to decode (all are counted).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Select {
+    /// `/teleop/state`.
+    pub state: bool,
+    /// `/teleop/datagram/*`.
+    pub datagrams: bool,
+}
+
+/// Reads a recording (or a killed writer's part of one) from start to end;
+/// decodes `/teleop/io`, `/teleop/session`, events and recorder reports always,
+/// the rest as `select` says.
+pub fn read(path: &Path, select: Select) -> Result<Recording, RecordError> {
+    let bytes = std::fs::read(path).map_err(|e| RecordError::Io {
+        what: "cannot read",
+        path: path.display().to_string(),
+        source: e,
+    })?;
+    let mut rec = Recording::default();
+    read_into(&bytes, path, select, &mut rec)?;
+    Ok(rec)
+}
+
+/// Like [`read`], appending to `rec` (files of a rotated series, in order).
+pub fn read_into(
+    bytes: &[u8],
+    path: &Path,
+    select: Select,
+    rec: &mut Recording,
+) -> Result<(), RecordError> {
+    use mcap::records::Record;
+    let p = path.display().to_string();
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(RecordError::Format(format!(
+            "{p} is not an MCAP file (no MCAP magic at its start)"
+        )));
+    }
+    let opts = mcap::read::Options::IgnoreEndMagic | mcap::read::Options::ValidateChunkCrcs;
+    let reader = mcap::read::ChunkFlattener::new_with_options(bytes, opts).map_err(|e| {
+        RecordError::Mcap {
+            what: "cannot read",
+            path: p.clone(),
+            source: e,
+        }
+    })?;
+    let mut topics: BTreeMap<u16, String> = BTreeMap::new();
+    let bad = |topic: &str, e: serde_json::Error| {
+        RecordError::Format(format!("{p}: a {topic} message does not decode: {e}"))
+    };
+    for r in reader {
+        let r = match r {
+            Ok(r) => r,
+            Err(e) => {
+                rec.truncated = Some(format!("{p}: {e}"));
+                break;
+            }
+        };
+        match r {
+            Record::Channel(c) => {
+                topics.insert(c.id, c.topic);
+            }
+            Record::Message { header, data } => {
+                let Some(topic) = topics.get(&header.channel_id) else {
+                    continue;
+                };
+                *rec.counts.entry(topic.clone()).or_insert(0) += 1;
+                match topic.as_str() {
+                    TOPIC_IO => rec
+                        .io
+                        .push(serde_json::from_slice(&data).map_err(|e| bad(topic, e))?),
+                    TOPIC_SESSION => rec
+                        .sessions
+                        .push(serde_json::from_slice(&data).map_err(|e| bad(topic, e))?),
+                    TOPIC_EVENT => rec
+                        .events
+                        .push(serde_json::from_slice(&data).map_err(|e| bad(topic, e))?),
+                    TOPIC_RECORDER => rec
+                        .recorder
+                        .push(serde_json::from_slice(&data).map_err(|e| bad(topic, e))?),
+                    TOPIC_STATE if select.state => rec
+                        .state
+                        .push(serde_json::from_slice(&data).map_err(|e| bad(topic, e))?),
+                    TOPIC_TX if select.datagrams => rec
+                        .tx
+                        .push(serde_json::from_slice(&data).map_err(|e| bad(topic, e))?),
+                    TOPIC_RX if select.datagrams => rec
+                        .rx
+                        .push(serde_json::from_slice(&data).map_err(|e| bad(topic, e))?),
+                    _ => {}
+                }
+            }
+            Record::DataEnd(_) | Record::Footer(_) => break,
+            _ => {}
+        }
+    }
+    if rec.sessions.is_empty() {
+        return Err(RecordError::Format(format!(
+            "{p} is not a teleop recording (no {TOPIC_SESSION} message)"
+        )));
+    }
+    Ok(())
+}
+
+/// What [`repair`] did.
+#[derive(Debug, Clone)]
+pub struct RepairReport {
+    /// Messages copied.
+    pub messages: u64,
+    /// Where reading stopped, if it stopped early.
+    pub truncated: Option<String>,
+    /// The file written.
+    pub out: PathBuf,
+}
+
+/// Copies every complete record of `input` (a killed writer's file) into `out`
+/// with a fresh summary section, so indexed readers open it.
+pub fn repair(input: &Path, out: &Path) -> Result<RepairReport, RecordError> {
+    use mcap::records::Record;
+    let p = input.display().to_string();
+    let bytes = std::fs::read(input).map_err(|e| RecordError::Io {
+        what: "cannot read",
+        path: p.clone(),
+        source: e,
+    })?;
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(RecordError::Format(format!(
+            "{p} is not an MCAP file (no MCAP magic at its start)"
+        )));
+    }
+    let mcap_err = |what, path: &Path, e| RecordError::Mcap {
+        what,
+        path: path.display().to_string(),
+        source: e,
+    };
+    // Written next to the output and renamed over it at the end: an input and
+    // output that are the same file lose nothing if the copy fails.
+    let tmp = out.with_extension("mcap.partial");
+    let file = File::create(&tmp).map_err(|e| RecordError::Io {
+        what: "cannot create",
+        path: tmp.display().to_string(),
+        source: e,
+    })?;
+    let mut w = mcap::WriteOptions::new()
+        .profile("teleop")
+        .library(concat!("teleop ", env!("CARGO_PKG_VERSION"), " (repair)"))
+        .compression(Some(mcap::Compression::Zstd))
+        .create(std::io::BufWriter::new(file))
+        .map_err(|e| mcap_err("cannot start", &tmp, e))?;
+    let opts = mcap::read::Options::IgnoreEndMagic | mcap::read::Options::ValidateChunkCrcs;
+    let reader = mcap::read::ChunkFlattener::new_with_options(&bytes, opts)
+        .map_err(|e| mcap_err("cannot read", input, e))?;
+    let mut schemas: BTreeMap<u16, u16> = BTreeMap::new();
+    let mut channels: BTreeMap<u16, u16> = BTreeMap::new();
+    let mut messages = 0u64;
+    let mut truncated = None;
+    for r in reader {
+        let r = match r {
+            Ok(r) => r,
+            Err(e) => {
+                truncated = Some(e.to_string());
+                break;
+            }
+        };
+        match r {
+            Record::Schema { header, data } => {
+                let id = w
+                    .add_schema(&header.name, &header.encoding, &data)
+                    .map_err(|e| mcap_err("cannot write", &tmp, e))?;
+                schemas.insert(header.id, id);
+            }
+            Record::Channel(c) => {
+                let sid = schemas.get(&c.schema_id).copied().unwrap_or(0);
+                let id = w
+                    .add_channel(sid, &c.topic, &c.message_encoding, &c.metadata)
+                    .map_err(|e| mcap_err("cannot write", &tmp, e))?;
+                channels.insert(c.id, id);
+            }
+            Record::Message { header, data } => {
+                let Some(&id) = channels.get(&header.channel_id) else {
+                    continue;
+                };
+                let h = mcap::records::MessageHeader {
+                    channel_id: id,
+                    ..header
+                };
+                w.write_to_known_channel(&h, &data)
+                    .map_err(|e| mcap_err("cannot write", &tmp, e))?;
+                messages += 1;
+            }
+            Record::Metadata(m) => w
+                .write_metadata(&m)
+                .map_err(|e| mcap_err("cannot write", &tmp, e))?,
+            Record::DataEnd(_) | Record::Footer(_) => break,
+            _ => {}
+        }
+    }
+    w.finish().map_err(|e| mcap_err("cannot finish", &tmp, e))?;
+    let mut f = w.into_inner();
+    f.flush().map_err(|e| RecordError::Io {
+        what: "cannot write",
+        path: tmp.display().to_string(),
+        source: e,
+    })?;
+    drop(f);
+    std::fs::rename(&tmp, out).map_err(|e| RecordError::Io {
+        what: "cannot rename the repaired file to",
+        path: out.display().to_string(),
+        source: e,
+    })?;
+    Ok(RepairReport {
+        messages,
+        truncated,
+        out: out.to_path_buf(),
+    })
+}
+
+/// The role named in a session.
+pub fn role_of(info: &SessionInfo) -> Option<Role> {
+    match info.role.as_str() {
+        "master" => Some(Role::Master),
+        "slave" => Some(Role::Slave),
+        _ => None,
+    }
+}
