@@ -389,60 +389,90 @@ struct Recorded {
     contact_s: f64,
     min_energy_j: f64,
     duration_s: f64,
+    oscillating: bool,
+    force_osc: teleop_lab::metrics::Oscillation,
 }
 
 fn recorded_figures(master: &Recording, slave: &Recording) -> Recorded {
     let rate = slave.sessions[0].rate_hz;
-    let mut max_f: f64 = 0.0;
-    let mut contact = 0u64;
-    for s in &slave.state {
-        let f = (s.force[0].powi(2) + s.force[1].powi(2) + s.force[2].powi(2)).sqrt();
-        if f.is_finite() {
-            max_f = max_f.max(f);
-        }
-        contact += u64::from(s.contact);
-    }
-    // Position error: the slave's pose against the master's pose at the same
-    // tick start (both stamped on their loop's clock; one host: one clock).
-    let mut se = 0.0;
-    let mut n = 0usize;
-    let mut j = 0usize;
     let ms = &master.state;
-    for s in slave.state.iter().filter(|s| s.mode == "following") {
-        while j + 1 < ms.len() && ms[j + 1].t_ns <= s.t_ns {
-            j += 1;
-        }
-        if let Some(m) = ms.get(j) {
-            let d2: f64 = (0..3).map(|i| (s.pose[i] - m.pose[i]).powi(2)).sum();
-            se += d2;
-            n += 1;
-        }
-    }
-    // Channel energy S(k): master port energy in minus slave port energy out,
-    // paired by time as above.
+    // As `teleop demo` reckons them: the master's pose mapped onto the slave's
+    // from where both started following (each following stretch anew), the
+    // environment's force, S = master port energy in − slave port energy out,
+    // the sites paired by time on their loop clocks.
+    let (mut se, mut n, mut contact_ns, mut max_f) = (0.0, 0usize, 0u64, 0.0f64);
     let mut min_e = f64::INFINITY;
+    let mut anchors: Option<([f64; 6], [f64; 6])> = None;
     let mut j = 0usize;
+    let mut prev_t: Option<u64> = None;
+    let (mut force, mut contact, mut err) = (Vec::new(), Vec::new(), [vec![], vec![], vec![]]);
     for s in &slave.state {
+        force.push((s.f_env[0].powi(2) + s.f_env[1].powi(2) + s.f_env[2].powi(2)).sqrt());
+        contact.push(s.contact);
         while j + 1 < ms.len() && ms[j + 1].t_ns <= s.t_ns {
             j += 1;
         }
-        if let Some(m) = ms.get(j) {
-            let e = m.port_energy_j - s.port_energy_j;
-            if e.is_finite() {
-                min_e = min_e.min(e);
+        let dt = prev_t.map_or(0, |p| s.t_ns - p);
+        prev_t = Some(s.t_ns);
+        if s.contact {
+            contact_ns += dt;
+            let f = (s.f_env[0].powi(2) + s.f_env[1].powi(2) + s.f_env[2].powi(2)).sqrt();
+            if f.is_finite() {
+                max_f = max_f.max(f);
             }
         }
+        let Some(m) = ms.get(j).filter(|m| m.t_ns <= s.t_ns) else {
+            continue;
+        };
+        let e = m.port_energy_j - s.port_energy_j;
+        if e.is_finite() {
+            min_e = min_e.min(e);
+        }
+        let both = s.mode == "following" && m.mode == "following";
+        if !both {
+            anchors = None;
+            for e in err.iter_mut() {
+                e.push(0.0);
+            }
+            continue;
+        }
+        let (am, asl) = *anchors.get_or_insert((m.pose, s.pose));
+        let d: [f64; 3] = core::array::from_fn(|i| asl[i] + (m.pose[i] - am[i]) - s.pose[i]);
+        for (e, v) in err.iter_mut().zip(d) {
+            e.push(v);
+        }
+        se += d.iter().map(|x| x * x).sum::<f64>();
+        n += 1;
     }
+    // The lab's oscillation detector on the recorded series, at the state rate.
+    let rows_hz = match (slave.state.first(), slave.state.last()) {
+        (Some(a), Some(b)) if slave.state.len() > 1 && b.t_ns > a.t_ns => {
+            (slave.state.len() - 1) as f64 / ((b.t_ns - a.t_ns) as f64 * 1e-9)
+        }
+        _ => 100.0,
+    };
+    let cfg = teleop_lab::scenario::AnalysisSection::default();
+    let start = (cfg.start_s * rows_hz).round() as usize;
+    let of = teleop_lab::metrics::detect_oscillation_masked(
+        &force,
+        Some(&contact),
+        rows_hz,
+        start,
+        &cfg,
+        cfg.force_amplitude_n,
+    );
+    let oe = err.iter().any(|e| {
+        teleop_lab::metrics::detect_oscillation(e, rows_hz, start, &cfg, cfg.error_amplitude_cm)
+            .oscillating()
+    });
     Recorded {
-        rmse_fk_cm: if n > 0 {
-            (se / n as f64).sqrt()
-        } else {
-            f64::NAN
-        },
+        rmse_fk_cm: if n > 0 { (se / n as f64).sqrt() } else { f64::NAN },
         max_force_n: max_f,
-        contact_s: contact as f64 / rate,
+        contact_s: contact_ns as f64 * 1e-9,
         min_energy_j: min_e,
         duration_s: slave.io.len() as f64 / rate,
+        oscillating: of.oscillating() || oe,
+        force_osc: of,
     }
 }
 
@@ -477,7 +507,8 @@ fn what_if(f: &ReplayFlags, sets: &[(Role, Vec<PathBuf>, Recording)]) -> anyhow:
     let mut mcfg: MasterConfig = teleop_shell::config::parse(&mfile, &mrec.sessions[0].config)?;
     mcfg.file = mfile;
     let rate = mrec.sessions[0].rate_hz;
-    let duration = recorded_figures(mrec, srec).duration_s;
+    let rec = recorded_figures(mrec, srec);
+    let duration = rec.duration_s;
     let mut base = toml::Table::new();
     base.insert("seed".into(), toml::Value::Integer(1));
     base.insert(
@@ -573,8 +604,13 @@ fn what_if(f: &ReplayFlags, sets: &[(Role, Vec<PathBuf>, Recording)]) -> anyhow:
         seed: None,
         progress: false,
     })?;
-    let rec = recorded_figures(mrec, srec);
     let (a, b) = (&report.summaries[0], &report.summaries[1]);
+    let osc = |o: &teleop_lab::metrics::Oscillation| {
+        format!(
+            "{} of {} (max {:.2} N RMS)",
+            o.oscillating_windows, o.windows, o.max_amplitude
+        )
+    };
     let yes = |x: bool| if x { "yes" } else { "no" };
     let mut md = String::new();
     let _ = writeln!(
@@ -627,9 +663,17 @@ fn what_if(f: &ReplayFlags, sets: &[(Role, Vec<PathBuf>, Recording)]) -> anyhow:
     );
     let _ = writeln!(
         md,
-        "| oscillating | | {} | {} |",
+        "| oscillating | {} | {} | {} |",
+        yes(rec.oscillating),
         yes(a.oscillating),
         yes(b.oscillating)
+    );
+    let _ = writeln!(
+        md,
+        "| contact-force windows oscillating | {} | {} | {} |",
+        osc(&rec.force_osc),
+        osc(&a.oscillation_force),
+        osc(&b.oscillation_force)
     );
     let _ = writeln!(md, "| stable | | {} | {} |", yes(a.stable), yes(b.stable));
     let _ = writeln!(
@@ -639,9 +683,9 @@ fn what_if(f: &ReplayFlags, sets: &[(Role, Vec<PathBuf>, Recording)]) -> anyhow:
     let p = f.out.join("whatif.md");
     std::fs::write(&p, &md).with_context(|| format!("cannot write {}", p.display()))?;
     let json = serde_json::json!({
-        "recorded": {"rmse_fk_cm": rec.rmse_fk_cm, "max_contact_force_n": rec.max_force_n, "contact_time_s": rec.contact_s, "min_channel_energy_j": rec.min_energy_j, "duration_s": rec.duration_s},
-        "as_recorded": {"scheme": a.scheme, "channel": a.channel, "rmse_fk_cm": fk(&a.rmse_fk), "max_contact_force_n": a.max_contact_force_n, "min_channel_energy_j": a.min_channel_energy_j, "oscillating": a.oscillating, "stable": a.stable},
-        "what_if": {"scheme": b.scheme, "channel": b.channel, "rmse_fk_cm": fk(&b.rmse_fk), "max_contact_force_n": b.max_contact_force_n, "min_channel_energy_j": b.min_channel_energy_j, "oscillating": b.oscillating, "stable": b.stable},
+        "recorded": {"oscillating": rec.oscillating, "force_windows": rec.force_osc.windows, "force_windows_oscillating": rec.force_osc.oscillating_windows, "rmse_fk_cm": rec.rmse_fk_cm, "max_contact_force_n": rec.max_force_n, "contact_time_s": rec.contact_s, "min_channel_energy_j": rec.min_energy_j, "duration_s": rec.duration_s},
+        "as_recorded": {"scheme": a.scheme, "channel": a.channel, "rmse_fk_cm": fk(&a.rmse_fk), "max_contact_force_n": a.max_contact_force_n, "min_channel_energy_j": a.min_channel_energy_j, "oscillating": a.oscillating, "force_windows": a.oscillation_force.windows, "force_windows_oscillating": a.oscillation_force.oscillating_windows, "stable": a.stable},
+        "what_if": {"scheme": b.scheme, "channel": b.channel, "rmse_fk_cm": fk(&b.rmse_fk), "max_contact_force_n": b.max_contact_force_n, "min_channel_energy_j": b.min_channel_energy_j, "oscillating": b.oscillating, "force_windows": b.oscillation_force.windows, "force_windows_oscillating": b.oscillation_force.oscillating_windows, "stable": b.stable},
         "changed": what,
     });
     std::fs::write(

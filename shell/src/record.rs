@@ -20,7 +20,7 @@
 //! |---|---|---|
 //! | `/teleop/session` | once per file | role, cell, the configuration file as it ran, the Hello, the rate, the device's torque limits |
 //! | `/teleop/io` | every tick | the controller's inputs (reading, gated sample, e-stop, link, restarts) and outputs (torques, sample sent) |
-//! | `/teleop/state` | `[record] state_hz` (100 Hz) | pose, forces, energies, RTT, jitter-buffer fill, packet counters, timing |
+//! | `/teleop/state` | `[record] state_hz` (200 Hz) | pose, forces, energies, RTT, jitter-buffer fill, packet counters, timing |
 //! | `/teleop/datagram/tx` | every datagram sent | bytes (hex), decoded header, tick |
 //! | `/teleop/datagram/rx` | every datagram received | bytes (hex), arrival time, verdict, decoded header |
 //! | `/teleop/event` | on change | link state, mode, e-stop, session, link losses, restarts, safety events, hello accepted/refused |
@@ -90,7 +90,7 @@ pub struct RecordSection {
     /// `zstd` or `none` [`zstd`].
     pub compression: String,
     /// Rate of `/teleop/state` (Hz), up to the loop's; `/teleop/io` is always
-    /// recorded at every tick [100].
+    /// recorded at every tick [200].
     pub state_hz: f64,
 }
 
@@ -102,7 +102,7 @@ impl Default for RecordSection {
             rotate_s: None,
             chunk_kb: 1024,
             compression: "zstd".into(),
-            state_hz: 100.0,
+            state_hz: 200.0,
         }
     }
 }
