@@ -112,9 +112,9 @@ fn info(file: &Path, rec: &Recording) -> String {
             r.datagrams_dropped,
             r.batch_ticks_dropped,
             if r.last {
-                "the file was closed normally"
+                "its site closed it"
             } else {
-                "the file was not closed (the site was killed?)"
+                "its site did not close it (killed?)"
             }
         );
     }

@@ -466,7 +466,11 @@ fn recorded_figures(master: &Recording, slave: &Recording) -> Recorded {
             .oscillating()
     });
     Recorded {
-        rmse_fk_cm: if n > 0 { (se / n as f64).sqrt() } else { f64::NAN },
+        rmse_fk_cm: if n > 0 {
+            (se / n as f64).sqrt()
+        } else {
+            f64::NAN
+        },
         max_force_n: max_f,
         contact_s: contact_ns as f64 * 1e-9,
         min_energy_j: min_e,

@@ -118,6 +118,7 @@ fn report(r: &teleop_shell::site::SiteReport) {
         deadline_misses = r.timing.deadline_misses,
         overruns = r.timing.overruns,
         sent = l.sent,
+        received = l.rx.datagrams,
         accepted = l.rx.accepted,
         refused = l.rx.refused(),
         lost = l.lost,

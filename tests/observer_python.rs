@@ -22,27 +22,6 @@ const RATE_HZ: f64 = 1000.0;
 /// How long the observer collects.
 const SECONDS: f64 = 3.0;
 
-fn python() -> Option<String> {
-    match std::env::var("TELEOP_PYTHON") {
-        Ok(p) if !p.is_empty() => {
-            assert!(
-                Path::new(&p).exists(),
-                "TELEOP_PYTHON={p} does not exist: run scripts/test"
-            );
-            Some(p)
-        }
-        _ => {
-            let msg = "TELEOP_PYTHON is unset: run scripts/test, which makes the Python \
-                       environment (target/pyenv, eclipse-zenoh) and sets it";
-            if std::env::var("CI").as_deref() == Ok("true") {
-                panic!("{msg} (CI=true: not skipped)");
-            }
-            eprintln!("observer_python skipped: {msg}");
-            None
-        }
-    }
-}
-
 /// The Rust zenoh's version, from Cargo.lock.
 fn rust_zenoh_version() -> String {
     let lock = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.lock"))
@@ -74,7 +53,9 @@ fn bracketed(what: &str, earlier: f64, value: f64, later: f64, ctx: &str) {
 
 #[test]
 fn a_python_zenoh_observer_decodes_the_state_and_agrees_with_the_metrics() {
-    let Some(py) = python() else { return };
+    let Some(py) = python("observer_python") else {
+        return;
+    };
     let _serial = serial();
     let p = pair(NAME, "wave", "press-and-glide", "");
     // `pair` names the cell so; the observer connects to the slave's own TCP

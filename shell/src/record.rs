@@ -1307,33 +1307,18 @@ pub fn read_into(
             "{p} is not an MCAP file (no MCAP magic at its start)"
         )));
     }
-    let opts = mcap::read::Options::IgnoreEndMagic | mcap::read::Options::ValidateChunkCrcs;
-    let reader = mcap::read::ChunkFlattener::new_with_options(bytes, opts).map_err(|e| {
-        RecordError::Mcap {
-            what: "cannot read",
-            path: p.clone(),
-            source: e,
-        }
-    })?;
     let mut topics: BTreeMap<u16, String> = BTreeMap::new();
     let bad = |topic: &str, e: serde_json::Error| {
         RecordError::Format(format!("{p}: a {topic} message does not decode: {e}"))
     };
-    for r in reader {
-        let r = match r {
-            Ok(r) => r,
-            Err(e) => {
-                rec.truncated = Some(format!("{p}: {e}"));
-                break;
-            }
-        };
+    let truncated = each_record(bytes, path, |r| {
         match r {
             Record::Channel(c) => {
                 topics.insert(c.id, c.topic);
             }
             Record::Message { header, data } => {
                 let Some(topic) = topics.get(&header.channel_id) else {
-                    continue;
+                    return Ok(());
                 };
                 *rec.counts.entry(topic.clone()).or_insert(0) += 1;
                 match topic.as_str() {
@@ -1361,9 +1346,12 @@ pub fn read_into(
                     _ => {}
                 }
             }
-            Record::DataEnd(_) | Record::Footer(_) => break,
             _ => {}
         }
+        Ok(())
+    })?;
+    if truncated.is_some() {
+        rec.truncated = truncated;
     }
     if rec.sessions.is_empty() {
         return Err(RecordError::Format(format!(
@@ -1371,6 +1359,52 @@ pub fn read_into(
         )));
     }
     Ok(())
+}
+
+/// Calls `f` with every record of the file in order, the records inside each
+/// complete chunk included; a chunk cut off by a killed writer is not read (the
+/// standard readers stop there too). Returns where reading stopped early, if it did.
+fn each_record<'a>(
+    bytes: &'a [u8],
+    path: &Path,
+    mut f: impl FnMut(mcap::records::Record<'_>) -> Result<(), RecordError>,
+) -> Result<Option<String>, RecordError> {
+    use mcap::records::Record;
+    let p = path.display().to_string();
+    let reader = mcap::read::LinearReader::new_with_options(
+        bytes,
+        mcap::read::Options::IgnoreEndMagic.into(),
+    )
+    .map_err(|e| RecordError::Mcap {
+        what: "cannot read",
+        path: p.clone(),
+        source: e,
+    })?;
+    for r in reader {
+        let r = match r {
+            Ok(r) => r,
+            Err(e) => return Ok(Some(format!("{p}: {e}"))),
+        };
+        match r {
+            Record::Chunk { header, data } => {
+                let inner =
+                    mcap::read::ChunkReader::new(header, &data).map_err(|e| RecordError::Mcap {
+                        what: "cannot open a chunk of",
+                        path: p.clone(),
+                        source: e,
+                    })?;
+                for r in inner {
+                    match r {
+                        Ok(r) => f(r)?,
+                        Err(e) => return Ok(Some(format!("{p}: a damaged chunk: {e}"))),
+                    }
+                }
+            }
+            Record::DataEnd(_) | Record::Footer(_) => return Ok(None),
+            r => f(r)?,
+        }
+    }
+    Ok(None)
 }
 
 /// What [`repair`] did.
@@ -1418,21 +1452,10 @@ pub fn repair(input: &Path, out: &Path) -> Result<RepairReport, RecordError> {
         .compression(Some(mcap::Compression::Zstd))
         .create(std::io::BufWriter::new(file))
         .map_err(|e| mcap_err("cannot start", &tmp, e))?;
-    let opts = mcap::read::Options::IgnoreEndMagic | mcap::read::Options::ValidateChunkCrcs;
-    let reader = mcap::read::ChunkFlattener::new_with_options(&bytes, opts)
-        .map_err(|e| mcap_err("cannot read", input, e))?;
     let mut schemas: BTreeMap<u16, u16> = BTreeMap::new();
     let mut channels: BTreeMap<u16, u16> = BTreeMap::new();
     let mut messages = 0u64;
-    let mut truncated = None;
-    for r in reader {
-        let r = match r {
-            Ok(r) => r,
-            Err(e) => {
-                truncated = Some(e.to_string());
-                break;
-            }
-        };
+    let truncated = each_record(&bytes, input, |r| {
         match r {
             Record::Schema { header, data } => {
                 let id = w
@@ -1448,24 +1471,23 @@ pub fn repair(input: &Path, out: &Path) -> Result<RepairReport, RecordError> {
                 channels.insert(c.id, id);
             }
             Record::Message { header, data } => {
-                let Some(&id) = channels.get(&header.channel_id) else {
-                    continue;
-                };
-                let h = mcap::records::MessageHeader {
-                    channel_id: id,
-                    ..header
-                };
-                w.write_to_known_channel(&h, &data)
-                    .map_err(|e| mcap_err("cannot write", &tmp, e))?;
-                messages += 1;
+                if let Some(&id) = channels.get(&header.channel_id) {
+                    let h = mcap::records::MessageHeader {
+                        channel_id: id,
+                        ..header
+                    };
+                    w.write_to_known_channel(&h, &data)
+                        .map_err(|e| mcap_err("cannot write", &tmp, e))?;
+                    messages += 1;
+                }
             }
             Record::Metadata(m) => w
                 .write_metadata(&m)
                 .map_err(|e| mcap_err("cannot write", &tmp, e))?,
-            Record::DataEnd(_) | Record::Footer(_) => break,
             _ => {}
         }
-    }
+        Ok(())
+    })?;
     w.finish().map_err(|e| mcap_err("cannot finish", &tmp, e))?;
     let mut f = w.into_inner();
     f.flush().map_err(|e| RecordError::Io {

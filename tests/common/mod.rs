@@ -184,3 +184,26 @@ pub fn serial() -> std::sync::MutexGuard<'static, ()> {
     static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
     LOCK.lock().unwrap_or_else(|e| e.into_inner())
 }
+
+/// `$TELEOP_PYTHON` (the venv `scripts/test` makes, with eclipse-zenoh and mcap);
+/// `None` (the test skips, saying why) when unset, a failure when `CI=true`.
+pub fn python(test: &str) -> Option<String> {
+    match std::env::var("TELEOP_PYTHON") {
+        Ok(p) if !p.is_empty() => {
+            assert!(
+                Path::new(&p).exists(),
+                "TELEOP_PYTHON={p} does not exist: run scripts/test"
+            );
+            Some(p)
+        }
+        _ => {
+            let msg = "TELEOP_PYTHON is unset: run scripts/test, which makes the Python \
+                       environment (target/pyenv: eclipse-zenoh, mcap) and sets it";
+            if std::env::var("CI").as_deref() == Ok("true") {
+                panic!("{msg} (CI=true: not skipped)");
+            }
+            eprintln!("{test} skipped: {msg}");
+            None
+        }
+    }
+}
