@@ -1364,8 +1364,8 @@ pub fn read_into(
 /// Calls `f` with every record of the file in order, the records inside each
 /// complete chunk included; a chunk cut off by a killed writer is not read (the
 /// standard readers stop there too). Returns where reading stopped early, if it did.
-fn each_record<'a>(
-    bytes: &'a [u8],
+fn each_record(
+    bytes: &[u8],
     path: &Path,
     mut f: impl FnMut(mcap::records::Record<'_>) -> Result<(), RecordError>,
 ) -> Result<Option<String>, RecordError> {
@@ -1514,5 +1514,195 @@ pub fn role_of(info: &SessionInfo) -> Option<Role> {
         "master" => Some(Role::Master),
         "slave" => Some(Role::Slave),
         _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn info() -> SessionInfo {
+        SessionInfo {
+            role: "slave".into(),
+            cell: "t".into(),
+            version: "0".into(),
+            config_file: "x.toml".into(),
+            config: "[scheme]\nkind = \"wave\"\n".into(),
+            overrides: String::new(),
+            hello: HelloInfo {
+                scheme: "wave".into(),
+                protocol: 1,
+                params_hash: "0".into(),
+            },
+            rate_hz: 1000.0,
+            torque_limits: vec![1.0; 6],
+            wall_offset_ns: 0,
+            file_index: 0,
+            boot_id: String::new(),
+            host: String::new(),
+        }
+    }
+
+    fn snap(tick: u64) -> Snapshot {
+        let mut s = Snapshot {
+            tick,
+            t_ns: 1_000_000 * (tick + 1),
+            ..Snapshot::default()
+        };
+        // Values whose shortest decimal forms are long: the round trip must keep
+        // every bit.
+        let x = 0.1 + tick as f64 * std::f64::consts::PI * 1e-7;
+        s.io.q = [x, -x, x / 3.0, 1e-300, -0.0, 5e-324, x * 7.0];
+        s.io.tau = [x.sin(), 0.0, -x.cos(), 1.0 / 3.0, 2.0f64.sqrt(), 0.0, 0.0];
+        s.io.rx = (tick % 2 == 0).then_some(Sample {
+            value: [x; 6],
+            energy: x * 1e-9,
+            flags: Flags {
+                clutch: true,
+                button: false,
+                estop: false,
+            },
+        });
+        s
+    }
+
+    #[test]
+    fn the_section_refuses_bad_values_naming_the_key() {
+        let ok = RecordSection::default();
+        assert!(ok.validate().is_ok());
+        for (s, key) in [
+            (
+                RecordSection {
+                    path: Some("a.csv".into()),
+                    ..ok.clone()
+                },
+                "record.path",
+            ),
+            (
+                RecordSection {
+                    rotate_mb: Some(0.5),
+                    ..ok.clone()
+                },
+                "record.rotate_mb",
+            ),
+            (
+                RecordSection {
+                    rotate_s: Some(f64::NAN),
+                    ..ok.clone()
+                },
+                "record.rotate_s",
+            ),
+            (
+                RecordSection {
+                    chunk_kb: 1,
+                    ..ok.clone()
+                },
+                "record.chunk_kb",
+            ),
+            (
+                RecordSection {
+                    compression: "lz4".into(),
+                    ..ok.clone()
+                },
+                "record.compression",
+            ),
+            (
+                RecordSection {
+                    state_hz: 0.0,
+                    ..ok.clone()
+                },
+                "record.state_hz",
+            ),
+        ] {
+            assert_eq!(s.validate().unwrap_err().0, key);
+        }
+    }
+
+    #[test]
+    fn a_recording_reads_back_bit_for_bit_and_a_cut_file_repairs_to_its_complete_chunks() {
+        let dir = std::env::temp_dir().join(format!("teleop-record-unit-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("s.mcap");
+        let sec = RecordSection {
+            path: Some(path.display().to_string()),
+            chunk_kb: 16,
+            ..RecordSection::default()
+        };
+        let r = Recorder::start(&sec, info()).unwrap();
+        let n = 3000u64;
+        for b in 0..(n / 10) {
+            let mut batch = Batch::default();
+            for k in 0..10 {
+                let s = snap(b * 10 + k);
+                batch.datagrams.push(RecDatagram {
+                    tick: s.tick,
+                    verdict: Verdict::Sent,
+                    d: Datagram::from_bytes(s.t_ns, &[1, 2, 3, (s.tick % 256) as u8]),
+                });
+                batch.snaps.push(s);
+            }
+            r.send(batch);
+            // Never more than the channel holds at once.
+            std::thread::sleep(std::time::Duration::from_micros(200));
+        }
+        let files = r.finish().unwrap();
+        assert_eq!(files, vec![path.clone()]);
+        let rec = read(
+            &path,
+            Select {
+                state: true,
+                datagrams: true,
+            },
+        )
+        .unwrap();
+        assert!(rec.truncated.is_none());
+        assert_eq!(rec.io.len() as u64, n);
+        for (i, io) in rec.io.iter().enumerate() {
+            let want = snap(i as u64);
+            let got = io.controller_io();
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&got.q), bits(&want.io.q), "q at {i}");
+            assert_eq!(bits(&got.tau), bits(&want.io.tau), "tau at {i}");
+            assert_eq!(got.rx, want.io.rx, "rx at {i}");
+        }
+        assert_eq!(rec.tx.len() as u64, n);
+        assert_eq!(rec.tx[7].hex, "01020307");
+        assert_eq!(rec.counts[TOPIC_IO], n);
+        assert_eq!(rec.counts[TOPIC_STATE], n / 5, "state at 200 Hz of 1000");
+        assert_eq!(rec.recorder.last().unwrap().messages, rec.counts);
+
+        // Cut the file in the middle: what is read is whole chunks only, and
+        // repair writes exactly those with a summary.
+        let bytes = std::fs::read(&path).unwrap();
+        let cut = dir.join("cut.mcap");
+        std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+        let c = read(&cut, Select::default()).unwrap();
+        assert!(c.truncated.is_some());
+        assert!(
+            c.io.len() > 100 && (c.io.len() as u64) < n,
+            "{}",
+            c.io.len()
+        );
+        assert!(c.io.iter().enumerate().all(|(i, r)| r.tick == i as u64));
+        let fixed = dir.join("fixed.mcap");
+        let rep = repair(&cut, &fixed).unwrap();
+        assert!(rep.truncated.is_some());
+        let f = read(&fixed, Select::default()).unwrap();
+        assert!(f.truncated.is_none());
+        assert_eq!(f.counts, c.counts);
+        assert_eq!(rep.messages, c.counts.values().sum::<u64>());
+        // Not an MCAP file at all: a clear error.
+        std::fs::write(&cut, b"hello").unwrap();
+        let e = read(&cut, Select::default()).unwrap_err().to_string();
+        assert!(e.contains("not an MCAP file"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn rotated_files_are_numbered_after_the_first() {
+        let p = Path::new("/x/rec.mcap");
+        assert_eq!(rotated_path(p, 0), Path::new("/x/rec.mcap"));
+        assert_eq!(rotated_path(p, 2), Path::new("/x/rec.2.mcap"));
     }
 }
