@@ -347,6 +347,8 @@ fn set_rcvbuf(s: &UdpSocket, bytes: i32) {
 struct Variant {
     name: &'static str,
     keys: &'static [&'static str],
+    /// The sites record their sessions (the demo's default).
+    record: bool,
 }
 
 const VARIANTS: &[Variant] = &[
@@ -357,22 +359,32 @@ const VARIANTS: &[Variant] = &[
             "wait = \"sleep\"",
             "timer_slack_ns = 50000",
         ],
+        record: true,
     },
     Variant {
         name: "sleep, normal scheduler",
         keys: &["fifo_priority = 0", "wait = \"sleep\""],
+        record: true,
     },
     Variant {
         name: "sleep-spin 50 µs, normal scheduler",
         keys: &["fifo_priority = 0", "wait = \"sleep-spin\""],
+        record: true,
     },
     Variant {
         name: "sleep, SCHED_FIFO 10",
         keys: &["wait = \"sleep\""],
+        record: true,
     },
     Variant {
         name: "sleep-spin 50 µs, SCHED_FIFO 10 (the default)",
         keys: &[],
+        record: true,
+    },
+    Variant {
+        name: "the default, not recording",
+        keys: &[],
+        record: false,
     },
 ];
 
@@ -381,6 +393,7 @@ fn demo_flags(
     dir: &str,
     keys: &[&str],
     direct: bool,
+    record: bool,
 ) -> crate::demo::DemoFlags {
     crate::demo::DemoFlags {
         scheme: "wave".into(),
@@ -395,7 +408,7 @@ fn demo_flags(
         quiet: true,
         loop_keys: keys.iter().map(|k| k.to_string()).collect(),
         direct,
-        no_record: false,
+        no_record: !record,
         quiet_summary: true,
     }
 }
@@ -420,10 +433,10 @@ struct LoopFigures {
     passive: bool,
 }
 
-fn loop_run(f: &SitesBenchFlags, dir: &str, keys: &[&str]) -> anyhow::Result<LoopFigures> {
+fn loop_run(f: &SitesBenchFlags, dir: &str, v: &Variant) -> anyhow::Result<LoopFigures> {
     let stop = Arc::new(AtomicBool::new(false));
     let c = canary(stop.clone());
-    let s = crate::demo::run_summary(demo_flags(f, dir, keys, false));
+    let s = crate::demo::run_summary(demo_flags(f, dir, v.keys, false, v.record));
     stop.store(true, Ordering::Relaxed);
     let late = quantiles(c.join().unwrap_or_default());
     let s = s?;
@@ -480,7 +493,7 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
                 v.name,
                 f.duration
             );
-            runs[k].push(loop_run(&f, &format!("loop-{k}-{r}"), v.keys)?);
+            runs[k].push(loop_run(&f, &format!("loop-{k}-{r}"), v)?);
         }
         if !part("rtt") {
             continue;
@@ -491,7 +504,7 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
             f.rounds,
             f.duration
         );
-        let d = crate::demo::run_summary(demo_flags(&f, &format!("direct-{r}"), &[], true))?;
+        let d = crate::demo::run_summary(demo_flags(&f, &format!("direct-{r}"), &[], true, false))?;
         direct_rtt.push(d.rtt_us);
     }
     if part("loop") {

@@ -83,6 +83,13 @@ enum BenchWhat {
     /// compute while the demo runs (per wait strategy and scheduler), the relay's
     /// throughput and delivery-time error. Takes about 5 minutes.
     Sites(bench_sites::SitesBenchFlags),
+    /// What recording costs at 1 kHz: the loop's pushes, the recorder thread's
+    /// work per tick, the file size.
+    Record {
+        /// Folder for the file written.
+        #[arg(long, default_value = "bench-out")]
+        out: std::path::PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
@@ -117,6 +124,7 @@ fn main() -> ExitCode {
         Command::Bench(what) => match what {
             BenchWhat::Kin => bench::kin(),
             BenchWhat::Sites(f) => bench_sites::run(f),
+            BenchWhat::Record { out } => bench::record(&out),
         },
     };
     match result {

@@ -365,7 +365,7 @@ fn rotation_by_time_gives_a_series_that_replays_as_one() {
 }
 
 #[test]
-fn a_what_if_of_a_stiff_contact_kfb_session_under_waves_has_no_oscillation() {
+fn a_demo_recording_replays_and_its_what_if_under_waves_has_no_oscillation() {
     let _serial = serial();
     let (dir, summary, _) = demo(
         "whatif",
@@ -375,6 +375,13 @@ fn a_what_if_of_a_stiff_contact_kfb_session_under_waves_has_no_oscillation() {
         summary["following_s"].as_f64().unwrap_or(0.0) > 10.0,
         "{summary}"
     );
+    // The demo's own recordings replay bit for bit.
+    let (ok, text) = teleop(&[
+        "replay",
+        dir.join("master.mcap").to_str().unwrap(),
+        dir.join("slave.mcap").to_str().unwrap(),
+    ]);
+    assert!(ok && text.matches("bit-identical").count() == 2, "{text}");
     let out = dir.join("whatif");
     let (ok, text) = teleop(&[
         "replay",

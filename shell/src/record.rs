@@ -689,6 +689,26 @@ impl Recorder {
     }
 }
 
+/// Writes `batches` to a new recording on this thread, as the recorder thread
+/// does (for benchmarks): the files written and the time spent writing.
+pub fn write_batches(
+    section: &RecordSection,
+    info: SessionInfo,
+    batches: Vec<Batch>,
+) -> Result<(Vec<PathBuf>, std::time::Duration), String> {
+    let path = PathBuf::from(section.path.as_deref().unwrap_or("session.mcap"));
+    let counters = Arc::new(RecorderCounters::default());
+    let out = McapOut::create(&path, section, &info, &counters).map_err(|e| e.to_string())?;
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Batch>(batches.len().max(1));
+    for b in batches {
+        let _ = tx.send(b);
+    }
+    drop(tx);
+    let t0 = std::time::Instant::now();
+    let files = record_thread(rx, out, section.clone(), info, path, counters)?;
+    Ok((files, t0.elapsed()))
+}
+
 /// The path of file `index` of a rotated series starting at `first`.
 pub fn rotated_path(first: &Path, index: u32) -> PathBuf {
     if index == 0 {
