@@ -816,7 +816,7 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<DemoS
     std::fs::write(out.join("summary.md"), &t)?;
     if !f.quiet_summary {
         println!(
-            "\n{t}\nwritten to {}: summary.md, summary.json, series.csv, positions.svg, errors.svg, forces.svg, energy.svg, the sites' configs, series and logs",
+            "\n{t}\nwritten to {}: summary.md, summary.json, series.csv, positions.svg, errors.svg, forces.svg, energy.svg, the sites' configs, series, recordings (master.mcap, slave.mcap) and logs",
             out.display()
         );
     }

@@ -650,7 +650,10 @@ impl Recorder {
         let sec = section.clone();
         let join = std::thread::Builder::new()
             .name(format!("teleop-{}-record", info.role))
-            .spawn(move || record_thread(rx, out, sec, info, path, c))
+            .spawn(move || {
+                lower_priority();
+                record_thread(rx, out, sec, info, path, c)
+            })
             .map_err(|e| RecordError::Io {
                 what: "cannot start the recorder thread for",
                 path: String::new(),
@@ -707,6 +710,17 @@ pub fn write_batches(
     let t0 = std::time::Instant::now();
     let files = record_thread(rx, out, section.clone(), info, path, counters)?;
     Ok((files, t0.elapsed()))
+}
+
+/// Puts the calling thread at nice 10 (Linux's nice is per thread): the
+/// recorder's bursts (a chunk compressed) then yield to a loop on the normal
+/// scheduler as they do to one under SCHED_FIFO. Its queue absorbs the delay.
+fn lower_priority() {
+    // SAFETY: plain syscalls on the calling thread's own id.
+    unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, 10);
+    }
 }
 
 /// The path of file `index` of a rotated series starting at `first`.
