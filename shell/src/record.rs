@@ -1588,7 +1588,7 @@ mod tests {
         let x = 0.1 + tick as f64 * std::f64::consts::PI * 1e-7;
         s.io.q = [x, -x, x / 3.0, 1e-300, -0.0, 5e-324, x * 7.0];
         s.io.tau = [x.sin(), 0.0, -x.cos(), 1.0 / 3.0, 2.0f64.sqrt(), 0.0, 0.0];
-        s.io.rx = (tick % 2 == 0).then_some(Sample {
+        s.io.rx = tick.is_multiple_of(2).then_some(Sample {
             value: [x; 6],
             energy: x * 1e-9,
             flags: Flags {
