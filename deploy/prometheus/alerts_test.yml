@@ -1,0 +1,148 @@
+# promtool test rules deploy/prometheus/alerts_test.yml: every alert of
+# alerts.yml fires on a series that causes its condition, and not before.
+rule_files:
+  - alerts.yml
+evaluation_interval: 1s
+
+tests:
+  - name: link lost
+    interval: 1s
+    input_series:
+      - series: 'teleop_link_state{cell="c1",site="slave",job="teleop-sites",instance="s:9101"}'
+        values: '1x9 3x5'
+      - series: 'teleop_link_losses_total{cell="c1",site="slave",job="teleop-sites",instance="s:9101"}'
+        values: '0x9 1x5'
+    alert_rule_test:
+      - eval_time: 5s
+        alertname: TeleopLinkLost
+        exp_alerts: []
+      - eval_time: 12s
+        alertname: TeleopLinkLost
+        exp_alerts:
+          - exp_labels: {severity: critical, cell: c1, site: slave, job: teleop-sites, instance: "s:9101"}
+            exp_annotations:
+              summary: "cell c1: the slave's link was lost"
+              description: "No valid packet from the peer within the watchdog: the robot holds, the force fades, following resumes only through start-up."
+
+  - name: site down
+    interval: 1s
+    input_series:
+      - series: 'up{job="teleop-sites",instance="s:9101"}'
+        values: '1x4 0x10'
+    alert_rule_test:
+      - eval_time: 6s
+        alertname: TeleopSiteDown
+        exp_alerts: []
+      - eval_time: 12s
+        alertname: TeleopSiteDown
+        exp_alerts:
+          - exp_labels: {severity: critical, job: teleop-sites, instance: "s:9101"}
+            exp_annotations:
+              summary: "s:9101 does not answer the scrape"
+
+  - name: passivity margin of the wave integral runs out
+    interval: 1s
+    input_series:
+      - series: 'teleop_passivity_margin_joules{cell="c1",site="slave"}'
+        values: '0.5x9 0.0005x20'
+    alert_rule_test:
+      - eval_time: 8s
+        alertname: TeleopPassivityMarginLow
+        exp_alerts: []
+      - eval_time: 25s
+        alertname: TeleopPassivityMarginLow
+        exp_alerts:
+          - exp_labels: {severity: warning, cell: c1, site: slave}
+            exp_annotations:
+              summary: "cell c1: the passivity margin is running out"
+              description: "Energy the channel holds is trending to zero; a negative S means the link is generating energy."
+
+  - name: the channel's energy trends to zero, then goes negative
+    interval: 1s
+    input_series:
+      # Master port: 1 J in, steady. Slave port: out 0.875 J, rising 2 mJ/s: S
+      # falls from 0.125 J through 0.05 J (at 37.5 s) and below 0 at 62.5 s.
+      - series: 'teleop_port_energy_joules{cell="c1",site="master"}'
+        values: '1x80'
+      - series: 'teleop_port_energy_joules{cell="c1",site="slave"}'
+        values: '0.875+0.002x80'
+    alert_rule_test:
+      - eval_time: 10s
+        alertname: TeleopPassivityMarginLow
+        exp_alerts: []
+      - eval_time: 30s
+        alertname: TeleopPassivityMarginLow
+        exp_alerts: []
+      - eval_time: 55s
+        alertname: TeleopPassivityMarginLow
+        exp_alerts:
+          - exp_labels: {severity: warning, cell: c1}
+            exp_annotations:
+              summary: "cell c1: the passivity margin is running out"
+              description: "Energy the channel holds is trending to zero; a negative S means the link is generating energy."
+      - eval_time: 55s
+        alertname: TeleopChannelNotPassive
+        exp_alerts: []
+      - eval_time: 70s
+        alertname: TeleopChannelNotPassive
+        exp_alerts:
+          - exp_labels: {severity: critical, cell: c1}
+            exp_annotations:
+              summary: "cell c1: the channel's energy is negative (-0.015 J)"
+    promql_expr_test:
+      - expr: teleop:channel_energy_joules
+        eval_time: 0s
+        exp_samples:
+          - labels: 'teleop:channel_energy_joules{cell="c1"}'
+            value: 0.125
+
+  - name: deadline misses
+    interval: 1s
+    input_series:
+      - series: 'teleop_loop_deadline_misses_total{cell="c1",site="master"}'
+        values: '0x30 0+1x30'
+    alert_rule_test:
+      - eval_time: 30s
+        alertname: TeleopDeadlineMisses
+        exp_alerts: []
+      - eval_time: 50s
+        alertname: TeleopDeadlineMisses
+        exp_alerts:
+          - exp_labels: {severity: warning, cell: c1, site: master}
+            exp_annotations:
+              summary: "cell c1: the master's loop missed 19 deadlines in a minute"
+
+  - name: e-stop latched
+    interval: 1s
+    input_series:
+      - series: 'teleop_estop_latched{cell="c1",site="master"}'
+        values: '0x4 1x4'
+    alert_rule_test:
+      - eval_time: 3s
+        alertname: TeleopEstopLatched
+        exp_alerts: []
+      - eval_time: 6s
+        alertname: TeleopEstopLatched
+        exp_alerts:
+          - exp_labels: {severity: critical, cell: c1, site: master}
+            exp_annotations:
+              summary: "cell c1: e-stop latched at the master"
+              description: "Cleared only locally, at each site (SIGUSR2 or the device)."
+
+  - name: recording loss
+    interval: 1s
+    input_series:
+      - series: 'teleop_record_dropped_total{cell="c1",site="slave",cause="batch"}'
+        values: '0x9 12x10'
+      - series: 'teleop_record_errors_total{cell="c1",site="slave"}'
+        values: '0x19'
+    alert_rule_test:
+      - eval_time: 5s
+        alertname: TeleopRecordingLoss
+        exp_alerts: []
+      - eval_time: 15s
+        alertname: TeleopRecordingLoss
+        exp_alerts:
+          - exp_labels: {severity: warning, cell: c1, site: slave, cause: batch}
+            exp_annotations:
+              summary: "cell c1: the slave's session recording is losing data"
