@@ -9,6 +9,7 @@ mod kin;
 mod netem;
 mod record_cmd;
 mod replay;
+mod router;
 mod sites;
 mod watch;
 
@@ -67,6 +68,9 @@ enum Command {
     /// Session recordings: info, repair of a killed site's file, the link as a trace.
     #[command(subcommand)]
     Record(record_cmd::RecordWhat),
+    /// A Zenoh router (embedded) that sites dial out to, across NAT; routers given
+    /// as `connect` endpoints form a mesh.
+    Router(router::RouterFlags),
     /// Replays a recording through the same controllers and checks the outputs are
     /// bit-identical; with --scheme/--channel/--set, a what-if in the lab.
     Replay(replay::ReplayFlags),
@@ -103,6 +107,7 @@ fn main() -> ExitCode {
         Command::Watch(f) => watch::run(f),
         Command::Record(w) => record_cmd::run(w),
         Command::Replay(f) => replay::run(f),
+        Command::Router(f) => router::run(f),
         Command::Lab {
             scenarios,
             out,

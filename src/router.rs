@@ -1,0 +1,268 @@
+//! `teleop router --config FILE`: a Zenoh router, embedded (no separate build),
+//! for sites that cannot reach each other: both dial out to it, so NAT on either
+//! side is fine. Routers given as `connect` endpoints form a mesh with Zenoh's own
+//! routing. Metrics: the transports by kind of peer and the links by reliability.
+
+use anyhow::Context;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+use teleop_shell::net::ZenohSection;
+
+/// Flags of `teleop router`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct RouterFlags {
+    /// The router's TOML configuration (`deploy/router.toml` is a commented one).
+    #[arg(long)]
+    pub config: PathBuf,
+    /// `[zenoh] listen` (repeatable; replaces the config's list).
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// `[zenoh] connect`: other routers (repeatable; replaces the config's list).
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// `[router] metrics`.
+    #[arg(long)]
+    pub metrics: Option<String>,
+    /// `[router] duration_s`.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Logs as JSON lines.
+    #[arg(long)]
+    pub log_json: bool,
+}
+
+/// `[router]`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RouterSection {
+    /// Prometheus endpoint address [none].
+    pub metrics: Option<String>,
+    /// Stop after this long (s) [until SIGINT/SIGTERM].
+    pub duration_s: Option<f64>,
+}
+
+/// The router's configuration: `[router]` and `[zenoh]` (the sites' section;
+/// `mode` is ignored: this is a router).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RouterConfig {
+    /// `[router]`.
+    #[serde(default)]
+    pub router: RouterSection,
+    /// `[zenoh]`.
+    #[serde(default)]
+    pub zenoh: ZenohSection,
+    #[serde(skip)]
+    file: PathBuf,
+    #[serde(skip)]
+    source: String,
+}
+
+impl RouterConfig {
+    /// Reads `file`; errors name the file, line and key.
+    pub fn load(file: &Path) -> anyhow::Result<Self> {
+        let (mut c, source): (RouterConfig, String) = teleop_shell::config::load(file)?;
+        c.file = file.to_path_buf();
+        c.source = source;
+        Ok(c)
+    }
+
+    /// Checks every value.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        let fail = |(key, msg): (String, String)| {
+            teleop_shell::config::invalid(&self.file, &self.source, &key, msg)
+        };
+        let mut z = self.zenoh.clone();
+        z.mode = "peer".into();
+        z.validate().map_err(fail)?;
+        if self.zenoh.listen.is_empty() {
+            return Err(fail((
+                "zenoh.listen".into(),
+                "a router needs at least one zenoh.listen endpoint".into(),
+            ))
+            .into());
+        }
+        if let Some(m) = &self.router.metrics
+            && m.parse::<std::net::SocketAddr>().is_err()
+        {
+            return Err(fail((
+                "router.metrics".into(),
+                format!("router.metrics must be an address like \"127.0.0.1:9200\", got {m:?}"),
+            ))
+            .into());
+        }
+        if let Some(d) = self.router.duration_s
+            && !(d.is_finite() && d > 0.0)
+        {
+            return Err(fail((
+                "router.duration_s".into(),
+                format!("router.duration_s must be > 0 s, got {d}"),
+            ))
+            .into());
+        }
+        Ok(())
+    }
+}
+
+/// Runs `teleop router`.
+pub fn run(f: RouterFlags) -> anyhow::Result<()> {
+    teleop_shell::logging::init(f.log_json);
+    let mut cfg = RouterConfig::load(&f.config)?;
+    if !f.listen.is_empty() {
+        cfg.zenoh.listen = f.listen.clone();
+    }
+    if !f.connect.is_empty() {
+        cfg.zenoh.connect = f.connect.clone();
+    }
+    if let Some(m) = &f.metrics {
+        cfg.router.metrics = Some(m.clone());
+    }
+    if let Some(d) = f.duration {
+        cfg.router.duration_s = Some(d);
+    }
+    cfg.validate()?;
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")?
+        .block_on(serve(cfg))
+}
+
+struct RouterMetrics {
+    registry: prometheus::Registry,
+    transports: prometheus::IntGaugeVec,
+    links: prometheus::IntGaugeVec,
+    up: prometheus::IntGauge,
+}
+
+impl RouterMetrics {
+    fn new() -> Self {
+        let registry = prometheus::Registry::new();
+        let transports = prometheus::IntGaugeVec::new(
+            prometheus::Opts::new(
+                "teleop_router_transports",
+                "Zenoh sessions of other nodes on this router, by what they are",
+            ),
+            &["whatami"],
+        )
+        .expect("metric");
+        let links = prometheus::IntGaugeVec::new(
+            prometheus::Opts::new(
+                "teleop_router_links",
+                "Links of those sessions, by reliability",
+            ),
+            &["reliability"],
+        )
+        .expect("metric");
+        let up = prometheus::IntGauge::new("teleop_router_up", "1 while the router runs")
+            .expect("metric");
+        for m in [
+            Box::new(transports.clone()) as Box<dyn prometheus::core::Collector>,
+            Box::new(links.clone()),
+            Box::new(up.clone()),
+        ] {
+            registry.register(m).expect("unique metric");
+        }
+        RouterMetrics {
+            registry,
+            transports,
+            links,
+            up,
+        }
+    }
+}
+
+async fn serve(cfg: RouterConfig) -> anyhow::Result<()> {
+    let listener = match &cfg.router.metrics {
+        Some(a) => Some(teleop_shell::metrics::bind(a.parse()?).await?),
+        None => None,
+    };
+    let mut zc = cfg.zenoh.to_config()?;
+    zc.insert_json5("mode", "\"router\"")
+        .map_err(|e| anyhow::anyhow!("setting the router mode: {e}"))?;
+    // A router that cannot reach another router of the mesh keeps trying: the
+    // mesh heals when it comes back.
+    if !cfg.zenoh.connect.is_empty() {
+        zc.insert_json5("connect/exit_on_failure", "false")
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    let session = tokio::time::timeout(
+        Duration::from_millis(cfg.zenoh.connect_timeout_ms + 2000),
+        zenoh::open(zc),
+    )
+    .await
+    .map_err(|_| anyhow::anyhow!("the router's Zenoh session did not open in time"))?
+    .map_err(|e| {
+        anyhow::anyhow!(
+            "cannot open the router (listen {:?}): {e}",
+            cfg.zenoh.listen
+        )
+    })?;
+    tracing::info!(zid = %session.zid(), listen = ?cfg.zenoh.listen, connect = ?cfg.zenoh.connect, metrics = ?cfg.router.metrics, "router up");
+    let m = RouterMetrics::new();
+    m.up.set(1);
+    let task = listener.map(|l| {
+        tokio::spawn(teleop_shell::metrics::serve(
+            l,
+            Arc::new(m.registry.clone()),
+        ))
+    });
+    use tokio::signal::unix::{SignalKind, signal};
+    let mut sigint = signal(SignalKind::interrupt())?;
+    let mut sigterm = signal(SignalKind::terminate())?;
+    let deadline = cfg
+        .router
+        .duration_s
+        .map(|d| tokio::time::Instant::now() + Duration::from_secs_f64(d));
+    let end = async move {
+        match deadline {
+            Some(d) => tokio::time::sleep_until(d).await,
+            None => std::future::pending().await,
+        }
+    };
+    tokio::pin!(end);
+    let mut tick = tokio::time::interval(Duration::from_millis(500));
+    let mut last = (0usize, 0usize);
+    loop {
+        tokio::select! {
+            _ = &mut end => break,
+            _ = sigint.recv() => { tracing::info!("SIGINT: stopping"); break }
+            _ = sigterm.recv() => { tracing::info!("SIGTERM: stopping"); break }
+            _ = tick.tick() => {
+                let mut by_kind = std::collections::BTreeMap::<String, i64>::new();
+                for k in ["client", "peer", "router"] {
+                    by_kind.insert(k.into(), 0);
+                }
+                let transports: Vec<_> = session.info().transports().await.collect();
+                for t in &transports {
+                    *by_kind.entry(t.whatami().to_string()).or_default() += 1;
+                }
+                for (k, v) in &by_kind {
+                    m.transports.with_label_values(&[k]).set(*v);
+                }
+                let (mut rel, mut be) = (0, 0);
+                for l in session.info().links().await {
+                    match l.reliability() {
+                        Some(zenoh::qos::Reliability::BestEffort) => be += 1,
+                        _ => rel += 1,
+                    }
+                }
+                m.links.with_label_values(&["reliable"]).set(rel);
+                m.links.with_label_values(&["best_effort"]).set(be);
+                let now = (transports.len(), (rel + be) as usize);
+                if now != last {
+                    tracing::info!(transports = now.0, links = now.1, ?by_kind, "sessions on the router");
+                    last = now;
+                }
+            }
+        }
+    }
+    if let Some(t) = task {
+        t.abort();
+    }
+    let _ = session.close().await;
+    Ok(())
+}
