@@ -4,6 +4,7 @@
 
 mod bench;
 mod bench_sites;
+mod certs;
 mod demo;
 mod kin;
 mod netem;
@@ -71,6 +72,9 @@ enum Command {
     /// A Zenoh router (embedded) that sites dial out to, across NAT; routers given
     /// as `connect` endpoints form a mesh.
     Router(router::RouterFlags),
+    /// A deployment's CA and the certificates of its sites, observers and routers
+    /// (mutual TLS; the names are the identities access control sees).
+    Certs(certs::CertsFlags),
     /// Replays a recording through the same controllers and checks the outputs are
     /// bit-identical; with --scheme/--channel/--set, a what-if in the lab.
     Replay(replay::ReplayFlags),
@@ -108,6 +112,7 @@ fn main() -> ExitCode {
         Command::Record(w) => record_cmd::run(w),
         Command::Replay(f) => replay::run(f),
         Command::Router(f) => router::run(f),
+        Command::Certs(f) => certs::run(f),
         Command::Lab {
             scenarios,
             out,

@@ -41,6 +41,40 @@ pub struct RouterSection {
     pub metrics: Option<String>,
     /// Stop after this long (s) [until SIGINT/SIGTERM].
     pub duration_s: Option<f64>,
+    /// `[[router.cell]]`: the cells this router serves, with their identities.
+    /// With any, access control is on and denies by default: only these cells'
+    /// sites and observers, by their certificates, may do what their role allows
+    /// (teleop_shell::security). Needs `[zenoh.tls]`.
+    pub cell: Vec<RouterCell>,
+    /// Certificate names of the other routers of a mesh (all of `teleop/**`).
+    pub routers: Vec<String>,
+}
+
+/// `[[router.cell]]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RouterCell {
+    /// The cell (keys `teleop/<name>/…`).
+    pub name: String,
+    /// The operator site's certificate name [`<name>-master`].
+    pub master: Option<String>,
+    /// The robot site's [`<name>-slave`].
+    pub slave: Option<String>,
+    /// Observers: the state keys and the sites' presence, nothing else [none].
+    #[serde(default)]
+    pub observers: Vec<String>,
+}
+
+impl RouterCell {
+    fn access(&self) -> teleop_shell::security::CellAccess {
+        teleop_shell::security::AccessSection {
+            master: self.master.clone(),
+            slave: self.slave.clone(),
+            observers: self.observers.clone(),
+            routers: Vec::new(),
+        }
+        .for_cell(&self.name)
+    }
 }
 
 /// The router's configuration: `[router]` and `[zenoh]` (the sites' section;
@@ -81,6 +115,38 @@ impl RouterConfig {
             return Err(fail((
                 "zenoh.listen".into(),
                 "a router needs at least one zenoh.listen endpoint".into(),
+            ))
+            .into());
+        }
+        if self.zenoh.access.is_some() {
+            return Err(fail((
+                "zenoh.access".into(),
+                "a router's access control is its [[router.cell]] entries (and router.routers), not [zenoh.access]".into(),
+            ))
+            .into());
+        }
+        for (i, c) in self.router.cell.iter().enumerate() {
+            if !teleop_shell::net::valid_cell(&c.name) {
+                return Err(fail((
+                    "router.cell".into(),
+                    format!("router.cell[{i}].name {:?}: a cell is 1 to 64 characters of A-Z a-z 0-9 _ -", c.name),
+                ))
+                .into());
+            }
+            if self.router.cell[..i].iter().any(|o| o.name == c.name) {
+                return Err(fail((
+                    "router.cell".into(),
+                    format!("router.cell[{i}]: cell {:?} is given twice", c.name),
+                ))
+                .into());
+            }
+        }
+        if (!self.router.cell.is_empty() || !self.router.routers.is_empty())
+            && self.zenoh.tls.is_none()
+        {
+            return Err(fail((
+                "router.cell".into(),
+                "access control matches certificate names: [[router.cell]] and router.routers need [zenoh.tls]".into(),
             ))
             .into());
         }
@@ -136,6 +202,8 @@ struct RouterMetrics {
     transports: prometheus::IntGaugeVec,
     links: prometheus::IntGaugeVec,
     up: prometheus::IntGauge,
+    cert_expiry: prometheus::Gauge,
+    identities: prometheus::IntGaugeVec,
 }
 
 impl RouterMetrics {
@@ -159,10 +227,25 @@ impl RouterMetrics {
         .expect("metric");
         let up = prometheus::IntGauge::new("teleop_router_up", "1 while the router runs")
             .expect("metric");
+        let cert_expiry = prometheus::Gauge::new(
+            "teleop_cert_expiry_timestamp_seconds",
+            "When the router's TLS certificate expires (Unix time; 0 without TLS)",
+        )
+        .expect("metric");
+        let identities = prometheus::IntGaugeVec::new(
+            prometheus::Opts::new(
+                "teleop_router_peer_links",
+                "Links on the router by the certificate's standing: known (named by a cell or as a router; any, without cells), unknown (its messages are dropped), none (no certificate)",
+            ),
+            &["identity"],
+        )
+        .expect("metric");
         for m in [
             Box::new(transports.clone()) as Box<dyn prometheus::core::Collector>,
             Box::new(links.clone()),
             Box::new(up.clone()),
+            Box::new(cert_expiry.clone()),
+            Box::new(identities.clone()),
         ] {
             registry.register(m).expect("unique metric");
         }
@@ -171,6 +254,8 @@ impl RouterMetrics {
             transports,
             links,
             up,
+            cert_expiry,
+            identities,
         }
     }
 }
@@ -180,9 +265,21 @@ async fn serve(cfg: RouterConfig) -> anyhow::Result<()> {
         Some(a) => Some(teleop_shell::metrics::bind(a.parse()?).await?),
         None => None,
     };
+    cfg.zenoh.warn_at_start();
     let mut zc = cfg.zenoh.to_config()?;
     zc.insert_json5("mode", "\"router\"")
         .map_err(|e| anyhow::anyhow!("setting the router mode: {e}"))?;
+    if !cfg.router.cell.is_empty() || !cfg.router.routers.is_empty() {
+        let cells: Vec<_> = cfg.router.cell.iter().map(RouterCell::access).collect();
+        let acl = teleop_shell::security::acl_json(&cells, &cfg.router.routers);
+        zc.insert_json5("access_control", &acl.to_string())
+            .map_err(|e| anyhow::anyhow!("setting access_control: {e}"))?;
+        tracing::info!(cells = ?cfg.router.cell.iter().map(|c| c.name.as_str()).collect::<Vec<_>>(), routers = ?cfg.router.routers, "access control on: default deny, the cells' identities only");
+    } else if cfg.zenoh.tls.is_some() {
+        tracing::warn!(
+            "no [[router.cell]]: any certificate of the CA may publish and subscribe anywhere"
+        );
+    }
     // A router that cannot reach another router of the mesh keeps trying: the
     // mesh heals when it comes back.
     if !cfg.zenoh.connect.is_empty() {
@@ -204,6 +301,11 @@ async fn serve(cfg: RouterConfig) -> anyhow::Result<()> {
     tracing::info!(zid = %session.zid(), listen = ?cfg.zenoh.listen, connect = ?cfg.zenoh.connect, metrics = ?cfg.router.metrics, "router up");
     let m = RouterMetrics::new();
     m.up.set(1);
+    if let Some(t) = &cfg.zenoh.tls
+        && let Ok(c) = t.check()
+    {
+        m.cert_expiry.set(c.cert.not_after as f64);
+    }
     let task = listener.map(|l| {
         tokio::spawn(teleop_shell::metrics::serve(
             l,
@@ -226,6 +328,17 @@ async fn serve(cfg: RouterConfig) -> anyhow::Result<()> {
     tokio::pin!(end);
     let mut tick = tokio::time::interval(Duration::from_millis(500));
     let mut last = (0usize, 0usize);
+    let known_names: Vec<String> = cfg
+        .router
+        .cell
+        .iter()
+        .flat_map(|c| {
+            let a = c.access();
+            [a.master, a.slave].into_iter().chain(a.observers)
+        })
+        .chain(cfg.router.routers.iter().cloned())
+        .collect();
+    let mut warned_unknown = std::collections::HashSet::<String>::new();
     loop {
         tokio::select! {
             _ = &mut end => break,
@@ -244,12 +357,26 @@ async fn serve(cfg: RouterConfig) -> anyhow::Result<()> {
                     m.transports.with_label_values(&[k]).set(*v);
                 }
                 let (mut rel, mut be) = (0, 0);
+                let (mut known, mut unknown, mut none) = (0, 0, 0);
                 for l in session.info().links().await {
                     match l.reliability() {
                         Some(zenoh::qos::Reliability::BestEffort) => be += 1,
                         _ => rel += 1,
                     }
+                    match l.auth_identifier() {
+                        None => none += 1,
+                        Some(cn) if known_names.is_empty() || known_names.iter().any(|k| k == cn) => known += 1,
+                        Some(cn) => {
+                            unknown += 1;
+                            if warned_unknown.insert(cn.to_string()) {
+                                tracing::warn!(cn, zid = %l.zid(), "a node with a certificate no cell names is connected: access control drops its messages");
+                            }
+                        }
+                    }
                 }
+                m.identities.with_label_values(&["known"]).set(known);
+                m.identities.with_label_values(&["unknown"]).set(unknown);
+                m.identities.with_label_values(&["none"]).set(none);
                 m.links.with_label_values(&["reliable"]).set(rel);
                 m.links.with_label_values(&["best_effort"]).set(be);
                 let now = (transports.len(), (rel + be) as usize);

@@ -31,6 +31,7 @@ pub mod record;
 pub mod relay;
 pub mod rt;
 pub mod sections;
+pub mod security;
 pub mod series;
 pub mod session;
 pub mod site;

@@ -7,8 +7,8 @@
 
 use crate::snapshot::{Role, Snapshot};
 use prometheus::{
-    Encoder, Gauge, GaugeVec, Histogram, HistogramOpts, IntCounter, IntCounterVec, IntGauge, Opts,
-    Registry, TextEncoder,
+    Encoder, Gauge, GaugeVec, Histogram, HistogramOpts, IntCounter, IntCounterVec, IntGauge,
+    IntGaugeVec, Opts, Registry, TextEncoder,
 };
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -48,6 +48,14 @@ pub struct SiteMetrics {
     pub hello_refused: IntCounterVec,
     /// Control packets that did not decode or were not for us.
     pub ctrl_refused: IntCounter,
+    /// Links of this session, by the identity their certificate names.
+    pub peer_links: IntGaugeVec,
+    /// Sessions opened to this site by a certificate the cell does not know.
+    pub unknown_identity: IntCounter,
+    /// The paired peer connected but did not engage within 10 s (times).
+    pub never_engaged: IntCounter,
+    /// When this site's certificate expires (Unix seconds; 0 without TLS).
+    pub cert_expiry: Gauge,
     /// Datagrams dropped because the receive queue was full.
     pub rx_queue_drops: IntGauge,
     /// Snapshots dropped because the snapshot queue was full.
@@ -224,6 +232,41 @@ impl SiteMetrics {
                 IntCounter::new(
                     "teleop_ctrl_refused_total",
                     "Control packets that did not decode or were for another session",
+                )
+                .unwrap(),
+            ),
+            peer_links: reg(
+                r,
+                IntGaugeVec::new(
+                    Opts::new(
+                        "teleop_peer_links",
+                        "Links of this site's Zenoh session, by the identity of the certificate at the other end (master, slave, observer, router, unknown, none)",
+                    ),
+                    &["identity"],
+                )
+                .unwrap(),
+            ),
+            unknown_identity: reg(
+                r,
+                IntCounter::new(
+                    "teleop_unknown_identity_total",
+                    "Sessions opened to this site with a certificate the cell's access control does not name (their messages are dropped)",
+                )
+                .unwrap(),
+            ),
+            never_engaged: reg(
+                r,
+                IntCounter::new(
+                    "teleop_never_engaged_total",
+                    "Times the paired peer was connected for 10 s without engaging (access control or configuration)",
+                )
+                .unwrap(),
+            ),
+            cert_expiry: reg(
+                r,
+                Gauge::new(
+                    "teleop_cert_expiry_timestamp_seconds",
+                    "When this site's TLS certificate expires (Unix time; 0 without TLS)",
                 )
                 .unwrap(),
             ),

@@ -64,12 +64,22 @@ pub struct ZenohSection {
     /// Which link may carry the real-time data: `best-effort` (only a link tagged
     /// `rel=0`, UDP: until one is up the data are held back, never sent on the
     /// reliable TCP link where one lost segment would stall every later sample),
-    /// `any`, or `auto`: `best-effort` when any endpoint is UDP [`auto`].
+    /// `any`, or `auto`: `best-effort` when any endpoint is UDP or a QUIC one
+    /// tagged `rel=0` (QUIC datagrams) [`auto`].
     pub data_link: DataLink,
     /// A Zenoh JSON5 configuration file loaded first; the keys above override it.
     pub config_file: Option<String>,
     /// Zenoh JSON5 configuration inline, used instead of `config_file`.
     pub json5: Option<String>,
+    /// `[zenoh.tls]`: mutual TLS for `quic/` endpoints [none]. (`tls/` endpoints
+    /// are refused: see [`crate::security`].)
+    pub tls: Option<crate::security::TlsSection>,
+    /// Plain `tcp/` and `udp/` endpoints off the loopback interface are refused
+    /// unless this is set (and then warned about at start) [false].
+    pub allow_plain: bool,
+    /// `[zenoh.access]`: the cell's access control, enforced by this session
+    /// (peer to peer; through a router the router enforces it) [none].
+    pub access: Option<crate::security::AccessSection>,
 }
 
 impl Default for ZenohSection {
@@ -87,6 +97,9 @@ impl Default for ZenohSection {
             data_link: DataLink::Auto,
             config_file: None,
             json5: None,
+            tls: None,
+            allow_plain: false,
+            access: None,
         }
     }
 }
@@ -109,11 +122,11 @@ impl ZenohSection {
         match self.data_link {
             DataLink::BestEffort => true,
             DataLink::Any => false,
-            DataLink::Auto => self
-                .listen
-                .iter()
-                .chain(&self.connect)
-                .any(|e| e.starts_with("udp/")),
+            DataLink::Auto => {
+                self.listen.iter().chain(&self.connect).any(|e| {
+                    e.starts_with("udp/") || (e.starts_with("quic/") && e.contains("rel=0"))
+                })
+            }
         }
     }
 }
@@ -144,6 +157,50 @@ impl ZenohSection {
                     ));
                 }
             }
+        }
+        let secure = |e: &String| e.starts_with("tls/") || e.starts_with("quic/");
+        for (key, list) in [
+            ("zenoh.listen", &self.listen),
+            ("zenoh.connect", &self.connect),
+        ] {
+            for e in list {
+                if crate::security::is_plain(e)
+                    && !crate::security::is_loopback(e)
+                    && !self.allow_plain
+                {
+                    return Err((
+                        key.into(),
+                        format!(
+                            "{key}: {e:?} is a plain (unencrypted, unauthenticated) transport off the loopback interface: use tls/ or quic/ with [zenoh.tls], or set zenoh.allow_plain = true on a network you trust"
+                        ),
+                    ));
+                }
+                if e.starts_with("tls/") {
+                    return Err((
+                        key.into(),
+                        format!(
+                            "{key}: {e:?}: Zenoh 1.10's tls/ link reads and writes one rustls stream from two tasks without synchronization (eclipse-zenoh/zenoh#2557), which corrupted memory and aborted a router within seconds of 1 kHz traffic here: use quic/ (the same mutual TLS, TLS 1.3 inside QUIC)"
+                        ),
+                    ));
+                }
+                if secure(e) && self.tls.is_none() {
+                    return Err((
+                        key.into(),
+                        format!(
+                            "{key}: {e:?} needs [zenoh.tls] (ca, cert, key: teleop certs makes them)"
+                        ),
+                    ));
+                }
+            }
+        }
+        if let Some(t) = &self.tls {
+            t.check()?;
+        }
+        if self.access.is_some() && self.tls.is_none() {
+            return Err((
+                "zenoh.access".into(),
+                "zenoh.access matches certificate names: it needs [zenoh.tls] and tls/ or quic/ endpoints".into(),
+            ));
         }
         if self.mode == "client" && self.connect.is_empty() {
             return Err((
@@ -239,22 +296,73 @@ impl ZenohSection {
             )?;
             set(&mut c, "connect/exit_on_failure", "true".into())?;
         }
+        if let Some(t) = &self.tls {
+            set(&mut c, "transport/link/tls", t.zenoh_json().to_string())?;
+        }
         Ok(c)
+    }
+
+    /// The configuration of a site of `cell`: [`to_config`](Self::to_config) and,
+    /// with `[zenoh.access]`, the cell's access control.
+    pub fn to_site_config(&self, cell: &str) -> Result<zenoh::Config, ShellError> {
+        let mut c = self.to_config()?;
+        if let Some(a) = &self.access {
+            let acl = crate::security::acl_json(&[a.for_cell(cell)], &a.routers);
+            c.insert_json5("access_control", &acl.to_string())
+                .map_err(|e| ShellError::Zenoh(format!("setting access_control: {e}")))?;
+        }
+        Ok(c)
+    }
+
+    /// Warns, once at start, of each plain endpoint off the loopback interface
+    /// (`allow_plain`) and of a certificate near its expiry or a key file others
+    /// can read.
+    pub fn warn_at_start(&self) {
+        for e in self.listen.iter().chain(&self.connect) {
+            if crate::security::is_plain(e) && !crate::security::is_loopback(e) {
+                tracing::warn!(endpoint = %e, "plain transport off the loopback interface (zenoh.allow_plain): no encryption, no authentication");
+            }
+        }
+        if let Some(t) = &self.tls
+            && let Ok(c) = t.check()
+        {
+            let left = c.cert.seconds_left(crate::security::now_unix());
+            if left < crate::security::EXPIRY_WARNING_S {
+                tracing::warn!(cert = %t.cert.display(), cn = %c.cert.common_name, "the certificate expires in {}", crate::security::human_duration(left));
+            }
+            if c.key_readable_by_others {
+                tracing::warn!(key = %t.key.display(), "the private key can be read by others than its owner (chmod 600)");
+            }
+        }
     }
 
     /// Opens the session; a peer that cannot be reached within the connect timeout
     /// is an error naming the endpoints.
     pub async fn open(&self) -> Result<zenoh::Session, ShellError> {
-        let config = self.to_config()?;
+        self.open_with(self.to_config()?).await
+    }
+
+    /// Opens a site's session of `cell` (with its access control).
+    pub async fn open_site(&self, cell: &str) -> Result<zenoh::Session, ShellError> {
+        self.open_with(self.to_site_config(cell)?).await
+    }
+
+    /// Opens a session with `config` (made from this section).
+    pub async fn open_with(&self, config: zenoh::Config) -> Result<zenoh::Session, ShellError> {
+        let hint = if self.tls.is_some() {
+            " (with TLS: is the peer there, does it trust our CA, do we trust its, and does its certificate name the address dialled? The peer's log says why it refused)"
+        } else {
+            ""
+        };
         let timeout = Duration::from_millis(self.connect_timeout_ms + 2000);
         match tokio::time::timeout(timeout, zenoh::open(config)).await {
             Ok(Ok(s)) => Ok(s),
             Ok(Err(e)) => Err(ShellError::Unreachable(format!(
-                "cannot open the Zenoh session (listen {:?}, connect {:?}): {e}",
+                "cannot open the Zenoh session (listen {:?}, connect {:?}): {e}{hint}",
                 self.listen, self.connect
             ))),
             Err(_) => Err(ShellError::Unreachable(format!(
-                "Zenoh session did not open within {} ms (connect {:?})",
+                "Zenoh session did not open within {} ms (connect {:?}){hint}",
                 timeout.as_millis(),
                 self.connect
             ))),

@@ -629,7 +629,8 @@ pub async fn run_site<C: SiteController>(
         None => None,
     };
     let mut rec_events: Vec<(u64, &'static str, String)> = Vec::new();
-    let session = spec.zenoh.open().await?;
+    spec.zenoh.warn_at_start();
+    let session = spec.zenoh.open_site(&spec.cell).await?;
     tracing::info!(
         site = role.as_str(),
         cell = spec.cell.as_str(),
@@ -831,6 +832,26 @@ pub async fn run_site<C: SiteController>(
     let mut logged_losses = 0u64;
     let mut logged_mode = Mode::WaitingForStart;
     let mut estop_logged = false;
+    // Who is connected, by certificate: what a site can see of access control
+    // (Zenoh drops a denied node's messages without a word).
+    let access = spec.zenoh.access.as_ref().map(|a| a.for_cell(&spec.cell));
+    let mesh_routers: Vec<String> = spec
+        .zenoh
+        .access
+        .as_ref()
+        .map(|a| a.routers.clone())
+        .unwrap_or_default();
+    if let Some(t) = &spec.zenoh.tls
+        && let Ok(c) = t.check()
+    {
+        metrics.cert_expiry.set(c.cert.not_after as f64);
+    }
+    let mut identity_timer = tokio::time::interval(Duration::from_secs(1));
+    identity_timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut known_transports: std::collections::HashSet<zenoh::session::ZenohId> =
+        Default::default();
+    let mut peer_seen_since: Option<tokio::time::Instant> = None;
+    let mut never_engaged_said = false;
     let result: Result<(), ShellError> = loop {
         tokio::select! {
             _ = &mut sleep_end => break Ok(()),
@@ -1041,6 +1062,56 @@ pub async fn run_site<C: SiteController>(
                     {
                         *logged = Some(now);
                         tracing::warn!(site = role.as_str(), "no best-effort (UDP) link to the peer yet: the data are held back rather than sent on the reliable link (a UDP endpoint tagged ?prio=1-1;rel=0 carries them; zenoh.data_link = \"any\" sends them on whatever link exists)");
+                    }
+                }
+            }
+            _ = identity_timer.tick() => {
+                let mut counts = [0i64; crate::security::PeerIdentity::ALL.len()];
+                let mut now_transports = std::collections::HashSet::new();
+                let mut peer_connected = false;
+                for l in session.info().links().await {
+                    let cn = l.auth_identifier();
+                    let id = match &access {
+                        Some(a) => a.classify(cn, &mesh_routers),
+                        None if cn.is_none() => crate::security::PeerIdentity::None,
+                        // Without [zenoh.access] any certificate of our CA is let in.
+                        None => crate::security::PeerIdentity::Unknown,
+                    };
+                    counts[crate::security::PeerIdentity::ALL.iter().position(|p| *p == id).unwrap_or(0)] += 1;
+                    let zid = *l.zid();
+                    let paired = matches!(
+                        (role, id),
+                        (Role::Master, crate::security::PeerIdentity::Slave)
+                            | (Role::Slave, crate::security::PeerIdentity::Master)
+                            | (_, crate::security::PeerIdentity::Router)
+                    ) || (access.is_none() && spec.zenoh.mode == "client");
+                    peer_connected |= paired;
+                    if now_transports.insert(zid)
+                        && !known_transports.contains(&zid)
+                        && access.is_some()
+                        && id == crate::security::PeerIdentity::Unknown
+                    {
+                        metrics.unknown_identity.inc();
+                        tracing::warn!(site = role.as_str(), zid = %zid, cn = cn.unwrap_or(""), "a node with a certificate this cell does not name connected: access control drops its messages");
+                    }
+                }
+                known_transports = now_transports;
+                for (p, n) in crate::security::PeerIdentity::ALL.iter().zip(counts) {
+                    metrics.peer_links.with_label_values(&[p.as_str()]).set(n);
+                }
+                let engaged = shared.hello_ok.load(Ordering::Relaxed);
+                if peer_connected && !engaged {
+                    let now = tokio::time::Instant::now();
+                    let since = *peer_seen_since.get_or_insert(now);
+                    if now - since >= Duration::from_secs(10) && !never_engaged_said {
+                        never_engaged_said = true;
+                        metrics.never_engaged.inc();
+                        tracing::warn!(site = role.as_str(), "connected to the {}'s side for 10 s without engaging: check that both sites name each other in [zenoh.access] (Zenoh's access control drops denied messages silently) and that their configurations match", role.peer().as_str());
+                    }
+                } else {
+                    peer_seen_since = None;
+                    if engaged {
+                        never_engaged_said = false;
                     }
                 }
             }
