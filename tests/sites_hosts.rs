@@ -1,4 +1,8 @@
-//! What must be shown, 3: separate hosts. Three network namespaces made by the
+//! What must be shown, 3: separate hosts (plain UDP, `zenoh.allow_plain`, peer
+//! to peer through a lossy relay; and over mutual TLS through a router on a
+//! third host, the internet deployment).
+//!
+//! Peer to peer: Three network namespaces made by the
 //! test, each a host with its own addresses: the operator's, the relay's and the
 //! robot's, joined by two veth pairs. The operator's and the robot's hosts have no
 //! route to each other, so every packet between the sites crosses `teleop netem`
@@ -34,15 +38,15 @@ impl Drop for Hosts {
     }
 }
 
-/// Removes the namespaces of earlier runs of this test that were killed before
-/// they could clean up (`tl<pid>{m,r,s}` whose process is gone).
+/// Removes the namespaces of earlier runs of these tests that were killed before
+/// they could clean up (`tl<pid>{m,r,s}`, `tq<pid>{m,r,s}` whose process is gone).
 fn sweep_stale() {
     let Ok(out) = Command::new("ip").args(["netns", "list"]).output() else {
         return;
     };
     for line in String::from_utf8_lossy(&out.stdout).lines() {
         let name = line.split_whitespace().next().unwrap_or("");
-        let Some(rest) = name.strip_prefix("tl") else {
+        let Some(rest) = name.strip_prefix("tl").or_else(|| name.strip_prefix("tq")) else {
             continue;
         };
         let (digits, role) = rest.split_at(rest.len().saturating_sub(1));
@@ -136,15 +140,15 @@ fn site_config(dir: &Path, role: &str, zenoh: &str, extra: &str) -> std::path::P
     p
 }
 
-#[test]
-fn the_sites_on_separate_hosts_follow_through_the_relay_host() {
-    let _serial = serial();
+/// The three hosts of a test (namespace names `<prefix><pid>{m,r,s}`), or `None`
+/// (skipped, saying why) where the privilege is missing and `CI` is not `true`.
+fn hosts_or_skip(prefix: &str) -> Option<Hosts> {
     let ci = std::env::var("CI").is_ok_and(|v| v == "true");
     // Unique per run: namespace and veth names (at most 15 characters).
-    let tag = format!("tl{}", std::process::id() % 1_000_000);
+    let tag = format!("{prefix}{}", std::process::id() % 1_000_000);
     sweep_stale();
-    let hosts = match make_hosts(&tag) {
-        Ok(h) => h,
+    match make_hosts(&tag) {
+        Ok(h) => Some(h),
         Err(why) => {
             // Only a missing privilege (or tool) is a reason to skip; any other
             // failure of the set-up is a failure of the test.
@@ -159,8 +163,16 @@ fn the_sites_on_separate_hosts_follow_through_the_relay_host() {
             eprintln!(
                 "skipped: cannot make network namespaces here ({why}); run as root, or with CI=true to make this a failure"
             );
-            return;
+            None
         }
+    }
+}
+
+#[test]
+fn the_sites_on_separate_hosts_follow_through_the_relay_host() {
+    let _serial = serial();
+    let Some(hosts) = hosts_or_skip("tl") else {
+        return;
     };
     let (m, r, s) = (&hosts.names[0], &hosts.names[1], &hosts.names[2]);
     let dir = tempdir("hosts");
@@ -183,13 +195,13 @@ fn the_sites_on_separate_hosts_follow_through_the_relay_host() {
     let slave_cfg = site_config(
         &dir,
         "slave",
-        "listen = [\"tcp/10.202.0.1:7447\", \"udp/10.202.0.1:7448\"]",
+        "listen = [\"tcp/10.202.0.1:7447\", \"udp/10.202.0.1:7448\"]\nallow_plain = true",
         "[environment]\nkind = \"stiff_surface\"\npoint_cm = [35.0, 0.0, 33.86]\nstiffness_n_per_m = 30000.0\n",
     );
     let master_cfg = site_config(
         &dir,
         "master",
-        "connect = [\"tcp/10.201.0.2:7447\", \"udp/10.201.0.2:7448?prio=1-1;rel=0#exit_on_failure=false;retry_period_init_ms=200;retry_period_max_ms=1000\"]\nconnect_timeout_ms = 10000",
+        "connect = [\"tcp/10.201.0.2:7447\", \"udp/10.201.0.2:7448?prio=1-1;rel=0#exit_on_failure=false;retry_period_init_ms=200;retry_period_max_ms=1000\"]\nconnect_timeout_ms = 10000\nallow_plain = true",
         "[operator]\npreset = \"press-and-glide\"\ndepth_cm = 2.0\n",
     );
     let slave = spawn_in(
@@ -341,6 +353,201 @@ fn the_sites_on_separate_hosts_follow_through_the_relay_host() {
             .map(|d| d["loss_rate"].as_f64().unwrap_or(0.0))
             .collect::<Vec<_>>()
     );
+    drop(hosts);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The internet deployment: the operator's host, a "cloud" host running `teleop
+/// router`, the robot's host. Both sites dial out to the router as clients over
+/// mutual TLS (QUIC) with certificates from `teleop certs`, and the router's
+/// access control names the cell; the operator's uplink crosses `teleop netem`
+/// on the operator's own host (delay and loss on the QUIC datagrams). The
+/// operator's and the robot's hosts have no route to each other. The router is
+/// killed mid-session: the robot holds; it comes back, both sites reconnect by
+/// themselves and follow again only through start-up (a new session).
+#[test]
+fn through_a_cloud_router_over_mutual_tls_the_sites_follow_and_survive_its_restart() {
+    let _serial = serial();
+    let Some(hosts) = hosts_or_skip("tq") else {
+        return;
+    };
+    let (m, r, s) = (&hosts.names[0], &hosts.names[1], &hosts.names[2]);
+    let dir = tempdir("cloud");
+    let pki = dir.join("pki");
+    let out = Command::new(TELEOP)
+        .args([
+            "certs",
+            "--out",
+            pki.to_str().unwrap(),
+            "--cell",
+            "cloudcell",
+            "--router",
+            "cloud",
+            "--san",
+            "cloud=10.201.0.2,10.202.0.2",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let tls = |name: &str| {
+        format!(
+            "[zenoh.tls]\nca = {:?}\ncert = {:?}\nkey = {:?}\n",
+            pki.join("ca.pem").display().to_string(),
+            pki.join(format!("{name}.pem")).display().to_string(),
+            pki.join(format!("{name}.key")).display().to_string()
+        )
+    };
+    let router_cfg = dir.join("router.toml");
+    std::fs::write(
+        &router_cfg,
+        format!(
+            "[router]\nmetrics = \"127.0.0.1:9200\"\n\n[[router.cell]]\nname = \"cloudcell\"\n\n[zenoh]\nlisten = [\"quic/0.0.0.0:7447\"]\n\n{}",
+            tls("cloud")
+        ),
+    )
+    .unwrap();
+    // An internet link: a watchdog that rides out a retransmission.
+    let site = "[site]\ncell = \"cloudcell\"\nwatchdog_ms = 200\ndegraded_ms = 60\n";
+    let slave_cfg = site_config(
+        &dir,
+        "slave",
+        "mode = \"client\"\nconnect = [\"quic/10.202.0.2:7447\"]\ndata_link = \"any\"\nconnect_timeout_ms = 10000",
+        &format!(
+            "{}\n[environment]\nkind = \"free_space\"\n",
+            tls("cloudcell-slave")
+        ),
+    );
+    let master_cfg = site_config(
+        &dir,
+        "master",
+        "mode = \"client\"\nconnect = [\"quic/127.0.0.1:7447\"]\ndata_link = \"any\"\nconnect_timeout_ms = 10000",
+        &format!(
+            "{}\n[operator]\npreset = \"press-and-glide\"\ndepth_cm = 2.0\n",
+            tls("cloudcell-master")
+        ),
+    );
+    for cfg in [&slave_cfg, &master_cfg] {
+        let text = std::fs::read_to_string(cfg).unwrap();
+        let text = text.replacen("[site]\ncell = \"hosts\"\n", site, 1);
+        std::fs::write(cfg, text).unwrap();
+    }
+    let router_args = ["router", "--config", router_cfg.to_str().unwrap()];
+    let router = spawn_in(r, &dir, "router", &router_args);
+    let relay = spawn_in(
+        m,
+        &dir,
+        "netem",
+        &[
+            "netem",
+            "--listen",
+            "udp/127.0.0.1:7447",
+            "--forward",
+            "udp/10.201.0.2:7447",
+            "--set",
+            "delay.mean_ms=20",
+            "--set",
+            "loss={model=\"bernoulli\",p=0.01}",
+            "--seed",
+            "5",
+        ],
+    );
+    let slave = spawn_in(
+        s,
+        &dir,
+        "slave",
+        &["slave", "--config", slave_cfg.to_str().unwrap()],
+    );
+    let master = spawn_in(
+        m,
+        &dir,
+        "master",
+        &["master", "--config", master_cfg.to_str().unwrap()],
+    );
+    let following = |secs: u64| {
+        in_netns(s, move || {
+            wait_metrics(9100, Duration::from_secs(secs), |x| {
+                metric(x, "teleop_mode", "") == 1.0
+                    && metric(x, "teleop_packets_accepted_total", "") > 1000.0
+            })
+        })
+    };
+    assert!(
+        following(40),
+        "no following through the cloud router:\n--- router\n{}\n--- master\n{}\n--- slave\n{}\n--- relay\n{}",
+        router.log_text(),
+        master.log_text(),
+        slave.log_text(),
+        relay.log_text()
+    );
+    let (clients, known) = in_netns(r, || {
+        let m = scrape(9200).unwrap_or_default();
+        (
+            metric(&m, "teleop_router_transports", "whatami=\"client\""),
+            metric(&m, "teleop_router_peer_links", "identity=\"known\""),
+        )
+    });
+    assert_eq!(
+        (clients, known),
+        (2.0, 2.0),
+        "the router does not see the two sites by their certificates"
+    );
+    let rtt = in_netns(m, || {
+        let m = scrape(9100).unwrap_or_default();
+        metric(&m, "teleop_rtt_seconds", "")
+    });
+    assert!(
+        rtt > 0.035,
+        "the round trip {rtt} s does not include the uplink's 2 × 20 ms"
+    );
+    eprintln!(
+        "cloud router: following, RTT {:.1} ms over the 20 ms uplink relay, 1 % loss",
+        rtt * 1e3
+    );
+    let losses0 = in_netns(s, || {
+        metric(
+            &scrape(9100).unwrap_or_default(),
+            "teleop_link_losses_total",
+            "",
+        )
+    });
+
+    // The cloud host's router dies: the robot holds.
+    router.signal(libc::SIGKILL);
+    drop(router);
+    let held = in_netns(s, move || {
+        wait_metrics(9100, Duration::from_secs(10), |x| {
+            metric(x, "teleop_mode", "") == 0.0
+                && metric(x, "teleop_link_losses_total", "") > losses0
+        })
+    });
+    assert!(
+        held,
+        "the robot did not hold when the router went:\n{}",
+        slave.log_text()
+    );
+    let router = spawn_in(r, &dir, "router2", &router_args);
+    assert!(
+        following(60),
+        "no following after the router came back:\n--- router\n{}\n--- master\n{}\n--- slave\n{}",
+        router.log_text(),
+        master.log_text(),
+        slave.log_text()
+    );
+    let log = slave.log_text();
+    assert!(
+        log.matches("master's hello accepted").count() >= 2,
+        "following resumed without a new session:\n{log}"
+    );
+    let restart = log.rfind("master's hello accepted").unwrap();
+    assert!(
+        log[restart..].contains("to=\"following\""),
+        "no start-up after the new session:\n{log}"
+    );
+    drop((master, slave, relay, router));
     drop(hosts);
     let _ = std::fs::remove_dir_all(&dir);
 }
