@@ -188,6 +188,7 @@ fn a_live_prometheus_scrapes_both_sites_the_dashboard_queries_run_and_an_estop_f
     )
     .unwrap();
     std::fs::write(pdir.join("targets/relays.json"), "[]").unwrap();
+    std::fs::write(pdir.join("targets/routers.json"), "[]").unwrap();
     let port = free_tcp();
     let mut cmd = Command::new("prometheus");
     cmd.current_dir(&pdir);

@@ -63,3 +63,34 @@ groups:
         labels: {severity: warning}
         annotations:
           summary: "cell {{ $labels.cell }}: the {{ $labels.site }}'s session recording is losing data"
+
+      - alert: TeleopRouterDown
+        expr: up{job="teleop-routers"} == 0
+        for: 5s
+        labels: {severity: critical}
+        annotations:
+          summary: "router {{ $labels.instance }} does not answer the scrape"
+          description: "Sites that dial out to it cannot reach each other: their robots hold until it is back."
+
+      - alert: TeleopCertificateExpiring
+        # Sites and routers export their own certificate's expiry (0 without TLS).
+        expr: (teleop_cert_expiry_timestamp_seconds - time()) < 14 * 86400 and teleop_cert_expiry_timestamp_seconds > 0
+        labels: {severity: warning}
+        annotations:
+          summary: "{{ $labels.instance }}: the TLS certificate expires in {{ $value | humanizeDuration }}"
+          description: "Issue a new one under the same CA (teleop certs --force, docs/deploy.md, \"Rotation\") and restart the node."
+
+      - alert: TeleopUnknownIdentity
+        # A node with a certificate of the CA that no cell names: access control
+        # drops its messages without refusing its session.
+        expr: increase(teleop_unknown_identity_total[5m]) > 0 or teleop_router_peer_links{identity="unknown"} > 0
+        labels: {severity: warning}
+        annotations:
+          summary: "{{ $labels.instance }}: a node with a certificate no cell names is connected"
+
+      - alert: TeleopNeverEngaged
+        expr: increase(teleop_never_engaged_total[5m]) > 0
+        labels: {severity: warning}
+        annotations:
+          summary: "cell {{ $labels.cell }}: the {{ $labels.site }} is connected but does not engage"
+          description: "Access control or mismatched configurations: check both sites' [zenoh.access] / the router's [[router.cell]] and the sites' logs."

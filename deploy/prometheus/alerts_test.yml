@@ -146,3 +146,74 @@ tests:
           - exp_labels: {severity: warning, cell: c1, site: slave, cause: batch}
             exp_annotations:
               summary: "cell c1: the slave's session recording is losing data"
+
+  - name: router down
+    interval: 1s
+    input_series:
+      - series: 'up{job="teleop-routers",instance="cloud:9200"}'
+        values: '1x4 0x10'
+    alert_rule_test:
+      - eval_time: 3s
+        alertname: TeleopRouterDown
+        exp_alerts: []
+      - eval_time: 12s
+        alertname: TeleopRouterDown
+        exp_alerts:
+          - exp_labels: {severity: critical, job: teleop-routers, instance: "cloud:9200"}
+            exp_annotations:
+              summary: "router cloud:9200 does not answer the scrape"
+              description: "Sites that dial out to it cannot reach each other: their robots hold until it is back."
+
+  - name: certificate expiring
+    interval: 1s
+    input_series:
+      # Expires at t = 1000000 s (11.6 days from the start); another in a year; none.
+      - series: 'teleop_cert_expiry_timestamp_seconds{instance="robot:9102",cell="c1",site="slave"}'
+        values: '1000000x10'
+      - series: 'teleop_cert_expiry_timestamp_seconds{instance="ops:9101",cell="c1",site="master"}'
+        values: '31536000x10'
+      - series: 'teleop_cert_expiry_timestamp_seconds{instance="lab:9103",cell="c2",site="master"}'
+        values: '0x10'
+    alert_rule_test:
+      - eval_time: 5s
+        alertname: TeleopCertificateExpiring
+        exp_alerts:
+          - exp_labels: {severity: warning, instance: "robot:9102", cell: c1, site: slave}
+            exp_annotations:
+              summary: "robot:9102: the TLS certificate expires in 11d 13h 46m 35s"
+              description: "Issue a new one under the same CA (teleop certs --force, docs/deploy.md, \"Rotation\") and restart the node."
+
+  - name: unknown identity
+    interval: 1s
+    input_series:
+      - series: 'teleop_unknown_identity_total{instance="robot:9102",cell="c1",site="slave"}'
+        values: '0x5 1x10'
+      - series: 'teleop_router_peer_links{instance="cloud:9200",identity="unknown"}'
+        values: '0x16'
+    alert_rule_test:
+      - eval_time: 3s
+        alertname: TeleopUnknownIdentity
+        exp_alerts: []
+      - eval_time: 10s
+        alertname: TeleopUnknownIdentity
+        exp_alerts:
+          - exp_labels: {severity: warning, instance: "robot:9102", cell: c1, site: slave}
+            exp_annotations:
+              summary: "robot:9102: a node with a certificate no cell names is connected"
+
+  - name: never engaged
+    interval: 1s
+    input_series:
+      - series: 'teleop_never_engaged_total{instance="ops:9101",cell="c1",site="master"}'
+        values: '0x5 1x10'
+    alert_rule_test:
+      - eval_time: 3s
+        alertname: TeleopNeverEngaged
+        exp_alerts: []
+      - eval_time: 10s
+        alertname: TeleopNeverEngaged
+        exp_alerts:
+          - exp_labels: {severity: warning, instance: "ops:9101", cell: c1, site: master}
+            exp_annotations:
+              summary: "cell c1: the master is connected but does not engage"
+              description: "Access control or mismatched configurations: check both sites' [zenoh.access] / the router's [[router.cell]] and the sites' logs."

@@ -1,7 +1,8 @@
-# Prometheus for teleop: scrapes both sites of every cell (and the relay when one
-# runs), evaluates the alert rules. Targets come from files, so adding a cell or
+# Prometheus for teleop: scrapes both sites of every cell, the routers (and the
+# relay when one runs), evaluates the alert rules. Targets come from files, so adding a cell or
 # moving a site is a file edit that Prometheus picks up without a restart:
 #   targets/sites.json  [{"targets": ["robot-host:9101"], "labels": {"cell": "lab1"}}, ...]
+#   targets/routers.json the `teleop router` [router] metrics endpoints
 #   targets/relays.json the `teleop netem --metrics` endpoints, if any
 # Every teleop series already carries `cell` and `site` labels of its own.
 global:
@@ -16,6 +17,10 @@ scrape_configs:
   - job_name: teleop-sites
     file_sd_configs:
       - files: [targets/sites.json]
+        refresh_interval: 10s
+  - job_name: teleop-routers
+    file_sd_configs:
+      - files: [targets/routers.json]
         refresh_interval: 10s
   - job_name: teleop-relays
     file_sd_configs:
