@@ -67,6 +67,17 @@ pub struct WatchFlags {
     /// A site whose newest state sample is older than this (s) is shown stale.
     #[arg(long, default_value_t = 1.0)]
     pub stale: f64,
+    /// Mutual TLS (`quic/` endpoints): the deployment's CA certificate. With
+    /// --cert and --key, an observer's (`teleop certs --observer NAME`): what the
+    /// cell's access control lets observers read is the state, nothing else.
+    #[arg(long, requires_all = ["cert", "key"])]
+    pub ca: Option<PathBuf>,
+    /// This watcher's certificate (with --ca).
+    #[arg(long, requires_all = ["ca", "key"])]
+    pub cert: Option<PathBuf>,
+    /// Its private key (with --ca).
+    #[arg(long, requires_all = ["ca", "cert"])]
+    pub key: Option<PathBuf>,
 }
 
 /// `teleop watch`.
@@ -117,6 +128,17 @@ fn session_section(flags: &WatchFlags) -> anyhow::Result<(ZenohSection, String)>
     if z.connect.is_empty() && z.listen.is_empty() {
         z.connect = vec![DEFAULT_CONNECT.into()];
     }
+    if let (Some(ca), Some(cert), Some(key)) = (&flags.ca, &flags.cert, &flags.key) {
+        z.tls = Some(teleop_shell::security::TlsSection {
+            ca: ca.clone(),
+            cert: cert.clone(),
+            key: key.clone(),
+            verify_name: true,
+        });
+    }
+    // A watcher is no party of the cell: the cell's access control is the
+    // sites' (and the router's), not its own.
+    z.access = None;
     z.mode = match &flags.mode {
         Some(m) => m.clone(),
         None if z.connect.is_empty() => "peer".into(),
@@ -182,7 +204,12 @@ fn from_site_config(path: &Path) -> anyhow::Result<(ZenohSection, String)> {
 /// when there is nothing else.
 fn site_targets(listen: &[String], connect: &[String]) -> Vec<String> {
     let mut all: Vec<String> = Vec::new();
-    for e in listen.iter().chain(connect) {
+    // A best-effort QUIC endpoint (QUIC datagrams) carries no session of its own.
+    for e in listen
+        .iter()
+        .chain(connect)
+        .filter(|e| !(e.starts_with("quic/") && e.contains("rel=0")))
+    {
         let bare = e.split(['?', '#']).next().unwrap_or(e);
         let t = match bare.split_once('/') {
             Some((proto, addr)) => {

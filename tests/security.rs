@@ -68,7 +68,6 @@ fn site_cfg(
     metrics: u16,
     zenoh: &str,
     tls: &TlsSection,
-    access: &str,
 ) -> PathBuf {
     let dev = if role == "master" {
         "[operator]\npreset = \"press-and-glide\"\n"
@@ -76,7 +75,7 @@ fn site_cfg(
         ""
     };
     let text = format!(
-        "[site]\ncell = {cell:?}\nmetrics = \"127.0.0.1:{metrics}\"\n\n[loop]\nrate_hz = 1000\n\n[scheme]\nkind = \"wave\"\n\n[supervisor]\nforce_scale = 0.25\n\n{dev}\n[zenoh]\n{zenoh}\n\n{}\n{access}\n",
+        "[site]\ncell = {cell:?}\nmetrics = \"127.0.0.1:{metrics}\"\n\n[loop]\nrate_hz = 1000\n\n[scheme]\nkind = \"wave\"\n\n[supervisor]\nforce_scale = 0.25\n\n{dev}\n[zenoh]\n{zenoh}\n\n{}\n",
         tls_toml(tls)
     );
     let p = dir.join(file);
@@ -151,8 +150,7 @@ async fn keys_seen(
         .unwrap();
     tokio::time::sleep(Duration::from_secs_f64(secs)).await;
     drop(sub);
-    let out = seen.lock().unwrap().clone();
-    out
+    seen.lock().unwrap().clone()
 }
 
 /// The Zenoh id a teleop warning gives for the certificate named `cn`.
@@ -205,16 +203,17 @@ fn peer_to_peer_only_the_paired_identities_act_and_strangers_cannot_connect() {
     assert!(!show.status.success() && String::from_utf8_lossy(&show.stdout).contains("EXPIRED"));
 
     let (rel, be, sm, mm) = (free_udp(), free_udp(), free_tcp(), free_tcp());
-    let access = "[zenoh.access]\nobservers = [\"ops\"]\n";
+    let access = "\n[zenoh.access]\nobservers = [\"ops\"]\n";
     let slave_cfg = site_cfg(
         &dir,
         "slave.toml",
         "slave",
         &cell,
         sm,
-        &format!("listen = [\"quic/127.0.0.1:{rel}\", \"quic/127.0.0.1:{be}?prio=1-1;rel=0\"]"),
+        &format!(
+            "listen = [\"quic/127.0.0.1:{rel}\", \"quic/127.0.0.1:{be}?prio=1-1;rel=0\"]\n{access}"
+        ),
         &tls(&pki, &format!("{cell}-slave")),
-        access,
     );
     let master_zenoh = format!(
         "connect = [\"quic/127.0.0.1:{rel}\", \"quic/127.0.0.1:{be}?prio=1-1;rel=0#exit_on_failure=false\"]"
@@ -225,9 +224,8 @@ fn peer_to_peer_only_the_paired_identities_act_and_strangers_cannot_connect() {
         "master",
         &cell,
         mm,
-        &master_zenoh,
+        &format!("{master_zenoh}\n{access}"),
         &tls(&pki, &format!("{cell}-master")),
-        access,
     );
     let mut cmd = Command::new(TELEOP);
     cmd.env("RUST_LOG", ACL_TRACE);
@@ -260,6 +258,33 @@ fn peer_to_peer_only_the_paired_identities_act_and_strangers_cannot_connect() {
     let hello_refused0 = metric(&m, "teleop_hello_refused_total", "");
 
     let ep = format!("quic/127.0.0.1:{rel}");
+    // `teleop watch` as the observer: both sites' state (the master's through the
+    // slave) and their presence, over mutual TLS.
+    let ops = tls(&pki, "ops");
+    let out = Command::new(TELEOP)
+        .args([
+            "watch",
+            "--cell",
+            &cell,
+            "--connect",
+            &ep,
+            "--once",
+            "--plain",
+        ])
+        .arg("--ca")
+        .arg(&ops.ca)
+        .arg("--cert")
+        .arg(&ops.cert)
+        .arg("--key")
+        .arg(&ops.key)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && stdout.contains("| slave alive=alive") && stdout.contains("rtt="),
+        "teleop watch as the observer: {stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let keys = teleop_shell::net::CellKeys::new(&cell);
     let r = rt();
     r.block_on(async {
@@ -390,9 +415,11 @@ fn peer_to_peer_only_the_paired_identities_act_and_strangers_cannot_connect() {
         "master",
         &cell,
         free_tcp(),
-        &master_zenoh.replace("#exit_on_failure=false", ""),
+        &format!(
+            "{}\n{access}",
+            master_zenoh.replace("#exit_on_failure=false", "")
+        ),
         &tls(&other, &format!("{cell}-master")),
-        access,
     );
     let t0 = Instant::now();
     let out = Command::new(TELEOP)
@@ -556,7 +583,6 @@ fn through_a_router_an_intruding_operator_never_moves_the_robot() {
         sm,
         &client_zenoh,
         &tls(&pki, &format!("{cell}-slave")),
-        "",
     );
     let master_cfg = site_cfg(
         &dir,
@@ -566,7 +592,6 @@ fn through_a_router_an_intruding_operator_never_moves_the_robot() {
         mm,
         &client_zenoh,
         &tls(&pki, &format!("{cell}-master")),
-        "",
     );
     let intruder_cfg = site_cfg(
         &dir,
@@ -576,7 +601,6 @@ fn through_a_router_an_intruding_operator_never_moves_the_robot() {
         im,
         &client_zenoh,
         &tls(&pki, "intruder"),
-        "",
     );
     let mut cmd = Command::new(TELEOP);
     cmd.env("RUST_LOG", ACL_TRACE);
