@@ -3,6 +3,7 @@
 //! and the site and lab crates).
 
 mod bench;
+mod bench_router;
 mod bench_sites;
 mod certs;
 mod demo;
@@ -98,6 +99,9 @@ enum BenchWhat {
         #[arg(long, default_value = "bench-out")]
         out: std::path::PathBuf,
     },
+    /// One `teleop router` serving N cells at 1 kHz (in-process client sessions):
+    /// RTT p50/p99, loss and the router's CPU per N.
+    Router(bench_router::RouterBenchFlags),
 }
 
 fn main() -> ExitCode {
@@ -135,6 +139,7 @@ fn main() -> ExitCode {
             BenchWhat::Kin => bench::kin(),
             BenchWhat::Sites(f) => bench_sites::run(f),
             BenchWhat::Record { out } => bench::record(&out),
+            BenchWhat::Router(f) => bench_router::run(f),
         },
     };
     match result {
