@@ -132,6 +132,12 @@ enum ZenohLinks {
     LowLatencyTcp,
     /// Zenoh's low-latency transport over one UDP link (QoS off).
     LowLatencyUdp,
+    /// The secure pair: mutual TLS over QUIC, a reliable link (streams) for the
+    /// session and a best-effort one (QUIC datagrams, `prio=1-1;rel=0`) for the
+    /// data; QoS on.
+    QuicMtls,
+    /// One reliable QUIC link (mutual TLS), as a router's client has.
+    QuicStream,
 }
 
 /// Bare Zenoh ping-pong between two sessions of this process: the ping side
@@ -142,9 +148,39 @@ fn zenoh_pingpong(n: usize, links: ZenohLinks) -> anyhow::Result<Vec<f64>> {
         .worker_threads(2)
         .enable_all()
         .build()?;
+    let pki = std::env::temp_dir().join(format!("teleop-bench-pki-{}", std::process::id()));
+    let tls = match links {
+        ZenohLinks::QuicMtls | ZenohLinks::QuicStream => {
+            crate::certs::issue_quiet(&pki, &["bench"])?;
+            Some(teleop_shell::security::TlsSection {
+                ca: pki.join("ca.pem"),
+                cert: pki.join("bench.pem"),
+                key: pki.join("bench.key"),
+                verify_name: true,
+            })
+        }
+        _ => None,
+    };
     rt.block_on(async move {
         let (tcp, udp) = (free_port(false)?, free_port(true)?);
+        let udp2 = free_port(true)?;
         let (listen, connect, low) = match links {
+            ZenohLinks::QuicMtls => (
+                vec![
+                    format!("quic/127.0.0.1:{udp2}"),
+                    format!("quic/127.0.0.1:{udp}?prio=1-1;rel=0"),
+                ],
+                vec![
+                    format!("quic/127.0.0.1:{udp2}"),
+                    format!("quic/127.0.0.1:{udp}?prio=1-1;rel=0"),
+                ],
+                false,
+            ),
+            ZenohLinks::QuicStream => (
+                vec![format!("quic/127.0.0.1:{udp2}")],
+                vec![format!("quic/127.0.0.1:{udp2}")],
+                false,
+            ),
             ZenohLinks::Multilink => (
                 vec![
                     format!("tcp/127.0.0.1:{tcp}"),
@@ -171,6 +207,7 @@ fn zenoh_pingpong(n: usize, links: ZenohLinks) -> anyhow::Result<Vec<f64>> {
             listen,
             connect,
             lowlatency: low,
+            tls: tls.clone(),
             ..Default::default()
         };
         let pong = zs(listen, vec![]).open().await?;
@@ -246,6 +283,9 @@ fn zenoh_pingpong(n: usize, links: ZenohLinks) -> anyhow::Result<Vec<f64>> {
         let _ = ping.close().await;
         let _ = pong.close().await;
         Ok(rtts)
+    })
+    .inspect(|_| {
+        let _ = std::fs::remove_dir_all(&pki);
     })
 }
 
@@ -596,6 +636,18 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
         rtt_row(
             "bare Zenoh ping-pong, low-latency mode, UDP",
             zenoh_pingpong(f.pings, ZenohLinks::LowLatencyUdp)?,
+            &mut figures,
+            &mut md,
+        );
+        rtt_row(
+            "bare Zenoh ping-pong, mutual TLS over QUIC (streams + datagrams, QoS)",
+            zenoh_pingpong(f.pings, ZenohLinks::QuicMtls)?,
+            &mut figures,
+            &mut md,
+        );
+        rtt_row(
+            "bare Zenoh ping-pong, mutual TLS over one QUIC stream link (a router's client)",
+            zenoh_pingpong(f.pings, ZenohLinks::QuicStream)?,
             &mut figures,
             &mut md,
         );

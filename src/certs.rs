@@ -68,6 +68,29 @@ pub fn run(f: CertsFlags) -> anyhow::Result<()> {
     if !f.show.is_empty() {
         return show(&f.show);
     }
+    issue(&f, true)
+}
+
+/// A CA and a certificate for each of `names` in `out`, silently (for benches).
+pub fn issue_quiet(out: &Path, names: &[&str]) -> anyhow::Result<()> {
+    let f = CertsFlags {
+        out: Some(out.to_path_buf()),
+        cell: vec![],
+        observer: vec![],
+        router: vec![],
+        name: names.iter().map(|n| n.to_string()).collect(),
+        san: vec![],
+        days: 1,
+        ca_days: 1,
+        new_ca: true,
+        force: true,
+        backdate_days: 0,
+        show: vec![],
+    };
+    issue(&f, false)
+}
+
+fn issue(f: &CertsFlags, say: bool) -> anyhow::Result<()> {
     let Some(out) = f.out.clone() else {
         bail!("--out DIR is needed (or --show FILE…)");
     };
@@ -153,7 +176,8 @@ pub fn run(f: CertsFlags) -> anyhow::Result<()> {
         write_file(&ca_key, key.serialize_pem().as_bytes(), 0o600, true)?;
         (Issuer::new(p, key), true)
     };
-    if made_ca {
+    if !say {
+    } else if made_ca {
         eprintln!(
             "teleop certs: new CA {} (key {}, keep it off the sites)",
             ca_pem.display(),
@@ -201,6 +225,9 @@ pub fn run(f: CertsFlags) -> anyhow::Result<()> {
         write_file(&key_path, key.serialize_pem().as_bytes(), 0o600, f.force)?;
         let info = read_cert(&pem_path).map_err(anyhow::Error::msg)?;
         let left = info.seconds_left(now_unix());
+        if !say {
+            continue;
+        }
         println!(
             "{n}: {} and {} (0600), valid for {} until {} ({})",
             pem_path.display(),
@@ -233,7 +260,9 @@ pub fn run(f: CertsFlags) -> anyhow::Result<()> {
             serde_json::to_string_pretty(&acl)?
         );
         write_file(&path, text.as_bytes(), 0o644, true)?;
-        println!("access control: {}", path.display());
+        if say {
+            println!("access control: {}", path.display());
+        }
     }
     Ok(())
 }
