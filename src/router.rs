@@ -204,6 +204,7 @@ struct RouterMetrics {
     up: prometheus::IntGauge,
     cert_expiry: prometheus::Gauge,
     identities: prometheus::IntGaugeVec,
+    failed_handshakes: prometheus::IntGaugeVec,
 }
 
 impl RouterMetrics {
@@ -240,8 +241,17 @@ impl RouterMetrics {
             &["identity"],
         )
         .expect("metric");
+        let failed_handshakes = prometheus::IntGaugeVec::new(
+            prometheus::Opts::new(
+                "teleop_failed_handshakes_total",
+                "TLS handshakes on the router's QUIC links that failed, by reason (no_certificate, unknown_ca, expired, other)",
+            ),
+            &["reason"],
+        )
+        .expect("metric");
         for m in [
-            Box::new(transports.clone()) as Box<dyn prometheus::core::Collector>,
+            Box::new(failed_handshakes.clone()) as Box<dyn prometheus::core::Collector>,
+            Box::new(transports.clone()),
             Box::new(links.clone()),
             Box::new(up.clone()),
             Box::new(cert_expiry.clone()),
@@ -256,6 +266,7 @@ impl RouterMetrics {
             up,
             cert_expiry,
             identities,
+            failed_handshakes,
         }
     }
 }
@@ -377,6 +388,9 @@ async fn serve(cfg: RouterConfig) -> anyhow::Result<()> {
                 m.identities.with_label_values(&["known"]).set(known);
                 m.identities.with_label_values(&["unknown"]).set(unknown);
                 m.identities.with_label_values(&["none"]).set(none);
+                for (reason, n) in teleop_shell::logging::handshake_failures() {
+                    m.failed_handshakes.with_label_values(&[reason]).set(n as i64);
+                }
                 m.links.with_label_values(&["reliable"]).set(rel);
                 m.links.with_label_values(&["best_effort"]).set(be);
                 let now = (transports.len(), (rel + be) as usize);

@@ -392,6 +392,17 @@ fn peer_to_peer_only_the_paired_identities_act_and_strangers_cannot_connect() {
         1.0,
         "the slave stopped following"
     );
+    // The refused handshakes, counted by reason from Zenoh's reports.
+    for reason in ["no_certificate", "unknown_ca", "expired"] {
+        assert!(
+            metric(
+                &m,
+                "teleop_failed_handshakes_total",
+                &format!("reason=\"{reason}\"")
+            ) >= 1.0,
+            "no failed handshake counted as {reason}"
+        );
+    }
     assert!(
         metric(&m, "teleop_unknown_identity_total", "") >= 1.0,
         "the intruder was not counted"
@@ -487,6 +498,12 @@ fn bad_security_configurations_are_refused_by_key() {
             Some(&not_ca),
             "",
             "not a CA certificate",
+        ),
+        (
+            "mode = \"client\"\nconnect = [\"quic/127.0.0.1:7447\"]",
+            Some(&good),
+            "[zenoh.access]\n",
+            "zenoh.access.routers",
         ),
         (
             "listen = [\"tcp/127.0.0.1:7447\"]",

@@ -56,6 +56,8 @@ pub struct SiteMetrics {
     pub never_engaged: IntCounter,
     /// When this site's certificate expires (Unix seconds; 0 without TLS).
     pub cert_expiry: Gauge,
+    /// TLS handshakes that failed on this site's links, by reason.
+    pub failed_handshakes: IntGaugeVec,
     /// Datagrams dropped because the receive queue was full.
     pub rx_queue_drops: IntGauge,
     /// Snapshots dropped because the snapshot queue was full.
@@ -259,6 +261,17 @@ impl SiteMetrics {
                 IntCounter::new(
                     "teleop_never_engaged_total",
                     "Times the paired peer was connected for 10 s without engaging (access control or configuration)",
+                )
+                .unwrap(),
+            ),
+            failed_handshakes: reg(
+                r,
+                IntGaugeVec::new(
+                    Opts::new(
+                        "teleop_failed_handshakes_total",
+                        "TLS handshakes on this site's QUIC links that failed, by reason (no_certificate, unknown_ca, expired, other), as Zenoh reports them",
+                    ),
+                    &["reason"],
                 )
                 .unwrap(),
             ),

@@ -202,6 +202,15 @@ impl ZenohSection {
                 "zenoh.access matches certificate names: it needs [zenoh.tls] and tls/ or quic/ endpoints".into(),
             ));
         }
+        if let Some(a) = &self.access
+            && self.mode == "client"
+            && a.routers.is_empty()
+        {
+            return Err((
+                "zenoh.access".into(),
+                "a client's only peer is its router: name the router's certificate in zenoh.access.routers, or leave [zenoh.access] out (the router's [[router.cell]] enforces the cell's rules)".into(),
+            ));
+        }
         if self.mode == "client" && self.connect.is_empty() {
             return Err((
                 "zenoh.connect".into(),

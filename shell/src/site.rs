@@ -1096,6 +1096,9 @@ pub async fn run_site<C: SiteController>(
                     }
                 }
                 known_transports = now_transports;
+                for (reason, n) in crate::logging::handshake_failures() {
+                    metrics.failed_handshakes.with_label_values(&[reason]).set(n as i64);
+                }
                 for (p, n) in crate::security::PeerIdentity::ALL.iter().zip(counts) {
                     metrics.peer_links.with_label_values(&[p.as_str()]).set(n);
                 }
