@@ -74,6 +74,13 @@ pub struct ZenohSection {
     /// `[zenoh.tls]`: mutual TLS for `quic/` endpoints [none]. (`tls/` endpoints
     /// are refused: see [`crate::security`].)
     pub tls: Option<crate::security::TlsSection>,
+    /// How long a best-effort (`drop`) publication waits for room in a full
+    /// transmission queue before it is dropped (µs) [50]. Zenoh's own default,
+    /// 1000, turned a router's overload into seconds of queueing and blocked
+    /// its receive threads (BENCHMARKS.md, "One router, many cells"); a datagram
+    /// older than a tick is worth nothing. Reliable (`block`) traffic is not
+    /// affected.
+    pub drop_wait_us: u64,
     /// Plain `tcp/` and `udp/` endpoints off the loopback interface are refused
     /// unless this is set (and then warned about at start) [false].
     pub allow_plain: bool,
@@ -98,6 +105,7 @@ impl Default for ZenohSection {
             config_file: None,
             json5: None,
             tls: None,
+            drop_wait_us: 50,
             allow_plain: false,
             access: None,
         }
@@ -226,6 +234,15 @@ impl ZenohSection {
                 ),
             ));
         }
+        if !(1..=1_000_000).contains(&self.drop_wait_us) {
+            return Err((
+                "zenoh.drop_wait_us".into(),
+                format!(
+                    "zenoh.drop_wait_us must be in [1, 1000000] µs, got {}",
+                    self.drop_wait_us
+                ),
+            ));
+        }
         if !(1..=16).contains(&self.max_links) {
             return Err((
                 "zenoh.max_links".into(),
@@ -305,6 +322,11 @@ impl ZenohSection {
             )?;
             set(&mut c, "connect/exit_on_failure", "true".into())?;
         }
+        set(
+            &mut c,
+            "transport/link/tx/queue/congestion_control/drop/wait_before_drop",
+            self.drop_wait_us.to_string(),
+        )?;
         if let Some(t) = &self.tls {
             set(&mut c, "transport/link/tls", t.zenoh_json().to_string())?;
         }
