@@ -10,7 +10,6 @@
 mod common;
 use common::*;
 use std::path::Path;
-use std::process::Command;
 use std::time::Duration;
 
 fn deploy() -> std::path::PathBuf {
@@ -22,24 +21,9 @@ fn the_shipped_router_and_site_configurations_run_as_a_deployment() {
     let _serial = serial();
     let dir = tempdir("deploy");
     let pki = dir.join("certs");
-    let out = Command::new(TELEOP)
-        .args([
-            "certs",
-            "--out",
-            pki.to_str().unwrap(),
-            "--cell",
-            "lab1",
-            "--observer",
-            "ops",
-            "--router",
-            "cloud",
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    teleop_certs(
+        &pki,
+        &["--cell", "lab1", "--observer", "ops", "--router", "cloud"],
     );
     let (zport, rm, mm, sm) = (free_udp(), free_tcp(), free_tcp(), free_tcp());
     let mut files = Vec::new();

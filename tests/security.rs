@@ -26,21 +26,6 @@ use teleop_shell::security::TlsSection;
 
 const ACL_TRACE: &str = "info,zenoh=warn,zenoh::net::routing::interceptor::access_control=trace";
 
-fn certs(dir: &Path, args: &[&str]) {
-    let out = Command::new(TELEOP)
-        .arg("certs")
-        .arg("--out")
-        .arg(dir)
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "teleop certs {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
 fn tls(dir: &Path, name: &str) -> TlsSection {
     TlsSection {
         ca: dir.join("ca.pem"),
@@ -133,6 +118,36 @@ async fn listen_counts(session: &zenoh::Session, keys: &[String], secs: f64) -> 
     counts.iter().map(|c| c.load(Ordering::Relaxed)).collect()
 }
 
+/// An observer's session receives the slave's state (and the master's, with
+/// `both`) and nothing on the command, feedback and control keys.
+async fn observer_reads_the_state_only(
+    obs: &zenoh::Session,
+    keys: &teleop_shell::net::CellKeys,
+    both: bool,
+) {
+    let got = listen_counts(
+        obs,
+        &[
+            keys.state.clone(),
+            keys.state_master.clone(),
+            keys.m2s.clone(),
+            keys.s2m.clone(),
+            keys.ctrl.clone(),
+        ],
+        2.0,
+    )
+    .await;
+    assert!(
+        got[0] > 20 && (!both || got[1] > 20),
+        "the observer reads no state: {got:?}"
+    );
+    assert_eq!(
+        &got[2..],
+        &[0, 0, 0],
+        "the observer read more than the state: {got:?}"
+    );
+}
+
 /// The distinct keys `session` receives on `key_expr` for `secs`.
 async fn keys_seen(
     session: &zenoh::Session,
@@ -185,16 +200,16 @@ fn peer_to_peer_only_the_paired_identities_act_and_strangers_cannot_connect() {
     let dir = tempdir("security-p2p");
     let cell = format!("sec{}", std::process::id());
     let pki = dir.join("pki");
-    certs(
+    teleop_certs(
         &pki,
         &["--cell", &cell, "--observer", "ops", "--name", "intruder"],
     );
-    certs(
+    teleop_certs(
         &pki,
         &["--name", "old", "--days", "1", "--backdate-days", "3"],
     );
     let other = dir.join("other-ca");
-    certs(&other, &["--cell", &cell]);
+    teleop_certs(&other, &["--cell", &cell]);
     // The expired certificate is issued by the same CA.
     let show = Command::new(TELEOP)
         .args(["certs", "--show", pki.join("old.pem").to_str().unwrap()])
@@ -292,23 +307,7 @@ fn peer_to_peer_only_the_paired_identities_act_and_strangers_cannot_connect() {
         let obs = client(&ep, Some(tls(&pki, "ops")))
             .await
             .expect("the observer connects");
-        let got = listen_counts(
-            &obs,
-            &[
-                keys.state.clone(),
-                keys.m2s.clone(),
-                keys.s2m.clone(),
-                keys.ctrl.clone(),
-            ],
-            2.0,
-        )
-        .await;
-        assert!(got[0] > 20, "the observer reads no state: {got:?}");
-        assert_eq!(
-            &got[1..],
-            &[0, 0, 0],
-            "the observer read more than the state: {got:?}"
-        );
+        observer_reads_the_state_only(&obs, &keys, false).await;
         // Subscribed to the whole cell it gets no more than the state keys (the
         // wildcard declaration is refused whole: nothing).
         let seen = keys_seen(&obs, &format!("teleop/{cell}/**"), 1.5).await;
@@ -461,8 +460,8 @@ fn peer_to_peer_only_the_paired_identities_act_and_strangers_cannot_connect() {
 fn bad_security_configurations_are_refused_by_key() {
     let dir = tempdir("security-cfg");
     let pki = dir.join("pki");
-    certs(&pki, &["--cell", "c1"]);
-    certs(
+    teleop_certs(&pki, &["--cell", "c1"]);
+    teleop_certs(
         &pki,
         &["--name", "old", "--days", "1", "--backdate-days", "3"],
     );
@@ -575,7 +574,7 @@ fn through_a_router_an_intruding_operator_never_moves_the_robot() {
     let dir = tempdir("security-router");
     let cell = format!("secr{}", std::process::id());
     let pki = dir.join("pki");
-    certs(
+    teleop_certs(
         &pki,
         &[
             "--cell",
@@ -688,22 +687,7 @@ fn through_a_router_an_intruding_operator_never_moves_the_robot() {
             .await
             .expect("the observer connects");
         let keys = teleop_shell::net::CellKeys::new(&cell);
-        let got = listen_counts(
-            &obs,
-            &[
-                keys.state.clone(),
-                keys.state_master.clone(),
-                keys.m2s.clone(),
-                keys.ctrl.clone(),
-            ],
-            2.0,
-        )
-        .await;
-        assert!(
-            got[0] > 20 && got[1] > 20,
-            "the observer reads no state through the router: {got:?}"
-        );
-        assert_eq!(&got[2..], &[0, 0], "the observer read commands: {got:?}");
+        observer_reads_the_state_only(&obs, &keys, true).await;
         obs.close().await.unwrap();
     });
     assert_eq!(

@@ -374,24 +374,16 @@ fn through_a_cloud_router_over_mutual_tls_the_sites_follow_and_survive_its_resta
     let (m, r, s) = (&hosts.names[0], &hosts.names[1], &hosts.names[2]);
     let dir = tempdir("cloud");
     let pki = dir.join("pki");
-    let out = Command::new(TELEOP)
-        .args([
-            "certs",
-            "--out",
-            pki.to_str().unwrap(),
+    teleop_certs(
+        &pki,
+        &[
             "--cell",
             "cloudcell",
             "--router",
             "cloud",
             "--san",
             "cloud=10.201.0.2,10.202.0.2",
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        ],
     );
     let tls = |name: &str| {
         format!(

@@ -174,6 +174,22 @@ pub fn demo(name: &str, args: &[&str]) -> (PathBuf, serde_json::Value, String) {
     (dir, summary, text)
 }
 
+/// `teleop certs --out DIR ARGS` (a CA reused from DIR when there is one).
+pub fn teleop_certs(dir: &Path, args: &[&str]) {
+    let out = Command::new(TELEOP)
+        .arg("certs")
+        .arg("--out")
+        .arg(dir)
+        .args(args)
+        .output()
+        .expect("run teleop certs");
+    assert!(
+        out.status.success(),
+        "teleop certs {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 /// `CLOCK_MONOTONIC` in ns (the clock of the sites' series).
 #[allow(unused_imports)]
 pub use teleop_shell::clock::monotonic_ns;
