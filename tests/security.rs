@@ -696,3 +696,88 @@ fn through_a_router_an_intruding_operator_never_moves_the_robot() {
     );
     drop((intruder, master, slave, router));
 }
+
+/// Two routers of a mesh, each naming the other in `[router] routers`, over
+/// mutual TLS with the cell's access control on both: the robot on one, the
+/// operator on the other, routed by Zenoh itself.
+#[test]
+fn through_a_mesh_of_two_access_controlled_routers_the_sites_follow() {
+    let _serial = serial();
+    let dir = tempdir("security-mesh");
+    let cell = format!("secm{}", std::process::id());
+    let pki = dir.join("pki");
+    teleop_certs(
+        &pki,
+        &[
+            "--cell", &cell, "--router", "cloud-a", "--router", "cloud-b",
+        ],
+    );
+    let (a, b, sm, mm) = (free_udp(), free_udp(), free_tcp(), free_tcp());
+    let mut routers = Vec::new();
+    for (name, listen, connect) in [("cloud-a", a, None), ("cloud-b", b, Some(a))] {
+        let connect = connect.map_or(String::new(), |c| {
+            format!("connect = [\"quic/127.0.0.1:{c}\"]\n")
+        });
+        let p = dir.join(format!("{name}.toml"));
+        std::fs::write(
+            &p,
+            format!(
+                "[router]\nmetrics = \"127.0.0.1:{}\"\nrouters = [\"cloud-a\", \"cloud-b\"]\n\n[[router.cell]]\nname = {cell:?}\n\n[zenoh]\nlisten = [\"quic/127.0.0.1:{listen}\"]\n{connect}\n{}",
+                free_tcp(),
+                tls_toml(&tls(&pki, name))
+            ),
+        )
+        .unwrap();
+        routers.push(Proc::spawn(
+            &dir,
+            name,
+            &["router", "--config", p.to_str().unwrap()],
+        ));
+    }
+    let client = |port: u16| {
+        format!("mode = \"client\"\nconnect = [\"quic/127.0.0.1:{port}\"]\ndata_link = \"any\"")
+    };
+    let slave_cfg = site_cfg(
+        &dir,
+        "slave.toml",
+        "slave",
+        &cell,
+        sm,
+        &client(a),
+        &tls(&pki, &format!("{cell}-slave")),
+    );
+    let master_cfg = site_cfg(
+        &dir,
+        "master.toml",
+        "master",
+        &cell,
+        mm,
+        &client(b),
+        &tls(&pki, &format!("{cell}-master")),
+    );
+    let slave = Proc::spawn(
+        &dir,
+        "slave",
+        &["slave", "--config", slave_cfg.to_str().unwrap()],
+    );
+    let master = Proc::spawn(
+        &dir,
+        "master",
+        &["master", "--config", master_cfg.to_str().unwrap()],
+    );
+    assert!(
+        following(sm, 40),
+        "no following through two access-controlled routers:\n--- router A\n{}\n--- router B\n{}\n--- slave\n{}",
+        routers[0].log_text(),
+        routers[1].log_text(),
+        slave.log_text()
+    );
+    for r in &routers {
+        assert!(
+            !r.log_text().contains("no cell names"),
+            "a router took the other for a stranger:\n{}",
+            r.log_text()
+        );
+    }
+    drop((master, slave, routers));
+}
