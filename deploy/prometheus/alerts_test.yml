@@ -61,11 +61,15 @@ tests:
     interval: 1s
     input_series:
       # Master port: 1 J in, steady. Slave port: out 0.875 J, rising 2 mJ/s: S
-      # falls from 0.125 J through 0.05 J (at 37.5 s) and below 0 at 62.5 s.
+      # falls from 0.125 J through 0.05 J (at 37.5 s) and below 0 at 62.5 s,
+      # then holds at -0.015 J from 65 s. promtool evaluates the recording
+      # group and the alert group in no fixed order, so an alert may see the
+      # recorded S of one evaluation earlier: the plateau keeps the
+      # annotation's value at 70 s the same either way.
       - series: 'teleop_port_energy_joules{cell="c1",site="master"}'
         values: '1x80'
       - series: 'teleop_port_energy_joules{cell="c1",site="slave"}'
-        values: '0.875+0.002x80'
+        values: '0.875+0.002x64 1.015x15'
     alert_rule_test:
       - eval_time: 10s
         alertname: TeleopPassivityMarginLow
