@@ -1,5 +1,7 @@
 //! Environments at the slave tool (thesis chapter 5): free space, the compliant
-//! cardboard box lid of 5.1 and the stiff surface of 5.2 that the tool glides on.
+//! cardboard box lid of 5.1, the stiff surface of 5.2 that the tool glides on, and
+//! a linear spring–damper bonded to the tool (a known impedance for the lab's
+//! frequency-response experiment).
 //!
 //! Contact is a point contact at the tool point against a plane. The normal force
 //! is a unilateral spring–damper on the penetration δ along the plane's normal,
@@ -455,6 +457,99 @@ impl Environment for BoxLid {
     }
 }
 
+/// A linear spring–damper bonded to the tool: F = −k (p − p₀) − c ṗ on the three
+/// translations, pulling as well as pushing (no contact to make or break), so the
+/// environment's impedance is exactly Z_e(s) = c + k/s on every axis. p₀ is
+/// `anchor_cm`, or where the tool is at the first call. It is always "in contact".
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SpringDamperConfig {
+    /// Stiffness k (N/m). Default 500.
+    pub stiffness_n_per_m: f64,
+    /// Damping c (N·s/m). Default 5.
+    pub damping_ns_per_m: f64,
+    /// Rest point p₀ (cm); default: the tool point at the first call.
+    pub anchor_cm: Option<[f64; 3]>,
+}
+
+impl Default for SpringDamperConfig {
+    fn default() -> Self {
+        SpringDamperConfig {
+            stiffness_n_per_m: 500.0,
+            damping_ns_per_m: 5.0,
+            anchor_cm: None,
+        }
+    }
+}
+
+impl SpringDamperConfig {
+    /// Checks the values; the error names the field.
+    pub fn validate(&self) -> Result<(), SimError> {
+        check_range(
+            "stiffness_n_per_m",
+            self.stiffness_n_per_m,
+            0.0,
+            1e8,
+            "a stiffness is finite and ≥ 0",
+        )?;
+        check_range(
+            "damping_ns_per_m",
+            self.damping_ns_per_m,
+            0.0,
+            1e6,
+            "a damping is finite and ≥ 0",
+        )?;
+        if let Some(a) = &self.anchor_cm {
+            point_ok("anchor_cm", a)?;
+        }
+        Ok(())
+    }
+}
+
+/// The bonded spring–damper; see [`SpringDamperConfig`].
+#[derive(Debug, Clone)]
+pub struct SpringDamper {
+    config: SpringDamperConfig,
+    anchor: Option<Vector3<f64>>,
+}
+
+impl SpringDamper {
+    /// A spring–damper from a validated configuration.
+    pub fn new(config: SpringDamperConfig) -> Result<Self, SimError> {
+        config.validate()?;
+        let anchor = config.anchor_cm.map(Vector3::from);
+        Ok(SpringDamper { config, anchor })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SpringDamperConfig {
+        &self.config
+    }
+}
+
+impl Environment for SpringDamper {
+    fn wrench(&mut self, pose: &Pose, twist: &[f64; 6], _dt: f64) -> [f64; 6] {
+        let p = pose.translation.vector;
+        if !p.iter().all(|c| c.is_finite()) {
+            return [0.0; 6];
+        }
+        let p0 = *self.anchor.get_or_insert(p);
+        let v = Vector3::new(twist[0], twist[1], twist[2]);
+        // N/m · cm · 0.01 = N; N·s/m · cm/s · 0.01 = N.
+        let f = (p0 - p) * (self.config.stiffness_n_per_m * 0.01)
+            - v * (self.config.damping_ns_per_m * 0.01);
+        let out = [f.x, f.y, f.z, 0.0, 0.0, 0.0];
+        if out.iter().all(|x| x.is_finite()) {
+            out
+        } else {
+            [0.0; 6]
+        }
+    }
+    fn in_contact(&self) -> bool {
+        true
+    }
+}
+
 /// Which environment a scenario puts at the tool (serde, tagged by `kind`).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
@@ -466,6 +561,8 @@ pub enum EnvironmentConfig {
     BoxLid(BoxLidConfig),
     /// The stiff surface (5.2, 5.5).
     StiffSurface(StiffSurfaceConfig),
+    /// A linear spring–damper bonded to the tool (frequency response).
+    SpringDamper(SpringDamperConfig),
 }
 
 impl EnvironmentConfig {
@@ -475,6 +572,7 @@ impl EnvironmentConfig {
             EnvironmentConfig::FreeSpace => Ok(()),
             EnvironmentConfig::BoxLid(c) => c.validate(),
             EnvironmentConfig::StiffSurface(c) => c.validate(),
+            EnvironmentConfig::SpringDamper(c) => c.validate(),
         }
     }
 
@@ -485,6 +583,9 @@ impl EnvironmentConfig {
             EnvironmentConfig::BoxLid(c) => EnvironmentKind::BoxLid(BoxLid::new(c.clone())?),
             EnvironmentConfig::StiffSurface(c) => {
                 EnvironmentKind::StiffSurface(StiffSurface::new(c.clone())?)
+            }
+            EnvironmentConfig::SpringDamper(c) => {
+                EnvironmentKind::SpringDamper(SpringDamper::new(c.clone())?)
             }
         })
     }
@@ -499,6 +600,8 @@ pub enum EnvironmentKind {
     BoxLid(BoxLid),
     /// The stiff surface.
     StiffSurface(StiffSurface),
+    /// The bonded spring–damper.
+    SpringDamper(SpringDamper),
 }
 
 impl EnvironmentKind {
@@ -508,6 +611,7 @@ impl EnvironmentKind {
             EnvironmentKind::FreeSpace(_) => 0.0,
             EnvironmentKind::BoxLid(b) => b.penetration_cm(),
             EnvironmentKind::StiffSurface(s) => s.penetration_cm(),
+            EnvironmentKind::SpringDamper(_) => 0.0,
         }
     }
 }
@@ -518,6 +622,7 @@ impl Environment for EnvironmentKind {
             EnvironmentKind::FreeSpace(e) => e.wrench(pose, twist, dt),
             EnvironmentKind::BoxLid(e) => e.wrench(pose, twist, dt),
             EnvironmentKind::StiffSurface(e) => e.wrench(pose, twist, dt),
+            EnvironmentKind::SpringDamper(e) => e.wrench(pose, twist, dt),
         }
     }
     fn in_contact(&self) -> bool {
@@ -525,6 +630,7 @@ impl Environment for EnvironmentKind {
             EnvironmentKind::FreeSpace(e) => e.in_contact(),
             EnvironmentKind::BoxLid(e) => e.in_contact(),
             EnvironmentKind::StiffSurface(e) => e.in_contact(),
+            EnvironmentKind::SpringDamper(e) => e.in_contact(),
         }
     }
 }
@@ -555,6 +661,26 @@ mod tests {
         let w = s.wrench(&at(40.0, 0.0, 45.1), &[0.0; 6], 1e-3);
         assert_eq!(w, [0.0; 6]);
         assert!(!s.in_contact());
+    }
+
+    #[test]
+    fn spring_damper_pulls_and_pushes_about_its_first_point() {
+        let mut s = SpringDamper::new(SpringDamperConfig {
+            stiffness_n_per_m: 1000.0,
+            damping_ns_per_m: 10.0,
+            anchor_cm: None,
+        })
+        .unwrap();
+        assert_eq!(s.wrench(&at(40.0, 0.0, 50.0), &[0.0; 6], 1e-3), [0.0; 6]);
+        // 1 cm below the anchor at rest: 10 N up; 1 cm above: 10 N down.
+        let w = s.wrench(&at(40.0, 0.0, 49.0), &[0.0; 6], 1e-3);
+        assert!((w[2] - 10.0).abs() < 1e-12, "{w:?}");
+        let w = s.wrench(&at(40.0, 0.0, 51.0), &[0.0; 6], 1e-3);
+        assert!((w[2] + 10.0).abs() < 1e-12, "{w:?}");
+        // 10 cm/s along x at the anchor: 10 N·s/m · 0.1 m/s = 1 N against it.
+        let w = s.wrench(&at(40.0, 0.0, 50.0), &[10.0, 0.0, 0.0, 0.0, 0.0, 0.0], 1e-3);
+        assert!((w[0] + 1.0).abs() < 1e-12, "{w:?}");
+        assert!(s.in_contact());
     }
 
     #[test]

@@ -10,7 +10,8 @@
 //! - [`MasterDevice`] ([`master`]): the twin pantograph as a light Cartesian
 //!   mass–damper at the handle driven by weak motors (table 5.1), 1000 CPR encoders;
 //! - [`Environment`]s ([`environment`]): free space, the compliant box lid (5.1),
-//!   the stiff surface with friction to glide on (5.2);
+//!   the stiff surface with friction to glide on (5.2), a bonded linear
+//!   spring–damper (a known impedance for frequency responses);
 //! - [`FtSensor`] ([`ft_sensor`]): the tool force/torque sensor with bias and noise;
 //! - [`Operator`] ([`operator`]): a hand impedance tracking a scripted motion.
 //!
@@ -28,8 +29,8 @@ pub mod operator;
 
 pub use arm::{ArmParams, LinkInertia, SlaveArm};
 pub use environment::{
-    BoxLid, BoxLidConfig, Environment, EnvironmentConfig, EnvironmentKind, FreeSpace, StiffSurface,
-    StiffSurfaceConfig,
+    BoxLid, BoxLidConfig, Environment, EnvironmentConfig, EnvironmentKind, FreeSpace, SpringDamper,
+    SpringDamperConfig, StiffSurface, StiffSurfaceConfig,
 };
 pub use ft_sensor::{FtSensor, FtSensorConfig};
 pub use master::{HandleKinematics, InverseJacobian, MasterDevice, MasterParams};

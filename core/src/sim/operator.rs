@@ -1,6 +1,7 @@
 //! The operator: a hand impedance holding the master's handle and tracking a
 //! scripted motion (the chapter-5 experiments: approach, press, hold, glide,
-//! release, sinusoids), with a scripted button for start-up and clutching.
+//! release, sinusoids), with a scripted button for start-up and clutching, and a
+//! multisine for frequency responses.
 //!
 //! # Hand model
 //! The hand is a spring–damper between a moving set-point x_d(t) and the handle:
@@ -159,6 +160,50 @@ pub enum Segment {
         /// Frequency (Hz).
         frequency_hz: f64,
     },
+    /// Multisine about the current set-point, a frequency-response excitation
+    /// (position drive through the hand): with lines fᵢ = nᵢ f₀ (i = 1…N),
+    /// x_d = x₀ + d̂ w(τ) A Σᵢ sin(2π fᵢ τ + φᵢ), Schroeder phases
+    /// φᵢ = −π i(i−1)/N (a low crest factor), and a minimum-jerk fade-in w over
+    /// `ramp_s` (w = 1 after it). The signal is periodic with period 1/f₀.
+    Multisine {
+        /// Duration (s).
+        duration_s: f64,
+        /// Direction (normalized on use).
+        direction: [f64; 3],
+        /// Amplitude of each line (cm).
+        amplitude_cm: f64,
+        /// Base frequency f₀ (Hz): the period of the signal is 1/f₀.
+        base_frequency_hz: f64,
+        /// Harmonic numbers nᵢ ≥ 1 of the lines (distinct).
+        harmonics: Vec<u32>,
+        /// Fade-in time (s), ≥ 0.
+        ramp_s: f64,
+    },
+}
+
+/// Schroeder phase of line `i` (0-based) of `n` lines (rad): −π i(i+1)/n, the
+/// formula φₖ = −π k(k−1)/N with k = i + 1.
+pub fn schroeder_phase(i: usize, n: usize) -> f64 {
+    -std::f64::consts::PI * (i * (i + 1)) as f64 / n.max(1) as f64
+}
+
+/// The multisine of [`Segment::Multisine`] without its fade-in: Σᵢ A sin(2π nᵢ f₀ τ
+/// + φᵢ) and its time derivative (cm, cm/s).
+pub fn multisine(
+    amplitude_cm: f64,
+    base_frequency_hz: f64,
+    harmonics: &[u32],
+    tau: f64,
+) -> (f64, f64) {
+    let n = harmonics.len();
+    let (mut x, mut v) = (0.0, 0.0);
+    for (i, &h) in harmonics.iter().enumerate() {
+        let w = TAU * base_frequency_hz * f64::from(h);
+        let arg = w * tau + schroeder_phase(i, n);
+        x += amplitude_cm * arg.sin();
+        v += amplitude_cm * w * arg.cos();
+    }
+    (x, v)
 }
 
 impl Segment {
@@ -170,7 +215,8 @@ impl Segment {
             | Segment::Hold { duration_s }
             | Segment::Glide { duration_s, .. }
             | Segment::Release { duration_s, .. }
-            | Segment::Sinusoid { duration_s, .. } => duration_s,
+            | Segment::Sinusoid { duration_s, .. }
+            | Segment::Multisine { duration_s, .. } => duration_s,
         }
     }
 
@@ -242,6 +288,61 @@ impl Segment {
                     0.0,
                     1e3,
                     "a frequency is finite and ≥ 0",
+                )
+            }
+            Segment::Multisine {
+                direction,
+                amplitude_cm,
+                base_frequency_hz,
+                harmonics,
+                ramp_s,
+                ..
+            } => {
+                vec3("direction", direction)?;
+                check_range(
+                    &f("direction"),
+                    Vector3::from(*direction).norm(),
+                    1e-9,
+                    f64::INFINITY,
+                    "the direction must not be zero",
+                )?;
+                check_range(
+                    &f("amplitude_cm"),
+                    *amplitude_cm,
+                    0.0,
+                    1e2,
+                    "an amplitude is finite and in [0, 100] cm",
+                )?;
+                check_range(
+                    &f("base_frequency_hz"),
+                    *base_frequency_hz,
+                    1e-3,
+                    1e3,
+                    "a frequency is in [0.001, 1000] Hz",
+                )?;
+                check_range(
+                    &f("harmonics"),
+                    harmonics.len() as f64,
+                    1.0,
+                    1000.0,
+                    "a multisine has 1 to 1000 lines",
+                )?;
+                for (k, &h) in harmonics.iter().enumerate() {
+                    let dup = harmonics[..k].contains(&h);
+                    check_range(
+                        &format!("segments[{i}].harmonics[{k}]"),
+                        if dup { 0.0 } else { f64::from(h) },
+                        1.0,
+                        1e6,
+                        "harmonic numbers are distinct and ≥ 1",
+                    )?;
+                }
+                check_range(
+                    &f("ramp_s"),
+                    *ramp_s,
+                    0.0,
+                    1e6,
+                    "a fade-in time is finite and ≥ 0",
                 )
             }
         }
@@ -417,6 +518,32 @@ impl OperatorScript {
     }
 }
 
+/// Offset of a [`Segment::Multisine`] set-point from its start and its velocity at
+/// `tau` (s into the segment), fade-in included (cm, cm/s); zero for other segments.
+fn multisine_offset(seg: &Segment, tau: f64) -> (Vector3<f64>, Vector3<f64>) {
+    let Segment::Multisine {
+        direction,
+        amplitude_cm,
+        base_frequency_hz,
+        harmonics,
+        ramp_s,
+        ..
+    } = seg
+    else {
+        return (Vector3::zeros(), Vector3::zeros());
+    };
+    let d = Vector3::from(*direction);
+    let d = d / d.norm();
+    let (x, v) = multisine(*amplitude_cm, *base_frequency_hz, harmonics, tau);
+    let (w, dw) = if *ramp_s > 0.0 && tau < *ramp_s {
+        let (p, dp) = min_jerk(tau / ramp_s);
+        (p, dp / ramp_s)
+    } else {
+        (1.0, 0.0)
+    };
+    (d * (w * x), d * (dw * x + w * v))
+}
+
 /// Precomputed start point of each segment, filled when the hand grasps.
 #[derive(Debug, Clone, Copy)]
 struct Plan {
@@ -532,6 +659,7 @@ impl Operator {
                     amplitude_cm,
                     frequency_hz,
                 } => x + Vector3::from(*amplitude_cm) * (TAU * frequency_hz * duration_s).sin(),
+                Segment::Multisine { duration_s, .. } => x + multisine_offset(s, *duration_s).0,
             };
             self.plan.push(Plan {
                 t0: t,
@@ -577,6 +705,10 @@ impl Operator {
                     a * (w * (w * tau).cos()),
                     pl.limit,
                 )
+            }
+            Segment::Multisine { .. } => {
+                let (dx, dv) = multisine_offset(seg, tau);
+                (pl.start + dx, dv, pl.limit)
             }
             _ => {
                 let (s, ds) = min_jerk(tau / d);
@@ -674,5 +806,63 @@ impl OperatorPreset {
                 s
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Translation3;
+
+    #[test]
+    fn multisine_set_point_is_periodic_after_its_fade_in_and_its_velocity_is_the_derivative() {
+        let seg = Segment::Multisine {
+            duration_s: 10.0,
+            direction: [0.0, 0.0, -2.0],
+            amplitude_cm: 0.1,
+            base_frequency_hz: 0.5,
+            harmonics: vec![1, 2, 5, 9],
+            ramp_s: 2.0,
+        };
+        let script = OperatorScript {
+            segments: vec![seg],
+            button_held_s: vec![],
+        };
+        script.validate().unwrap();
+        let mut op = Operator::try_new(script, HandParams::default()).unwrap();
+        let pose = Pose::from_parts(Translation3::new(1.0, 2.0, 3.0), Rotation3::identity());
+        let p0 = Vector3::new(1.0, 2.0, 3.0);
+        op.wrench(0.0, &pose, &[0.0; 6]);
+        let (x_a, _, _) = op.reference(2.3, p0);
+        let (x_b, _, _) = op.reference(4.3, p0);
+        assert!((x_a - x_b).norm() < 1e-12, "{x_a} {x_b}");
+        assert!(x_a.x == 1.0 && x_a.y == 2.0);
+        let h = 1e-6;
+        for t in [0.7, 3.1] {
+            let (xm, _, _) = op.reference(t - h, p0);
+            let (xp, _, _) = op.reference(t + h, p0);
+            let (_, v, _) = op.reference(t, p0);
+            let fd = (xp - xm) / (2.0 * h);
+            assert!((fd - v).norm() < 1e-5, "{fd} {v}");
+        }
+    }
+
+    #[test]
+    fn multisine_refuses_repeated_or_zero_harmonics() {
+        let mk = |h: Vec<u32>| OperatorScript {
+            segments: vec![Segment::Multisine {
+                duration_s: 1.0,
+                direction: [0.0, 0.0, 1.0],
+                amplitude_cm: 0.1,
+                base_frequency_hz: 1.0,
+                harmonics: h,
+                ramp_s: 0.0,
+            }],
+            button_held_s: vec![],
+        };
+        assert!(mk(vec![1, 2, 3]).validate().is_ok());
+        assert!(mk(vec![1, 2, 2]).validate().is_err());
+        assert!(mk(vec![0, 2]).validate().is_err());
+        assert!(mk(vec![]).validate().is_err());
     }
 }
