@@ -56,15 +56,20 @@
 //! | `[link]` | `delay_ms` (constant), or `profile = "…"` / `[link.emulator]` (teleop-net's emulator) |
 //! | `[analysis]` | oscillation and stability thresholds |
 //! | `[output]` | `decimate_hz`, `csv`, `plots` |
+//! | `[frequency_response]` | a multisine frequency-response experiment ([`frequency`]) |
+//! | `[zwidth]` | a Z-width sweep over delay, stiffness and damping ([`zwidth`]) |
 //!
 //! ## Output
 //!
 //! Under the output folder: `table.md` (the comparison table, also printed) and one
 //! folder per scenario with `scenario.toml` (the file as run), `series.csv`
 //! (columns in [`output::csv`]), `summary.json` ([`output::summary::Summary`]) and
-//! `positions.svg`, `errors.svg`, `forces.svg`, `energy.svg`.
+//! `positions.svg`, `errors.svg`, `forces.svg`, `energy.svg`; with
+//! `[frequency_response]` also `frequency.{csv,json,svg}`, with `[zwidth]`
+//! `zwidth.{csv,md,svg}`.
 
 pub mod error;
+pub mod frequency;
 pub mod link;
 pub mod metrics;
 pub mod output;
@@ -73,6 +78,7 @@ pub mod record;
 pub mod runner;
 pub mod scenario;
 pub mod shipped;
+pub mod zwidth;
 
 pub use error::{LabError, Location};
 pub use output::summary::Summary;
@@ -152,9 +158,10 @@ pub fn run_one(
         eprintln!("  {name}: {:>3.0} %", f * 100.0);
     };
     let long = s.duration_s >= 30.0;
+    let mut probe = frequency::Probe::new(rig.as_mut(), s);
     let rec = runner::run_rig(
         s,
-        rig.as_mut(),
+        &mut probe,
         info.force_scale,
         if progress && long {
             Some(&mut report)
@@ -162,6 +169,7 @@ pub fn run_one(
             None
         },
     );
+    let probed = probe.finish();
     info.link_stats = rig.link_summary();
     let summary = output::summary::summarize(s, &info, &rec);
     let dir = out.join(&s.name);
@@ -179,6 +187,12 @@ pub fn run_one(
     output::summary::write_file(&dir.join("summary.json"), &summary)?;
     if s.output.plots {
         output::plot::write_all(&dir, &s.name, &rec.rows, info.force_scale)?;
+    }
+    if let Some(report) = probed.and_then(|d| frequency::analyse(s, &info, &d)) {
+        frequency::write(&dir, &report, s.output.plots)?;
+    }
+    if s.zwidth.is_some() {
+        zwidth::run_and_write(l, &dir)?;
     }
     Ok((summary, rec))
 }

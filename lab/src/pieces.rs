@@ -211,9 +211,11 @@ pub fn validate(s: &Scenario) -> Result<(), (String, String)> {
         }
     }
     o.hand.validate().map_err(|e| sim("operator.hand", e))?;
-    o.script()
-        .validate()
-        .map_err(|e| sim("operator.script", e))?;
+    if s.frequency_response.is_none() {
+        o.script()
+            .validate()
+            .map_err(|e| sim("operator.script", e))?;
+    }
     let wave = matches!(
         s.scheme,
         SchemeConfig::Wave(_) | SchemeConfig::WaveMatrix(_)
@@ -345,6 +347,19 @@ impl TeleopRig {
         })
     }
 
+    /// The true twists of the handle and of the tool (cm/s, rad/s): the simulation's
+    /// state, not the encoders' estimates.
+    pub fn true_twists(&self) -> ([f64; 6], [f64; 6]) {
+        (self.master.twist(), self.arm.tool_twist())
+    }
+
+    /// The slave side's channel port (F in N, N·m; ẋ in cm/s, rad/s) after the last
+    /// tick: for PEB and TDPA (F_s, ẋ_sd), for waves the (F, ẋ) of the waves at the
+    /// channel, for KFB (−F_env, ẋ_s).
+    pub fn slave_port(&self) -> teleop_core::scheme::Port {
+        self.slave_side.port()
+    }
+
     fn raw_poses(&self) -> ([f64; 6], [f64; 6]) {
         let m = self
             .panto
@@ -467,7 +482,11 @@ pub fn build(s: &Scenario) -> Result<(Box<TeleopRig>, RunInfo), LabError> {
         .map_err(|e| fail("environment", e.to_string()))?;
     let sensor = FtSensor::try_new(s.devices.sensor.clone(), Rng::fork(s.seed, stream::SENSOR))
         .map_err(|e| fail("sensor", e.to_string()))?;
-    let operator = Operator::try_new(s.operator.script(), s.operator.hand.clone())
+    let script = match &s.frequency_response {
+        Some(f) => f.script(),
+        None => s.operator.script(),
+    };
+    let operator = Operator::try_new(script, s.operator.hand.clone())
         .map_err(|e| fail("operator", e.to_string()))?;
     let (fwd_payload, back_payload) = payloads(&s.scheme);
     let emulated: Option<LinkConfig> = match (&s.link.profile, &s.link.emulator) {

@@ -68,6 +68,14 @@ pub struct Scenario {
     /// What the run writes.
     #[serde(default)]
     pub output: OutputSection,
+    /// A frequency-response experiment ([`crate::frequency`]): the operator plays a
+    /// multisine and the run also writes `frequency.{csv,json,svg}`.
+    #[serde(default)]
+    pub frequency_response: Option<crate::frequency::FrequencySection>,
+    /// A Z-width sweep ([`crate::zwidth`]) of this scenario over delay, environment
+    /// stiffness and damping; the run also writes `zwidth.{csv,md,svg}`.
+    #[serde(default)]
+    pub zwidth: Option<crate::zwidth::ZWidthSection>,
 }
 
 fn default_seed() -> u64 {
@@ -445,6 +453,8 @@ impl Scenario {
             ));
         }
         pieces::validate(self).map_err(|(key, message)| fail(&key, message))?;
+        crate::frequency::validate(self).map_err(|(key, message)| fail(&key, message))?;
+        crate::zwidth::validate(self).map_err(|(key, message)| fail(&key, message))?;
         Ok(())
     }
 

@@ -1,0 +1,458 @@
+//! The Z-width (Colgate & Brown 1994): the range of environment impedances a
+//! scheme renders stably and passively, for each delay.
+//!
+//! A scenario with `[zwidth]` is run once as it is (its row in the table), then
+//! again at every point of the grid delay × stiffness k × damping c: the scenario
+//! with `link.delay_ms` and the environment's `stiffness_n_per_m` and
+//! `damping_ns_per_m` replaced (a `stiff_surface` or a `spring_damper`; the
+//! operator's script is the scenario's own, e.g. the 5.2 press-and-hold). Each
+//! point is judged by the lab's own figures ([`crate::output::summary`]):
+//!
+//! - **unstable**: not `stable` (non-finite, force or error beyond the bounds,
+//!   growing oscillation) or `oscillating` (a sustained oscillation of the contact
+//!   force or the position error, [`crate::metrics`]);
+//! - **active**: stable but the channel generated energy, min E(k) < −tolerance
+//!   (`passive_tolerance_j`, default 1 mJ);
+//! - **passive**: stable, not oscillating, min E(k) ≥ −tolerance.
+//!
+//! The Z-width boundary at a damping c is the largest k of the grid such that every
+//! k′ ≤ k at that c is passive (and likewise "stable" for stable or active).
+//!
+//! The points run in parallel on `threads` threads (0: all cores;
+//! `std::thread::scope`, each thread taking the next point index); results are
+//! stored by index, so the output does not depend on the number of threads.
+//!
+//! Output in the scenario's folder: `zwidth.csv` (every point), `zwidth.md` (the
+//! boundary per delay and damping) and `zwidth.svg` (one panel per delay: the
+//! points in the k–c plane and the passive boundary).
+
+use crate::error::LabError;
+use crate::output::summary::summarize;
+use crate::scenario::{LoadedScenario, Scenario};
+use crate::{pieces, runner};
+use plotters::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use teleop_core::sim::EnvironmentConfig;
+
+/// `[zwidth]`: the grid and the judgement.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ZWidthSection {
+    /// One-way constant delays (ms). Default 0, 50, 200.
+    pub delays_ms: Vec<f64>,
+    /// Environment stiffnesses k (N/m), increasing. Default 10² … 10⁵ (7 points).
+    pub stiffness_n_per_m: Vec<f64>,
+    /// Environment dampings c (N·s/m), increasing. Default 0, 10, 30, 100, 300.
+    pub damping_ns_per_m: Vec<f64>,
+    /// Most energy the channel may generate and still count as passive (J). Default 10⁻³.
+    pub passive_tolerance_j: f64,
+    /// Threads (0 = all cores). Default 0.
+    pub threads: usize,
+}
+
+impl Default for ZWidthSection {
+    fn default() -> Self {
+        ZWidthSection {
+            delays_ms: vec![0.0, 50.0, 200.0],
+            stiffness_n_per_m: vec![100.0, 300.0, 1e3, 3e3, 1e4, 3e4, 1e5],
+            damping_ns_per_m: vec![0.0, 10.0, 30.0, 100.0, 300.0],
+            passive_tolerance_j: 1e-3,
+            threads: 0,
+        }
+    }
+}
+
+fn increasing(v: &[f64]) -> bool {
+    !v.is_empty()
+        && v.iter().all(|x| x.is_finite() && *x >= 0.0)
+        && v.windows(2).all(|w| w[0] < w[1])
+}
+
+/// Checks `[zwidth]` against the rest of the scenario; the error names the key.
+pub fn validate(s: &Scenario) -> Result<(), (String, String)> {
+    let Some(z) = &s.zwidth else {
+        return Ok(());
+    };
+    for (key, v) in [
+        ("zwidth.delays_ms", &z.delays_ms),
+        ("zwidth.stiffness_n_per_m", &z.stiffness_n_per_m),
+        ("zwidth.damping_ns_per_m", &z.damping_ns_per_m),
+    ] {
+        if !increasing(v) {
+            return Err((
+                key.to_string(),
+                format!(
+                    "{key} must be a non-empty increasing list of finite values ≥ 0, got {v:?}"
+                ),
+            ));
+        }
+    }
+    if z.delays_ms
+        .iter()
+        .any(|&d| d > crate::scenario::MAX_DELAY_MS)
+    {
+        return Err((
+            "zwidth.delays_ms".into(),
+            format!("delays must be ≤ {} ms", crate::scenario::MAX_DELAY_MS),
+        ));
+    }
+    if z.stiffness_n_per_m[0] <= 0.0 {
+        return Err((
+            "zwidth.stiffness_n_per_m".into(),
+            "stiffnesses must be > 0 (they are drawn on a log axis)".into(),
+        ));
+    }
+    if !(z.passive_tolerance_j.is_finite() && z.passive_tolerance_j >= 0.0) {
+        return Err((
+            "zwidth.passive_tolerance_j".into(),
+            format!(
+                "passive_tolerance_j must be finite and ≥ 0, got {}",
+                z.passive_tolerance_j
+            ),
+        ));
+    }
+    if !matches!(
+        s.environment,
+        EnvironmentConfig::StiffSurface(_) | EnvironmentConfig::SpringDamper(_)
+    ) {
+        return Err((
+            "environment.kind".into(),
+            "[zwidth] sweeps a stiffness and a damping: environment kind stiff_surface or spring_damper".into(),
+        ));
+    }
+    if s.link.profile.is_some() || s.link.emulator.is_some() {
+        return Err((
+            "link".into(),
+            "[zwidth] sets a constant delay: no link.profile or link.emulator".into(),
+        ));
+    }
+    if s.frequency_response.is_some() {
+        return Err((
+            "zwidth".into(),
+            "give [zwidth] or [frequency_response], not both".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// How a point was rendered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    /// Stable, not oscillating, the channel generated no more than the tolerance.
+    Passive,
+    /// Stable and not oscillating, but the channel generated energy.
+    Active,
+    /// Diverged or oscillating.
+    Unstable,
+}
+
+impl Verdict {
+    /// Name in the CSV.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Verdict::Passive => "passive",
+            Verdict::Active => "active",
+            Verdict::Unstable => "unstable",
+        }
+    }
+}
+
+/// One grid point's figures.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Point {
+    /// One-way delay (ms).
+    pub delay_ms: f64,
+    /// Environment stiffness (N/m).
+    pub stiffness_n_per_m: f64,
+    /// Environment damping (N·s/m).
+    pub damping_ns_per_m: f64,
+    /// The verdict.
+    pub verdict: Verdict,
+    /// The summary's `stable`.
+    pub stable: bool,
+    /// The summary's `oscillating`.
+    pub oscillating: bool,
+    /// Smallest channel energy (J).
+    pub min_channel_energy_j: f64,
+    /// Largest contact force (N).
+    pub max_contact_force_n: f64,
+}
+
+/// The scenario of one grid point.
+pub fn point_scenario(s: &Scenario, delay_ms: f64, k: f64, c: f64) -> Scenario {
+    let mut p = s.clone();
+    p.zwidth = None;
+    p.output.csv = false;
+    p.output.plots = false;
+    p.link.delay_ms = delay_ms;
+    match &mut p.environment {
+        EnvironmentConfig::StiffSurface(e) => {
+            e.stiffness_n_per_m = k;
+            e.damping_ns_per_m = c;
+        }
+        EnvironmentConfig::SpringDamper(e) => {
+            e.stiffness_n_per_m = k;
+            e.damping_ns_per_m = c;
+        }
+        _ => {}
+    }
+    p
+}
+
+/// Runs and judges one point.
+pub fn run_point(
+    s: &Scenario,
+    tolerance_j: f64,
+    delay_ms: f64,
+    k: f64,
+    c: f64,
+) -> Result<Point, LabError> {
+    let p = point_scenario(s, delay_ms, k, c);
+    let (mut rig, mut info) = pieces::build(&p)?;
+    let rec = runner::run_rig(&p, rig.as_mut(), info.force_scale, None);
+    info.link_stats = rig.link_summary();
+    let sum = summarize(&p, &info, &rec);
+    let verdict = if !sum.stable || sum.oscillating {
+        Verdict::Unstable
+    } else if sum.min_channel_energy_j < -tolerance_j {
+        Verdict::Active
+    } else {
+        Verdict::Passive
+    };
+    Ok(Point {
+        delay_ms,
+        stiffness_n_per_m: k,
+        damping_ns_per_m: c,
+        verdict,
+        stable: sum.stable,
+        oscillating: sum.oscillating,
+        min_channel_energy_j: sum.min_channel_energy_j,
+        max_contact_force_n: sum.max_contact_force_n,
+    })
+}
+
+/// Runs the whole grid (delay-major, then damping, then stiffness) in parallel and
+/// returns the points in grid order.
+pub fn sweep(s: &Scenario) -> Result<Vec<Point>, LabError> {
+    let Some(z) = &s.zwidth else {
+        return Ok(Vec::new());
+    };
+    let mut grid = Vec::new();
+    for &d in &z.delays_ms {
+        for &c in &z.damping_ns_per_m {
+            for &k in &z.stiffness_n_per_m {
+                grid.push((d, k, c));
+            }
+        }
+    }
+    let threads = match z.threads {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        n => n,
+    }
+    .clamp(1, grid.len().max(1));
+    let next = AtomicUsize::new(0);
+    let mut done: Vec<(usize, Result<Point, LabError>)> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..threads)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(&(d, k, c)) = grid.get(i) else { break };
+                        mine.push((i, run_point(s, z.passive_tolerance_j, d, k, c)));
+                    }
+                    mine
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| w.join().expect("a Z-width worker panicked"))
+            .collect()
+    });
+    done.sort_by_key(|(i, _)| *i);
+    done.into_iter().map(|(_, r)| r).collect()
+}
+
+/// The largest k of the grid at (delay, c) with every k′ ≤ k accepted by `ok`.
+pub fn boundary(
+    points: &[Point],
+    delay_ms: f64,
+    c: f64,
+    ok: impl Fn(Verdict) -> bool,
+) -> Option<f64> {
+    let mut last = None;
+    for p in points
+        .iter()
+        .filter(|p| p.delay_ms == delay_ms && p.damping_ns_per_m == c)
+    {
+        if !ok(p.verdict) {
+            break;
+        }
+        last = Some(p.stiffness_n_per_m);
+    }
+    last
+}
+
+fn passive(v: Verdict) -> bool {
+    v == Verdict::Passive
+}
+
+fn stable(v: Verdict) -> bool {
+    v != Verdict::Unstable
+}
+
+fn fmt_k(k: Option<f64>) -> String {
+    k.map_or("none".to_string(), |k| format!("{k}"))
+}
+
+/// The Markdown table of the boundaries.
+pub fn markdown(s: &Scenario, points: &[Point]) -> String {
+    let Some(z) = &s.zwidth else {
+        return String::new();
+    };
+    let mut t = format!(
+        "# Z-width of {} ({})\n\nLargest environment stiffness k of the grid rendered passively (stable, not oscillating, min E(k) ≥ −{} J) and stably, with every smaller k of the grid too; grid k = {:?} N/m.\n\n| delay (ms) | c (N·s/m) | passive up to k (N/m) | stable up to k (N/m) | passive / active / unstable points |\n|---:|---:|---:|---:|:---:|\n",
+        s.name,
+        s.scheme.name(),
+        z.passive_tolerance_j,
+        z.stiffness_n_per_m
+    );
+    for &d in &z.delays_ms {
+        for &c in &z.damping_ns_per_m {
+            let row: Vec<&Point> = points
+                .iter()
+                .filter(|p| p.delay_ms == d && p.damping_ns_per_m == c)
+                .collect();
+            let count = |v: Verdict| row.iter().filter(|p| p.verdict == v).count();
+            t.push_str(&format!(
+                "| {d} | {c} | {} | {} | {} / {} / {} |\n",
+                fmt_k(boundary(points, d, c, passive)),
+                fmt_k(boundary(points, d, c, stable)),
+                count(Verdict::Passive),
+                count(Verdict::Active),
+                count(Verdict::Unstable)
+            ));
+        }
+    }
+    t
+}
+
+/// The CSV of every point.
+pub fn csv(points: &[Point]) -> String {
+    let mut t = String::from(
+        "delay_ms,stiffness_n_per_m,damping_ns_per_m,verdict,stable,oscillating,min_channel_energy_j,max_contact_force_n\n",
+    );
+    for p in points {
+        t.push_str(&format!(
+            "{},{},{},{},{},{},{:.6e},{:.4}\n",
+            p.delay_ms,
+            p.stiffness_n_per_m,
+            p.damping_ns_per_m,
+            p.verdict.as_str(),
+            p.stable,
+            p.oscillating,
+            p.min_channel_energy_j,
+            p.max_contact_force_n
+        ));
+    }
+    t
+}
+
+/// Runs the sweep of a `[zwidth]` scenario and writes `zwidth.csv`, `zwidth.md`
+/// and (when the scenario plots) `zwidth.svg` into `dir`; returns the points.
+pub fn run_and_write(l: &LoadedScenario, dir: &Path) -> Result<Vec<Point>, LabError> {
+    let s = &l.scenario;
+    let points = sweep(s)?;
+    let write = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).map_err(|source| LabError::Write { path: p, source })
+    };
+    write("zwidth.csv", &csv(&points))?;
+    write("zwidth.md", &markdown(s, &points))?;
+    if s.output.plots {
+        plot(&dir.join("zwidth.svg"), s, &points)?;
+    }
+    Ok(points)
+}
+
+fn plot(path: &Path, s: &Scenario, points: &[Point]) -> Result<(), LabError> {
+    let Some(z) = &s.zwidth else {
+        return Ok(());
+    };
+    let err = |e: &dyn std::fmt::Display| LabError::Plot {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
+    let n = z.delays_ms.len();
+    let root = SVGBackend::new(path, (360 * n as u32 + 40, 420)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let root = root
+        .titled(
+            &format!(
+                "{} ({}): Z-width — green passive, orange active, red unstable; line: passive boundary",
+                s.name,
+                s.scheme.name()
+            ),
+            ("sans-serif", 16),
+        )
+        .map_err(|e| err(&e))?;
+    let ks = &z.stiffness_n_per_m;
+    let cs = &z.damping_ns_per_m;
+    let x0 = ks[0].log10() - 0.3;
+    let x1 = ks[ks.len() - 1].log10() + 0.3;
+    let y1 = cs.len() as f64 - 0.5;
+    for (area, &d) in root.split_evenly((1, n)).iter().zip(&z.delays_ms) {
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("{d} ms"), ("sans-serif", 14))
+            .margin(8)
+            .x_label_area_size(32)
+            .y_label_area_size(56)
+            .build_cartesian_2d(x0..x1, -0.5..y1)
+            .map_err(|e| err(&e))?;
+        chart
+            .configure_mesh()
+            .x_desc("k (N/m)")
+            .y_desc("c (N·s/m)")
+            .x_labels(ks.len() + 2)
+            .y_labels(cs.len() * 2 + 1)
+            .x_label_formatter(&|v| format!("{:.0}", 10f64.powf(*v)))
+            .y_label_formatter(&|v| {
+                let i = v.round();
+                if (v - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < cs.len() {
+                    format!("{}", cs[i as usize])
+                } else {
+                    String::new()
+                }
+            })
+            .draw()
+            .map_err(|e| err(&e))?;
+        for p in points.iter().filter(|p| p.delay_ms == d) {
+            let Some(j) = cs.iter().position(|&c| c == p.damping_ns_per_m) else {
+                continue;
+            };
+            let at = (p.stiffness_n_per_m.log10(), j as f64);
+            let color = match p.verdict {
+                Verdict::Passive => RGBColor(44, 160, 44),
+                Verdict::Active => RGBColor(255, 127, 14),
+                Verdict::Unstable => RGBColor(214, 39, 40),
+            };
+            chart
+                .draw_series(std::iter::once(Circle::new(at, 6, color.filled())))
+                .map_err(|e| err(&e))?;
+        }
+        let edge: Vec<(f64, f64)> = cs
+            .iter()
+            .enumerate()
+            .filter_map(|(j, &c)| boundary(points, d, c, passive).map(|k| (k.log10(), j as f64)))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(edge, BLACK.stroke_width(2)))
+            .map_err(|e| err(&e))?;
+    }
+    root.present().map_err(|e| err(&e))?;
+    Ok(())
+}
