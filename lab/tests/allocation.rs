@@ -78,3 +78,22 @@ fn the_composed_loop_allocates_nothing_per_tick() {
         assert_eq!(rec.rows.len() as u64, ticks / per_row);
     }
 }
+
+#[test]
+fn the_frequency_probe_and_the_multisine_allocate_nothing_per_tick() {
+    let path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/frequency/freq-wave-50ms.toml");
+    let l = LoadedScenario::load(&path).expect("valid");
+    let s = &l.scenario;
+    let (mut rig, _info) = pieces::build(s).expect("builds");
+    let mut probe = teleop_lab::frequency::Probe::new(rig.as_mut(), s);
+    let mut out = TickOut::default();
+    let before = allocations();
+    for k in 0..s.ticks() {
+        probe.step(k, &mut out);
+    }
+    let n = allocations() - before;
+    let data = probe.finish().expect("recorded");
+    assert_eq!(data.f_display.len() as u64, s.ticks());
+    assert_eq!(n, 0, "{n} allocations in {} ticks", s.ticks());
+}

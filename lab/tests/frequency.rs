@@ -1,7 +1,9 @@
-//! The frequency-response experiment and the Z-width sweep, end to end.
+//! The frequency-response experiment and the Z-width sweep, end to end, on the
+//! opt-in scenarios of `scenarios/frequency/` and `scenarios/zwidth/`.
 
-use std::path::PathBuf;
-use teleop_lab::{LabRequest, frequency::FrequencyReport};
+use std::path::{Path, PathBuf};
+use teleop_lab::zwidth::{self, Verdict};
+use teleop_lab::{LabRequest, LoadedScenario};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -23,44 +25,132 @@ fn run_frequency(names: &[&str], out: &str) -> Vec<serde_json::Value> {
     names
         .iter()
         .map(|n| {
-            let text = std::fs::read_to_string(out.join(n).join("frequency.json")).unwrap();
+            let dir = out.join(n);
+            for f in ["frequency.csv", "frequency.svg"] {
+                assert!(dir.join(f).is_file(), "{n}: no {f}");
+            }
+            let text = std::fs::read_to_string(dir.join("frequency.json")).unwrap();
             serde_json::from_str(&text).unwrap()
         })
         .collect()
 }
 
+fn lines(v: &serde_json::Value) -> &Vec<serde_json::Value> {
+    v["lines"].as_array().expect("lines")
+}
+
+fn f(l: &serde_json::Value, key: &str) -> f64 {
+    l[key].as_f64().unwrap_or_else(|| panic!("{key} missing"))
+}
+
+/// The upper end of the band where the wave line's linear model claims to hold:
+/// below it the multisine's lines are well above the master's 1000-CPR velocity
+/// noise and the arm's and the hand's dynamics are slow against the line.
+const WAVE_BAND_HZ: f64 = 3.0;
+/// Tolerance of the wave-line model on the measured slave port, |Z_d − Z|/|Z|.
+const WAVE_LINE_TOLERANCE: f64 = 0.2;
+
 #[test]
-fn print_all() {
-    let names: Vec<String> = ["kfb", "peb", "wave", "wave-matrix", "tdpa"]
-        .iter()
-        .flat_map(|s| [0, 50, 200].map(|d| format!("freq-{s}-{d}ms")))
-        .collect();
-    let refs: Vec<&str> = names.iter().map(|s| s.as_str()).collect();
-    let r = run_frequency(&refs, "teleop-freq-print");
-    for (n, v) in names.iter().zip(&r) {
-        println!(
-            "{n}: max model error {} line {} min coh {}",
-            v["max_model_error"], v["max_line_model_error"], v["min_coherence"]
-        );
-        for l in v["lines"].as_array().unwrap() {
-            println!(
-                "  {:5.2} Hz |Zd| {:8.2} ∠{:7.1} model {:8.2} ∠{:7.1} err {:.3} line {:8.2} ∠{:7.1} err {:.3} coh {:.4} | Ze meas {:8.2} ∠{:6.1} vs {:8.2} ∠{:6.1}",
-                l["frequency_hz"].as_f64().unwrap(),
-                l["z_display_mag"].as_f64().unwrap(),
-                l["z_display_phase_deg"].as_f64().unwrap(),
-                l["model_mag"].as_f64().unwrap_or(f64::NAN),
-                l["model_phase_deg"].as_f64().unwrap_or(f64::NAN),
-                l["model_error"].as_f64().unwrap_or(f64::NAN),
-                l["line_model_mag"].as_f64().unwrap_or(f64::NAN),
-                l["line_model_phase_deg"].as_f64().unwrap_or(f64::NAN),
-                l["line_model_error"].as_f64().unwrap_or(f64::NAN),
-                l["z_display_coherence"].as_f64().unwrap(),
-                l["z_env_measured_mag"].as_f64().unwrap(),
-                l["z_env_measured_phase_deg"].as_f64().unwrap(),
-                l["z_env_mag"].as_f64().unwrap(),
-                l["z_env_phase_deg"].as_f64().unwrap(),
+fn wave_displayed_impedance_follows_the_wave_line_on_the_measured_slave_port_within_20_percent_to_3_hz()
+ {
+    let names = ["freq-wave-0ms", "freq-wave-50ms", "freq-wave-200ms"];
+    let reports = run_frequency(&names, "teleop-freq-wave");
+    for (n, r) in names.iter().zip(&reports) {
+        let mut worst: f64 = 0.0;
+        for l in lines(r)
+            .iter()
+            .filter(|l| f(l, "frequency_hz") <= WAVE_BAND_HZ)
+        {
+            let e = f(l, "line_model_error");
+            worst = worst.max(e);
+            assert!(
+                e <= WAVE_LINE_TOLERANCE,
+                "{n} at {} Hz: |Z_d| {:.2} ∠{:.1}° against the line's {:.2} ∠{:.1}° (error {e:.3})",
+                f(l, "frequency_hz"),
+                f(l, "z_display_mag"),
+                f(l, "z_display_phase_deg"),
+                f(l, "line_model_mag"),
+                f(l, "line_model_phase_deg"),
             );
+            assert!(f(l, "z_display_coherence") > 0.99, "{n}: {l}");
+        }
+        eprintln!("{n}: worst wave-line error to {WAVE_BAND_HZ} Hz {worst:.3}");
+    }
+    // The delay shows as it should: the displayed stiffness at the lowest line
+    // falls with the round trip (wave theory: b k/(b + k T_d) for a spring).
+    let low: Vec<f64> = reports
+        .iter()
+        .map(|r| f(&lines(r)[0], "z_display_mag"))
+        .collect();
+    assert!(low[0] > low[1] && low[1] > low[2], "{low:?}");
+}
+
+#[test]
+fn closed_loop_estimate_of_the_environment_matches_its_configured_impedance_within_3_percent() {
+    let names = ["freq-wave-0ms", "freq-peb-0ms"];
+    for (n, r) in names.iter().zip(run_frequency(&names, "teleop-freq-env")) {
+        for l in lines(&r) {
+            let (m, p) = (f(l, "z_env_measured_mag"), f(l, "z_env_measured_phase_deg"));
+            let (m0, p0) = (f(l, "z_env_mag"), f(l, "z_env_phase_deg"));
+            assert!((m / m0 - 1.0).abs() < 0.03, "{n}: |Z_e| {m} vs {m0} at {l}");
+            assert!((p - p0).abs() < 3.0, "{n}: ∠Z_e {p} vs {p0}");
         }
     }
-    let _ = std::mem::size_of::<FrequencyReport>();
+}
+
+#[test]
+fn peb_without_delay_follows_its_delayed_model_on_the_measured_slave_port_within_15_percent() {
+    let r = &run_frequency(&["freq-peb-0ms"], "teleop-freq-peb")[0];
+    for l in lines(r) {
+        assert!(f(l, "line_model_error") < 0.15, "{l}");
+    }
+}
+
+fn zwidth_scenario(scheme: &str, threads: usize) -> LoadedScenario {
+    let path = root().join(format!("scenarios/zwidth/zwidth-{scheme}.toml"));
+    let mut l = LoadedScenario::load(&path).expect("valid");
+    let z = l.scenario.zwidth.as_mut().expect("[zwidth]");
+    // A corner of the shipped grid keeps the test short.
+    z.delays_ms = vec![0.0, 50.0];
+    z.stiffness_n_per_m = vec![1e3, 3e4];
+    z.damping_ns_per_m = vec![0.0, 100.0];
+    z.threads = threads;
+    l
+}
+
+#[test]
+fn zwidth_finds_peb_unstable_with_delay_and_waves_passive_over_a_wider_region() {
+    let peb = zwidth::sweep(&zwidth_scenario("peb", 0).scenario).unwrap();
+    let wave = zwidth::sweep(&zwidth_scenario("wave", 0).scenario).unwrap();
+    assert_eq!((peb.len(), wave.len()), (8, 8));
+    let delayed_peb_unstable = peb
+        .iter()
+        .filter(|p| p.delay_ms > 0.0 && p.verdict == Verdict::Unstable)
+        .count();
+    assert!(delayed_peb_unstable > 0, "{peb:#?}");
+    let passive =
+        |ps: &[zwidth::Point]| ps.iter().filter(|p| p.verdict == Verdict::Passive).count();
+    assert!(passive(&wave) > passive(&peb), "{wave:#?}\n{peb:#?}");
+    // Waves are passive whatever the delay: S(k) ≥ 0 on every point.
+    for p in &wave {
+        assert_eq!(p.verdict, Verdict::Passive, "{p:?}");
+        assert!(p.min_channel_energy_j >= -1e-9, "{p:?}");
+    }
+}
+
+#[test]
+fn zwidth_output_is_the_same_on_one_thread_and_on_many() {
+    let dir = |n: &str| {
+        let d = std::env::temp_dir().join(n);
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    };
+    let (a, b) = (dir("teleop-zwidth-1"), dir("teleop-zwidth-3"));
+    zwidth::run_and_write(&zwidth_scenario("peb", 1), &a).unwrap();
+    zwidth::run_and_write(&zwidth_scenario("peb", 3), &b).unwrap();
+    for f in ["zwidth.csv", "zwidth.md", "zwidth.svg"] {
+        let read = |d: &Path| std::fs::read(d.join(f)).unwrap();
+        assert_eq!(read(&a), read(&b), "{f} differs");
+    }
 }
