@@ -33,31 +33,43 @@
 //! (transients, saturation, encoder quantization, contact loss).
 //!
 //! # Models (all linear, continuous-time forms of the Tustin filters)
-//! With Z_e = c + k/(jω) (the `spring_damper` or, in contact, the `stiff_surface`),
-//! round trip τ = 2 T_d + T (the sampled loop's one tick of return latency, see
-//! [`crate::pieces::TeleopRig`]), force and motion scales s_f s_m outside every
-//! loop (the supervisor scales velocity going in and force going out), the master
-//! velocity filter H_v = 1/(1 + jωτ_c) (τ_c = `supervisor.master_tau_c`), and the
-//! slave's velocity PI of (4.3) C(jω) = K_pi + K_i/(jω) (SI) as a spring–damper in
-//! series with the environment, Z_t = C Z_e/(C + Z_e) (the slave arm's own mass
-//! and friction neglected):
+//! Each scheme's master side and channel form a two-port; [`line_model`] gives the
+//! Z_d it makes of the impedance Z_p = F/ẋ at the slave side's channel port
+//! ([`crate::pieces::TeleopRig::slave_port`]), with round trip τ = 2 T_d + T (the
+//! sampled loop's one tick of return latency, see [`crate::pieces::TeleopRig`]),
+//! force and motion scales s_f s_m outside every loop (the supervisor scales the
+//! velocity going in and the force going out) and the master velocity filter
+//! H_v = 1/(1 + jωτ_c) (τ_c = `supervisor.master_tau_c`):
 //!
 //! - **wave, wave_matrix** (a lossless two-port with delay T_d and impedance b,
-//!   thesis 4.4/4.5): the slave reflects Γ = (Z_t − b)/(Z_t + b); the outgoing
-//!   waves pass the low-passes H_m, H_s; the master's incoming wave is
-//!   v_m = ρ u_m with ρ = Γ H_m H_s e^{−jωτ}, and F_md = b ẋ + √(2b) v_m gives
-//!   Z_d = s_f s_m H_v b (1 + ρ)/(1 − ρ). Without filters this is the textbook
-//!   Z_d = b (Z_t + b tanh(jωT_d))/(b + Z_t tanh(jωT_d)) (τ = 2T_d).
-//!   wave_matrix: only for a diagonal A (b = 1/(2A²), S = 0, Q = I), else no model.
+//!   thesis 4.4/4.5): the slave port reflects ρ_p = (Z_p − b)/(Z_p + b); the
+//!   master's outgoing wave passes the low-pass H_m, so the master's incoming wave
+//!   is v_m = ρ u_m with ρ = ρ_p H_m e^{−jωτ}, and F_md = b ẋ + √(2b) v_m gives
+//!   Z_d = s_f s_m H_v b (1 + ρ)/(1 − ρ). Without filters and with Z_p the
+//!   termination Z_t this is the textbook Z_d = b (Z_t + b tanh(jωT_d))/(b + Z_t
+//!   tanh(jωT_d)) (τ = 2T_d; checked in the tests). wave_matrix: only for a
+//!   diagonal A (b = 1/(2A²), S = 0, Q = I), else no model.
 //! - **peb, tdpa**: force comes back, velocity goes forward:
-//!   Z_d = s_f s_m H_v e^{−jωτ} Z_t (tdpa: while its passivity controller is idle).
-//! - **kfb**: the pose goes forward and the sensed force comes back through the
-//!   joint PD, taken as an ideal position servo: Z_d = s_f s_m e^{−jωτ} Z_e.
+//!   Z_d = s_f s_m H_v e^{−jωτ} Z_p (tdpa: while its passivity controller is idle).
+//! - **kfb**: the pose goes forward, the sensed force comes back; the slave is taken
+//!   to follow the pose exactly: Z_d = s_f s_m e^{−jωτ} Z_p, Z_p = Z_e.
 //!
-//! The models claim to hold at low frequency, where the arm's mass is small against
-//! the servo and the environment (|jω m| ≪ |Z_t|), and with the master's motors
-//! unsaturated. The transmitted-impedance error is Z_d/(s_f s_m Z_e) − 1 (as a gain
-//! in dB and a phase in degrees): zero for a transparent link (Lawrence 1993).
+//! Two curves are drawn from it: the **analytic model** ([`model`]), terminated by
+//! [`port_model`] — the slave's velocity PI of (4.3), C(jω) = K_pi + K_i/(jω),
+//! in series with the environment, Z_t = C Z_e/(C + Z_e), behind the slave's
+//! outgoing-wave filter H_s for waves, the arm's mass and friction neglected — and
+//! the **model on the measured port**, terminated by the Z_p the run measured. The
+//! second isolates the two-port (delay, b, filters, scaling) from the slave arm.
+//! Both claim to hold in the linear regime (coherence near 1, the master's motors
+//! unsaturated) and at low frequency, where the multisine's lines stand well above
+//! the master's 1000-CPR velocity noise (to 3 Hz here: the tests hold the wave
+//! schemes' measured Z_d to the model on the measured port within 20 % there,; the
+//! figures are in the README). The analytic termination does not
+//! hold on the simulated CRS A465: the arm's reflected friction and inertia add
+//! a large real part to Z_p (README, "does not hold yet").
+//!
+//! The transmitted-impedance error is Z_d/(s_f s_m Z_e) − 1, written as a gain in
+//! dB and a phase in degrees: 0 dB and 0° for a transparent link (Lawrence 1993).
 //!
 //! # Output
 //! `frequency.csv` and `frequency.json` (one row per line) and `frequency.svg`
