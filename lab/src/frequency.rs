@@ -29,8 +29,11 @@
 //! on the handle, which opposes the motion into a spring, so Z_d = −F_display/ẋ_m;
 //! likewise Z_e = −F_env/ẋ_tool from the environment's force on the tool. Units:
 //! forces N, velocities m/s (the true simulated velocities, not encoder estimates),
-//! impedances N·s/m. γ² < 1 flags what is not a linear periodic response
-//! (transients, saturation, encoder quantization, contact loss).
+//! impedances N·s/m. γ² < 1 flags what is not periodic with the excitation
+//! (transients, instability, noise); a deterministic nonlinearity (saturation,
+//! friction, quantization) repeats every period and leaves γ² at 1, so the report
+//! also gives the *distortion*: the power of F_display at the bins 1…max nᵢ that
+//! are not excited, over the power at the excited ones (0 for a linear response).
 //!
 //! # Models (all linear, continuous-time forms of the Tustin filters)
 //! Each scheme's master side and channel form a two-port; [`line_model`] gives the
@@ -375,6 +378,32 @@ pub fn estimate_lines(
         .collect()
 }
 
+/// Power of `x` at the DFT bins 1…max(`harmonics`) that are not excited, over the
+/// power at the excited ones, summed over the periods: 0 for a linear response to
+/// the multisine (nonlinear distortion lands on other bins).
+pub fn distortion(x: &[f64], samples_per_period: usize, periods: usize, harmonics: &[u32]) -> f64 {
+    let np = samples_per_period;
+    let top = harmonics.iter().copied().max().unwrap_or(0);
+    let (mut on, mut off) = (0.0, 0.0);
+    for h in 1..=top {
+        let mut power = 0.0;
+        for p in 0..periods {
+            let mut b = C64::new(0.0, 0.0);
+            for n in 0..np {
+                let k = (u64::from(h) * n as u64) % np as u64;
+                b += C64::from_polar(1.0, -TAU * k as f64 / np as f64) * x[p * np + n];
+            }
+            power += b.norm_sqr();
+        }
+        if harmonics.contains(&h) {
+            on += power;
+        } else {
+            off += power;
+        }
+    }
+    if on > 0.0 { off / on } else { f64::NAN }
+}
+
 /// The environment's impedance c + k/(jω) (N·s/m) and its (k, c), where it is linear.
 pub fn environment_kc(env: &EnvironmentConfig) -> Option<(f64, f64)> {
     match env {
@@ -571,6 +600,8 @@ pub struct FrequencyReport {
     pub max_line_model_error: Option<f64>,
     /// Smallest coherence of Z_d over the lines.
     pub min_coherence: f64,
+    /// Distortion of the displayed force ([`distortion`]).
+    pub distortion_force: f64,
     /// The lines.
     pub lines: Vec<Line>,
     /// The model on a fine log grid between the lines (Hz, Z), for the plot.
@@ -679,6 +710,7 @@ pub fn analyse(s: &Scenario, info: &RunInfo, data: &ProbeData) -> Option<Frequen
         model: model_name(s).to_string(),
         max_model_error,
         max_line_model_error,
+        distortion_force: distortion(&data.f_display[start..end], np, periods, &f.harmonics),
         min_coherence: lines
             .iter()
             .map(|l| l.z_display_coherence)

@@ -154,3 +154,19 @@ fn zwidth_output_is_the_same_on_one_thread_and_on_many() {
         assert_eq!(read(&a), read(&b), "{f} differs");
     }
 }
+
+#[test]
+fn the_arm_friction_is_what_the_analytic_termination_misses_at_the_lowest_line() {
+    let names = [
+        "freq-peb-0ms",
+        "freq-peb-0ms-frictionless",
+        "freq-wave-0ms",
+        "freq-wave-0ms-frictionless",
+    ];
+    let r = run_frequency(&names, "teleop-freq-friction");
+    let low = |i: usize| f(&lines(&r[i])[0], "model_error");
+    // With the joints' viscous and Coulomb friction the slave port adds a real part
+    // the servo-in-series model lacks; without it the model holds at 0.25 Hz.
+    assert!(low(0) > 0.5 && low(2) > 0.5, "{} {}", low(0), low(2));
+    assert!(low(1) < 0.1 && low(3) < 0.1, "{} {}", low(1), low(3));
+}
