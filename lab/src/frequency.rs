@@ -308,9 +308,13 @@ impl<'a> Probe<'a> {
 
 impl Rig for Probe<'_> {
     fn step(&mut self, tick: u64, out: &mut TickOut) {
+        let Some(d) = self.data.as_mut() else {
+            self.rig.step(tick, out);
+            return;
+        };
         let (vm, vt) = self.rig.true_twists();
         self.rig.step(tick, out);
-        if let Some(d) = self.data.as_mut() {
+        {
             let a = self.axis;
             d.f_display.push(out.f_display[a]);
             d.v_master.push(vm[a] * 0.01);

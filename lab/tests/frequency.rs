@@ -170,3 +170,57 @@ fn the_arm_friction_is_what_the_analytic_termination_misses_at_the_lowest_line()
     assert!(low(0) > 0.5 && low(2) > 0.5, "{} {}", low(0), low(2));
     assert!(low(1) < 0.1 && low(3) < 0.1, "{} {}", low(1), low(3));
 }
+
+#[test]
+fn frequency_output_is_byte_identical_run_to_run() {
+    let read = |out: &str| {
+        run_frequency(&["freq-wave-50ms"], out);
+        let d = std::env::temp_dir().join(out).join("freq-wave-50ms");
+        ["frequency.csv", "frequency.json", "frequency.svg"]
+            .map(|f| std::fs::read(d.join(f)).unwrap())
+    };
+    assert!(read("teleop-freq-det-a") == read("teleop-freq-det-b"));
+}
+
+#[test]
+fn frequency_and_zwidth_sections_refuse_what_they_cannot_run_naming_the_key() {
+    let base =
+        std::fs::read_to_string(root().join("scenarios/frequency/freq-wave-0ms.toml")).unwrap();
+    let refused = |text: String, key: &str| {
+        let e = LoadedScenario::from_source(Path::new("f.toml"), text).expect_err("refused");
+        let loc = e.location().expect("located").key.clone();
+        assert_eq!(loc, key, "{e}");
+    };
+    refused(
+        base.replace("[link]", "[operator]\npreset = \"stiff-press\"\n\n[link]"),
+        "operator",
+    );
+    refused(
+        base.replace("base_frequency_hz = 0.25", "base_frequency_hz = 0.3"),
+        "frequency_response.base_frequency_hz",
+    );
+    refused(
+        base.replace("duration_s = 14.0", "duration_s = 10.0"),
+        "duration_s",
+    );
+    refused(
+        base.replace(
+            "harmonics = [1, 2, 3, 4, 6, 8, 12, 16, 24, 32]",
+            "harmonics = [1, 2, 2000]",
+        ),
+        "frequency_response.harmonics",
+    );
+    let z = std::fs::read_to_string(root().join("scenarios/zwidth/zwidth-wave.toml")).unwrap();
+    refused(
+        z.replace("kind = \"stiff_surface\"", "kind = \"box_lid\"")
+            .replace(
+                "point_cm = [35.0, 0.0, 33.86]\nstiffness_n_per_m = 30000.0\n",
+                "",
+            ),
+        "environment.kind",
+    );
+    refused(
+        z.replace("delays_ms = [0, 50, 200]", "delays_ms = [50, 0]"),
+        "zwidth.delays_ms",
+    );
+}
