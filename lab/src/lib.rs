@@ -219,6 +219,7 @@ pub fn run(req: &LabRequest) -> Result<LabReport, LabError> {
         let (summary, _) = run_one(l, &req.out, req.progress)?;
         summaries.push(summary);
     }
+    zwidth::write_comparison(&loaded, &req.out)?;
     let table = output::table::markdown(&summaries);
     let path = req.out.join("table.md");
     std::fs::write(&path, &table).map_err(|source| LabError::Write { path, source })?;

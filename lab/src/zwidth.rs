@@ -24,7 +24,10 @@
 //!
 //! Output in the scenario's folder: `zwidth.csv` (every point), `zwidth.md` (the
 //! boundary per delay and damping) and `zwidth.svg` (one panel per delay: the
-//! points in the k–c plane and the passive boundary).
+//! points in the k–c plane and the passive boundary). A request with two or more
+//! `[zwidth]` scenarios also writes `zwidth-compare.{md,svg}` in the output folder:
+//! every scheme's passive and stable boundaries per delay
+//! ([`write_comparison`]).
 
 use crate::error::LabError;
 use crate::output::summary::summarize;
@@ -451,6 +454,187 @@ fn plot(path: &Path, s: &Scenario, points: &[Point]) -> Result<(), LabError> {
             .collect();
         chart
             .draw_series(LineSeries::new(edge, BLACK.stroke_width(2)))
+            .map_err(|e| err(&e))?;
+    }
+    root.present().map_err(|e| err(&e))?;
+    Ok(())
+}
+
+/// Reads back a `zwidth.csv` written by [`csv`].
+pub fn parse_csv(text: &str) -> Option<Vec<Point>> {
+    text.lines()
+        .skip(1)
+        .filter(|l| !l.is_empty())
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            if c.len() != 8 {
+                return None;
+            }
+            Some(Point {
+                delay_ms: c[0].parse().ok()?,
+                stiffness_n_per_m: c[1].parse().ok()?,
+                damping_ns_per_m: c[2].parse().ok()?,
+                verdict: match c[3] {
+                    "passive" => Verdict::Passive,
+                    "active" => Verdict::Active,
+                    "unstable" => Verdict::Unstable,
+                    _ => return None,
+                },
+                stable: c[4].parse().ok()?,
+                oscillating: c[5].parse().ok()?,
+                min_channel_energy_j: c[6].parse().ok()?,
+                max_contact_force_n: c[7].parse().ok()?,
+            })
+        })
+        .collect()
+}
+
+fn union(mut v: Vec<f64>) -> Vec<f64> {
+    v.sort_by(f64::total_cmp);
+    v.dedup();
+    v
+}
+
+/// After a request's runs, with two or more `[zwidth]` scenarios among them:
+/// `zwidth-compare.md` and `zwidth-compare.svg` in `out`, each scheme's passive and
+/// stable boundaries side by side (read back from the runs' `zwidth.csv`).
+pub fn write_comparison(loaded: &[LoadedScenario], out: &Path) -> Result<(), LabError> {
+    let mut runs: Vec<(String, Vec<Point>)> = Vec::new();
+    for l in loaded.iter().filter(|l| l.scenario.zwidth.is_some()) {
+        let path = out.join(&l.scenario.name).join("zwidth.csv");
+        let text = std::fs::read_to_string(&path).map_err(|source| LabError::Read {
+            file: path.clone(),
+            source,
+        })?;
+        let points = parse_csv(&text).ok_or_else(|| LabError::Write {
+            path: path.clone(),
+            source: std::io::Error::other("zwidth.csv does not parse"),
+        })?;
+        runs.push((
+            format!("{} ({})", l.scenario.name, l.scenario.scheme.name()),
+            points,
+        ));
+    }
+    if runs.len() < 2 {
+        return Ok(());
+    }
+    let all =
+        |f: fn(&Point) -> f64| union(runs.iter().flat_map(|(_, p)| p.iter().map(f)).collect());
+    let delays = all(|p| p.delay_ms);
+    let dampings = all(|p| p.damping_ns_per_m);
+    let ks = all(|p| p.stiffness_n_per_m);
+    let mut md = String::from(
+        "# Z-width comparison\n\nPer delay and damping, the largest environment stiffness k (N/m) of each grid rendered passively / stably with every smaller k too (`zwidth.md` of each run says how a point is judged).\n\n| delay (ms) | c (N·s/m) |",
+    );
+    for (name, _) in &runs {
+        md.push_str(&format!(" {name} |"));
+    }
+    md.push_str("\n|---:|---:|");
+    for _ in &runs {
+        md.push_str(":---:|");
+    }
+    md.push('\n');
+    for &d in &delays {
+        for &c in &dampings {
+            md.push_str(&format!("| {d} | {c} |"));
+            for (_, p) in &runs {
+                md.push_str(&format!(
+                    " {} / {} |",
+                    fmt_k(boundary(p, d, c, passive)),
+                    fmt_k(boundary(p, d, c, stable))
+                ));
+            }
+            md.push('\n');
+        }
+    }
+    let path = out.join("zwidth-compare.md");
+    std::fs::write(&path, md).map_err(|source| LabError::Write { path, source })?;
+    let path = out.join("zwidth-compare.svg");
+    let err = |e: &dyn std::fmt::Display| LabError::Plot {
+        path: path.clone(),
+        message: e.to_string(),
+    };
+    const COLORS: [RGBColor; 6] = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+    ];
+    let root = SVGBackend::new(&path, (380 * delays.len() as u32 + 40, 460)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let root = root
+        .titled(
+            "Z-width: largest k rendered passively (solid) and stably (thin), per scheme",
+            ("sans-serif", 16),
+        )
+        .map_err(|e| err(&e))?;
+    let x0 = ks[0].log10() - 0.3;
+    let x1 = ks[ks.len() - 1].log10() + 0.3;
+    let y1 = dampings.len() as f64 - 0.5;
+    for (area, &d) in root.split_evenly((1, delays.len())).iter().zip(&delays) {
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("{d} ms"), ("sans-serif", 14))
+            .margin(8)
+            .x_label_area_size(32)
+            .y_label_area_size(56)
+            .build_cartesian_2d(x0..x1, -0.5..y1)
+            .map_err(|e| err(&e))?;
+        chart
+            .configure_mesh()
+            .x_desc("k (N/m)")
+            .y_desc("c (N·s/m)")
+            .x_labels(ks.len() + 2)
+            .y_labels(dampings.len() * 2 + 1)
+            .x_label_formatter(&|v| format!("{:.0}", 10f64.powf(*v)))
+            .y_label_formatter(&|v| {
+                let i = v.round();
+                if (v - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < dampings.len() {
+                    format!("{}", dampings[i as usize])
+                } else {
+                    String::new()
+                }
+            })
+            .draw()
+            .map_err(|e| err(&e))?;
+        for (r, (name, p)) in runs.iter().enumerate() {
+            let color = COLORS[r % COLORS.len()];
+            // A small offset per scheme keeps coinciding boundaries visible.
+            let dy = (r as f64 - (runs.len() as f64 - 1.0) / 2.0) * 0.06;
+            let line = |ok: fn(Verdict) -> bool| -> Vec<(f64, f64)> {
+                dampings
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(j, &c)| boundary(p, d, c, ok).map(|k| (k.log10(), j as f64 + dy)))
+                    .collect()
+            };
+            let passive_line = line(passive);
+            chart
+                .draw_series(LineSeries::new(line(stable), color.stroke_width(1)))
+                .map_err(|e| err(&e))?;
+            chart
+                .draw_series(
+                    passive_line
+                        .iter()
+                        .map(|&at| Circle::new(at, 4, color.filled())),
+                )
+                .map_err(|e| err(&e))?;
+            chart
+                .draw_series(LineSeries::new(passive_line, color.stroke_width(3)))
+                .map_err(|e| err(&e))?
+                .label(name.as_str())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(3))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerLeft)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 11))
+            .draw()
             .map_err(|e| err(&e))?;
     }
     root.present().map_err(|e| err(&e))?;

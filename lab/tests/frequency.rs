@@ -224,3 +224,46 @@ fn frequency_and_zwidth_sections_refuse_what_they_cannot_run_naming_the_key() {
         "zwidth.delays_ms",
     );
 }
+
+#[test]
+fn a_request_with_several_zwidth_scenarios_writes_the_comparison_from_their_csv() {
+    let dir = std::env::temp_dir().join("teleop-zwidth-compare");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut files = Vec::new();
+    for s in ["peb", "wave"] {
+        let text =
+            std::fs::read_to_string(root().join(format!("scenarios/zwidth/zwidth-{s}.toml")))
+                .unwrap()
+                .replace("delays_ms = [0, 50, 200]", "delays_ms = [50]")
+                .replace(
+                    "stiffness_n_per_m = [100, 300, 1000, 3000, 10000, 30000, 100000]",
+                    "stiffness_n_per_m = [1000, 30000]",
+                )
+                .replace(
+                    "damping_ns_per_m = [0, 10, 30, 100, 300]",
+                    "damping_ns_per_m = [10]",
+                );
+        let f = dir.join(format!("{s}.toml"));
+        std::fs::write(&f, text).unwrap();
+        files.push(f);
+    }
+    let out = dir.join("out");
+    teleop_lab::run(&LabRequest {
+        scenarios: files,
+        out: out.clone(),
+        seed: None,
+        progress: false,
+    })
+    .unwrap();
+    let md = std::fs::read_to_string(out.join("zwidth-compare.md")).unwrap();
+    assert!(out.join("zwidth-compare.svg").is_file());
+    // PEB at 50 ms renders neither k; waves render both passively.
+    assert!(
+        md.contains("| 50 | 10 | none / none | 30000 / 30000 |"),
+        "{md}"
+    );
+    let csv = std::fs::read_to_string(out.join("zwidth-wave").join("zwidth.csv")).unwrap();
+    let points = zwidth::parse_csv(&csv).expect("parses");
+    assert_eq!(zwidth::csv(&points), csv);
+}
