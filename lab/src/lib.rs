@@ -73,6 +73,7 @@ pub mod record;
 pub mod runner;
 pub mod scenario;
 pub mod shipped;
+pub mod stiffness;
 
 pub use error::{LabError, Location};
 pub use output::summary::Summary;

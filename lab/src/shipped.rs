@@ -2,8 +2,8 @@
 //! no argument runs the chapter 5 set (and the harsher cases) from any directory.
 
 /// (file name as shown in errors, file text) of the shipped set, in table order:
-/// the five chapter 5 experiments × the schemes, a stiff wall at 200 ms, and the
-/// internet cases.
+/// the five chapter 5 experiments × the schemes, a stiff wall at 200 ms, the
+/// internet cases, and the press-and-hold staircases of the felt stiffness.
 pub const CHAPTER5: &[(&str, &str)] = &[
     (
         "scenarios/5.1-box-kfb-0ms.toml",
@@ -156,6 +156,54 @@ pub const CHAPTER5: &[(&str, &str)] = &[
     (
         "scenarios/internet-300ms-loss30-wave-wave-integral.toml",
         include_str!("../../scenarios/internet-300ms-loss30-wave-wave-integral.toml"),
+    ),
+    (
+        "scenarios/staircase-wave-0ms-fs0.25.toml",
+        include_str!("../../scenarios/staircase-wave-0ms-fs0.25.toml"),
+    ),
+    (
+        "scenarios/staircase-wave-0ms-fs1.toml",
+        include_str!("../../scenarios/staircase-wave-0ms-fs1.toml"),
+    ),
+    (
+        "scenarios/staircase-wave-50ms-fs0.25.toml",
+        include_str!("../../scenarios/staircase-wave-50ms-fs0.25.toml"),
+    ),
+    (
+        "scenarios/staircase-wave-50ms-fs1.toml",
+        include_str!("../../scenarios/staircase-wave-50ms-fs1.toml"),
+    ),
+    (
+        "scenarios/staircase-wave-200ms-fs0.25.toml",
+        include_str!("../../scenarios/staircase-wave-200ms-fs0.25.toml"),
+    ),
+    (
+        "scenarios/staircase-wave-200ms-fs1.toml",
+        include_str!("../../scenarios/staircase-wave-200ms-fs1.toml"),
+    ),
+    (
+        "scenarios/staircase-wave-matrix-50ms-fs0.25.toml",
+        include_str!("../../scenarios/staircase-wave-matrix-50ms-fs0.25.toml"),
+    ),
+    (
+        "scenarios/staircase-peb-0ms-fs0.25.toml",
+        include_str!("../../scenarios/staircase-peb-0ms-fs0.25.toml"),
+    ),
+    (
+        "scenarios/staircase-kfb-0ms-fs0.25.toml",
+        include_str!("../../scenarios/staircase-kfb-0ms-fs0.25.toml"),
+    ),
+    (
+        "scenarios/staircase-tdpa-50ms-fs0.25.toml",
+        include_str!("../../scenarios/staircase-tdpa-50ms-fs0.25.toml"),
+    ),
+    (
+        "scenarios/staircase-wave-csm-50ms-fs0.25.toml",
+        include_str!("../../scenarios/staircase-wave-csm-50ms-fs0.25.toml"),
+    ),
+    (
+        "scenarios/staircase-wave-wave-integral-50ms-fs0.25.toml",
+        include_str!("../../scenarios/staircase-wave-wave-integral-50ms-fs0.25.toml"),
     ),
 ];
 

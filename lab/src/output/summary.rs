@@ -7,6 +7,7 @@ use crate::metrics::{
 };
 use crate::record::Recording;
 use crate::scenario::Scenario;
+use crate::stiffness::{self, Staircase};
 use serde::Serialize;
 use std::path::Path;
 
@@ -119,6 +120,11 @@ pub struct Summary {
     pub instability: Option<String>,
     /// Felt stiffness against the wave theory, where it applies.
     pub felt_stiffness: Option<FeltStiffness>,
+    /// The felt stiffness measured from the holds of a press-and-hold staircase
+    /// (per hold level and a fit) beside the quasi-static model of
+    /// [`crate::stiffness`], with their relative error; for runs whose operator
+    /// script presses and holds at least three times on a spring surface.
+    pub felt_stiffness_staircase: Option<Staircase>,
     /// Link statistics, for emulated links.
     pub link_stats: Option<LinkSummary>,
 }
@@ -228,6 +234,7 @@ pub fn summarize(s: &Scenario, info: &RunInfo, rec: &Recording) -> Summary {
         stable: instability.is_none(),
         instability,
         felt_stiffness,
+        felt_stiffness_staircase: stiffness::staircase(s, &rec.rows, oscillating),
         link_stats: info.link_stats,
     }
 }
