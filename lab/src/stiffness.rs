@@ -458,3 +458,110 @@ pub fn staircase(s: &Scenario, rows: &[Row], oscillating: bool) -> Option<Stairc
         levels,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::LoadedScenario;
+    use std::path::Path;
+    use teleop_core::filter::LowPass;
+
+    fn shipped(name: &str) -> Scenario {
+        let (file, text) = crate::shipped::CHAPTER5
+            .iter()
+            .find(|(f, _)| f.ends_with(&format!("/{name}.toml")))
+            .expect("shipped");
+        LoadedScenario::from_source(Path::new(file), text.to_string())
+            .expect("valid")
+            .scenario
+    }
+
+    #[test]
+    fn wave_model_is_the_one_dof_chain_with_the_filters_lag() {
+        let s = shipped("staircase-wave-50ms-fs0.25");
+        let m = model(&s).unwrap();
+        // 50 ms each way, one tick more on the way back, 1/20 s per low-pass.
+        let t_eff = 0.05 + 0.0005 + 0.5 * (1.0 / 20.0 + 1.0 / 20.0);
+        let k = 1.0 / (1.0 / 3e4 + 1.0 / 3000.0 + t_eff / 100.0);
+        assert!((m.line_lag_s - t_eff).abs() < 1e-12, "{m:?}");
+        assert!(rel_diff(m.n_per_m, k) < 1e-9, "{} vs {k}", m.n_per_m);
+        assert!(!m.sliding);
+    }
+
+    fn rel_diff(a: f64, b: f64) -> f64 {
+        ((a - b) / b).abs()
+    }
+
+    #[test]
+    fn peb_model_is_servo_and_surface_in_series() {
+        let m = model(&shipped("staircase-peb-0ms-fs0.25")).unwrap();
+        assert!(rel_diff(m.n_per_m, 1.0 / (1.0 / 3e4 + 1.0 / 3000.0)) < 1e-9);
+        assert_eq!(m.line_compliance_m_per_n, 0.0);
+    }
+
+    #[test]
+    fn csm_adds_its_fifo_target_to_each_direction() {
+        let m = model(&shipped("staircase-wave-csm-50ms-fs0.25")).unwrap();
+        // Default FIFO 200 samples steered to half full: 100 ms each way.
+        assert!((m.line_lag_s - (0.05 + 0.0005 + 0.05 + 0.1)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_first_order_low_pass_delays_a_ramp_by_one_over_its_cutoff() {
+        let (w, dt) = (20.0, 1e-3);
+        let mut f = LowPass::<1>::new(&[Some(w)], dt).unwrap();
+        let mut y = [0.0];
+        let n = 5000;
+        for k in 0..=n {
+            y = f.update(&[k as f64 * dt]);
+        }
+        let lag = n as f64 * dt - y[0];
+        assert!((lag - 1.0 / w).abs() < 1e-6, "lag {lag} s");
+    }
+
+    #[test]
+    fn a_servo_that_couples_the_tangent_slides_past_the_friction_cone() {
+        // Diagonal servo: no tangential push, the tool sticks, the series spring.
+        let ke = Matrix6::from_diagonal(&Vector6::new(1e4, 1e4, 3e4, 0.0, 0.0, 0.0));
+        let kx = Matrix6::from_diagonal(&Vector6::new(3000.0, 3000.0, 3000.0, 50.0, 25.0, 25.0));
+        let (ks, sliding) = slave_side(&kx, &ke, 0.3).unwrap();
+        assert!(!sliding && rel_diff(ks[(2, 2)], 1.0 / (1.0 / 3e4 + 1.0 / 3000.0)) < 1e-9);
+        // A strong x–z coupling: the stuck tangential force exceeds 0.3 F_n.
+        let mut kc = kx;
+        kc[(0, 2)] = 2000.0;
+        kc[(2, 0)] = 2000.0;
+        let (stuck, _) = slave_side(&kc, &ke, 10.0).unwrap();
+        let ratio = stuck[(0, 2)].abs() / stuck[(2, 2)];
+        assert!(ratio > 0.3, "{ratio}");
+        let (ks, sliding) = slave_side(&kc, &ke, 0.3).unwrap();
+        assert!(sliding);
+        let c = kc.try_inverse().unwrap();
+        let t = stuck[(0, 2)].signum();
+        let want = 1.0 / (1.0 / 3e4 + c[(2, 2)] + 0.3 * t * c[(2, 0)]);
+        assert!(
+            rel_diff(ks[(2, 2)], want) < 1e-9,
+            "{} vs {want}",
+            ks[(2, 2)]
+        );
+        assert!(rel_diff(ks[(0, 2)].abs(), 0.3 * ks[(2, 2)]) < 1e-9);
+    }
+
+    #[test]
+    fn holds_are_the_last_halves_of_holds_after_presses() {
+        let w = hold_windows(&shipped("staircase-wave-50ms-fs0.25"));
+        // Start-up glide and hold (2 s), then 1.5 s press + 3 s hold, 3 × (1 + 3) s.
+        let want = [
+            (5.0, 6.5, 0.5),
+            (9.0, 10.5, 1.0),
+            (13.0, 14.5, 1.5),
+            (17.0, 18.5, 2.0),
+        ];
+        assert_eq!(w.len(), 4);
+        for (g, e) in w.iter().zip(want) {
+            assert!(
+                (g.0 - e.0).abs() < 1e-9 && (g.1 - e.1).abs() < 1e-9 && g.2 == e.2,
+                "{w:?}"
+            );
+        }
+    }
+}
