@@ -63,6 +63,10 @@
 //! folder per scenario with `scenario.toml` (the file as run), `series.csv`
 //! (columns in [`output::csv`]), `summary.json` ([`output::summary::Summary`]) and
 //! `positions.svg`, `errors.svg`, `forces.svg`, `energy.svg`.
+//!
+//! The felt stiffness of every scheme that renders contact is modelled from the
+//! scenario's parameters and measured from the holds of a press-and-hold staircase
+//! in [`stiffness`] (`docs/felt-stiffness.md`).
 
 pub mod error;
 pub mod link;

@@ -268,7 +268,8 @@ pub struct HoldLevel {
     pub push_limit_n: f64,
     /// Mean displayed force along the normal ÷ force scale (N, slave units).
     pub force_n: f64,
-    /// Mean master position along the normal by FK (cm).
+    /// Mean master position along the normal by FK, mapped into the slave's
+    /// workspace as the rows record it (anchor + m·x_m; cm).
     pub master_cm: f64,
     /// Mean slave position along the normal by FK (cm).
     pub slave_cm: f64,
@@ -293,7 +294,7 @@ pub struct Staircase {
     pub model: StiffnessModel,
     /// (fit − model)/model.
     pub fit_error: f64,
-    /// The master's travel from the first to the last hold (mm).
+    /// The master's travel from the first to the last hold (mm, as recorded: × m).
     pub travel_mm: f64,
     /// The springs in series, each measured from the holds.
     pub measured_springs: Springs,
@@ -365,6 +366,7 @@ pub fn staircase(s: &Scenario, rows: &[Row], oscillating: bool) -> Option<Stairc
         s.supervisor.master_force_max[axis].min(s.devices.master.params.force_limit_n[axis]);
     let mut why_not = Vec::new();
     let mut levels: Vec<HoldLevel> = Vec::with_capacity(windows.len());
+    let m = model.motion_scale;
     let mut clipped = 0.0f64;
     let mut lost = false;
     for &(a, b, l) in &windows {
@@ -387,9 +389,10 @@ pub fn staircase(s: &Scenario, rows: &[Row], oscillating: bool) -> Option<Stairc
         let master_cm = mean(&|r| r.master[axis]);
         let slave_cm = mean(&|r| r.slave[axis]);
         let command_cm = mean(&|r| r.slave[axis] + r.err_ctrl[axis]);
+        // Rows hold m·x_m: per metre of the master's own travel, × m.
         let secant = levels
             .last()
-            .map(|p| -(force_n - p.force_n) / ((master_cm - p.master_cm) * 0.01));
+            .map(|p| -m * (force_n - p.force_n) / ((master_cm - p.master_cm) * 0.01));
         levels.push(HoldLevel {
             from_s: a,
             to_s: b,
@@ -402,15 +405,14 @@ pub fn staircase(s: &Scenario, rows: &[Row], oscillating: bool) -> Option<Stairc
             secant_error: secant.map(|k| (k - model.n_per_m) / model.n_per_m),
         });
     }
-    let fit = -slope(levels.iter().map(|h| (h.master_cm * 0.01, h.force_n)));
-    let m = model.motion_scale;
+    let fit = -m * slope(levels.iter().map(|h| (h.master_cm * 0.01, h.force_n)));
     let measured_springs = Springs {
         environment_n_per_m: -slope(levels.iter().map(|h| (h.slave_cm * 0.01, h.force_n))),
         slave_side_n_per_m: -slope(levels.iter().map(|h| (h.command_cm * 0.01, h.force_n))),
         line_compliance_m_per_n: slope(
             levels
                 .iter()
-                .map(|h| (h.force_n, (h.command_cm - m * h.master_cm) * 0.01)),
+                .map(|h| (h.force_n, (h.command_cm - h.master_cm) * 0.01)),
         ),
     };
     let travel_mm = (levels[levels.len() - 1].master_cm - levels[0].master_cm).abs() * 10.0;
