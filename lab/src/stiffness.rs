@@ -47,8 +47,13 @@
 //! travel too short for the master's 1000-CPR encoders (≈ 1.26 mm a count along z
 //! at the handle, measured; the slave follows the encoders, so a hold's mean is
 //! only as good as the chatter dithers it), a wave matrix other than the diagonal
-//! form, and TDPA while its passivity controller bends the slave's command (drift
-//! compensation pays it back only from surplus energy).
+//! form, TDPA while its passivity controller bends the slave's command (drift
+//! compensation pays it back only from surplus energy), and KFB on a surface with
+//! friction: its servo couples the press into a tangential force, which KFB
+//! displays and the hand, soft across its push, yields to sideways (the master
+//! drifts 2.8 mm along x over the shipped staircase while the tool sticks), a
+//! master-side tangential DOF the model leaves out. On a frictionless surface the
+//! same staircase measures 666 N/m against the model's 678 (−1.8 %).
 //!
 //! # Measurement
 //! The staircase's holds are the operator script's Hold segments that follow a
@@ -97,6 +102,11 @@ pub struct StiffnessModel {
     /// The tool slides on the surface as it is pressed (the stuck tangential force
     /// would exceed μ F_n), see [`slave_side`].
     pub sliding: bool,
+    /// The surface's friction coefficient μ.
+    pub friction: f64,
+    /// The servo's coupling of the tangent into the normal: |[K_x]_tn| / [K_x]_nn
+    /// (0 for the diagonal PI; KFB's J⁻ᵀ K_p J⁻¹ at the start pose: 0.11).
+    pub servo_coupling: f64,
 }
 
 fn diag_si(v: &[f64; 6]) -> Vector6<f64> {
@@ -218,6 +228,8 @@ pub fn model(s: &Scenario) -> Result<StiffnessModel, String> {
         line_compliance_m_per_n: c[2],
         motion_scale: m,
         sliding,
+        friction: env.friction,
+        servo_coupling: (k_x[(0, 2)].powi(2) + k_x[(1, 2)].powi(2)).sqrt() / k_x[(2, 2)],
     })
 }
 
@@ -422,13 +434,14 @@ pub fn staircase(s: &Scenario, rows: &[Row], oscillating: bool) -> Option<Stairc
              the lab does not record when it bends the slave's command"
                 .to_string(),
         ),
-        SchemeConfig::Kfb(_) if model.sliding => why_not.push(
-            "KFB: the tool slides as it is pressed; the model holds the command purely normal, \
-             but KFB displays the sliding friction too and the hand's saturated spring yields \
-             sideways, so the command moves along the surface (coupled into the normal force \
-             by J⁻ᵀK_pJ⁻¹)"
-                .to_string(),
-        ),
+        SchemeConfig::Kfb(_) if model.friction > 0.0 && model.servo_coupling > 1e-6 => why_not
+            .push(
+                "KFB on a surface with friction: J⁻ᵀK_pJ⁻¹ couples the press into a tangential \
+                 force, KFB displays it, and the hand's saturated spring, soft across its push \
+                 (push limit / deflection, tens of N/m), lets the master drift sideways until \
+                 it is balanced; the model holds the command purely normal"
+                    .to_string(),
+            ),
         _ => {}
     }
     if oscillating {

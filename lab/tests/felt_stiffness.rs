@@ -90,3 +90,36 @@ fn each_spring_of_the_wave_chain_is_measured_as_modelled() {
     }
     assert!(checked >= 5, "{checked} runs checked");
 }
+
+/// KFB's piece of the model, the joint PD seen at the tool (J⁻ᵀ K_p J⁻¹, coupled
+/// across the axes), holds where the tangent is free: the shipped KFB staircase on
+/// the same surface without friction measures 666 N/m against 678 (−1.8 %). With
+/// the surface's friction the model does not claim (the displayed friction moves
+/// the hand sideways).
+#[test]
+fn kfb_on_a_frictionless_surface_is_its_servo_and_the_surface_in_series() {
+    let (file, text) = shipped::CHAPTER5
+        .iter()
+        .find(|(f, _)| f.ends_with("/staircase-kfb-0ms-fs0.25.toml"))
+        .expect("shipped KFB staircase");
+    let anchor = "stiffness_n_per_m = 30000.0\n";
+    assert!(text.contains(anchor));
+    let frictionless = text.replace(anchor, &format!("{anchor}friction = 0.0\n"));
+    let mut out = Vec::new();
+    for t in [text.to_string(), frictionless] {
+        let l = LoadedScenario::from_source(Path::new(file), t).expect("valid");
+        let (mut rig, info) = pieces::build(&l.scenario).expect("builds");
+        let rec = runner::run_rig(&l.scenario, rig.as_mut(), info.force_scale, None);
+        let s = summarize(&l.scenario, &info, &rec);
+        out.push(s.felt_stiffness_staircase.expect("a staircase"));
+    }
+    assert!(!out[0].model_claims_to_hold, "{:?}", out[0]);
+    let st = &out[1];
+    assert!(st.model_claims_to_hold, "{:?}", st.why_not);
+    assert!(
+        st.fit_error.abs() <= GOAL,
+        "fit {:.0} vs model {:.0}",
+        st.fit_n_per_m,
+        st.model.n_per_m
+    );
+}
