@@ -224,7 +224,9 @@ pub struct FeltStiffness {
     /// Theory with the servo in series: 1/(1/k + 1/K_i + T_d/b) (N/m). The lab's
     /// slave is a PI-controlled arm, not an ideal velocity source, so this is the
     /// figure to compare the measurement with; the remaining gap is the operator's
-    /// finite press, the wave filters and the arm's dynamics.
+    /// finite press, the wave filters and the arm's dynamics. The complete
+    /// quasi-static model, the filters' lag included, and its measurement from the
+    /// holds of a staircase are [`crate::stiffness`].
     pub theory_with_servo_n_per_m: Option<f64>,
     /// Contact rows used in the fit.
     pub rows: usize,
