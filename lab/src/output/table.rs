@@ -18,6 +18,20 @@ pub fn markdown(summaries: &[Summary]) -> String {
                     ),
                     None => format!("{:.0} / {:.0}", f.measured_n_per_m, f.theory_n_per_m),
                 });
+        let felt = match &m.felt_stiffness_staircase {
+            Some(st) => format!(
+                "{felt}; holds {:.0} / model {:.0} ({:+.1} %{})",
+                st.fit_n_per_m,
+                st.model.n_per_m,
+                st.fit_error * 100.0,
+                if st.model_claims_to_hold {
+                    ""
+                } else {
+                    ", not claimed"
+                }
+            ),
+            None => felt,
+        };
         let _ = writeln!(
             s,
             "| {} | {} | {} | {} | {} | {:.3} | {:.3} | {:.2} | {:.2} | {:.3e} | {} | {} | {} |",
@@ -40,6 +54,6 @@ pub fn markdown(summaries: &[Summary]) -> String {
             felt,
         );
     }
-    s.push_str("\nRMSE columns are the norms of the per-axis x y z RMSE (summary.json has every axis, cm and rad). min E < 0: the channel generated energy at some tick. Felt k: measured / 1/(1/k + T_d/b) (ideal velocity-controlled slave) (with the slave servo K_i in series: 1/(1/k + 1/K_i + T_d/b)). Stable: finite, within the bounds, not growing (a sustained limit cycle is bounded, so stable, and shows as oscillating).\n");
+    s.push_str("\nRMSE columns are the norms of the per-axis x y z RMSE (summary.json has every axis, cm and rad). min E < 0: the channel generated energy at some tick. Felt k: measured / 1/(1/k + T_d/b) (ideal velocity-controlled slave) (with the slave servo K_i in series: 1/(1/k + 1/K_i + T_d/b)); for a press-and-hold staircase, the holds' fit / the quasi-static model of docs/felt-stiffness.md (relative error; not claimed: summary.json's `why_not` says why the model does not claim to hold). Stable: finite, within the bounds, not growing (a sustained limit cycle is bounded, so stable, and shows as oscillating).\n");
     s
 }
