@@ -508,6 +508,30 @@ mod tests {
     }
 
     #[test]
+    fn motion_scaling_multiplies_the_felt_stiffness_and_force_scaling_does_not() {
+        let (file, text) = crate::shipped::CHAPTER5
+            .iter()
+            .find(|(f, _)| f.ends_with("/staircase-wave-50ms-fs0.25.toml"))
+            .expect("shipped");
+        let base = model(&shipped("staircase-wave-50ms-fs0.25")).unwrap();
+        let with = |extra: &str| {
+            let t = text.replace(
+                "force_scale = 0.25\n",
+                &format!("force_scale = 0.25\n{extra}"),
+            );
+            model(
+                &LoadedScenario::from_source(Path::new(file), t)
+                    .unwrap()
+                    .scenario,
+            )
+            .unwrap()
+        };
+        assert!(rel_diff(with("motion_scale = 2.0\n").n_per_m, 2.0 * base.n_per_m) < 1e-12);
+        let unscaled = model(&shipped("staircase-wave-50ms-fs1")).unwrap();
+        assert_eq!(unscaled.n_per_m, base.n_per_m);
+    }
+
+    #[test]
     fn peb_model_is_servo_and_surface_in_series() {
         let m = model(&shipped("staircase-peb-0ms-fs0.25")).unwrap();
         assert!(rel_diff(m.n_per_m, 1.0 / (1.0 / 3e4 + 1.0 / 3000.0)) < 1e-9);
