@@ -67,6 +67,10 @@
 //! `positions.svg`, `errors.svg`, `forces.svg`, `energy.svg`; with
 //! `[frequency_response]` also `frequency.{csv,json,svg}`, with `[zwidth]`
 //! `zwidth.{csv,md,svg}`.
+//!
+//! The felt stiffness of every scheme that renders contact is modelled from the
+//! scenario's parameters and measured from the holds of a press-and-hold staircase
+//! in [`stiffness`] (`docs/felt-stiffness.md`).
 
 pub mod error;
 pub mod frequency;
@@ -78,6 +82,7 @@ pub mod record;
 pub mod runner;
 pub mod scenario;
 pub mod shipped;
+pub mod stiffness;
 pub mod zwidth;
 
 pub use error::{LabError, Location};
