@@ -46,6 +46,11 @@ fn scheme_ticks_allocate_nothing() {
         SchemeConfig::Kfb(KfbConfig::default()),
         SchemeConfig::Peb(PebConfig::default()),
         SchemeConfig::Wave(WaveConfig::default()),
+        SchemeConfig::Wave(WaveConfig {
+            drift_gain: 2.0,
+            drift_round_trip_s: 0.1,
+            ..WaveConfig::default()
+        }),
         SchemeConfig::WaveMatrix(WaveMatrixConfig::default()),
         SchemeConfig::Tdpa(TdpaConfig::default()),
     ];

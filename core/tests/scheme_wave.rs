@@ -1,6 +1,8 @@
 //! The wave schemes end to end (full sides, plain delay line) and the n-DOF wave
 //! matrices: E(k) at the ports equals the wave energy S(k) at every tick, S stays
-//! ≥ 0, and table 1.3 with D = ½Q(I−S)A⁻ᵀ conserves power for any A, S, Q.
+//! ≥ 0, and table 1.3 with D = ½Q(I−S)A⁻ᵀ conserves power for any A, S, Q. With
+//! the drift compensation the slave never delivers more wave energy than it
+//! received: E(k) ≥ S(k) computed on the received waves, at every tick.
 
 use nalgebra::{Matrix6, Vector6};
 use proptest::prelude::*;
@@ -8,7 +10,7 @@ use teleop_core::channel::{Channel, DelayLine, Sample};
 use teleop_core::device::{MasterReading, SlaveReading};
 use teleop_core::energy::{ChannelEnergy, WaveEnergy};
 use teleop_core::kinematics::crs::Crs;
-use teleop_core::scheme::wave::{WaveConfig, WaveMatrixConfig};
+use teleop_core::scheme::wave::{DriftCompensator, WaveConfig, WaveMatrixConfig};
 use teleop_core::scheme::{CartesianMaster, Mode, SchemeConfig, SupervisorConfig, build};
 use teleop_core::wave::WaveMatrix;
 
@@ -32,9 +34,15 @@ impl ToyArm {
 
 /// Runs `scheme` for `seconds` at `rate_hz` with a one-way delay `delay_s`; the
 /// master releases its button inside the workspace and then moves sinusoidally.
-/// Returns the largest |E(k) − S(k)| relative to 1 + |S|, min S, max S, and
-/// whether the slave followed.
-fn run(scheme: &SchemeConfig, rate_hz: f64, delay_s: f64, seconds: f64) -> (f64, f64, f64, bool) {
+/// Returns the largest |E(k) − S(k)| relative to 1 + |S|, min S, max S,
+/// whether the slave followed, and the smallest E(k) − S(k) (S on the waves as
+/// sent and received).
+fn run(
+    scheme: &SchemeConfig,
+    rate_hz: f64,
+    delay_s: f64,
+    seconds: f64,
+) -> (f64, f64, f64, bool, f64) {
     let sup = SupervisorConfig::default();
     let (mut master, mut slave) = build(
         scheme,
@@ -57,6 +65,7 @@ fn run(scheme: &SchemeConfig, rate_hz: f64, delay_s: f64, seconds: f64) -> (f64,
     let mut worst = 0.0_f64;
     let mut followed = false;
     let mut max_s = 0.0_f64;
+    let mut min_gap = f64::INFINITY;
     for tick in 0..(seconds * rate_hz) as u64 {
         let t = tick as f64 * dt;
         let mut q = [0.0; 7];
@@ -89,9 +98,10 @@ fn run(scheme: &SchemeConfig, rate_hz: f64, delay_s: f64, seconds: f64) -> (f64,
         );
         max_s = max_s.max(sk);
         worst = worst.max((ek - sk).abs() / (1.0 + sk.abs()));
+        min_gap = min_gap.min(ek - sk);
         followed |= slave.status().mode == Mode::Following;
     }
-    (worst, s.min(), max_s, followed)
+    (worst, s.min(), max_s, followed, min_gap)
 }
 
 #[test]
@@ -113,7 +123,7 @@ fn port_energy_equals_wave_energy_and_stays_nonnegative() {
             (5000.0, 0.05),
             (10000.0, 0.02),
         ] {
-            let (worst, min_s, max_s, followed) = run(scheme, rate, delay, 2.0);
+            let (worst, min_s, max_s, followed, _) = run(scheme, rate, delay, 2.0);
             assert!(followed, "{} at {rate} Hz never followed", scheme.name());
             assert!(
                 worst < 1e-9,
@@ -132,6 +142,77 @@ fn port_energy_equals_wave_energy_and_stays_nonnegative() {
                 "{} at {rate} Hz: S(k) reached {min_s:e}",
                 scheme.name()
             );
+        }
+    }
+}
+
+/// The drift compensation end to end: the booked port energy E(k) never falls
+/// below the wave energy S(k) of the waves as sent and received (the slave
+/// delivers at most what arrived), so E(k) ≥ S(k) ≥ 0.
+#[test]
+fn drift_compensation_never_makes_the_port_energy_balance_negative() {
+    for &(rate, delay, gain) in &[
+        (1000.0, 0.05, 2.0),
+        (1000.0, 0.0, 5.0),
+        (5000.0, 0.02, 20.0),
+    ] {
+        let wave = SchemeConfig::Wave(WaveConfig {
+            ki: [30.0, 30.0, 30.0, 5.0, 5.0, 5.0],
+            kpi: [0.3, 0.3, 0.3, 0.5, 0.5, 0.5],
+            drift_gain: gain,
+            drift_round_trip_s: 2.0 * delay + 1.0 / rate,
+            drift_fraction: 0.5,
+            ..WaveConfig::default()
+        });
+        let (_, min_s, _, followed, min_gap) = run(&wave, rate, delay, 2.0);
+        assert!(followed, "{rate} Hz, {delay} s: never followed");
+        assert!(
+            min_s > -1e-12,
+            "{rate} Hz, {delay} s: S(k) reached {min_s:e}"
+        );
+        assert!(
+            min_gap > -1e-12,
+            "{rate} Hz, {delay} s: E(k) − S(k) reached {min_gap:e}"
+        );
+    }
+}
+
+proptest! {
+    /// For any received waves, sent waves and commanded velocities, the corrected
+    /// wave never carries more energy than the received one, summed up to any
+    /// tick: B(k) = T/2 Σ (v_s² − v_s'²) ≥ 0, whatever the drift estimate says.
+    #[test]
+    fn drift_correction_never_delivers_more_wave_energy_than_received(
+        gain in 0.1..50.0f64,
+        fraction in 0.01..1.0f64,
+        round_trip in 0.001..0.05f64,
+        seq in proptest::collection::vec(
+            (proptest::array::uniform6(-20.0..20.0f64),
+             proptest::array::uniform6(-20.0..20.0f64),
+             proptest::array::uniform6(-20.0..20.0f64)),
+            1..300),
+    ) {
+        let dt = 1e-3;
+        let cfg = WaveConfig {
+            drift_gain: gain,
+            drift_round_trip_s: round_trip,
+            drift_fraction: fraction,
+            ..WaveConfig::default()
+        };
+        let mut dc = DriftCompensator::new(&cfg, dt).expect("gain > 0");
+        let (mut e_in, mut e_out) = ([0.0; 6], [0.0; 6]);
+        for (v, u, xd) in &seq {
+            let out = dc.correct(&Vector6::from(*v));
+            dc.commit(&Vector6::from(*xd), u);
+            for i in 0..6 {
+                e_in[i] += 0.5 * dt * v[i] * v[i];
+                e_out[i] += 0.5 * dt * out[i] * out[i];
+                prop_assert!(dc.budget()[i] >= 0.0);
+                prop_assert!(
+                    e_out[i] <= e_in[i] + 1e-12 * (1.0 + e_in[i]),
+                    "DOF {}: delivered {} > received {}", i, e_out[i], e_in[i]
+                );
+            }
         }
     }
 }

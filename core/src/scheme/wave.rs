@@ -22,6 +22,32 @@
 //!
 //! [`WaveMatrixMaster`]/[`WaveMatrixSlave`] are the n-DOF form of table 1.3 with
 //! the power-conserving D = ½Q(I−S)A⁻ᵀ ([`crate::wave::WaveMatrix`]).
+//!
+//! **Drift compensation** ([`WaveConfig::drift_gain`] > 0; [`DriftCompensator`]).
+//! Waves carry velocity, so the slave's command x_sd = ∫ẋ_sd keeps whatever the
+//! force term −F_s/b, the filters' lag and the link took from it. The wave
+//! integral carries position (thesis (1.11)): the master sends U_m = √(2b) x_m +
+//! V_m with V_m = ∫v_m, and v_m is the slave's own u_s one round trip t_r later,
+//! so the slave estimates the master's delayed position from what it already has,
+//! nothing more on the wire:
+//!
+//! ```text
+//! x̂_md(k) = ( V_s(k) + τ_m v_s(k) − U_s(k − t_r/T) ) / √(2b),   d = x̂_md − x_sd
+//! ```
+//!
+//! V_s = T Σ v_s as received, U_s = T Σ u_s as sent (a ring of t_r/T ticks), τ_m v_s
+//! the master low-pass's integral lag (for the Tustin filter T Σ (x − y) = y/ω_c
+//! exactly, on the trapezoid sum). The slave then delivers the corrected wave
+//! v_s' = v_s + √(b/2) k_d d (a velocity k_d d in ẋ_sd), within an energy budget: it
+//! never delivers more wave energy than it received, B(k) = T/2 Σ (v_s² − v_s'²) ≥ 0
+//! at every tick (the wave-integral filter's rule E_o ≤ E_d, passivity notes §2), and
+//! one tick spends at most a share ρ of B. A correction that shrinks |v_s'| banks
+//! energy, one that grows it spends it. The port booked for E(k) is (v_s', u_s), the
+//! waves actually delivered and sent, so E(k) = S(k) as before and
+//! S(k) ≥ T/2 Σ (u_m² − v_s²) + B(k) ≥ B(k) ≥ 0 on any passive channel. The wave-
+//! integral channel keeps V_s and V_m exact under loss (the integral is only
+//! delayed), which is where the estimate holds; over the plain lossy stream lost
+//! samples are lost integral and the estimate drifts with them.
 
 use nalgebra::{Matrix6, Vector6};
 use serde::{Deserialize, Serialize};
@@ -71,6 +97,17 @@ pub struct WaveConfig {
     pub ki: [f64; 6],
     /// Slave PI proportional gains K_pi (4.3).
     pub kpi: [f64; 6],
+    /// Drift compensation gain k_d (1/s): the slave adds k_d·d to ẋ_sd through its
+    /// incoming wave, d the estimated master's delayed position minus x_sd (module
+    /// docs); 0 turns the compensation off [0].
+    pub drift_gain: f64,
+    /// Round trip t_r (s) the drift estimate assumes: master-to-slave delay plus
+    /// slave-to-master delay plus one tick; used as a whole number of ticks, at
+    /// least 1, at most 10 s [0: must be set when `drift_gain` > 0].
+    pub drift_round_trip_s: f64,
+    /// Share ρ of the banked wave energy B one tick's correction may spend, in
+    /// (0, 1] [0.1].
+    pub drift_fraction: f64,
 }
 
 impl Default for WaveConfig {
@@ -81,6 +118,9 @@ impl Default for WaveConfig {
             slave_cutoff: TABLE_4_4_SLAVE_CUTOFF,
             ki: TABLE_4_2_KI,
             kpi: TABLE_4_2_KPI,
+            drift_gain: 0.0,
+            drift_round_trip_s: 0.0,
+            drift_fraction: 0.1,
         }
     }
 }
@@ -102,7 +142,152 @@ impl WaveConfig {
             "finite and ≥ 0 (0 = none)",
         )?;
         check_all("wave.ki", &self.ki, nonneg, "finite and ≥ 0")?;
-        check_all("wave.kpi", &self.kpi, nonneg, "finite and ≥ 0")
+        check_all("wave.kpi", &self.kpi, nonneg, "finite and ≥ 0")?;
+        check_all(
+            "wave.drift_gain",
+            &[self.drift_gain],
+            nonneg,
+            "finite and ≥ 0 (0 = off)",
+        )?;
+        check_all(
+            "wave.drift_fraction",
+            &[self.drift_fraction],
+            |v| v.is_finite() && v > 0.0 && v <= 1.0,
+            "in (0, 1]",
+        )?;
+        let rt_ok = |v: f64| {
+            if self.drift_gain > 0.0 {
+                v.is_finite() && v > 0.0 && v <= 10.0
+            } else {
+                v.is_finite() && (0.0..=10.0).contains(&v)
+            }
+        };
+        check_all(
+            "wave.drift_round_trip_s",
+            &[self.drift_round_trip_s],
+            rt_ok,
+            "in (0, 10] s when drift_gain > 0 (the link's round trip), else in [0, 10] s",
+        )
+    }
+}
+
+/// The slave's drift compensator of the one-wave-per-DOF scheme (module docs):
+/// estimates the master's delayed position from the wave integrals and corrects the
+/// incoming wave within the banked wave energy. Allocates its ring once.
+#[derive(Debug, Clone)]
+pub struct DriftCompensator {
+    dt: f64,
+    gain: f64,
+    share: f64,
+    /// √(2b) per DOF.
+    r2b: [f64; 6],
+    /// 1/ω_c of the master's outgoing-wave filter (s; 0 without one).
+    tau_m: [f64; 6],
+    /// V_s = T Σ v_s as received.
+    v_int: [f64; 6],
+    /// U_s = T Σ u_s as sent, the last t_r/T ticks.
+    ring: Vec<[f64; 6]>,
+    head: usize,
+    u_int: [f64; 6],
+    /// x_sd = T Σ ẋ_sd as commanded (cm, rad).
+    x_sd: [f64; 6],
+    /// B = T/2 Σ (v_s² − v_s'²) per DOF: received and not delivered (≥ 0).
+    budget: [f64; 6],
+    /// The last drift estimate d per DOF.
+    drift: [f64; 6],
+}
+
+impl DriftCompensator {
+    /// From `cfg` (drift fields) at period `dt` (s); `None` when `drift_gain` is 0.
+    pub fn new(cfg: &WaveConfig, dt: f64) -> Option<Self> {
+        if cfg.drift_gain <= 0.0 {
+            return None;
+        }
+        let n = ((cfg.drift_round_trip_s / dt).round() as usize).max(1);
+        Some(DriftCompensator {
+            dt,
+            gain: cfg.drift_gain,
+            share: cfg.drift_fraction,
+            r2b: cfg.b.map(|b| (2.0 * b).sqrt()),
+            tau_m: cfg
+                .master_cutoff
+                .map(|w| if w > 0.0 { 1.0 / w } else { 0.0 }),
+            v_int: [0.0; 6],
+            ring: vec![[0.0; 6]; n],
+            head: 0,
+            u_int: [0.0; 6],
+            x_sd: [0.0; 6],
+            budget: [0.0; 6],
+            drift: [0.0; 6],
+        })
+    }
+
+    /// Back to zero state (start-up: positions are counted from the anchors).
+    pub fn reset(&mut self) {
+        self.v_int = [0.0; 6];
+        self.ring.iter_mut().for_each(|r| *r = [0.0; 6]);
+        self.head = 0;
+        self.u_int = [0.0; 6];
+        self.x_sd = [0.0; 6];
+        self.budget = [0.0; 6];
+        self.drift = [0.0; 6];
+    }
+
+    /// The corrected wave v_s' for the received `v` (wave units), within the budget.
+    pub fn correct(&mut self, v: &Vector6<f64>) -> Vector6<f64> {
+        let past = self.ring[self.head];
+        let mut out = *v;
+        for i in 0..6 {
+            self.v_int[i] += self.dt * v[i];
+            let x_md = (self.v_int[i] + self.tau_m[i] * v[i] - past[i]) / self.r2b[i];
+            let d = x_md - self.x_sd[i];
+            self.drift[i] = d;
+            // √(b/2) = √(2b)/2: a velocity k_d·d in ẋ_sd = √(2/b) v_s' − F_s/b.
+            let c = 0.5 * self.r2b[i] * self.gain * d;
+            out[i] = limit_energy(v[i], c, self.share * self.budget[i] * 2.0 / self.dt);
+            self.budget[i] += 0.5 * self.dt * (v[i] * v[i] - out[i] * out[i]);
+            self.budget[i] = self.budget[i].max(0.0);
+        }
+        out
+    }
+
+    /// Books the tick's commanded velocity ẋ_sd and the wave u_s sent.
+    pub fn commit(&mut self, xd_sd: &Vector6<f64>, u: &[f64; 6]) {
+        for i in 0..6 {
+            self.x_sd[i] += self.dt * xd_sd[i];
+            self.u_int[i] += self.dt * u[i];
+        }
+        self.ring[self.head] = self.u_int;
+        self.head = (self.head + 1) % self.ring.len();
+    }
+
+    /// The banked wave energy B per DOF (wave units² × s, N·cm on x y z).
+    pub fn budget(&self) -> [f64; 6] {
+        self.budget
+    }
+
+    /// The last drift estimate d = x̂_md − x_sd per DOF (cm, rad).
+    pub fn drift(&self) -> [f64; 6] {
+        self.drift
+    }
+}
+
+/// v + s·c with the largest s in [0, 1] such that (v + s c)² ≤ v² + `extra`
+/// (`extra` ≥ 0): the correction `c` of the wave `v` cut to the energy it may add.
+/// A correction that shrinks |v| is never cut.
+fn limit_energy(v: f64, c: f64, extra: f64) -> f64 {
+    let w = v + c;
+    if w * w <= v * v + extra || c == 0.0 {
+        return w;
+    }
+    // c² s² + 2 v c s − extra = 0, the positive root (its discriminant is ≥ 0).
+    let s = (-v * c + (v * v * c * c + c * c * extra).sqrt()) / (c * c);
+    let out = v + s.clamp(0.0, 1.0) * c;
+    // Rounding must never let the delivered energy pass the bound.
+    if out * out > v * v + extra {
+        out.signum() * (v * v + extra).sqrt().min(out.abs())
+    } else {
+        out
     }
 }
 
@@ -162,6 +347,7 @@ pub struct WaveSlave {
     b: [f64; 6],
     lpf: LowPass<6>,
     pi: VelocityPi,
+    drift: Option<DriftCompensator>,
 }
 
 impl WaveSlave {
@@ -172,7 +358,13 @@ impl WaveSlave {
             b: cfg.b,
             lpf: LowPass::new(&cutoffs(&cfg.slave_cutoff), dt)?,
             pi: VelocityPi::new(&cfg.ki, &cfg.kpi, dt),
+            drift: DriftCompensator::new(cfg, dt),
         })
+    }
+
+    /// The drift compensator, when `drift_gain` > 0.
+    pub fn drift_compensator(&self) -> Option<&DriftCompensator> {
+        self.drift.as_ref()
     }
 }
 
@@ -184,13 +376,19 @@ impl SlaveLaw for WaveSlave {
         following: bool,
         started: bool,
     ) -> SlaveOut {
-        let v = rx_vec(rx);
+        let mut v = rx_vec(rx);
         let mut u = [0.0; 6];
         let mut tau = None;
         if following {
             if started {
                 self.pi.reset();
                 self.lpf.reset();
+                if let Some(dc) = self.drift.as_mut() {
+                    dc.reset();
+                }
+            }
+            if let Some(dc) = self.drift.as_mut() {
+                v = dc.correct(&v);
             }
             let (c0, g) = self.pi.affine(&ctx.xdot);
             let mut f_s = Vector6::zeros();
@@ -205,10 +403,14 @@ impl SlaveLaw for WaveSlave {
             }
             self.pi.commit(&xd_sd, &ctx.xdot);
             u = self.lpf.update(&raw);
+            if let Some(dc) = self.drift.as_mut() {
+                dc.commit(&xd_sd, &u);
+            }
             tau = Some(slave_torque(ctx, &f_s));
         } else {
             self.lpf.reset();
         }
+        // With drift compensation v is the corrected wave v_s' actually delivered.
         let mut port = Port::default();
         for i in 0..6 {
             let (f, x) = port_from_waves(self.b[i], v[i], u[i]);
