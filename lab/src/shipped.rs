@@ -114,6 +114,10 @@ pub const CHAPTER5: &[(&str, &str)] = &[
         include_str!("../../scenarios/delay-stiff-wave-200ms.toml"),
     ),
     (
+        "scenarios/delay-stiff-wave-drift-200ms-loss10.toml",
+        include_str!("../../scenarios/delay-stiff-wave-drift-200ms-loss10.toml"),
+    ),
+    (
         "scenarios/delay-stiff-tdpa-200ms.toml",
         include_str!("../../scenarios/delay-stiff-tdpa-200ms.toml"),
     ),
