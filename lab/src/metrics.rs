@@ -1,8 +1,10 @@
 //! Judging a run from its signals: RMSE per axis, oscillation (a sustained limit
-//! cycle or growth), stability (finite and bounded), and the stiffness the
-//! operator feels against the wave theory 1/(1/k + T_d/b) (passivity notes §1).
+//! cycle or growth), stability (finite and bounded), the stiffness the
+//! operator feels against the wave theory 1/(1/k + T_d/b) (passivity notes §1),
+//! and the chatter of the displayed force.
 //!
-//! These work on recorded rows after the run; they allocate freely.
+//! These work on recorded rows (or the per-tick accumulators) after the run; they
+//! allocate freely.
 
 use crate::record::{Recording, Row, norm3};
 use crate::scenario::AnalysisSection;
@@ -51,6 +53,51 @@ pub fn rmse_controller(rec: &Recording) -> PerAxis {
     }
     let n = rec.err_ctrl_n as f64;
     PerAxis::from_array(rec.err_ctrl_sq.map(|s| (s / n).sqrt()))
+}
+
+/// The displayed force's chatter per axis: the RMS over the following ticks of
+/// F_display/scale minus its own centred moving average of
+/// [`CHATTER_WINDOW_S`](crate::record::CHATTER_WINDOW_S) (50 ms), measured at
+/// every tick ([`crate::record::ChatterMeter`]). What the operator feels as buzz:
+/// force information (contact, the wave line's response) is slower than 20 Hz.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct Chatter {
+    /// Along x (N).
+    pub x_n: f64,
+    /// Along y (N).
+    pub y_n: f64,
+    /// Along z (N).
+    pub z_n: f64,
+    /// About x (N·m).
+    pub mx_nm: f64,
+    /// About y (N·m).
+    pub my_nm: f64,
+    /// About z (N·m).
+    pub mz_nm: f64,
+}
+
+impl Chatter {
+    /// The largest of the three force axes (N).
+    pub fn max_force_n(&self) -> f64 {
+        self.x_n.max(self.y_n).max(self.z_n)
+    }
+}
+
+/// The chatter a recording accumulated; zero when no tick was counted.
+pub fn chatter(rec: &Recording) -> Chatter {
+    let c = &rec.chatter;
+    if c.n == 0 {
+        return Chatter::default();
+    }
+    let r = c.sq.map(|s| (s / c.n as f64).sqrt());
+    Chatter {
+        x_n: r[0],
+        y_n: r[1],
+        z_n: r[2],
+        mx_nm: r[3],
+        my_nm: r[4],
+        mz_nm: r[5],
+    }
 }
 
 /// RMSE of the forward-kinematics error over the following rows, per axis.

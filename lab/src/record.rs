@@ -2,8 +2,9 @@
 //! and per-tick accumulators for the quantities that must be judged at every tick
 //! (channel energy minimum, finiteness, peak force, controller error RMSE).
 //!
-//! Nothing here allocates after [`Recording::with_capacity`]: rows go into a `Vec`
-//! whose capacity covers the whole run.
+//! Nothing here allocates after [`Recording::with_capacity`] (and
+//! [`Recording::with_chatter_window`]): rows go into a `Vec` whose capacity covers
+//! the whole run, the chatter meter into a ring sized up front.
 
 /// Names of the six Cartesian axes in output columns: x y z (cm, N) and the
 /// orientation angles φ θ ψ = yaw, pitch, roll (Z–Y–X, thesis (3.10); rad, N·m).
@@ -62,6 +63,80 @@ pub struct Recording {
     pub max_contact_force_n: f64,
     /// First tick at which a recorded signal was NaN or infinite, if any.
     pub first_non_finite: Option<u64>,
+    /// The displayed force's chatter, accumulated at every tick.
+    pub chatter: ChatterMeter,
+}
+
+/// The length of the moving average the chatter is measured against (s): what
+/// changes faster than this is buzz at the operator's hand, not force information.
+pub const CHATTER_WINDOW_S: f64 = 0.05;
+
+/// Per-tick accumulator of the displayed force's *chatter*: on every axis,
+/// F_display/scale minus its own centred moving average over 2h + 1 ticks, squared
+/// and summed over the ticks whose whole window follows (start-up, clutch and
+/// e-stop steps are not chatter). The residual of tick k − h is formed at tick k,
+/// so the average is centred (a steady ramp leaves no residual). The ring is
+/// allocated once; [`ChatterMeter::push`] never allocates.
+#[derive(Debug, Clone, Default)]
+pub struct ChatterMeter {
+    half: usize,
+    ring: Vec<([f64; 6], bool)>,
+    next: usize,
+    filled: usize,
+    sum: [f64; 6],
+    following: usize,
+    /// Sum over the counted ticks of the squared residual per axis (N², (N·m)²).
+    pub sq: [f64; 6],
+    /// Ticks counted in [`ChatterMeter::sq`].
+    pub n: u64,
+}
+
+impl ChatterMeter {
+    /// A meter with a centred window of 2·`half` + 1 ticks.
+    pub fn new(half: usize) -> Self {
+        ChatterMeter {
+            half,
+            ring: vec![([0.0; 6], false); 2 * half + 1],
+            ..ChatterMeter::default()
+        }
+    }
+
+    /// The half window (ticks) for a [`CHATTER_WINDOW_S`] average at `rate_hz`.
+    pub fn half_window(rate_hz: f64) -> usize {
+        (0.5 * CHATTER_WINDOW_S * rate_hz).round().max(1.0) as usize
+    }
+
+    /// Feeds one tick's displayed force (already divided by the force scale).
+    pub fn push(&mut self, f: &[f64; 6], following: bool) {
+        let len = self.ring.len();
+        if len == 0 {
+            return;
+        }
+        let (old, old_following) = self.ring[self.next];
+        if self.filled == len {
+            for (s, o) in self.sum.iter_mut().zip(&old) {
+                *s -= o;
+            }
+            self.following -= usize::from(old_following);
+        } else {
+            self.filled += 1;
+        }
+        self.ring[self.next] = (*f, following);
+        for (s, v) in self.sum.iter_mut().zip(f) {
+            *s += v;
+        }
+        self.following += usize::from(following);
+        self.next = (self.next + 1) % len;
+        if self.filled == len && self.following == len {
+            // The centre of the window: `half` ticks before the newest.
+            let (centre, _) = self.ring[(self.next + self.half) % len];
+            for i in 0..6 {
+                let r = centre[i] - self.sum[i] / len as f64;
+                self.sq[i] += r * r;
+            }
+            self.n += 1;
+        }
+    }
 }
 
 impl Recording {
@@ -78,7 +153,15 @@ impl Recording {
             contact_ticks: 0,
             max_contact_force_n: 0.0,
             first_non_finite: None,
+            chatter: ChatterMeter::default(),
         }
+    }
+
+    /// Measures the displayed force's chatter against a centred moving average of
+    /// 2·`half` + 1 ticks ([`ChatterMeter::half_window`]); without, none is measured.
+    pub fn with_chatter_window(mut self, half: usize) -> Self {
+        self.chatter = ChatterMeter::new(half);
+        self
     }
 
     /// Accounts one fast-loop tick at time `t` (s). `force_scale` divides the
@@ -120,6 +203,15 @@ impl Recording {
         if f > self.max_contact_force_n {
             self.max_contact_force_n = f;
         }
+        let mut scaled = [0.0; 6];
+        for (s, f) in scaled.iter_mut().zip(f_display) {
+            *s = if force_scale > 0.0 {
+                f / force_scale
+            } else {
+                0.0
+            };
+        }
+        self.chatter.push(&scaled, following);
         if contact {
             let mut d2 = 0.0;
             for i in 0..3 {
@@ -158,6 +250,28 @@ pub fn norm3(v: &[f64; 6]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn chatter_of_a_ramp_is_zero_and_of_an_alternating_buzz_its_amplitude() {
+        let half = ChatterMeter::half_window(1000.0);
+        assert_eq!(half, 25);
+        let mut r = Recording::with_capacity(0).with_chatter_window(half);
+        let z = [0.0; 6];
+        for k in 0..2000u64 {
+            let t = k as f64 * 1e-3;
+            let buzz = if k % 2 == 0 { 0.5 } else { -0.5 };
+            // x: a steady ramp; y: the ramp plus a ±0.5 N buzz; not following for
+            // the first 100 ticks (not counted) and scaled by 1/4.
+            let f = [3.0 * t, 3.0 * t + buzz, 0.0, 0.0, 0.0, 0.0].map(|v| 0.25 * v);
+            r.account_tick(k, t, &z, &z, &f, 0.0, false, k >= 100, 0.25);
+        }
+        let c = &r.chatter;
+        assert_eq!(c.n, 2000 - 100 - 2 * half as u64);
+        let rms = c.sq.map(|s| (s / c.n as f64).sqrt());
+        assert!(rms[0] < 1e-9, "{rms:?}");
+        // The centred mean of 51 alternating samples is ∓0.5/51.
+        assert!((rms[1] - 0.5 * (1.0 + 1.0 / 51.0)).abs() < 1e-9, "{rms:?}");
+    }
 
     #[test]
     fn accounting_tracks_minimum_energy_peak_force_and_non_finite_ticks() {

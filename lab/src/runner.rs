@@ -7,7 +7,7 @@
 //! reserved for the whole run); `lab/tests/allocation.rs` checks it with a
 //! counting allocator.
 
-use crate::record::{Recording, Row};
+use crate::record::{ChatterMeter, Recording, Row};
 use crate::scenario::Scenario;
 
 /// What one tick of a composed loop reports.
@@ -50,7 +50,8 @@ pub fn run_rig<R: Rig + ?Sized>(
     let ticks = s.ticks();
     let per_row = s.ticks_per_row();
     let dt = s.period();
-    let mut rec = Recording::with_capacity((ticks / per_row + 1) as usize);
+    let mut rec = Recording::with_capacity((ticks / per_row + 1) as usize)
+        .with_chatter_window(ChatterMeter::half_window(s.rate_hz));
     let mut out = TickOut::default();
     let report_every = (ticks / 10).max(1);
     for k in 0..ticks {

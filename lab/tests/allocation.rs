@@ -2,7 +2,7 @@
 //! constant-delay line and over the emulated link with CSM and wave integrals.
 
 use std::path::Path;
-use teleop_lab::record::Recording;
+use teleop_lab::record::{ChatterMeter, Recording};
 use teleop_lab::runner::{Rig, TickOut, make_row};
 use teleop_lab::{LoadedScenario, pieces};
 
@@ -39,7 +39,8 @@ fn the_composed_loop_allocates_nothing_per_tick() {
         let (mut rig, _info) = pieces::build(s).expect("builds");
         let ticks = s.ticks();
         let per_row = s.ticks_per_row();
-        let mut rec = Recording::with_capacity((ticks / per_row + 1) as usize);
+        let mut rec = Recording::with_capacity((ticks / per_row + 1) as usize)
+            .with_chatter_window(ChatterMeter::half_window(s.rate_hz));
         let mut out = TickOut::default();
         let before = allocations();
         for k in 0..ticks {

@@ -2,8 +2,8 @@
 
 use crate::error::LabError;
 use crate::metrics::{
-    self, FeltStiffness, Oscillation, PerAxis, detect_oscillation, detect_oscillation_masked,
-    felt_stiffness_fit, oscillation_signals, wave_felt_stiffness,
+    self, Chatter, FeltStiffness, Oscillation, PerAxis, detect_oscillation,
+    detect_oscillation_masked, felt_stiffness_fit, oscillation_signals, wave_felt_stiffness,
 };
 use crate::record::Recording;
 use crate::scenario::Scenario;
@@ -99,6 +99,9 @@ pub struct Summary {
     pub max_contact_force_n: f64,
     /// RMSE of |F_display/scale − F_env| over contact ticks (N); 0 without contact.
     pub force_rmse_n: f64,
+    /// The displayed force's chatter per axis (N, N·m RMS of F_display/scale minus
+    /// its 50 ms centred moving average, following ticks; [`metrics::chatter`]).
+    pub display_chatter: Chatter,
     /// Time in contact (s).
     pub contact_time_s: f64,
     /// Smallest channel energy E(k) at any tick (J); < 0 means the channel generated energy.
@@ -218,6 +221,7 @@ pub fn summarize(s: &Scenario, info: &RunInfo, rec: &Recording) -> Summary {
         } else {
             0.0
         },
+        display_chatter: metrics::chatter(rec),
         contact_time_s: rec.contact_ticks as f64 * dt,
         min_channel_energy_j: rec.min_energy_j,
         min_channel_energy_t_s: rec.min_energy_t,

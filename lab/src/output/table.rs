@@ -6,8 +6,8 @@ use std::fmt::Write;
 /// The table as Markdown (header, then rows in the order given).
 pub fn markdown(summaries: &[Summary]) -> String {
     let mut s = String::new();
-    s.push_str("| experiment | scenario | scheme | channel | link | RMSE ctrl (cm) | RMSE FK (cm) | max F (N) | force RMSE (N) | min E (J) | oscillating | stable | felt k / theory (N/m) |\n");
-    s.push_str("|---|---|---|---|---|---:|---:|---:|---:|---:|---|---|---|\n");
+    s.push_str("| experiment | scenario | scheme | channel | link | RMSE ctrl (cm) | RMSE FK (cm) | max F (N) | force RMSE (N) | chatter x/y/z (N) | min E (J) | oscillating | stable | felt k / theory (N/m) |\n");
+    s.push_str("|---|---|---|---|---|---:|---:|---:|---:|---:|---:|---|---|---|\n");
     for m in summaries {
         let felt =
             m.felt_stiffness
@@ -20,7 +20,7 @@ pub fn markdown(summaries: &[Summary]) -> String {
                 });
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {:.3} | {:.3} | {:.2} | {:.2} | {:.3e} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {:.3} | {:.3} | {:.2} | {:.2} | {:.2}/{:.2}/{:.2} | {:.3e} | {} | {} | {} |",
             if m.experiment.is_empty() {
                 "—"
             } else {
@@ -34,12 +34,15 @@ pub fn markdown(summaries: &[Summary]) -> String {
             m.rmse_fk.position_norm(),
             m.max_contact_force_n,
             m.force_rmse_n,
+            m.display_chatter.x_n,
+            m.display_chatter.y_n,
+            m.display_chatter.z_n,
             m.min_channel_energy_j,
             if m.oscillating { "**yes**" } else { "no" },
             if m.stable { "yes" } else { "**no**" },
             felt,
         );
     }
-    s.push_str("\nRMSE columns are the norms of the per-axis x y z RMSE (summary.json has every axis, cm and rad). min E < 0: the channel generated energy at some tick. Felt k: measured / 1/(1/k + T_d/b) (ideal velocity-controlled slave) (with the slave servo K_i in series: 1/(1/k + 1/K_i + T_d/b)). Stable: finite, within the bounds, not growing (a sustained limit cycle is bounded, so stable, and shows as oscillating).\n");
+    s.push_str("\nRMSE columns are the norms of the per-axis x y z RMSE (summary.json has every axis, cm and rad). Chatter: RMS of the displayed force (÷ force scale) minus its 50 ms centred moving average, per axis, over the following ticks. min E < 0: the channel generated energy at some tick. Felt k: measured / 1/(1/k + T_d/b) (ideal velocity-controlled slave) (with the slave servo K_i in series: 1/(1/k + 1/K_i + T_d/b)). Stable: finite, within the bounds, not growing (a sustained limit cycle is bounded, so stable, and shows as oscillating).\n");
     s
 }
