@@ -1,6 +1,6 @@
-//! The two filters the schemes use, both discretized with the bilinear (Tustin)
-//! transform s ← (2/T)(z−1)/(z+1) from the sample period, so they stay correct at
-//! any fast-loop rate (1–10 kHz):
+//! The filters and the estimator the schemes use. Two filters are discretized
+//! with the bilinear (Tustin) transform s ← (2/T)(z−1)/(z+1) from the sample
+//! period, so they stay correct at any fast-loop rate (1–10 kHz):
 //!
 //! - [`FilteredDerivative`]: s/(τc s + 1), the joint-velocity estimate of (4.1) and
 //!   4.3 (τc = 2 ms on the slave, 25 ms on the master):
@@ -12,8 +12,46 @@
 //!   Its gain is ≤ 1 at every frequency (exactly 1 at DC, 0 at Nyquist), so on a
 //!   wave it never adds energy (passivity notes §1).
 //!
-//! Both are `N` independent channels (one per joint or DOF) in fixed-size arrays:
-//! no allocation.
+//! The estimator, [`VelocityObserver`], estimates a velocity from a quantized
+//! position (a 1000-CPR encoder) *and the force the controller itself applied*:
+//! per channel the model
+//!
+//!   ṗ = v,   v̇ = g (F + w),   ẇ = 0
+//!
+//! (F the known applied input, w the unknown rest — the hand, friction, damping —
+//! g the acceleration per unit input: 100/m in cm/s² per N for a mass m in kg;
+//! the master's supervisor runs it per joint with F the joint acceleration its
+//! own motor torques cause and g = 1), discretized exactly over one period with F
+//! held (zero-order hold):
+//!
+//!   x(k+1) = Φ x(k) + Γ F(k),  Φ = [1 T gT²/2; 0 1 gT; 0 0 1],  Γ = [gT²/2; gT; 0],
+//!
+//! and a current estimator (Franklin, Powell & Workman, *Digital Control of
+//! Dynamic Systems*, §8.2): predict x̄ = Φ x̂ + Γ F, correct x̂ = x̄ + L (y − p̄).
+//! The error obeys e(k+1) = (I − L C) Φ e(k), C = [1 0 0]; L places its three
+//! poles at z = e^(−ω_o T) (Ackermann with C Φ for C: L = α(Φ) [CΦ; CΦ²; CΦ³]⁻¹
+//! [0 0 1]ᵀ, α(z) = (z − e^(−ω_o T))³). Why it matters: a velocity estimate with
+//! a low bandwidth lags, and a controller that feeds it back (the wave master's
+//! b ẋ_m, a damping of 100 N·s/m on a 0.25 kg handle) then rings; here the
+//! response to the controller's own force is predicted exactly, so the estimate's
+//! lag acts on the error alone, whose dynamics do not depend on F (the separation
+//! principle): the bandwidth ω_o can be set for the quantization noise (velocity
+//! noise from position noise rolls off as 1/s above ω_o, where the filtered
+//! derivative's stays at its full gain 1/τc) without making the loop ring.
+//! A reading quantized to steps q only says that the position lies within q/2 of
+//! it, so the innovation y − p̄ is taken beyond a dead band of ±q/2: a prediction
+//! inside the reading's cell is left alone, and the counts themselves (the
+//! quantization noise) no longer drive the estimate.
+//!
+//! The output is not v̂ itself: the correction moves p̂ without passing through
+//! v̂, so the v̂ would not sum to the displacement, and a velocity integrated
+//! downstream (the wave slave's) would drift from the master's position. The
+//! output is v̂ plus the gap between p̂ and the sum of the outputs so far, paid
+//! back over a time τ_s: out = v̂ + (p̂ − Σ T·out − T v̂)/τ_s, so Σ T·out follows p̂
+//! with the first-order lag τ_s and never drifts away from it.
+//!
+//! The filters are `N` independent channels (one per joint or DOF) in fixed-size
+//! arrays, and so is the observer: no allocation.
 #![allow(clippy::needless_range_loop)] // per-channel loops over parallel arrays read best indexed
 
 /// Errors building a filter.
@@ -100,6 +138,153 @@ impl<const N: usize> FilteredDerivative<N> {
     /// The last estimate (u/s).
     pub fn output(&self) -> [f64; N] {
         self.y
+    }
+}
+
+/// Velocity observer on `N` channels from a quantized position and the known
+/// input (module docs): three poles at e^(−ω_o T), a dead band of half a step.
+/// Position in u, input in any unit f, `gain` in u/s² per f; output in u/s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VelocityObserver<const N: usize> {
+    phi: [[f64; 3]; 3],
+    gamma: [f64; 3],
+    l: [f64; 3],
+    deadband: f64,
+    dt: f64,
+    settle: f64,
+    out: [f64; N],
+    sum: [f64; N],
+    /// Per channel: position, velocity, unknown force.
+    x: [[f64; 3]; N],
+    primed: bool,
+}
+
+impl<const N: usize> VelocityObserver<N> {
+    /// An observer for acceleration `gain` per unit input (u/s² per f; 100/m for
+    /// cm and N), bandwidth `omega_o` (rad/s, the triple pole) at period `dt` (s),
+    /// for readings quantized to steps of 2·`deadband` (u; 0 for none), paying
+    /// back the gap between position and summed output over `settle_s` (s, at
+    /// least one period).
+    pub fn new(
+        gain: f64,
+        omega_o: f64,
+        deadband: f64,
+        settle_s: f64,
+        dt: f64,
+    ) -> Result<Self, FilterError> {
+        check_period(dt)?;
+        if !(deadband.is_finite() && deadband >= 0.0) {
+            return Err(FilterError::BadParameter {
+                name: "deadband (u)",
+                value: deadband,
+            });
+        }
+        for (name, value) in [
+            ("observer gain (u/s² per f)", gain),
+            ("omega_o (rad/s)", omega_o),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(FilterError::BadParameter { name, value });
+            }
+        }
+        use nalgebra::{Matrix3, RowVector3, Vector3};
+        let (t, g) = (dt, gain);
+        let phi = Matrix3::new(1.0, t, 0.5 * g * t * t, 0.0, 1.0, g * t, 0.0, 0.0, 1.0);
+        let c = RowVector3::new(1.0, 0.0, 0.0);
+        let (c1, c2) = (c * phi, c * phi * phi);
+        let o = Matrix3::from_rows(&[c1, c2, c2 * phi]);
+        let z = (-omega_o * dt).exp();
+        let a = phi - Matrix3::identity() * z;
+        let l = o
+            .try_inverse()
+            .map(|oi| a * a * a * oi * Vector3::new(0.0, 0.0, 1.0))
+            .filter(|l| l.iter().all(|v| v.is_finite()))
+            .ok_or(FilterError::BadParameter {
+                name: "omega_o·dt (observer not placeable)",
+                value: omega_o * dt,
+            })?;
+        let mut p = [[0.0; 3]; 3];
+        for (i, row) in p.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = phi[(i, j)];
+            }
+        }
+        Ok(VelocityObserver {
+            phi: p,
+            gamma: [0.5 * g * t * t, g * t, 0.0],
+            l: [l[0], l[1], l[2]],
+            deadband,
+            dt,
+            settle: settle_s.max(dt),
+            out: [0.0; N],
+            sum: [0.0; N],
+            x: [[0.0; 3]; N],
+            primed: false,
+        })
+    }
+
+    /// Restarts from rest at position `y`, no unknown force.
+    pub fn reset(&mut self, y: &[f64; N]) {
+        for i in 0..N {
+            self.x[i] = [y[i], 0.0, 0.0];
+        }
+        self.out = [0.0; N];
+        self.sum = *y;
+        self.primed = true;
+    }
+
+    /// Feeds the position `y` read now and the force `f` applied over the last
+    /// period; returns the velocity estimate (u/s). The first sample primes the
+    /// observer at rest. A non-finite input leaves the state untouched.
+    pub fn update(&mut self, y: &[f64; N], f: &[f64; N]) -> [f64; N] {
+        if y.iter().chain(f).any(|v| !v.is_finite()) {
+            return self.output();
+        }
+        if !self.primed {
+            self.reset(y);
+            return self.output();
+        }
+        for i in 0..N {
+            let x = self.x[i];
+            let mut bar = [0.0; 3];
+            for (r, b) in bar.iter_mut().enumerate() {
+                *b = self.phi[r][0] * x[0]
+                    + self.phi[r][1] * x[1]
+                    + self.phi[r][2] * x[2]
+                    + self.gamma[r] * f[i];
+            }
+            // A quantized reading says only that the position is within half a
+            // step of it: a prediction inside that cell is not corrected.
+            let e = y[i] - bar[0];
+            let innovation = e - e.clamp(-self.deadband, self.deadband);
+            for r in 0..3 {
+                self.x[i][r] = bar[r] + self.l[r] * innovation;
+            }
+            // Sum the outputs to the estimated position: the velocity plus the
+            // deficit of the outputs' sum, paid back over `settle`.
+            let v = self.x[i][1];
+            let deficit = self.x[i][0] - self.sum[i] - self.dt * v;
+            self.out[i] = v + deficit / self.settle;
+            self.sum[i] += self.dt * self.out[i];
+        }
+        self.output()
+    }
+
+    /// The last velocity estimate (u/s): v̂ plus the payback of the gap between p̂
+    /// and the sum of the estimates (module docs).
+    pub fn output(&self) -> [f64; N] {
+        self.out
+    }
+
+    /// The estimator's error matrix (I − L C) Φ (for checks of its poles).
+    pub fn error_matrix(&self) -> [[f64; 3]; 3] {
+        let mut m = self.phi;
+        for r in 0..3 {
+            for c in 0..3 {
+                m[r][c] -= self.l[r] * self.phi[0][c];
+            }
+        }
+        m
     }
 }
 
@@ -216,10 +401,133 @@ mod tests {
         }
     }
 
+    /// One count of a 1000-CPR encoder (rad) and a reading quantized to it.
+    const COUNT: f64 = std::f64::consts::TAU / 1000.0;
+    fn quantized(x: f64) -> f64 {
+        (x / COUNT).round() * COUNT
+    }
+
+    /// Buzz of a velocity estimate: its RMS deviation from its own centred moving
+    /// average over 51 samples (what the lab calls chatter).
+    fn buzz(e: &[f64]) -> f64 {
+        let h = 25;
+        let r: Vec<f64> = (h..e.len() - h)
+            .map(|i| e[i] - e[i - h..=i + h].iter().sum::<f64>() / (2 * h + 1) as f64)
+            .collect();
+        (r.iter().map(|v| v * v).sum::<f64>() / r.len() as f64).sqrt()
+    }
+
+    /// Over 1…5 s at 1 kHz on a quantized trajectory `x`, for the observer (5 Hz,
+    /// dead band of half a count, 0.3 s payback; `a` is its known input) and for
+    /// the master's filtered derivative (τc = 25 ms): the buzz of each, the RMS
+    /// error of each one's 51-sample moving average against the true velocity,
+    /// and how far the observer's summed estimates drifted from the position.
+    fn errors(x: impl Fn(f64) -> f64, a: impl Fn(f64) -> f64) -> ([f64; 2], [f64; 2], f64) {
+        let dt = 1e-3;
+        let mut obs =
+            VelocityObserver::<1>::new(1.0, std::f64::consts::TAU * 5.0, 0.5 * COUNT, 0.3, dt)
+                .unwrap();
+        let mut fd = FilteredDerivative::<1>::new(0.025, dt).unwrap();
+        let (mut eo, mut ef, mut vt) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut sum, mut gap0) = (x(0.0), None);
+        for k in 0..5000 {
+            let t = k as f64 * dt;
+            let y = [quantized(x(t))];
+            // The input held over the period that ends at this reading.
+            let o = obs.update(&y, &[a(t - 0.5 * dt)])[0];
+            let d = fd.update(&y)[0];
+            if k > 0 {
+                sum += o * dt;
+            }
+            if t >= 1.0 {
+                gap0.get_or_insert(sum - x(t));
+                eo.push(o);
+                ef.push(d);
+                vt.push((x(t) - x(t - dt)) / dt);
+            }
+        }
+        let slow = |e: &[f64]| {
+            let h = 25;
+            let s: f64 = (h..e.len() - h)
+                .map(|i| {
+                    let m = e[i - h..=i + h].iter().sum::<f64>() / (2 * h + 1) as f64;
+                    (m - vt[i]).powi(2)
+                })
+                .sum();
+            (s / (e.len() - 2 * h) as f64).sqrt()
+        };
+        let drift = (sum - x(4.999)) - gap0.unwrap_or(0.0);
+        ([buzz(&eo), buzz(&ef)], [slow(&eo), slow(&ef)], drift)
+    }
+
+    #[test]
+    fn observer_poles_are_where_they_were_placed() {
+        for &(hz, dt) in &[(6.0, 1e-3), (20.0, 1e-4), (2.0, 1e-3), (6.0, 1e-2)] {
+            let w = std::f64::consts::TAU * hz;
+            let o = VelocityObserver::<1>::new(7.0, w, 0.0, 0.1, dt).unwrap();
+            let z = (-w * dt).exp();
+            let m = nalgebra::Matrix3::from_fn(|r, c| o.error_matrix()[r][c])
+                - nalgebra::Matrix3::identity() * z;
+            // (M − zI)³ = 0 exactly when every eigenvalue of M is z.
+            let cube = m * m * m;
+            assert!(cube.norm() < 1e-9, "{hz} Hz {dt} s: {cube}");
+        }
+    }
+
+    #[test]
+    fn observer_buzzes_a_fraction_of_the_filtered_derivative_on_a_quantized_ramp() {
+        // 0.05 rad/s is one count every 126 ms.
+        for v in [0.05, 0.5, -2.0] {
+            let (buzz, slow, drift) = errors(|t| v * t + 0.3, |_| 0.0);
+            eprintln!(
+                "ramp {v} rad/s: buzz {buzz:.4?}, slow error {slow:.4?} rad/s, drift {drift:.1e} rad"
+            );
+            // At one count per 126 ms the observer's own steps are half the
+            // filtered derivative's pulses; faster, a few per cent.
+            let share = if v.abs() < 0.1 { 0.6 } else { 0.1 };
+            assert!(buzz[0] < share * buzz[1], "ramp {v}: buzz {buzz:?}");
+            // One count per 25 ms at most, slowly.
+            assert!(slow[0] < COUNT / 0.025, "ramp {v}: slow error {slow:?}");
+            assert!(drift.abs() < COUNT, "ramp {v}: the sum drifted {drift} rad");
+        }
+    }
+
+    #[test]
+    fn observer_buzzes_a_fraction_of_the_filtered_derivative_on_a_quantized_sine() {
+        // 0.05 rad at 1 Hz (0.31 rad/s peak), hand-driven (input unknown, zero)
+        // and driven by a known input (the true acceleration).
+        let (a0, w) = (0.05, std::f64::consts::TAU);
+        let x = move |t: f64| a0 * (w * t).sin();
+        for known in [false, true] {
+            let acc = move |t: f64| {
+                if known {
+                    -a0 * w * w * (w * t).sin()
+                } else {
+                    0.0
+                }
+            };
+            let (buzz, slow, drift) = errors(x, acc);
+            eprintln!(
+                "sine, input known {known}: buzz {buzz:.4?}, slow error {slow:.4?} rad/s, drift {drift:.1e} rad"
+            );
+            assert!(buzz[0] < 0.25 * buzz[1], "known {known}: buzz {buzz:?}");
+            assert!(
+                slow[0] < 0.25 * a0 * w,
+                "known {known}: slow error {slow:?}"
+            );
+            assert!(
+                drift.abs() < 2.0 * COUNT,
+                "known {known}: drift {drift} rad"
+            );
+        }
+    }
+
     #[test]
     fn bad_filter_parameters_are_typed_errors() {
         assert!(FilteredDerivative::<1>::new(0.0, 0.001).is_err());
         assert!(FilteredDerivative::<1>::new(0.01, f64::NAN).is_err());
         assert!(LowPass::<1>::new(&[Some(-1.0)], 0.001).is_err());
+        assert!(VelocityObserver::<1>::new(1.0, 0.0, 0.0, 0.1, 0.001).is_err());
+        assert!(VelocityObserver::<1>::new(1.0, 10.0, -1.0, 0.1, 0.001).is_err());
     }
 }

@@ -10,6 +10,7 @@ use teleop_core::energy::{ChannelEnergy, SI_POWER_WEIGHTS, WaveEnergy};
 use teleop_core::kinematics::crs::Crs;
 use teleop_core::scheme::kfb::KfbConfig;
 use teleop_core::scheme::peb::PebConfig;
+use teleop_core::scheme::supervisor::VelocityEstimator;
 use teleop_core::scheme::tdpa::TdpaConfig;
 use teleop_core::scheme::wave::{WaveConfig, WaveMatrixConfig};
 use teleop_core::scheme::{
@@ -18,11 +19,20 @@ use teleop_core::scheme::{
 
 const Q0: [f64; 6] = [0.1, -0.4, 1.0, 0.2, 0.6, 0.3];
 
+/// The sides over the ideal Cartesian master. These tests set the master's
+/// joints directly (a kinematically driven handle that no torque moves), so the
+/// supervisor estimates its velocity with the filtered derivative: the wave
+/// schemes' default observer predicts the handle from the motor torques, a model
+/// that holds for a device (the lab's) and not for this stand-in.
 fn sides(scheme: &SchemeConfig, sup: &SupervisorConfig) -> (BoxedMaster, BoxedSlave) {
+    let sup = SupervisorConfig {
+        master_velocity: VelocityEstimator::Filtered,
+        ..sup.clone()
+    };
     build(
         scheme,
         1000.0,
-        sup,
+        &sup,
         CartesianMaster::default(),
         Crs::default(),
     )

@@ -130,9 +130,9 @@ impl ChatterMeter {
         if self.filled == len && self.following == len {
             // The centre of the window: `half` ticks before the newest.
             let (centre, _) = self.ring[(self.next + self.half) % len];
-            for i in 0..6 {
-                let r = centre[i] - self.sum[i] / len as f64;
-                self.sq[i] += r * r;
+            for ((sq, c), s) in self.sq.iter_mut().zip(&centre).zip(&self.sum) {
+                let r = c - s / len as f64;
+                *sq += r * r;
             }
             self.n += 1;
         }

@@ -8,12 +8,22 @@ use teleop_lab::output::summary::{Summary, summarize};
 use teleop_lab::record::Recording;
 use teleop_lab::{LoadedScenario, pieces, runner, shipped};
 
+/// The shipped scenario `name`, its master's velocity by the filtered derivative:
+/// the wave masters' default observer corrects only when a reading leaves its
+/// count's dead band, so a rounding-sized difference can move a correction by a
+/// tick and the two runs part by a count; with the filtered derivative the loop
+/// is smooth and the comparison stays at rounding.
 fn run(name: &str) -> (Summary, Recording) {
     let (file, text) = shipped::CHAPTER5
         .iter()
         .find(|(f, _)| f.ends_with(&format!("/{name}.toml")))
         .unwrap_or_else(|| panic!("no shipped scenario {name}"));
-    let l = LoadedScenario::from_source(Path::new(file), text.to_string()).expect("valid");
+    let filtered = text.replace(
+        "[supervisor]\n",
+        "[supervisor]\nmaster_velocity = \"filtered\"\n",
+    );
+    assert_ne!(&filtered, text, "{name} has a [supervisor] table");
+    let l = LoadedScenario::from_source(Path::new(file), filtered).expect("valid");
     let (mut rig, info) = pieces::build(&l.scenario).expect("builds");
     let rec = runner::run_rig(&l.scenario, rig.as_mut(), info.force_scale, None);
     (summarize(&l.scenario, &info, &rec), rec)

@@ -9,7 +9,14 @@
 //! - while not following it sends zero (velocities, waves) with `flags.clutch` set
 //!   and applies no torque, so the operator moves freely;
 //! - the Cartesian force displayed is force-scaled, then saturated per axis to the
-//!   device's limits (table 5.1: 2.25, 0.5, 2.6 N) before τ = Jᵀ F.
+//!   device's limits (table 5.1: 2.25, 0.5, 2.6 N) before τ = Jᵀ F;
+//! - the joint velocities come from the filtered derivative of 4.3, or, for the
+//!   wave schemes (whose master puts b ẋ_m on the handle), from the
+//!   [`VelocityObserver`] fed with the joint accelerations the last tick's motor
+//!   torques give a handle of mass m and inertia I (q̈ = J⁻¹ [100·W/m; W/I],
+//!   W = (J⁻¹)ᵀ τ): a 1000-CPR count then no longer becomes a force pulse of
+//!   b·(count velocity), and the estimate's lag does not ring against b
+//!   ([`crate::filter`] has the design).
 //!
 //! Slave ([`SlaveRunner`]):
 //! - averages the F/T reading over the first `bias_time_s` and subtracts it
@@ -40,7 +47,7 @@ use super::{
 use crate::channel::{Flags, Sample};
 use crate::device::{MasterCommand, MasterReading, SlaveCommand, SlaveReading};
 use crate::energy::SI_POWER_WEIGHTS;
-use crate::filter::FilteredDerivative;
+use crate::filter::{FilteredDerivative, VelocityObserver};
 use crate::kinematics::Pose;
 use crate::kinematics::crs::Crs;
 
@@ -73,10 +80,52 @@ pub struct SupervisorConfig {
     /// Margin inside the joint limits at which table 4.3 engages (rad) [0].
     pub joint_limit_margin: f64,
     /// Master Cartesian force limits [Fx Fy Fz (N) τx τy τz (N·m)]
-    /// [2.25 0.5 2.6 (table 5.1) 0.2 0.2 0.2].
+    /// [2.25 0.5 2.6 (table 5.1) 0.1 0.1 0.1 (the simulated pantograph's
+    /// `moment_limit_nm`)]. A moment above what the motors give is cut per joint by
+    /// the drive, and that cut also bends the forces: the wave schemes' moments sit
+    /// at the limit (their rotational b ẋ_m is far above what the handle's inertia
+    /// renders at 1 kHz), and with 0.2 N·m here the cut made the displayed force
+    /// buzz by about 1 N RMS per axis (issue 11 §3).
     pub master_force_max: [f64; 6],
     /// Master motor torque limit per joint (N·m) [1].
     pub master_torque_max: [f64; 7],
+    /// How the master's joint velocities are estimated from its encoders
+    /// [`auto`]: `filtered`, the filtered derivative of 4.3 (`master_tau_c`), which
+    /// turns every encoder count into a velocity pulse; `observer`, the
+    /// [`VelocityObserver`] per joint from the encoders and the joint
+    /// accelerations the master's own motor torques cause (through the handle
+    /// model `master_mass_kg`, `master_inertia_kg_m2`); `auto`, the observer for
+    /// the schemes that feed the master's velocity back into its own force (the
+    /// wave schemes: b ẋ_m, 4.4), the filtered derivative for the others.
+    pub master_velocity: VelocityEstimator,
+    /// Translational mass at the handle (kg) the observer's model assumes [0.25]
+    /// (the lab's pantograph, `devices.master.params.mass_kg`).
+    pub master_mass_kg: f64,
+    /// Rotational inertia at the handle (kg·m²) the observer's model assumes
+    /// [2·10⁻⁴] (`devices.master.params.rot_inertia_kg_m2`).
+    pub master_inertia_kg_m2: f64,
+    /// Counts per revolution of the master's encoders [1000] (the thesis's 1000
+    /// CPR): the observer's dead band is half a count.
+    pub master_encoder_counts_per_rev: f64,
+    /// Bandwidth of the velocity observer (Hz): its triple pole [5].
+    pub master_observer_hz: f64,
+    /// Time over which the observer pays back the gap between its position and
+    /// the sum of its velocities (s) [0.3].
+    pub master_observer_settle_s: f64,
+}
+
+/// The master's velocity estimator ([`SupervisorConfig::master_velocity`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum VelocityEstimator {
+    /// The observer where the scheme feeds the velocity back
+    /// ([`MasterLaw::feeds_back_velocity`]), else the filtered derivative.
+    #[default]
+    Auto,
+    /// The filtered derivative s/(τc s + 1) of 4.3 with `master_tau_c`.
+    Filtered,
+    /// The velocity observer.
+    Observer,
 }
 
 impl Default for SupervisorConfig {
@@ -94,8 +143,14 @@ impl Default for SupervisorConfig {
             joint_velocity_max: [3.0, 3.0, 3.0, 5.0, 5.0, 5.0],
             joint_torque_max: [100.0, 100.0, 100.0, 20.0, 20.0, 10.0],
             joint_limit_margin: 0.0,
-            master_force_max: [2.25, 0.5, 2.6, 0.2, 0.2, 0.2],
+            master_force_max: [2.25, 0.5, 2.6, 0.1, 0.1, 0.1],
             master_torque_max: [1.0; 7],
+            master_velocity: VelocityEstimator::default(),
+            master_mass_kg: 0.25,
+            master_inertia_kg_m2: 2e-4,
+            master_encoder_counts_per_rev: 1000.0,
+            master_observer_hz: 5.0,
+            master_observer_settle_s: 0.3,
         }
     }
 }
@@ -167,6 +222,36 @@ impl SupervisorConfig {
             nonneg,
             "≥ 0",
         )?;
+        check_all(
+            "supervisor.master_mass_kg",
+            &[self.master_mass_kg],
+            positive,
+            "positive",
+        )?;
+        check_all(
+            "supervisor.master_inertia_kg_m2",
+            &[self.master_inertia_kg_m2],
+            positive,
+            "positive",
+        )?;
+        check_all(
+            "supervisor.master_encoder_counts_per_rev",
+            &[self.master_encoder_counts_per_rev],
+            positive,
+            "positive",
+        )?;
+        check_all(
+            "supervisor.master_observer_hz",
+            &[self.master_observer_hz],
+            positive,
+            "positive",
+        )?;
+        check_all(
+            "supervisor.master_observer_settle_s",
+            &[self.master_observer_settle_s],
+            positive,
+            "positive",
+        )?;
         Ok(())
     }
 }
@@ -208,6 +293,12 @@ pub struct MasterOut {
 pub trait MasterLaw: Send {
     /// One tick.
     fn step(&mut self, ctx: &MasterContext<'_>, rx: Option<&Sample>, following: bool) -> MasterOut;
+    /// The law's handle force depends on [`MasterContext::xdot`] directly (the
+    /// wave master's b ẋ_m): with `master_velocity = "auto"` the supervisor then
+    /// estimates the velocity with the observer. Default false.
+    fn feeds_back_velocity(&self) -> bool {
+        false
+    }
 }
 
 /// What a slave law sees each tick.
@@ -286,6 +377,11 @@ pub struct MasterRunner<K: MasterKinematics, L: MasterLaw> {
     jac_every: u64,
     n: u64,
     deriv: FilteredDerivative<7>,
+    observer: Option<VelocityObserver<7>>,
+    /// Joint accelerations (rad/s²) the motor torques of the last tick cause.
+    applied: [f64; 7],
+    mass_kg: f64,
+    inertia_kg_m2: f64,
     state: Option<MasterState>,
     mode: Mode,
     armed: bool,
@@ -300,6 +396,22 @@ impl<K: MasterKinematics, L: MasterLaw> MasterRunner<K, L> {
     pub fn new(kin: K, law: L, cfg: &SupervisorConfig, rate_hz: f64) -> Result<Self, SchemeError> {
         cfg.validate()?;
         let dt = 1.0 / rate_hz;
+        let observe = match cfg.master_velocity {
+            VelocityEstimator::Auto => law.feeds_back_velocity(),
+            VelocityEstimator::Filtered => false,
+            VelocityEstimator::Observer => true,
+        };
+        let observer = if observe {
+            Some(VelocityObserver::new(
+                1.0,
+                std::f64::consts::TAU * cfg.master_observer_hz,
+                0.5 * std::f64::consts::TAU / cfg.master_encoder_counts_per_rev,
+                cfg.master_observer_settle_s,
+                dt,
+            )?)
+        } else {
+            None
+        };
         Ok(MasterRunner {
             kin,
             law,
@@ -311,6 +423,10 @@ impl<K: MasterKinematics, L: MasterLaw> MasterRunner<K, L> {
             jac_every: ((rate_hz / cfg.jacobian_rate_hz).round() as u64).max(1),
             n: 0,
             deriv: FilteredDerivative::new(cfg.master_tau_c, dt)?,
+            observer,
+            applied: [0.0; 7],
+            mass_kg: cfg.master_mass_kg,
+            inertia_kg_m2: cfg.master_inertia_kg_m2,
             state: None,
             mode: Mode::WaitingForStart,
             armed: false,
@@ -324,6 +440,22 @@ impl<K: MasterKinematics, L: MasterLaw> MasterRunner<K, L> {
     /// The law (for inspection).
     pub fn law(&self) -> &L {
         &self.law
+    }
+
+    /// The joint accelerations (rad/s²) motor torques `tau` (N·m) give the handle
+    /// model: the wrench W = (J⁻¹)ᵀ τ (N, N·m; the device's map, thesis 3.39),
+    /// the handle's acceleration W/m (cm/s²: ×100), W/I, and q̈ = J⁻¹ ẍ.
+    fn joint_accelerations(&self, s: &MasterState, tau: &[f64; 7]) -> [f64; 7] {
+        let t = SMatrix::<f64, 7, 1>::from_column_slice(tau);
+        let w = s.j_inv.tr_mul(&t);
+        let a = Vector6::from_fn(|k, _| {
+            if k < 3 {
+                1e4 * w[k] / self.mass_kg
+            } else {
+                w[k] / self.inertia_kg_m2
+            }
+        });
+        (s.j_inv * a).into()
     }
 
     fn flags(&self, button: bool) -> Flags {
@@ -358,6 +490,7 @@ impl<K: MasterKinematics, L: MasterLaw> MasterSide for MasterRunner<K, L> {
         if reading.q.iter().any(|v| !v.is_finite()) {
             self.events.non_finite_input += 1;
             self.port = Port::default();
+            self.applied = [0.0; 7];
             let flags = Flags {
                 clutch: true,
                 ..self.flags(reading.button)
@@ -370,7 +503,10 @@ impl<K: MasterKinematics, L: MasterLaw> MasterSide for MasterRunner<K, L> {
                 },
             );
         }
-        let qd = self.deriv.update(&reading.q);
+        let qd = match &mut self.observer {
+            Some(o) => o.update(&reading.q, &self.applied),
+            None => self.deriv.update(&reading.q),
+        };
         if self.state.is_none() || self.n.is_multiple_of(self.jac_every) {
             match self.kin.state(&reading.q) {
                 Some(s) => self.state = Some(s),
@@ -446,6 +582,12 @@ impl<K: MasterKinematics, L: MasterLaw> MasterSide for MasterRunner<K, L> {
                     tau = [0.0; 7];
                 }
             }
+        }
+        if self.observer.is_some() {
+            self.applied = match &self.state {
+                Some(s) => self.joint_accelerations(s, &tau),
+                None => [0.0; 7],
+            };
         }
         let mut value = out.value;
         if value.iter().any(|v| !v.is_finite()) {

@@ -125,6 +125,11 @@ impl WaveMaster {
 }
 
 impl MasterLaw for WaveMaster {
+    /// F_md = b ẋ_m + √(2b) v_m (4.4): a damping b on the handle.
+    fn feeds_back_velocity(&self) -> bool {
+        true
+    }
+
     fn step(&mut self, ctx: &MasterContext<'_>, rx: Option<&Sample>, following: bool) -> MasterOut {
         let v = rx_vec(rx);
         let mut f_md = Vector6::zeros();
@@ -325,6 +330,11 @@ impl WaveMatrixMaster {
 }
 
 impl MasterLaw for WaveMatrixMaster {
+    /// F_md = b ẋ_m + √(2b) v_m (4.4): a damping b on the handle.
+    fn feeds_back_velocity(&self) -> bool {
+        true
+    }
+
     fn step(&mut self, ctx: &MasterContext<'_>, rx: Option<&Sample>, following: bool) -> MasterOut {
         let v = rx_vec(rx);
         let mut f_md = Vector6::zeros();
