@@ -1,6 +1,8 @@
 //! The force displayed at the master is clean (issue 11 §3): in every shipped wave
-//! run the displayed force (÷ force scale) minus its 50 ms moving average stays
-//! within 0.3 N RMS on every force axis, and the channel stays passive. Run in
+//! run but plain waves over a 30 %-loss link (below) the displayed force (÷ force
+//! scale) minus its 50 ms moving average stays within 0.3 N RMS on every force
+//! axis (x y z; the moments are in `summary.json`), and the channel stays
+//! passive. Run in
 //! release: `cargo test -p teleop-lab --release --test chatter -- --nocapture`
 //! prints the figures of every shipped run (KFB, PEB and TDPA beside the waves).
 
