@@ -35,6 +35,32 @@
 //! ```
 //!
 //! with m the motion scaling; in one DOF, 1/K_felt = 1/m (1/k + 1/K_i + T_eff/b).
+//!
+//! **The master's velocity estimator adds nothing at DC.** The line's offset
+//! comes from the master's velocity only through its integral: with ẋ_m replaced by
+//! any estimate v̂, the same final-value argument gives x_sd(t) + x_sd(t − 2T) =
+//! 2 X̂(t − T) − (1/b) ∫ F_s over the round trip, X̂ = Σ T·v̂. The filtered
+//! derivative s/(τ_c s + 1) has DC gain 1, so X̂ is the reading. The
+//! [`VelocityObserver`](teleop_core::filter::VelocityObserver) (triple pole at
+//! ω_o = 2π·`master_observer_hz`, known input the motor's own force) outputs
+//! v̂ + (p̂ − X̂ − T v̂)/τ_s, so X̂ follows p̂ with the first-order lag
+//! τ_s = `master_observer_settle_s`, and in a hold (F constant, so the model's
+//! ẇ = 0 is exact) its error e(k+1) = (I − LC)Φ e(k) decays to p̂ = y: neither ω_o
+//! nor τ_s leaves a DC lag, T_eff keeps no observer term. What the observer does
+//! change is the hold's dither. Its dead band leaves p̂ anywhere within ±q/2 of the
+//! reading y (q one count) and, unlike the filtered derivative, it no longer
+//! chatters across the count (issue 11 §3), so a hold's mean position is the count
+//! itself, not a dithered average: each hold's x_m (recorded from the encoders)
+//! and x_sd carry an error of up to half a count that the fit does not average
+//! out. Measured on `staircase-wave-50ms-fs0.25` (b = 100 N·s/m, model
+//! T_eff/b = 1.0050·10⁻³ m/N): the line's compliance 1.1047·10⁻³ with the
+//! observer (+10 ms of lag), 1.0270·10⁻³ filtered (+2.2 ms), 1.0004·10⁻³ with the
+//! observer's dead band shrunk a hundredfold (−0.5 ms); the observer's ω_o at
+//! 2.5 / 5 / 10 Hz gives −11 / +10 / +6 ms and τ_s at 0.15 / 0.3 / 0.6 s +12 /
+//! +10 / +7 ms: a scatter that changes sign with the parameters, not a lag. So
+//! where the observer runs ([`StiffnessModel::master_observer`]) the model asks
+//! for more travel before it claims 5 % ([`MIN_TRAVEL_OBSERVER_M`]).
+//!
 //! The force scaling s multiplies what the hand feels (s·K_felt) but not K_felt
 //! itself: the wave loop's force F_s = F_md is in the slave's units, and the
 //! handle's s·F_md never enters the line. It bounds where the model holds: s·F
@@ -46,7 +72,8 @@
 //! a loop that oscillates, a display that reaches the device's force limit, a
 //! travel too short for the master's 1000-CPR encoders (≈ 1.26 mm a count along z
 //! at the handle, measured; the slave follows the encoders, so a hold's mean is
-//! only as good as the chatter dithers it), a wave matrix other than the diagonal
+//! only as good as the chatter dithers it, and with the observer it is not
+//! dithered at all), a wave matrix other than the diagonal
 //! form, TDPA while its passivity controller bends the slave's command (drift
 //! compensation pays it back only from surplus energy), and KFB on a surface with
 //! friction: its servo couples the press into a tangential force, which KFB
@@ -68,6 +95,7 @@ use nalgebra::{Matrix6, Vector6};
 use serde::Serialize;
 use teleop_core::kinematics::crs::Crs;
 use teleop_core::scheme::SchemeConfig;
+use teleop_core::scheme::supervisor::VelocityEstimator;
 use teleop_core::sim::{EnvironmentConfig, Segment};
 
 /// Travel of the master between the first and the last hold below which the
@@ -77,6 +105,15 @@ use teleop_core::sim::{EnvironmentConfig, Segment};
 /// on the shipped staircases the fits over 4–5 mm of travel scattered by up to
 /// 6 % about the model, those over 8 mm and more by at most 3.3 %.
 pub const MIN_TRAVEL_M: f64 = 7.5e-3;
+
+/// The same travel where the master's velocity comes from the observer (m): ten
+/// counts. Its holds are not dithered, so each hold's position and command sit
+/// up to half a count (±0.63 mm along z) off the dithered mean; for four evenly
+/// spaced holds an error of standard deviation q/√12 per hold scatters the
+/// least-squares slope by 0.39·q/travel (3.9 % at ten counts). Measured on the
+/// shipped wave staircases with the observer: 8.4–8.7 mm of travel −5.2 % to
+/// −7.1 %, 14.0 mm +2.1 %, 17.1 mm −0.1 %.
+pub const MIN_TRAVEL_OBSERVER_M: f64 = 12.6e-3;
 
 /// Share of a hold's rows at the master's force limit above which the display is
 /// counted as clipped (the mean would be biased low).
@@ -107,6 +144,13 @@ pub struct StiffnessModel {
     /// The servo's coupling of the tangent into the normal: |[K_x]_tn| / [K_x]_nn
     /// (0 for the diagonal PI; KFB's J⁻ᵀ K_p J⁻¹ at the start pose: 0.11).
     pub servo_coupling: f64,
+    /// The master's velocity comes from the observer
+    /// (`supervisor.master_velocity`: `observer`, or `auto` on the wave schemes),
+    /// whose holds are not dithered (module docs); it adds no DC lag.
+    pub master_observer: bool,
+    /// The master's travel over the holds the model needs to claim 5 % (m):
+    /// [`MIN_TRAVEL_M`], or [`MIN_TRAVEL_OBSERVER_M`] with the observer.
+    pub min_travel_m: f64,
 }
 
 fn diag_si(v: &[f64; 6]) -> Vector6<f64> {
@@ -215,6 +259,17 @@ pub fn model(s: &Scenario) -> Result<StiffnessModel, String> {
             (Matrix6::from_diagonal(&diag_si(&w.ki)), t, c)
         }
     };
+    let master_observer = match s.supervisor.master_velocity {
+        VelocityEstimator::Observer => true,
+        VelocityEstimator::Filtered => false,
+        // The wave masters feed b·v̂ back into their own force.
+        VelocityEstimator::Auto => {
+            matches!(
+                s.scheme,
+                SchemeConfig::Wave(_) | SchemeConfig::WaveMatrix(_)
+            )
+        }
+    };
     let m = s.supervisor.motion_scale;
     let (k_s, sliding) = slave_side(&k_x, &k_e, env.friction)?;
     let chain = Matrix6::identity() + Matrix6::from_diagonal(&c) * k_s;
@@ -230,6 +285,12 @@ pub fn model(s: &Scenario) -> Result<StiffnessModel, String> {
         sliding,
         friction: env.friction,
         servo_coupling: (k_x[(0, 2)].powi(2) + k_x[(1, 2)].powi(2)).sqrt() / k_x[(2, 2)],
+        master_observer,
+        min_travel_m: if master_observer {
+            MIN_TRAVEL_OBSERVER_M
+        } else {
+            MIN_TRAVEL_M
+        },
     })
 }
 
@@ -456,11 +517,20 @@ pub fn staircase(s: &Scenario, rows: &[Row], oscillating: bool) -> Option<Stairc
     if lost {
         why_not.push("the tool left the surface in a hold".to_string());
     }
-    if travel_mm < MIN_TRAVEL_M * 1e3 {
-        why_not.push(format!(
-            "the master travelled {travel_mm:.1} mm over the holds, under the {} mm the 1000-CPR encoders resolve to 5 %",
-            MIN_TRAVEL_M * 1e3
-        ));
+    if travel_mm < model.min_travel_m * 1e3 {
+        why_not.push(if model.master_observer {
+            format!(
+                "the master travelled {travel_mm:.1} mm over the holds, under the {} mm the 1000-CPR \
+                 encoders resolve to 5 % without the chatter's dither (the velocity observer's \
+                 dead band leaves each hold up to half a count off)",
+                model.min_travel_m * 1e3
+            )
+        } else {
+            format!(
+                "the master travelled {travel_mm:.1} mm over the holds, under the {} mm the 1000-CPR encoders resolve to 5 %",
+                model.min_travel_m * 1e3
+            )
+        });
     }
     Some(Staircase {
         fit_error: (fit - model.n_per_m) / model.n_per_m,
@@ -529,6 +599,36 @@ mod tests {
         assert!(rel_diff(with("motion_scale = 2.0\n").n_per_m, 2.0 * base.n_per_m) < 1e-12);
         let unscaled = model(&shipped("staircase-wave-50ms-fs1")).unwrap();
         assert_eq!(unscaled.n_per_m, base.n_per_m);
+    }
+
+    #[test]
+    fn the_master_velocity_estimator_sets_the_travel_asked_not_the_line() {
+        let (file, text) = crate::shipped::CHAPTER5
+            .iter()
+            .find(|(f, _)| f.ends_with("/staircase-wave-50ms-fs0.25.toml"))
+            .expect("shipped");
+        let observer = model(&shipped("staircase-wave-50ms-fs0.25")).unwrap();
+        let t = text.replace(
+            "force_scale = 0.25\n",
+            "force_scale = 0.25\nmaster_velocity = \"filtered\"\n",
+        );
+        let filtered = model(
+            &LoadedScenario::from_source(Path::new(file), t)
+                .unwrap()
+                .scenario,
+        )
+        .unwrap();
+        assert!(observer.master_observer && !filtered.master_observer);
+        assert_eq!(observer.line_lag_s, filtered.line_lag_s);
+        assert_eq!(observer.n_per_m, filtered.n_per_m);
+        assert_eq!(observer.min_travel_m, MIN_TRAVEL_OBSERVER_M);
+        assert_eq!(filtered.min_travel_m, MIN_TRAVEL_M);
+        // `auto` keeps the filtered derivative where no velocity is fed back.
+        assert!(
+            !model(&shipped("staircase-peb-0ms-fs0.25"))
+                .unwrap()
+                .master_observer
+        );
     }
 
     #[test]
