@@ -65,8 +65,9 @@ fn drift_compensated_waves_stay_passive_at_every_tick_over_a_lossy_200ms_link() 
 }
 
 /// Goal 2 (not met yet: 0.5 × 0.834 cm): the FK RMSE over the lossy link stays
-/// within 1 % of today's waves on the lossless 200 ms link (measured 0.837 cm
-/// against 0.834 cm, 0.838 cm with the compensation off). Most of the error is
+/// within 1 % of today's waves on the lossless 200 ms link (measured with the
+/// master's velocity observer 0.866 cm against 0.859 cm, 0.865 cm with the
+/// compensation off; before the observer 0.837 / 0.834 / 0.838 cm). Most of the error is
 /// the 3 s hold, where the master sits 1.13 cm into the wall whatever the channel.
 #[test]
 fn drift_compensated_waves_over_loss_track_as_well_as_plain_waves_without_loss() {
@@ -104,10 +105,20 @@ fn offset_from(rec: &Recording, from: f64) -> f64 {
 }
 
 /// Goal 1 (not met yet: < 1 mm within 2 s of the hold). The press is released by
-/// 8.5 s and the hand then holds still; run 3 s longer than the shipped 10 s. The
-/// offset stays under 2 mm from 2 s into the hold (measured 1.60 mm with the
-/// compensation, 1.40 mm without: the compensation does not help yet) and under
-/// 1 mm from 4 s.
+/// 8.5 s and the hand then holds still; run 3 s longer than the shipped 10 s. With
+/// the master's velocity observer (the wave masters' default since issue 11 §3)
+/// the offset starts the hold higher (largest over its first 0.25 s: 4.83 mm,
+/// 3.69 mm with the filtered derivative) and decays at about the same pace: from
+/// 2 s into the hold it stays under 2.3 mm (measured 2.28 mm with the
+/// compensation, 2.16 mm without; filtered 1.53 / 1.40 mm), from 4 s under 1 mm
+/// (0.96 / 0.81 mm; filtered 0.84 / 0.79 mm). The compensation does not shrink it:
+/// it costs 5 % from 2 s and 19 % from 4 s, and the test holds it to those.
+/// Why the observer raised it: after the release the master creeps back slower
+/// than a count (1.26 mm along z) in a second; the observer's dead band moves p̂
+/// in count-sized corrections that bypass v̂, and the output pays each back over
+/// `master_observer_settle_s`, so the slave's command trails. Measured from 2 s:
+/// settle 0.1 / 0.3 / 1.0 s gives 1.41 / 2.28 / 3.85 mm, 10 Hz poles 1.92 mm, the
+/// dead band shrunk a hundredfold 1.87 mm (1.86 mm off).
 #[test]
 fn offset_after_the_press_decays_below_a_millimetre_within_4_s_of_the_hold() {
     let (file, text) = shipped_text(DRIFT);
@@ -129,6 +140,10 @@ fn offset_after_the_press_decays_below_a_millimetre_within_4_s_of_the_hold() {
         off4 * 10.0
     );
     assert!(s.min_channel_energy_j >= -1e-9);
-    assert!(at2 < 0.2, "from 2 s into the hold: {at2} cm");
+    assert!(at2 < 0.23, "from 2 s into the hold: {at2} cm");
     assert!(at4 < 0.1, "from 4 s into the hold: {at4} cm");
+    assert!(
+        at2 <= 1.07 * off2 && at4 <= 1.2 * off4,
+        "the compensation's cost: {at2} / {at4} cm against {off2} / {off4} cm off"
+    );
 }
