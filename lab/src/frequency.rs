@@ -35,27 +35,74 @@
 //! also gives the *distortion*: the power of F_display at the bins 1…max nᵢ that
 //! are not excited, over the power at the excited ones (0 for a linear response).
 //!
-//! # Models (all linear, continuous-time forms of the Tustin filters)
+//! # Models (all linear, continuous-time forms of the discrete filters)
 //! Each scheme's master side and channel form a two-port; [`line_model`] gives the
 //! Z_d it makes of the impedance Z_p = F/ẋ at the slave side's channel port
 //! ([`crate::pieces::TeleopRig::slave_port`]), with round trip τ = 2 T_d + T (the
 //! sampled loop's one tick of return latency, see [`crate::pieces::TeleopRig`]),
 //! force and motion scales s_f s_m outside every loop (the supervisor scales the
-//! velocity going in and the force going out) and the master velocity filter
-//! H_v = 1/(1 + jωτ_c) (τ_c = `supervisor.master_tau_c`):
+//! velocity going in and the force going out). The law renders an impedance Z_w
+//! to the velocity estimate v̂ it is given, F_d = −Z_w v̂ (F_d the motors' force on
+//! the handle, scales included):
 //!
 //! - **wave, wave_matrix** (a lossless two-port with delay T_d and impedance b,
 //!   thesis 4.4/4.5): the slave port reflects ρ_p = (Z_p − b)/(Z_p + b); the
 //!   master's outgoing wave passes the low-pass H_m, so the master's incoming wave
 //!   is v_m = ρ u_m with ρ = ρ_p H_m e^{−jωτ}, and F_md = b ẋ + √(2b) v_m gives
-//!   Z_d = s_f s_m H_v b (1 + ρ)/(1 − ρ). Without filters and with Z_p the
+//!   Z_w = s_f s_m b (1 + ρ)/(1 − ρ). Without filters and with Z_p the
 //!   termination Z_t this is the textbook Z_d = b (Z_t + b tanh(jωT_d))/(b + Z_t
 //!   tanh(jωT_d)) (τ = 2T_d; checked in the tests). wave_matrix: only for a
 //!   diagonal A (b = 1/(2A²), S = 0, Q = I), else no model.
 //! - **peb, tdpa**: force comes back, velocity goes forward:
-//!   Z_d = s_f s_m H_v e^{−jωτ} Z_p (tdpa: while its passivity controller is idle).
-//! - **kfb**: the pose goes forward, the sensed force comes back; the slave is taken
-//!   to follow the pose exactly: Z_d = s_f s_m e^{−jωτ} Z_p, Z_p = Z_e.
+//!   Z_w = s_f s_m e^{−jωτ} Z_p (tdpa: while its passivity controller is idle).
+//! - **kfb**: the pose goes forward, the sensed force comes back, no velocity
+//!   estimate enters; the slave is taken to follow the pose exactly:
+//!   Z_d = s_f s_m e^{−jωτ} Z_p, Z_p = Z_e.
+//!
+//! # The master's velocity estimate
+//! Linearized, the estimate is v̂ = H ẋ_m + K F_d (ẋ_m the handle's true
+//! velocity), so F_d = −Z_w v̂ gives
+//!
+//! ```text
+//! Z_d = −F_d/ẋ_m = H Z_w / (1 + K Z_w)
+//! ```
+//!
+//! - `master_velocity = "filtered"` (and `auto` for PEB, TDPA, KFB): the filtered
+//!   derivative of 4.3, H = H_v = 1/(1 + jωτ_c) (τ_c = `supervisor.master_tau_c`),
+//!   K = 0: Z_d = H_v Z_w.
+//! - `"observer"` (and `auto` for the wave schemes, [`master_uses_observer`]): the
+//!   core's `VelocityObserver` (ṗ = v, v̇ = (F_d + w)/m, ẇ = 0; m =
+//!   `master_mass_kg`, triple pole at ω_o = 2π `master_observer_hz`, payback τ_s
+//!   = `master_observer_settle_s`). In continuous time its gains are
+//!   (3ω_o, 3ω_o², ω_o³ m) and, with x = jω/ω_o, its position and velocity
+//!   estimates are p̂ = P_y ẋ_m/(jω) + (1 − P_y) F_d/(m (jω)²) and
+//!   v̂ = G_o ẋ_m + (1 − G_o) F_d/(jω m) — complementary filters: the motion the
+//!   model predicts from the observer's own force passes exactly, what the hand,
+//!   friction and the arm's mass cause passes through
+//!
+//!   ```text
+//!   G_o = (1 + 3x)/(1 + x)³,   P_y = (1 + 3x + 3x²)/(1 + x)³.
+//!   ```
+//!
+//!   The output pays the gap p̂ − ∫out back over τ_s, out = (jωτ_s v̂ + jω p̂)/
+//!   (jωτ_s + 1), so H = (jωτ_s G_o + P_y)/(jωτ_s + 1) and K = (1 − H)/(jω m)
+//!   ([`observer_response`]; the 1 kHz observer matches it within 0.9 % to 3 Hz,
+//!   2.5 % at 8 Hz, a unit test). At 0.25 Hz |1 − H| is only 0.0033, but the
+//!   force path divides it by jωm: on the wave line at 0 ms (Z_w ≈ 99∠−60°)
+//!   K Z_w = 0.83∠88°, so Z_d = 75∠−98° where the filtered derivative
+//!   (H_v = 0.999∠−2°) gives Z_w itself: measured on `freq-wave-0ms`
+//!   73.0 N·s/m ∠−102°, and 91.5 ∠−56° with `master_velocity = "filtered"`.
+//!
+//!   The observer takes the innovation beyond a dead band of ± half an encoder
+//!   count (± 3.1 mrad per joint at 1000 CPR). That nonlinearity is left out of
+//!   the model: the linear model's innovation at these lines is far inside the
+//!   band (the reading's quantization error is larger), so with the band the
+//!   observer corrects only when its prediction leaves the reading's cell and
+//!   coasts on its model in between, as if its bandwidth were lower, and Z_d
+//!   lags the linear model. Measured on the shipped wave runs the model holds
+//!   within 20 % to 0.75 Hz (10–12 %) and misses by up to 24 % at 1–2 Hz; with the
+//!   dead band removed (same encoder) it holds within 9 % to 3 Hz, and on an
+//!   unquantized encoder within 2.5 % (tests).
 //!
 //! Two curves are drawn from it: the **analytic model** ([`model`]), terminated by
 //! [`port_model`] — the slave's velocity PI of (4.3), C(jω) = K_pi + K_i/(jω),
@@ -66,8 +113,9 @@
 //! Both claim to hold in the linear regime (coherence near 1, the master's motors
 //! unsaturated) and at low frequency, where the multisine's lines stand well above
 //! the master's 1000-CPR velocity noise (to 3 Hz here: the tests hold the wave
-//! schemes' measured Z_d to the model on the measured port within 20 % there,; the
-//! figures are in the README). The analytic termination does not
+//! schemes' measured Z_d to the model on the measured port within 20 % there with
+//! the filtered derivative or the observer without its dead band, to 0.75 Hz with
+//! the dead band; the figures are in the README). The analytic termination does not
 //! hold on the simulated CRS A465: the arm's reflected friction and inertia add
 //! a large real part to Z_p (README, "does not hold yet").
 //!
@@ -90,6 +138,7 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
 use std::path::Path;
 use teleop_core::scheme::SchemeConfig;
+use teleop_core::scheme::supervisor::VelocityEstimator;
 use teleop_core::sim::{EnvironmentConfig, OperatorScript, Segment};
 
 type C64 = Complex<f64>;
@@ -466,25 +515,91 @@ fn wave_cutoffs(s: &Scenario, axis: usize) -> (f64, f64) {
 /// waves' (F, ẋ) for the wave schemes, (−F_env, ẋ_s) for KFB):
 ///
 /// - waves: ρ_p = (Z_p − b)/(Z_p + b) (the slave's reflection, its filter
-///   included), ρ = ρ_p H_m e^{−jωτ}, Z_d = s_f s_m H_v b (1 + ρ)/(1 − ρ);
-/// - PEB, TDPA: Z_d = s_f s_m H_v e^{−jωτ} Z_p;
+///   included), ρ = ρ_p H_m e^{−jωτ}, Z_w = s_f s_m b (1 + ρ)/(1 − ρ);
+/// - PEB, TDPA: Z_w = s_f s_m e^{−jωτ} Z_p;
 /// - KFB: Z_d = s_f s_m e^{−jωτ} Z_p (the slave taken to follow the pose exactly).
 pub fn line_model(s: &Scenario, delay_s: f64, w: f64, z_port: C64) -> Option<C64> {
     let axis = s.frequency_response.as_ref().map_or(2, |f| f.axis);
     let scale = s.supervisor.force_scale * s.supervisor.motion_scale;
     let delay = C64::from_polar(1.0, -w * (2.0 * delay_s + s.period()));
-    let h_v = first_order(s.supervisor.master_tau_c, w);
     let one = C64::new(1.0, 0.0);
-    let z = match &s.scheme {
-        SchemeConfig::Kfb(_) => delay * z_port,
-        SchemeConfig::Peb(_) | SchemeConfig::Tdpa(_) => h_v * delay * z_port,
-        SchemeConfig::Wave(_) | SchemeConfig::WaveMatrix(_) => {
-            let b = wave_b(s, axis)?;
-            let rho = (z_port - b) / (z_port + b) * low_pass(wave_cutoffs(s, axis).0, w) * delay;
-            h_v * b * (one + rho) / (one - rho)
-        }
-    };
-    Some(z * scale)
+    // What the law makes of its velocity input: F_d = −Z_w v̂ (scales included).
+    let z_w = scale
+        * match &s.scheme {
+            SchemeConfig::Kfb(_) => return Some(scale * delay * z_port),
+            SchemeConfig::Peb(_) | SchemeConfig::Tdpa(_) => delay * z_port,
+            SchemeConfig::Wave(_) | SchemeConfig::WaveMatrix(_) => {
+                let b = wave_b(s, axis)?;
+                let rho =
+                    (z_port - b) / (z_port + b) * low_pass(wave_cutoffs(s, axis).0, w) * delay;
+                b * (one + rho) / (one - rho)
+            }
+        };
+    let v = master_velocity(s, w);
+    Some(v.h * z_w / (one + v.k * z_w))
+}
+
+/// The master's velocity estimate v̂ at ω, linearized (module docs,
+/// "The master's velocity estimate"): v̂ = H ẋ_m + K F_d, ẋ_m the handle's true
+/// velocity, F_d the motors' force on the handle (N), K in m/s per N.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MasterVelocity {
+    /// Estimate over true velocity.
+    pub h: C64,
+    /// Estimate per unit of the master's own force (0 for the filtered derivative).
+    pub k: C64,
+}
+
+/// Whether the scenario's master estimates its velocity with the observer: the
+/// supervisor's rule (`master_velocity`; `auto` = the observer for the laws that
+/// feed the velocity back, [`teleop_core::scheme::supervisor::MasterLaw::feeds_back_velocity`]:
+/// the wave schemes).
+pub fn master_uses_observer(s: &Scenario) -> bool {
+    match s.supervisor.master_velocity {
+        VelocityEstimator::Filtered => false,
+        VelocityEstimator::Observer => true,
+        VelocityEstimator::Auto => matches!(
+            s.scheme,
+            SchemeConfig::Wave(_) | SchemeConfig::WaveMatrix(_)
+        ),
+    }
+}
+
+/// The master's velocity estimate at ω (rad/s) along a translation: the filtered
+/// derivative's H_v = 1/(1 + jωτ_c), K = 0; or the observer's complementary pair
+/// H = (jωτ_s G_o + P_y)/(jωτ_s + 1), K = (1 − H)/(jω m) (module docs).
+pub fn master_velocity(s: &Scenario, w: f64) -> MasterVelocity {
+    let sup = &s.supervisor;
+    if !master_uses_observer(s) {
+        return MasterVelocity {
+            h: first_order(sup.master_tau_c, w),
+            k: C64::new(0.0, 0.0),
+        };
+    }
+    observer_response(
+        TAU * sup.master_observer_hz,
+        sup.master_observer_settle_s,
+        sup.master_mass_kg,
+        w,
+    )
+}
+
+/// The velocity observer's linear response at ω (rad/s) for bandwidth `omega_o`
+/// (rad/s), payback `settle_s` (s) and model mass `mass_kg`, its dead band left
+/// out (module docs).
+pub fn observer_response(omega_o: f64, settle_s: f64, mass_kg: f64, w: f64) -> MasterVelocity {
+    let one = C64::new(1.0, 0.0);
+    let jw = C64::new(0.0, w);
+    let x = jw / omega_o;
+    let cube = (one + x).powi(3);
+    let g_o = (one + 3.0 * x) / cube;
+    let p_y = (one + 3.0 * x + 3.0 * x * x) / cube;
+    let st = jw * settle_s;
+    let h = (st * g_o + p_y) / (st + one);
+    MasterVelocity {
+        h,
+        k: (one - h) / (jw * mass_kg),
+    }
 }
 
 /// The analytic impedance at the slave side's channel port at ω (N·s/m): the
@@ -525,16 +640,26 @@ pub fn model(s: &Scenario, delay_s: f64, w: f64) -> Option<C64> {
 }
 
 /// What the model of [`model`] is, for the JSON.
-pub fn model_name(s: &Scenario) -> &'static str {
-    match &s.scheme {
-        SchemeConfig::Kfb(_) => "s_f s_m e^{-jωτ} Z_p; Z_p = Z_e (ideal position servo)",
-        SchemeConfig::Peb(_) | SchemeConfig::Tdpa(_) => {
-            "s_f s_m H_v e^{-jωτ} Z_p; Z_p = Z_t = C Z_e/(C + Z_e), C = K_pi + K_i/(jω)"
+pub fn model_name(s: &Scenario) -> String {
+    let (law, port) = match &s.scheme {
+        SchemeConfig::Kfb(_) => {
+            return "s_f s_m e^{-jωτ} Z_p; Z_p = Z_e (ideal position servo)".to_string();
         }
-        SchemeConfig::Wave(_) | SchemeConfig::WaveMatrix(_) => {
-            "s_f s_m H_v b (1+ρ)/(1−ρ), ρ = ρ_p H_m e^{-jωτ}, ρ_p = (Z_p − b)/(Z_p + b); Z_p = b (1+Γ H_s)/(1−Γ H_s), Γ = (Z_t − b)/(Z_t + b)"
-        }
-    }
+        SchemeConfig::Peb(_) | SchemeConfig::Tdpa(_) => (
+            "Z_w = s_f s_m e^{-jωτ} Z_p",
+            "Z_p = Z_t = C Z_e/(C + Z_e), C = K_pi + K_i/(jω)",
+        ),
+        SchemeConfig::Wave(_) | SchemeConfig::WaveMatrix(_) => (
+            "Z_w = s_f s_m b (1+ρ)/(1−ρ), ρ = ρ_p H_m e^{-jωτ}, ρ_p = (Z_p − b)/(Z_p + b)",
+            "Z_p = b (1+Γ H_s)/(1−Γ H_s), Γ = (Z_t − b)/(Z_t + b)",
+        ),
+    };
+    let velocity = if master_uses_observer(s) {
+        "Z_d = H Z_w/(1 + K Z_w), v̂ = H ẋ_m + K F_d (the master's velocity observer)"
+    } else {
+        "Z_d = H_v Z_w, H_v = 1/(1 + jωτ_c)"
+    };
+    format!("{velocity}; {law}; {port}")
 }
 
 /// One analysed line (polar forms: magnitudes N·s/m, phases degrees).
@@ -711,7 +836,7 @@ pub fn analyse(s: &Scenario, info: &RunInfo, data: &ProbeData) -> Option<Frequen
         environment_k_n_per_m: k,
         environment_c_ns_per_m: c,
         scale,
-        model: model_name(s).to_string(),
+        model: model_name(s),
         max_model_error,
         max_line_model_error,
         distortion_force: distortion(&data.f_display[start..end], np, periods, &f.harmonics),
@@ -995,6 +1120,49 @@ mod tests {
                 "{hz} Hz: γ² = {}",
                 line.coherence
             );
+        }
+    }
+
+    /// The core's observer (no dead band) driven at 1 kHz by a sine of position
+    /// (the unknown input's motion) and, separately, by a sine of known input:
+    /// its output's line over whole periods after 4 s against H V and K F (the
+    /// continuous-time form of the 1 kHz estimator: measured within 0.9 % to
+    /// 3 Hz and 2.5 % at 8 Hz for H, 1.6–1.9 % for K).
+    #[test]
+    fn observer_response_is_the_core_observers_within_3_percent_from_0_25_to_8_hz() {
+        use teleop_core::filter::VelocityObserver;
+        let (dt, hz_o, settle, m) = (1e-3, 5.0, 0.3, 0.25);
+        for hz in [0.25, 1.0, 3.0, 8.0] {
+            let w = TAU * hz;
+            let want = observer_response(TAU * hz_o, settle, m, w);
+            // Whole periods of 4 s (every line here is a multiple of 0.25 Hz).
+            let np = 4000;
+            let line = |position: bool| {
+                let mut o =
+                    VelocityObserver::<1>::new(1.0 / m, TAU * hz_o, 0.0, settle, dt).unwrap();
+                let (mut out, mut drive) = (C64::new(0.0, 0.0), C64::new(0.0, 0.0));
+                for k in 0..3 * np {
+                    let t = k as f64 * dt;
+                    let (y, f) = if position {
+                        ((w * t).sin() / w, 0.0)
+                    } else {
+                        // The force held over the period that ends at this reading.
+                        (0.0, (w * (t - 0.5 * dt)).cos())
+                    };
+                    let v = o.update(&[y], &[f])[0];
+                    if k >= np {
+                        let e = C64::from_polar(1.0, -w * t);
+                        out += e * v;
+                        // The true velocity cos ωt, or the force cos ωt.
+                        drive += e * (w * t).cos();
+                    }
+                }
+                out / drive
+            };
+            for (got, model) in [(line(true), want.h), (line(false), want.k)] {
+                let e = (got - model).norm() / model.norm();
+                assert!(e < 0.03, "{hz} Hz: observer {got} against {model} ({e:.4})");
+            }
         }
     }
 

@@ -10,13 +10,32 @@ fn root() -> PathBuf {
 }
 
 fn run_frequency(names: &[&str], out: &str) -> Vec<serde_json::Value> {
+    run_frequency_edited(names, out, |t| t)
+}
+
+/// Runs the shipped `names` with their TOML text passed through `edit` first.
+fn run_frequency_edited(
+    names: &[&str],
+    out: &str,
+    edit: impl Fn(String) -> String,
+) -> Vec<serde_json::Value> {
     let out = std::env::temp_dir().join(out);
     let _ = std::fs::remove_dir_all(&out);
+    let src = out.join("scenarios");
+    std::fs::create_dir_all(&src).unwrap();
+    let scenarios = names
+        .iter()
+        .map(|n| {
+            let file = format!("{n}.toml");
+            let text =
+                std::fs::read_to_string(root().join("scenarios/frequency").join(&file)).unwrap();
+            let path = src.join(file);
+            std::fs::write(&path, edit(text)).unwrap();
+            path
+        })
+        .collect();
     let req = LabRequest {
-        scenarios: names
-            .iter()
-            .map(|n| root().join("scenarios/frequency").join(format!("{n}.toml")))
-            .collect(),
+        scenarios,
         out: out.clone(),
         seed: None,
         progress: false,
@@ -47,25 +66,26 @@ fn f(l: &serde_json::Value, key: &str) -> f64 {
 /// below it the multisine's lines are well above the master's 1000-CPR velocity
 /// noise and the arm's and the hand's dynamics are slow against the line.
 const WAVE_BAND_HZ: f64 = 3.0;
+/// The upper end of that band with the master observer's dead band (the shipped
+/// wave runs): from 1 Hz the observer coasting inside the reading's cell lags the
+/// estimate more than its linear model says (up to 24 % at 1–2 Hz).
+const WAVE_DEAD_BAND_HZ: f64 = 0.75;
 /// Tolerance of the wave-line model on the measured slave port, |Z_d − Z|/|Z|.
 const WAVE_LINE_TOLERANCE: f64 = 0.2;
 
-#[test]
-fn wave_displayed_impedance_follows_the_wave_line_on_the_measured_slave_port_within_20_percent_to_3_hz()
- {
-    let names = ["freq-wave-0ms", "freq-wave-50ms", "freq-wave-200ms"];
-    let reports = run_frequency(&names, "teleop-freq-wave");
-    for (n, r) in names.iter().zip(&reports) {
+const WAVES: [&str; 3] = ["freq-wave-0ms", "freq-wave-50ms", "freq-wave-200ms"];
+
+/// Holds every wave run's measured Z_d to the line model on the measured slave
+/// port within `tolerance` up to `band_hz` (and the coherence above 0.99).
+fn check_wave_line(what: &str, reports: &[serde_json::Value], band_hz: f64, tolerance: f64) {
+    for (n, r) in WAVES.iter().zip(reports) {
         let mut worst: f64 = 0.0;
-        for l in lines(r)
-            .iter()
-            .filter(|l| f(l, "frequency_hz") <= WAVE_BAND_HZ)
-        {
+        for l in lines(r).iter().filter(|l| f(l, "frequency_hz") <= band_hz) {
             let e = f(l, "line_model_error");
             worst = worst.max(e);
             assert!(
-                e <= WAVE_LINE_TOLERANCE,
-                "{n} at {} Hz: |Z_d| {:.2} ∠{:.1}° against the line's {:.2} ∠{:.1}° (error {e:.3})",
+                e <= tolerance,
+                "{n} ({what}) at {} Hz: |Z_d| {:.2} ∠{:.1}° against the line's {:.2} ∠{:.1}° (error {e:.3})",
                 f(l, "frequency_hz"),
                 f(l, "z_display_mag"),
                 f(l, "z_display_phase_deg"),
@@ -74,8 +94,20 @@ fn wave_displayed_impedance_follows_the_wave_line_on_the_measured_slave_port_wit
             );
             assert!(f(l, "z_display_coherence") > 0.99, "{n}: {l}");
         }
-        eprintln!("{n}: worst wave-line error to {WAVE_BAND_HZ} Hz {worst:.3}");
+        eprintln!("{n} ({what}): worst wave-line error to {band_hz} Hz {worst:.3}");
     }
+}
+
+/// Puts `line` into the scenario's `[supervisor]` section.
+fn supervisor_key(line: &'static str) -> impl Fn(String) -> String {
+    move |t: String| t.replace("[supervisor]\n", &format!("[supervisor]\n{line}\n"))
+}
+
+#[test]
+fn wave_displayed_impedance_follows_the_observer_wave_line_on_the_measured_slave_port_within_20_percent_to_0_75_hz()
+ {
+    let reports = run_frequency(&WAVES, "teleop-freq-wave");
+    check_wave_line("observer", &reports, WAVE_DEAD_BAND_HZ, WAVE_LINE_TOLERANCE);
     // The delay shows as it should: the displayed stiffness at the lowest line
     // falls with the round trip (wave theory: b k/(b + k T_d) for a spring).
     let low: Vec<f64> = reports
@@ -83,6 +115,41 @@ fn wave_displayed_impedance_follows_the_wave_line_on_the_measured_slave_port_wit
         .map(|r| f(&lines(r)[0], "z_display_mag"))
         .collect();
     assert!(low[0] > low[1] && low[1] > low[2], "{low:?}");
+}
+
+#[test]
+fn without_the_observers_dead_band_the_wave_line_holds_within_20_percent_to_3_hz() {
+    // The observer told of counts of 2π·10⁻⁹ rad: a dead band of 3·10⁻⁹ rad, i.e.
+    // none, on the same 1000-CPR encoder.
+    let edit = supervisor_key("master_encoder_counts_per_rev = 1e9");
+    let reports = run_frequency_edited(&WAVES, "teleop-freq-wave-nodb", edit);
+    check_wave_line("no dead band", &reports, WAVE_BAND_HZ, WAVE_LINE_TOLERANCE);
+}
+
+#[test]
+fn on_an_unquantized_master_the_observer_wave_line_holds_within_5_percent_to_3_hz() {
+    // 10⁷ counts per revolution on the encoder and in the observer: the linear
+    // model of the observer and the line, with nothing left out.
+    let edit = |t: String| {
+        supervisor_key("master_encoder_counts_per_rev = 1e7")(t)
+            + "\n[devices.master.params]\nencoder_counts_per_rev = 1e7\n"
+    };
+    let reports = run_frequency_edited(&WAVES, "teleop-freq-wave-noq", edit);
+    check_wave_line("unquantized", &reports, WAVE_BAND_HZ, 0.05);
+}
+
+#[test]
+fn with_the_filtered_derivative_the_wave_line_holds_within_20_percent_to_3_hz() {
+    let edit = supervisor_key("master_velocity = \"filtered\"");
+    let reports = run_frequency_edited(&WAVES, "teleop-freq-wave-filtered", edit);
+    check_wave_line("filtered", &reports, WAVE_BAND_HZ, WAVE_LINE_TOLERANCE);
+    for r in &reports {
+        assert!(
+            r["model"].as_str().unwrap().contains("H_v"),
+            "{}",
+            r["model"]
+        );
+    }
 }
 
 #[test]
