@@ -39,7 +39,8 @@ enum Command {
         op: kin::Op,
     },
     /// Lab: run scenarios in virtual time (no argument: the chapter 5 set), print
-    /// the comparison table and write it with plots and per-run folders.
+    /// the comparison table and write it with plots and per-run folders; with
+    /// --sweep, the scenarios over a grid of values of their keys.
     Lab {
         /// Scenario files (TOML); none: the shipped chapter 5 set.
         scenarios: Vec<std::path::PathBuf>,
@@ -52,6 +53,15 @@ enum Command {
         /// No progress on stderr.
         #[arg(long)]
         quiet: bool,
+        /// Runs at a time (threads); default: every core of the machine. The
+        /// files are the same whatever the number.
+        #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
+        jobs: Option<u16>,
+        /// Sweep a numeric scenario key from FROM to TO by STEP
+        /// (`link.delay_ms=0:500:50`); repeat for a grid. Needs scenario files;
+        /// writes sweep.md, sweep.csv, sweep.json and sweep-<metric>.svg.
+        #[arg(long, value_name = "KEY=FROM:TO:STEP")]
+        sweep: Vec<String>,
     },
     /// The whole service on this machine: robot site, relay and operator site
     /// (scripted) as child processes over Zenoh through an emulated internet link;
@@ -122,19 +132,18 @@ fn main() -> ExitCode {
             out,
             seed,
             quiet,
-        } => teleop_lab::run(&teleop_lab::LabRequest {
-            scenarios,
-            out,
-            seed,
-            progress: !quiet,
-        })
-        .map_err(anyhow::Error::from)
-        .and_then(|r| {
-            let mut out = std::io::stdout().lock();
-            writeln!(out, "{}\nwritten to {}", r.table, r.out.display())
-                .and_then(|()| out.flush())
-                .context("cannot write to stdout")
-        }),
+            jobs,
+            sweep,
+        } => lab(
+            teleop_lab::LabRequest {
+                scenarios,
+                out,
+                seed,
+                progress: !quiet,
+            },
+            jobs.map_or(0, usize::from),
+            &sweep,
+        ),
         Command::Bench(what) => match what {
             BenchWhat::Kin => bench::kin(),
             BenchWhat::Sites(f) => bench_sites::run(f),
@@ -151,6 +160,25 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// `teleop lab`: a run of scenarios, or a sweep of them; prints the table.
+fn lab(req: teleop_lab::LabRequest, jobs: usize, sweep: &[String]) -> anyhow::Result<()> {
+    let (table, out) = if sweep.is_empty() {
+        let r = teleop_lab::run_jobs(&req, jobs)?;
+        (r.table, r.out)
+    } else {
+        let axes = sweep
+            .iter()
+            .map(|s| teleop_lab::sweep::Axis::parse(s))
+            .collect::<Result<Vec<_>, _>>()?;
+        let r = teleop_lab::sweep::run(&req, &axes, jobs)?;
+        (r.table, r.out)
+    };
+    let mut stdout = std::io::stdout().lock();
+    writeln!(stdout, "{table}\nwritten to {}", out.display())
+        .and_then(|()| stdout.flush())
+        .context("cannot write to stdout")
 }
 
 fn is_broken_pipe(e: &anyhow::Error) -> bool {

@@ -94,6 +94,16 @@ pub enum LabError {
         /// The backend's message.
         message: String,
     },
+    /// A `--sweep` is malformed, or one of its values is refused by a scenario
+    /// (the message names the scenario file and the value).
+    #[error("--sweep {key}: {message}")]
+    Sweep {
+        /// The swept key as given (`link.delay_ms`), or the whole argument when
+        /// it names no key.
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
     /// The request named no scenario and the default set could not be found.
     #[error("no scenario given and none found in {dir}")]
     NoScenarios {

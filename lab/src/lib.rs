@@ -33,7 +33,13 @@
 //!
 //! With no scenario the chapter 5 set shipped in `scenarios/` (compiled in, see
 //! [`shipped`]) runs. Every scenario is parsed and validated before the first one
-//! runs: nothing runs half-configured.
+//! runs: nothing runs half-configured. The runs are spread over all cores
+//! ([`run_jobs`] takes a thread count; [`pool`]); every file is the same bytes
+//! whatever the count, and the table keeps the request's order.
+//!
+//! [`sweep`] runs scenarios over a grid of values of any of their numeric keys
+//! (`teleop lab --sweep link.delay_ms=0:500:50 …`) and writes one table and a
+//! plot per metric against the swept keys.
 //!
 //! ## Scenario files (TOML)
 //!
@@ -69,10 +75,12 @@ pub mod link;
 pub mod metrics;
 pub mod output;
 pub mod pieces;
+pub mod pool;
 pub mod record;
 pub mod runner;
 pub mod scenario;
 pub mod shipped;
+pub mod sweep;
 
 pub use error::{LabError, Location};
 pub use output::summary::Summary;
@@ -183,28 +191,71 @@ pub fn run_one(
     Ok((summary, rec))
 }
 
-/// Runs a lab request: loads and validates every scenario, runs them in order,
-/// writes each run's folder and `table.md` under `req.out`.
-pub fn run(req: &LabRequest) -> Result<LabReport, LabError> {
-    let loaded = load_all(req)?;
-    std::fs::create_dir_all(&req.out).map_err(|source| LabError::Write {
-        path: req.out.clone(),
+/// How a run of many scenarios reports on stderr.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Report {
+    /// Nothing.
+    Quiet,
+    /// A line as each scenario starts, and about every 10 % of long runs.
+    Lines,
+    /// A progress bar over the runs ([`pool::Bar`]), for sweeps.
+    Bar,
+}
+
+/// Runs validated scenarios on `jobs` threads (0: all cores), each writing its
+/// folder under `out`; returns their summaries in the order given. The files are
+/// the same bytes whatever `jobs` is (each run is a pure function of its
+/// scenario and seed; see [`pool`]).
+pub fn run_loaded(
+    loaded: &[LoadedScenario],
+    out: &Path,
+    report: Report,
+    jobs: usize,
+) -> Result<Vec<Summary>, LabError> {
+    std::fs::create_dir_all(out).map_err(|source| LabError::Write {
+        path: out.to_path_buf(),
         source,
     })?;
-    let mut summaries = Vec::with_capacity(loaded.len());
-    for (i, l) in loaded.iter().enumerate() {
-        if req.progress {
-            eprintln!(
-                "[{}/{}] {} ({} s simulated)",
-                i + 1,
-                loaded.len(),
-                l.scenario.name,
-                l.scenario.duration_s
-            );
-        }
-        let (summary, _) = run_one(l, &req.out, req.progress)?;
-        summaries.push(summary);
-    }
+    let bar = (report == Report::Bar).then(|| pool::Bar::new(loaded.len()));
+    pool::try_map(
+        loaded,
+        jobs,
+        |l| l.scenario.duration_s * l.scenario.rate_hz,
+        |i, l| {
+            if report == Report::Lines {
+                eprintln!(
+                    "[{}/{}] {} ({} s simulated)",
+                    i + 1,
+                    loaded.len(),
+                    l.scenario.name,
+                    l.scenario.duration_s
+                );
+            }
+            let r = run_one(l, out, report == Report::Lines).map(|(summary, _)| summary);
+            if let Some(b) = &bar {
+                b.tick();
+            }
+            r
+        },
+    )
+}
+
+/// Runs a lab request on all cores: [`run_jobs`] with every core.
+pub fn run(req: &LabRequest) -> Result<LabReport, LabError> {
+    run_jobs(req, 0)
+}
+
+/// Runs a lab request: loads and validates every scenario, runs them on `jobs`
+/// threads (0: all cores), writes each run's folder and `table.md` (rows in
+/// request order) under `req.out`.
+pub fn run_jobs(req: &LabRequest, jobs: usize) -> Result<LabReport, LabError> {
+    let loaded = load_all(req)?;
+    let report = if req.progress {
+        Report::Lines
+    } else {
+        Report::Quiet
+    };
+    let summaries = run_loaded(&loaded, &req.out, report, jobs)?;
     let table = output::table::markdown(&summaries);
     let path = req.out.join("table.md");
     std::fs::write(&path, &table).map_err(|source| LabError::Write { path, source })?;

@@ -14,8 +14,10 @@
 //! | `following` | 0/1 | the slave follows the master |
 //!
 //! φ θ ψ are yaw, pitch, roll (Z–Y–X, thesis (3.10)). Numbers are written in
-//! Rust's shortest round-trip form, so the file is exact and reproducible.
+//! Rust's shortest round-trip form (as `{}` writes them, by [`num::push_f64`]), so
+//! the file is exact and reproducible.
 
+use super::num;
 use crate::error::LabError;
 use crate::record::{AXES, Row};
 use std::io::Write;
@@ -40,29 +42,47 @@ pub fn header() -> String {
     cols.join(",")
 }
 
-/// Writes the rows as CSV to `w`.
+/// Writes the rows as CSV to `w`: each line is laid out in a byte buffer with
+/// [`num::push_f64`] (what `{}` writes, without `fmt`) and the buffer goes out in
+/// chunks of about 64 KiB.
 pub fn write_rows<W: Write>(w: &mut W, rows: &[Row]) -> std::io::Result<()> {
-    writeln!(w, "{}", header())?;
+    const CHUNK: usize = 64 * 1024;
+    let mut buf = Vec::with_capacity(CHUNK + 1024);
+    buf.extend_from_slice(header().as_bytes());
+    buf.push(b'\n');
     for r in rows {
-        write!(w, "{}", r.t)?;
-        for v in r
-            .master
-            .iter()
-            .chain(&r.slave)
-            .chain(&r.err_ctrl)
-            .chain(&r.err_fk)
-            .chain(&r.f_env)
-            .chain(&r.f_display)
-        {
-            write!(w, ",{v}")?;
+        push_row(&mut buf, r);
+        if buf.len() >= CHUNK {
+            w.write_all(&buf)?;
+            buf.clear();
         }
-        writeln!(
-            w,
-            ",{},{},{}",
-            r.energy_j, r.contact as u8, r.following as u8
-        )?;
     }
-    Ok(())
+    w.write_all(&buf)
+}
+
+/// Appends one row (with its newline) to `buf`.
+fn push_row(buf: &mut Vec<u8>, r: &Row) {
+    num::push_f64(buf, r.t);
+    for &v in r
+        .master
+        .iter()
+        .chain(&r.slave)
+        .chain(&r.err_ctrl)
+        .chain(&r.err_fk)
+        .chain(&r.f_env)
+        .chain(&r.f_display)
+    {
+        buf.push(b',');
+        num::push_f64(buf, v);
+    }
+    buf.push(b',');
+    num::push_f64(buf, r.energy_j);
+    buf.extend_from_slice(match (r.contact, r.following) {
+        (false, false) => b",0,0\n",
+        (false, true) => b",0,1\n",
+        (true, false) => b",1,0\n",
+        (true, true) => b",1,1\n",
+    });
 }
 
 /// Writes `series.csv` at `path`.
@@ -71,10 +91,9 @@ pub fn write_file(path: &Path, rows: &[Row]) -> Result<(), LabError> {
         path: path.to_path_buf(),
         source,
     };
-    let f = std::fs::File::create(path).map_err(err)?;
-    let mut w = std::io::BufWriter::new(f);
-    write_rows(&mut w, rows).map_err(err)?;
-    w.flush().map_err(err)
+    let mut f = std::fs::File::create(path).map_err(err)?;
+    write_rows(&mut f, rows).map_err(err)?;
+    f.flush().map_err(err)
 }
 
 #[cfg(test)]
@@ -100,5 +119,62 @@ mod tests {
             assert_eq!(line.split(',').count(), n, "{line}");
         }
         assert!(text.lines().nth(2).unwrap().starts_with("0.5,"));
+    }
+
+    /// The writer before [`num::push_f64`]: `write!` with `{}` for every number.
+    fn write_rows_with_fmt(rows: &[Row]) -> Vec<u8> {
+        let mut w = Vec::new();
+        writeln!(w, "{}", header()).unwrap();
+        for r in rows {
+            write!(w, "{}", r.t).unwrap();
+            for v in r
+                .master
+                .iter()
+                .chain(&r.slave)
+                .chain(&r.err_ctrl)
+                .chain(&r.err_fk)
+                .chain(&r.f_env)
+                .chain(&r.f_display)
+            {
+                write!(w, ",{v}").unwrap();
+            }
+            writeln!(
+                w,
+                ",{},{},{}",
+                r.energy_j, r.contact as u8, r.following as u8
+            )
+            .unwrap();
+        }
+        w
+    }
+
+    #[test]
+    fn rows_are_written_byte_for_byte_as_fmt_writes_them() {
+        let mut rng = teleop_core::rng::Rng::new(5);
+        let mut rows = Vec::new();
+        for k in 0..3000 {
+            let mut v = [0.0; 37];
+            for (i, x) in v.iter_mut().enumerate() {
+                let scale = 10f64.powi((i as i32 % 13) - 8);
+                *x = (rng.uniform() - 0.5) * scale;
+            }
+            v[(k % 37) as usize] = [0.0, -0.0, 1.0, 1e-9, 1e17, f64::NAN][k % 6];
+            let a = |o: usize| [v[o], v[o + 1], v[o + 2], v[o + 3], v[o + 4], v[o + 5]];
+            rows.push(Row {
+                t: k as f64 * 0.005,
+                master: a(1),
+                slave: a(7),
+                err_ctrl: a(13),
+                err_fk: a(19),
+                f_env: a(25),
+                f_display: a(31),
+                energy_j: v[0],
+                contact: k % 3 == 0,
+                following: k % 5 != 0,
+            });
+        }
+        let mut ours = Vec::new();
+        write_rows(&mut ours, &rows).unwrap();
+        assert!(ours == write_rows_with_fmt(&rows));
     }
 }

@@ -4,6 +4,7 @@
 //! scenario and seed give the same bytes.
 
 pub mod csv;
+pub mod num;
 pub mod plot;
 pub mod summary;
 pub mod table;

@@ -1,41 +1,117 @@
 //! SVG plots of one run, like the thesis's figures 5.3–5.25: master vs slave pose
 //! per axis, the two position errors of figure 5.2, environment vs displayed force,
 //! and the channel energy. Drawn with `plotters`' SVG backend and its built-in
-//! text layout (no system font library needed).
+//! text layout (no system font library needed). Long series are drawn through
+//! their min/max envelope at finer than pixel resolution ([`envelope`]): the
+//! plot looks the same with far fewer points to write.
 
 use crate::error::LabError;
 use crate::record::Row;
 use plotters::prelude::*;
 use std::path::Path;
 
-/// Most points drawn per series (longer series are thinned evenly).
-pub const MAX_POINTS: usize = 2000;
+/// Most points drawn per series: longer series are reduced to their min/max
+/// envelope over [`MAX_POINTS`] / 2 equal runs of consecutive rows (see
+/// [`envelope`]), more runs than a panel has pixel columns.
+pub const MAX_POINTS: usize = 1200;
 
-struct Series {
-    label: &'static str,
-    color: RGBColor,
-    points: Vec<(f64, f64)>,
+/// One line of a panel.
+pub(crate) struct Series {
+    /// Legend text.
+    pub label: String,
+    /// Line colour.
+    pub color: RGBColor,
+    /// (x, y) points, drawn in order.
+    pub points: Vec<(f64, f64)>,
+    /// Mark every point with a dot (few points: sweeps).
+    pub markers: bool,
 }
 
-struct Panel {
-    title: String,
-    series: Vec<Series>,
+/// One chart of a figure.
+pub(crate) struct Panel {
+    /// Caption.
+    pub title: String,
+    /// Label of the x axis.
+    pub x_desc: String,
+    /// The lines.
+    pub series: Vec<Series>,
 }
 
 const BLUE_M: RGBColor = RGBColor(31, 119, 180);
 const ORANGE_S: RGBColor = RGBColor(255, 127, 14);
 const GREEN: RGBColor = RGBColor(44, 160, 44);
 
+/// Line colours for figures of many lines (matplotlib's tab10), used in turn.
+pub(crate) const PALETTE: [RGBColor; 10] = [
+    BLUE_M,
+    ORANGE_S,
+    GREEN,
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+
 fn series(rows: &[Row], label: &'static str, color: RGBColor, f: impl Fn(&Row) -> f64) -> Series {
-    let step = rows.len().div_ceil(MAX_POINTS).max(1);
     Series {
-        label,
+        label: label.to_string(),
         color,
-        points: rows.iter().step_by(step).map(|r| (r.t, f(r))).collect(),
+        points: envelope(rows, MAX_POINTS, |r| (r.t, f(r))),
+        markers: false,
     }
 }
 
-fn draw(path: &Path, title: &str, grid: (usize, usize), panels: &[Panel]) -> Result<(), LabError> {
+/// The points of a series to draw, at most `max` of them: all of them when there
+/// are few enough; otherwise the rows are cut into `max / 2` runs of consecutive
+/// rows (equal lengths up to one row, fixed by the row count alone) and each run
+/// gives its lowest and its highest finite value, in time order (one point when
+/// they coincide). A run is narrower than a pixel column of the plot, so the line
+/// drawn through the points covers, in every column, the range the full series
+/// covers there: peaks and chatter keep their height, as in the full plot.
+/// Non-finite values are left out, as the plot leaves them out.
+pub fn envelope<T>(items: &[T], max: usize, f: impl Fn(&T) -> (f64, f64)) -> Vec<(f64, f64)> {
+    let n = items.len();
+    if n <= max {
+        return items.iter().map(f).filter(|p| p.1.is_finite()).collect();
+    }
+    let runs = (max / 2).max(1);
+    let mut points = Vec::with_capacity(2 * runs);
+    for k in 0..runs {
+        let (a, b) = (k * n / runs, (k + 1) * n / runs);
+        let mut lo: Option<(usize, (f64, f64))> = None;
+        let mut hi: Option<(usize, (f64, f64))> = None;
+        for (i, item) in items[a..b].iter().enumerate() {
+            let p = f(item);
+            if !p.1.is_finite() {
+                continue;
+            }
+            if lo.is_none_or(|(_, q)| p.1 < q.1) {
+                lo = Some((i, p));
+            }
+            if hi.is_none_or(|(_, q)| p.1 > q.1) {
+                hi = Some((i, p));
+            }
+        }
+        match (lo, hi) {
+            (Some((i, p)), Some((j, _))) if i == j => points.push(p),
+            (Some((i, p)), Some((j, q))) if i < j => points.extend([p, q]),
+            (Some((_, p)), Some((_, q))) => points.extend([q, p]),
+            _ => {}
+        }
+    }
+    points
+}
+
+/// Draws `panels` on a `grid` (rows, columns) under `title` into the SVG file `path`.
+pub(crate) fn draw(
+    path: &Path,
+    title: &str,
+    grid: (usize, usize),
+    panels: &[Panel],
+) -> Result<(), LabError> {
     let err = |e: &dyn std::fmt::Display| LabError::Plot {
         path: path.to_path_buf(),
         message: e.to_string(),
@@ -77,7 +153,7 @@ fn draw(path: &Path, title: &str, grid: (usize, usize), panels: &[Panel]) -> Res
             .map_err(|e| err(&e))?;
         chart
             .configure_mesh()
-            .x_desc("t (s)")
+            .x_desc(p.x_desc.as_str())
             .x_labels(6)
             .y_labels(5)
             .draw()
@@ -86,12 +162,22 @@ fn draw(path: &Path, title: &str, grid: (usize, usize), panels: &[Panel]) -> Res
             let color = s.color;
             chart
                 .draw_series(LineSeries::new(
-                    s.points.iter().copied().filter(|p| p.1.is_finite()),
+                    s.points.iter().copied(),
                     color.stroke_width(1),
                 ))
                 .map_err(|e| err(&e))?
-                .label(s.label)
+                .label(s.label.as_str())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color));
+            if s.markers {
+                chart
+                    .draw_series(
+                        s.points
+                            .iter()
+                            .filter(|p| p.1.is_finite())
+                            .map(|&p| Circle::new(p, 3, color.filled())),
+                    )
+                    .map_err(|e| err(&e))?;
+            }
         }
         chart
             .configure_series_labels()
@@ -113,6 +199,7 @@ const AXIS_TITLES: [&str; 6] = [
     "θ pitch (rad)",
     "ψ roll (rad)",
 ];
+const T_DESC: &str = "t (s)";
 const FORCE_TITLES: [&str; 3] = ["Fx (N)", "Fy (N)", "Fz (N)"];
 
 /// Writes `positions.svg`, `errors.svg`, `forces.svg` and `energy.svg` into `dir`.
@@ -122,6 +209,7 @@ pub fn write_all(dir: &Path, name: &str, rows: &[Row], force_scale: f64) -> Resu
     let positions: Vec<Panel> = (0..6)
         .map(|a| Panel {
             title: AXIS_TITLES[a].to_string(),
+            x_desc: T_DESC.to_string(),
             series: vec![
                 series(rows, "master", BLUE_M, |r| r.master[a]),
                 series(rows, "slave", ORANGE_S, |r| r.slave[a]),
@@ -137,6 +225,7 @@ pub fn write_all(dir: &Path, name: &str, rows: &[Row], force_scale: f64) -> Resu
     let errors: Vec<Panel> = (0..6)
         .map(|a| Panel {
             title: format!("error {}", AXIS_TITLES[a]),
+            x_desc: T_DESC.to_string(),
             series: vec![
                 series(rows, "controller", BLUE_M, |r| r.err_ctrl[a]),
                 series(rows, "forward kinematics", ORANGE_S, |r| r.err_fk[a]),
@@ -152,6 +241,7 @@ pub fn write_all(dir: &Path, name: &str, rows: &[Row], force_scale: f64) -> Resu
     let forces: Vec<Panel> = (0..3)
         .map(|a| Panel {
             title: FORCE_TITLES[a].to_string(),
+            x_desc: T_DESC.to_string(),
             series: vec![
                 series(rows, "environment", ORANGE_S, |r| r.f_env[a]),
                 series(rows, "displayed ÷ force scale", BLUE_M, |r| {
@@ -168,6 +258,7 @@ pub fn write_all(dir: &Path, name: &str, rows: &[Row], force_scale: f64) -> Resu
     )?;
     let energy = [Panel {
         title: "E(k) (J)".to_string(),
+        x_desc: T_DESC.to_string(),
         series: vec![series(rows, "channel energy", GREEN, |r| r.energy_j)],
     }];
     draw(
@@ -176,4 +267,42 @@ pub fn write_all(dir: &Path, name: &str, rows: &[Row], force_scale: f64) -> Resu
         (1, 1),
         &energy,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn envelope_keeps_every_run_extreme_in_time_order_and_at_most_max_points() {
+        // A slow sine with one-sample spikes: the envelope keeps each spike.
+        let n = 12_000;
+        let ys: Vec<(f64, f64)> = (0..n)
+            .map(|i| {
+                let t = i as f64 * 0.005;
+                let spike = if i % 997 == 500 { 10.0 } else { 0.0 };
+                (t, (t * 0.7).sin() + spike)
+            })
+            .collect();
+        let e = envelope(&ys, 1200, |&p| p);
+        assert!(e.len() <= 1200 && e.len() > 600, "{}", e.len());
+        assert!(e.windows(2).all(|w| w[0].0 < w[1].0), "time order");
+        let spikes = ys.iter().filter(|p| p.1 > 5.0).count();
+        assert_eq!(e.iter().filter(|p| p.1 > 5.0).count(), spikes);
+        let (lo, hi) = ys
+            .iter()
+            .fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p.1), a.1.max(p.1)));
+        let (elo, ehi) = e
+            .iter()
+            .fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p.1), a.1.max(p.1)));
+        assert_eq!((lo, hi), (elo, ehi));
+        // Every point drawn is a point of the series.
+        assert!(e.iter().all(|p| ys.contains(p)));
+    }
+
+    #[test]
+    fn envelope_draws_short_series_whole_and_drops_non_finite_values() {
+        let ys = [(0.0, 1.0), (1.0, f64::NAN), (2.0, 3.0)];
+        assert_eq!(envelope(&ys, 1200, |&p| p), vec![(0.0, 1.0), (2.0, 3.0)]);
+    }
 }

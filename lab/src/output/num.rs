@@ -1,0 +1,239 @@
+//! Fast number text for the output writers, byte for byte what `format!("{}", v)`
+//! writes.
+//!
+//! Rust's `Display` of an `f64` prints the shortest decimal digits that read back
+//! as the same number (round trip), laid out without an exponent: `0.000123`,
+//! `1234.5`, `1` (no `.0`), `-0`, `NaN`, `inf`, `-inf`. [`push_f64`] gets the same
+//! shortest digits from Ryū (Adams 2018, the `ryu` crate: shortest, and of the
+//! shortest the nearest to the exact value, as Rust's Grisu/Dragon4 pick) and lays
+//! them out the same way, into a byte buffer without going through `fmt`. The
+//! test `push_f64_writes_what_display_writes` compares the two on the special
+//! values, on decimal-looking values of every magnitude the lab writes and on
+//! random bit patterns.
+
+/// Appends `v` to `out` exactly as `format!("{v}")` would write it.
+pub fn push_f64(out: &mut Vec<u8>, v: f64) {
+    if !v.is_finite() {
+        out.extend_from_slice(if v.is_nan() {
+            b"NaN"
+        } else if v > 0.0 {
+            b"inf"
+        } else {
+            b"-inf"
+        });
+        return;
+    }
+    if v == 0.0 {
+        out.extend_from_slice(if v.is_sign_negative() { b"-0" } else { b"0" });
+        return;
+    }
+    let mut buf = ryu::Buffer::new();
+    let s = buf.format_finite(v).as_bytes();
+    let (neg, s) = match s.split_first() {
+        Some((b'-', rest)) => (true, rest),
+        _ => (false, s),
+    };
+    // Ryū writes `d.ddd`, `0.000ddd` or `d.ddde±x`: collect the significant
+    // digits and the position of the decimal point relative to their start.
+    let (mant, exp) = match s.iter().position(|&b| b == b'e') {
+        Some(i) => (&s[..i], parse_exp(&s[i + 1..])),
+        None => (s, 0),
+    };
+    let mut digits = [0u8; 32];
+    let mut n = 0usize;
+    let mut point: i32 = 0;
+    let mut seen_point = false;
+    let mut leading = true;
+    for &b in mant {
+        if b == b'.' {
+            seen_point = true;
+            continue;
+        }
+        if !seen_point {
+            point += 1;
+        }
+        if leading && b == b'0' {
+            point -= 1;
+            continue;
+        }
+        leading = false;
+        digits[n] = b;
+        n += 1;
+    }
+    while n > 0 && digits[n - 1] == b'0' {
+        n -= 1;
+    }
+    let point = point + exp;
+    // Of two shortest candidates equally near `v`, Ryū keeps the even one and
+    // Rust the one above (in magnitude): only an exact tie tells them apart.
+    if n > 0 && (digits[n - 1] - b'0') % 2 == 0 {
+        match exact_tie(v.abs(), &digits[..n], point) {
+            Some(false) => {}
+            Some(true) => digits[n - 1] += 1,
+            None => {
+                use std::io::Write as _;
+                let _ = write!(out, "{v}");
+                return;
+            }
+        }
+    }
+    if neg {
+        out.push(b'-');
+    }
+    let digits = &digits[..n];
+    if point <= 0 {
+        out.extend_from_slice(b"0.");
+        out.extend(std::iter::repeat_n(b'0', (-point) as usize));
+        out.extend_from_slice(digits);
+    } else if point as usize >= n {
+        out.extend_from_slice(digits);
+        out.extend(std::iter::repeat_n(b'0', point as usize - n));
+    } else {
+        let p = point as usize;
+        out.extend_from_slice(&digits[..p]);
+        out.push(b'.');
+        out.extend_from_slice(&digits[p..]);
+    }
+}
+
+/// Whether `a` (> 0, finite) lies exactly halfway between `0.digits × 10^point`
+/// and the next decimal of that length above it; `None` when the exact integer
+/// arithmetic would overflow 128 bits (the caller then asks `fmt`).
+fn exact_tie(a: f64, digits: &[u8], point: i32) -> Option<bool> {
+    let bits = a.to_bits();
+    let (mut m, mut e) = match (bits >> 52) as i32 {
+        0 => (u128::from(bits & ((1 << 52) - 1)), -1074),
+        x => (u128::from(bits & ((1 << 52) - 1) | (1 << 52)), x - 1075),
+    };
+    let tz = m.trailing_zeros() as i32;
+    m >>= tz;
+    e += tz;
+    // The midpoint is mid × 10^s with mid = digits·10 + 5.
+    let mid = digits
+        .iter()
+        .fold(0u128, |x, &d| x * 10 + u128::from(d - b'0'))
+        * 10
+        + 5;
+    let s = point - digits.len() as i32 - 1;
+    // a = m·2^e and mid·10^s = mid·5^s·2^s; compare with both sides integers.
+    let pow = |b: u128, k: i32| -> Option<u128> { b.checked_pow(u32::try_from(k).ok()?) };
+    let shl = |x: u128, k: i32| -> Option<u128> {
+        let k = u32::try_from(k).ok()?;
+        (k < 128 && x.leading_zeros() >= k).then(|| x << k)
+    };
+    let (mut lhs, mut rhs) = (m, mid);
+    // Powers of 5 to the side where s is negative, powers of 2 to where they are missing.
+    if s >= 0 {
+        rhs = rhs.checked_mul(pow(5, s)?)?;
+    } else {
+        lhs = lhs.checked_mul(pow(5, -s)?)?;
+    }
+    let twos = e - s;
+    if twos >= 0 {
+        lhs = shl(lhs, twos)?;
+    } else {
+        rhs = shl(rhs, -twos)?;
+    }
+    Some(lhs == rhs)
+}
+
+fn parse_exp(s: &[u8]) -> i32 {
+    let (neg, s) = match s.split_first() {
+        Some((b'-', rest)) => (true, rest),
+        _ => (false, s),
+    };
+    let e = s.iter().fold(0i32, |a, &b| a * 10 + i32::from(b - b'0'));
+    if neg { -e } else { e }
+}
+
+/// Appends a `u8`/`bool`-like small integer.
+pub fn push_u64(out: &mut Vec<u8>, mut v: u64) {
+    let mut buf = [0u8; 20];
+    let mut i = buf.len();
+    loop {
+        i -= 1;
+        buf[i] = b'0' + (v % 10) as u8;
+        v /= 10;
+        if v == 0 {
+            break;
+        }
+    }
+    out.extend_from_slice(&buf[i..]);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn ours(v: f64) -> String {
+        let mut b = Vec::new();
+        push_f64(&mut b, v);
+        String::from_utf8(b).unwrap()
+    }
+
+    #[test]
+    fn push_f64_writes_what_display_writes() {
+        let specials = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            0.1,
+            0.3,
+            0.1 + 0.2,
+            1e-7,
+            1.5e-300,
+            f64::MIN_POSITIVE,
+            5e-324,
+            f64::MAX,
+            f64::MIN,
+            1e15,
+            1e16,
+            1.2345e16,
+            1e21,
+            123456789.0,
+            f64::EPSILON,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            std::f64::consts::PI,
+            9007199254740993.0,
+        ];
+        for v in specials {
+            assert_eq!(ours(v), format!("{v}"), "{v:e}");
+        }
+        // Values of every decade, as a simulation produces them.
+        let mut rng = teleop_core::rng::Rng::new(3);
+        for e in -30..=30 {
+            for _ in 0..2000 {
+                let v = (rng.uniform() - 0.5) * 10f64.powi(e);
+                assert_eq!(ours(v), format!("{v}"), "{v:e}");
+                let short = (v * 1e4).round() / 1e4;
+                assert_eq!(ours(short), format!("{short}"), "{short:e}");
+            }
+        }
+        for k in 0..100_000u64 {
+            let v = k as f64 * 0.001;
+            assert_eq!(ours(v), format!("{v}"), "{v:e}");
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200_000))]
+        #[test]
+        fn push_f64_matches_display_on_random_bit_patterns(bits in any::<u64>()) {
+            let v = f64::from_bits(bits);
+            prop_assert_eq!(ours(v), format!("{}", v));
+        }
+    }
+
+    #[test]
+    fn push_u64_writes_decimal() {
+        for v in [0u64, 1, 9, 10, 99, 100, 12345, u64::MAX] {
+            let mut b = Vec::new();
+            push_u64(&mut b, v);
+            assert_eq!(String::from_utf8(b).unwrap(), v.to_string());
+        }
+    }
+}
