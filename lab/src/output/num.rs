@@ -29,6 +29,13 @@ pub fn push_f64(out: &mut Vec<u8>, v: f64) {
     }
     let mut buf = ryu::Buffer::new();
     let s = buf.format_finite(v).as_bytes();
+    // Fast path: Ryū's plain notation (1e-5 ≤ |v| < 1e16) is Display's but for
+    // the `.0` of whole numbers, when no tie can be (a tie needs a binary
+    // fraction of at most 26 bits, see [`exact_tie`]).
+    if binary_exponent(v) < -26 && !s.contains(&b'e') {
+        out.extend_from_slice(s.strip_suffix(b".0").unwrap_or(s));
+        return;
+    }
     let (neg, s) = match s.split_first() {
         Some((b'-', rest)) => (true, rest),
         _ => (false, s),
@@ -66,16 +73,8 @@ pub fn push_f64(out: &mut Vec<u8>, v: f64) {
     let point = point + exp;
     // Of two shortest candidates equally near `v`, Ryū keeps the even one and
     // Rust the one above (in magnitude): only an exact tie tells them apart.
-    if n > 0 && (digits[n - 1] - b'0') % 2 == 0 {
-        match exact_tie(v.abs(), &digits[..n], point) {
-            Some(false) => {}
-            Some(true) => digits[n - 1] += 1,
-            None => {
-                use std::io::Write as _;
-                let _ = write!(out, "{v}");
-                return;
-            }
-        }
+    if n > 0 && (digits[n - 1] - b'0') % 2 == 0 && exact_tie(v.abs(), &digits[..n], point) {
+        digits[n - 1] += 1;
     }
     if neg {
         out.push(b'-');
@@ -97,44 +96,46 @@ pub fn push_f64(out: &mut Vec<u8>, v: f64) {
 }
 
 /// Whether `a` (> 0, finite) lies exactly halfway between `0.digits × 10^point`
-/// and the next decimal of that length above it; `None` when the exact integer
-/// arithmetic would overflow 128 bits (the caller then asks `fmt`).
-fn exact_tie(a: f64, digits: &[u8], point: i32) -> Option<bool> {
-    let bits = a.to_bits();
-    let (mut m, mut e) = match (bits >> 52) as i32 {
-        0 => (u128::from(bits & ((1 << 52) - 1)), -1074),
-        x => (u128::from(bits & ((1 << 52) - 1) | (1 << 52)), x - 1075),
-    };
-    let tz = m.trailing_zeros() as i32;
-    m >>= tz;
-    e += tz;
-    // The midpoint is mid × 10^s with mid = digits·10 + 5.
+/// and the next decimal of that length above it.
+///
+/// With a = m·2^e (m odd) and the midpoint mid·10^s (mid = digits·10 + 5, odd
+/// times 5), equality needs the powers of two to match, s = e (a's binary
+/// fraction ends where the midpoint's decimal one does), and then m·5^−s = mid
+/// (s < 0) or m = mid·5^s (s ≥ 0). Nearly every number fails the first test;
+/// mid < 10¹⁸ and m < 2⁵³ bound the powers of 5 that can match.
+fn exact_tie(a: f64, digits: &[u8], point: i32) -> bool {
+    let (m, e) = odd_mantissa(a);
+    let s = point - digits.len() as i32 - 1;
+    if s != e {
+        return false;
+    }
     let mid = digits
         .iter()
         .fold(0u128, |x, &d| x * 10 + u128::from(d - b'0'))
         * 10
         + 5;
-    let s = point - digits.len() as i32 - 1;
-    // a = m·2^e and mid·10^s = mid·5^s·2^s; compare with both sides integers.
-    let pow = |b: u128, k: i32| -> Option<u128> { b.checked_pow(u32::try_from(k).ok()?) };
-    let shl = |x: u128, k: i32| -> Option<u128> {
-        let k = u32::try_from(k).ok()?;
-        (k < 128 && x.leading_zeros() >= k).then(|| x << k)
+    let m = u128::from(m);
+    if s < 0 {
+        -s <= 26 && m * 5u128.pow((-s) as u32) == mid
+    } else {
+        s <= 23 && mid * 5u128.pow(s as u32) == m
+    }
+}
+
+/// a = m·2^e with m odd (a finite, ≠ 0; the sign is ignored).
+fn odd_mantissa(a: f64) -> (u64, i32) {
+    let bits = a.to_bits() & !(1 << 63);
+    let (m, e) = match (bits >> 52) as i32 {
+        0 => (bits & ((1 << 52) - 1), -1074),
+        x => (bits & ((1 << 52) - 1) | (1 << 52), x - 1075),
     };
-    let (mut lhs, mut rhs) = (m, mid);
-    // Powers of 5 to the side where s is negative, powers of 2 to where they are missing.
-    if s >= 0 {
-        rhs = rhs.checked_mul(pow(5, s)?)?;
-    } else {
-        lhs = lhs.checked_mul(pow(5, -s)?)?;
-    }
-    let twos = e - s;
-    if twos >= 0 {
-        lhs = shl(lhs, twos)?;
-    } else {
-        rhs = shl(rhs, -twos)?;
-    }
-    Some(lhs == rhs)
+    let tz = m.trailing_zeros() as i32;
+    (m >> tz, e + tz)
+}
+
+/// The e of [`odd_mantissa`].
+fn binary_exponent(a: f64) -> i32 {
+    odd_mantissa(a).1
 }
 
 fn parse_exp(s: &[u8]) -> i32 {
@@ -199,6 +200,8 @@ mod tests {
             f64::NEG_INFINITY,
             std::f64::consts::PI,
             9007199254740993.0,
+            1041579818530.78125,
+            -170661815460699.125,
         ];
         for v in specials {
             assert_eq!(ours(v), format!("{v}"), "{v:e}");
