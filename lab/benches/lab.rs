@@ -100,7 +100,12 @@ fn write_rows_fmt(w: &mut Vec<u8>, rows: &[teleop_lab::record::Row]) {
         {
             write!(w, ",{v}").expect("writes");
         }
-        writeln!(w, ",{},{},{}", r.energy_j, r.contact as u8, r.following as u8).expect("writes");
+        writeln!(
+            w,
+            ",{},{},{}",
+            r.energy_j, r.contact as u8, r.following as u8
+        )
+        .expect("writes");
     }
 }
 

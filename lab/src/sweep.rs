@@ -81,7 +81,7 @@ impl Axis {
             return Err(fail(key, format!("FROM {from_s} is above TO {to_s}")));
         }
         let count = ((to - from) / step + 1e-9).floor() + 1.0;
-        if !(count <= MAX_RUNS as f64) {
+        if count > MAX_RUNS as f64 {
             return Err(fail(
                 key,
                 format!("{from_s}:{to_s}:{step_s} gives {count} values, more than {MAX_RUNS}"),

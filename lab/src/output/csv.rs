@@ -158,7 +158,7 @@ mod tests {
                 let scale = 10f64.powi((i as i32 % 13) - 8);
                 *x = (rng.uniform() - 0.5) * scale;
             }
-            v[(k % 37) as usize] = [0.0, -0.0, 1.0, 1e-9, 1e17, f64::NAN][k % 6];
+            v[k % 37] = [0.0, -0.0, 1.0, 1e-9, 1e17, f64::NAN][k % 6];
             let a = |o: usize| [v[o], v[o + 1], v[o + 2], v[o + 3], v[o + 4], v[o + 5]];
             rows.push(Row {
                 t: k as f64 * 0.005,

@@ -73,7 +73,8 @@ pub fn push_f64(out: &mut Vec<u8>, v: f64) {
     let point = point + exp;
     // Of two shortest candidates equally near `v`, Ryū keeps the even one and
     // Rust the one above (in magnitude): only an exact tie tells them apart.
-    if n > 0 && (digits[n - 1] - b'0') % 2 == 0 && exact_tie(v.abs(), &digits[..n], point) {
+    if n > 0 && (digits[n - 1] - b'0').is_multiple_of(2) && exact_tie(v.abs(), &digits[..n], point)
+    {
         digits[n - 1] += 1;
     }
     if neg {
@@ -200,8 +201,8 @@ mod tests {
             f64::NEG_INFINITY,
             std::f64::consts::PI,
             9007199254740993.0,
-            1041579818530.78125,
-            -170661815460699.125,
+            1_041_579_818_530.781_3,
+            -170_661_815_460_699.13,
         ];
         for v in specials {
             assert_eq!(ours(v), format!("{v}"), "{v:e}");
