@@ -106,6 +106,7 @@ impl Axis {
             if let Some(d) = decimals {
                 v = format!("{v:.d$}").parse().unwrap_or(v);
             }
+            // The last value may pass TO by the 1e-9 STEP the count allows: TO then.
             v = v.min(to.max(v - step * 1e-9)).max(from);
             literals.push(if integer {
                 format!("{}", v as i64)
