@@ -2,7 +2,7 @@
 //! constant-delay line and over the emulated link with CSM and wave integrals.
 
 use std::path::Path;
-use teleop_lab::record::Recording;
+use teleop_lab::record::{ChatterMeter, Recording};
 use teleop_lab::runner::{Rig, TickOut, make_row};
 use teleop_lab::{LoadedScenario, pieces};
 
@@ -39,7 +39,8 @@ fn the_composed_loop_allocates_nothing_per_tick() {
         let (mut rig, _info) = pieces::build(s).expect("builds");
         let ticks = s.ticks();
         let per_row = s.ticks_per_row();
-        let mut rec = Recording::with_capacity((ticks / per_row + 1) as usize);
+        let mut rec = Recording::with_capacity((ticks / per_row + 1) as usize)
+            .with_chatter_window(ChatterMeter::half_window(s.rate_hz));
         let mut out = TickOut::default();
         let before = allocations();
         for k in 0..ticks {
@@ -77,4 +78,23 @@ fn the_composed_loop_allocates_nothing_per_tick() {
         );
         assert_eq!(rec.rows.len() as u64, ticks / per_row);
     }
+}
+
+#[test]
+fn the_frequency_probe_and_the_multisine_allocate_nothing_per_tick() {
+    let path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/frequency/freq-wave-50ms.toml");
+    let l = LoadedScenario::load(&path).expect("valid");
+    let s = &l.scenario;
+    let (mut rig, _info) = pieces::build(s).expect("builds");
+    let mut probe = teleop_lab::frequency::Probe::new(rig.as_mut(), s);
+    let mut out = TickOut::default();
+    let before = allocations();
+    for k in 0..s.ticks() {
+        probe.step(k, &mut out);
+    }
+    let n = allocations() - before;
+    let data = probe.finish().expect("recorded");
+    assert_eq!(data.f_display.len() as u64, s.ticks());
+    assert_eq!(n, 0, "{n} allocations in {} ticks", s.ticks());
 }

@@ -1,0 +1,269 @@
+//! The frequency-response experiment and the Z-width sweep, end to end, on the
+//! opt-in scenarios of `scenarios/frequency/` and `scenarios/zwidth/`.
+
+use std::path::{Path, PathBuf};
+use teleop_lab::zwidth::{self, Verdict};
+use teleop_lab::{LabRequest, LoadedScenario};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn run_frequency(names: &[&str], out: &str) -> Vec<serde_json::Value> {
+    let out = std::env::temp_dir().join(out);
+    let _ = std::fs::remove_dir_all(&out);
+    let req = LabRequest {
+        scenarios: names
+            .iter()
+            .map(|n| root().join("scenarios/frequency").join(format!("{n}.toml")))
+            .collect(),
+        out: out.clone(),
+        seed: None,
+        progress: false,
+    };
+    teleop_lab::run(&req).expect("lab run");
+    names
+        .iter()
+        .map(|n| {
+            let dir = out.join(n);
+            for f in ["frequency.csv", "frequency.svg"] {
+                assert!(dir.join(f).is_file(), "{n}: no {f}");
+            }
+            let text = std::fs::read_to_string(dir.join("frequency.json")).unwrap();
+            serde_json::from_str(&text).unwrap()
+        })
+        .collect()
+}
+
+fn lines(v: &serde_json::Value) -> &Vec<serde_json::Value> {
+    v["lines"].as_array().expect("lines")
+}
+
+fn f(l: &serde_json::Value, key: &str) -> f64 {
+    l[key].as_f64().unwrap_or_else(|| panic!("{key} missing"))
+}
+
+/// The upper end of the band where the wave line's linear model claims to hold:
+/// below it the multisine's lines are well above the master's 1000-CPR velocity
+/// noise and the arm's and the hand's dynamics are slow against the line.
+const WAVE_BAND_HZ: f64 = 3.0;
+/// Tolerance of the wave-line model on the measured slave port, |Z_d − Z|/|Z|.
+const WAVE_LINE_TOLERANCE: f64 = 0.2;
+
+#[test]
+fn wave_displayed_impedance_follows_the_wave_line_on_the_measured_slave_port_within_20_percent_to_3_hz()
+ {
+    let names = ["freq-wave-0ms", "freq-wave-50ms", "freq-wave-200ms"];
+    let reports = run_frequency(&names, "teleop-freq-wave");
+    for (n, r) in names.iter().zip(&reports) {
+        let mut worst: f64 = 0.0;
+        for l in lines(r)
+            .iter()
+            .filter(|l| f(l, "frequency_hz") <= WAVE_BAND_HZ)
+        {
+            let e = f(l, "line_model_error");
+            worst = worst.max(e);
+            assert!(
+                e <= WAVE_LINE_TOLERANCE,
+                "{n} at {} Hz: |Z_d| {:.2} ∠{:.1}° against the line's {:.2} ∠{:.1}° (error {e:.3})",
+                f(l, "frequency_hz"),
+                f(l, "z_display_mag"),
+                f(l, "z_display_phase_deg"),
+                f(l, "line_model_mag"),
+                f(l, "line_model_phase_deg"),
+            );
+            assert!(f(l, "z_display_coherence") > 0.99, "{n}: {l}");
+        }
+        eprintln!("{n}: worst wave-line error to {WAVE_BAND_HZ} Hz {worst:.3}");
+    }
+    // The delay shows as it should: the displayed stiffness at the lowest line
+    // falls with the round trip (wave theory: b k/(b + k T_d) for a spring).
+    let low: Vec<f64> = reports
+        .iter()
+        .map(|r| f(&lines(r)[0], "z_display_mag"))
+        .collect();
+    assert!(low[0] > low[1] && low[1] > low[2], "{low:?}");
+}
+
+#[test]
+fn closed_loop_estimate_of_the_environment_matches_its_configured_impedance_within_3_percent() {
+    let names = ["freq-wave-0ms", "freq-peb-0ms"];
+    for (n, r) in names.iter().zip(run_frequency(&names, "teleop-freq-env")) {
+        for l in lines(&r) {
+            let (m, p) = (f(l, "z_env_measured_mag"), f(l, "z_env_measured_phase_deg"));
+            let (m0, p0) = (f(l, "z_env_mag"), f(l, "z_env_phase_deg"));
+            assert!((m / m0 - 1.0).abs() < 0.03, "{n}: |Z_e| {m} vs {m0} at {l}");
+            assert!((p - p0).abs() < 3.0, "{n}: ∠Z_e {p} vs {p0}");
+        }
+    }
+}
+
+#[test]
+fn peb_without_delay_follows_its_delayed_model_on_the_measured_slave_port_within_15_percent() {
+    let r = &run_frequency(&["freq-peb-0ms"], "teleop-freq-peb")[0];
+    for l in lines(r) {
+        assert!(f(l, "line_model_error") < 0.15, "{l}");
+    }
+}
+
+fn zwidth_scenario(scheme: &str, threads: usize) -> LoadedScenario {
+    let path = root().join(format!("scenarios/zwidth/zwidth-{scheme}.toml"));
+    let mut l = LoadedScenario::load(&path).expect("valid");
+    let z = l.scenario.zwidth.as_mut().expect("[zwidth]");
+    // A corner of the shipped grid keeps the test short.
+    z.delays_ms = vec![0.0, 50.0];
+    z.stiffness_n_per_m = vec![1e3, 3e4];
+    z.damping_ns_per_m = vec![0.0, 100.0];
+    z.threads = threads;
+    l
+}
+
+#[test]
+fn zwidth_finds_peb_unstable_with_delay_and_waves_passive_over_a_wider_region() {
+    let peb = zwidth::sweep(&zwidth_scenario("peb", 0).scenario).unwrap();
+    let wave = zwidth::sweep(&zwidth_scenario("wave", 0).scenario).unwrap();
+    assert_eq!((peb.len(), wave.len()), (8, 8));
+    let delayed_peb_unstable = peb
+        .iter()
+        .filter(|p| p.delay_ms > 0.0 && p.verdict == Verdict::Unstable)
+        .count();
+    assert!(delayed_peb_unstable > 0, "{peb:#?}");
+    let passive =
+        |ps: &[zwidth::Point]| ps.iter().filter(|p| p.verdict == Verdict::Passive).count();
+    assert!(passive(&wave) > passive(&peb), "{wave:#?}\n{peb:#?}");
+    // Waves are passive whatever the delay: S(k) ≥ 0 on every point.
+    for p in &wave {
+        assert_eq!(p.verdict, Verdict::Passive, "{p:?}");
+        assert!(p.min_channel_energy_j >= -1e-9, "{p:?}");
+    }
+}
+
+#[test]
+fn zwidth_output_is_the_same_on_one_thread_and_on_many() {
+    let dir = |n: &str| {
+        let d = std::env::temp_dir().join(n);
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    };
+    let (a, b) = (dir("teleop-zwidth-1"), dir("teleop-zwidth-3"));
+    zwidth::run_and_write(&zwidth_scenario("peb", 1), &a).unwrap();
+    zwidth::run_and_write(&zwidth_scenario("peb", 3), &b).unwrap();
+    for f in ["zwidth.csv", "zwidth.md", "zwidth.svg"] {
+        let read = |d: &Path| std::fs::read(d.join(f)).unwrap();
+        assert_eq!(read(&a), read(&b), "{f} differs");
+    }
+}
+
+#[test]
+fn the_arm_friction_is_what_the_analytic_termination_misses_at_the_lowest_line() {
+    let names = [
+        "freq-peb-0ms",
+        "freq-peb-0ms-frictionless",
+        "freq-wave-0ms",
+        "freq-wave-0ms-frictionless",
+    ];
+    let r = run_frequency(&names, "teleop-freq-friction");
+    let low = |i: usize| f(&lines(&r[i])[0], "model_error");
+    // With the joints' viscous and Coulomb friction the slave port adds a real part
+    // the servo-in-series model lacks; without it the model holds at 0.25 Hz.
+    assert!(low(0) > 0.5 && low(2) > 0.5, "{} {}", low(0), low(2));
+    assert!(low(1) < 0.1 && low(3) < 0.1, "{} {}", low(1), low(3));
+}
+
+#[test]
+fn frequency_output_is_byte_identical_run_to_run() {
+    let read = |out: &str| {
+        run_frequency(&["freq-wave-50ms"], out);
+        let d = std::env::temp_dir().join(out).join("freq-wave-50ms");
+        ["frequency.csv", "frequency.json", "frequency.svg"]
+            .map(|f| std::fs::read(d.join(f)).unwrap())
+    };
+    assert!(read("teleop-freq-det-a") == read("teleop-freq-det-b"));
+}
+
+#[test]
+fn frequency_and_zwidth_sections_refuse_what_they_cannot_run_naming_the_key() {
+    let base =
+        std::fs::read_to_string(root().join("scenarios/frequency/freq-wave-0ms.toml")).unwrap();
+    let refused = |text: String, key: &str| {
+        let e = LoadedScenario::from_source(Path::new("f.toml"), text).expect_err("refused");
+        let loc = e.location().expect("located").key.clone();
+        assert_eq!(loc, key, "{e}");
+    };
+    refused(
+        base.replace("[link]", "[operator]\npreset = \"stiff-press\"\n\n[link]"),
+        "operator",
+    );
+    refused(
+        base.replace("base_frequency_hz = 0.25", "base_frequency_hz = 0.3"),
+        "frequency_response.base_frequency_hz",
+    );
+    refused(
+        base.replace("duration_s = 14.0", "duration_s = 10.0"),
+        "duration_s",
+    );
+    refused(
+        base.replace(
+            "harmonics = [1, 2, 3, 4, 6, 8, 12, 16, 24, 32]",
+            "harmonics = [1, 2, 2000]",
+        ),
+        "frequency_response.harmonics",
+    );
+    let z = std::fs::read_to_string(root().join("scenarios/zwidth/zwidth-wave.toml")).unwrap();
+    refused(
+        z.replace("kind = \"stiff_surface\"", "kind = \"box_lid\"")
+            .replace(
+                "point_cm = [35.0, 0.0, 33.86]\nstiffness_n_per_m = 30000.0\n",
+                "",
+            ),
+        "environment.kind",
+    );
+    refused(
+        z.replace("delays_ms = [0, 50, 200]", "delays_ms = [50, 0]"),
+        "zwidth.delays_ms",
+    );
+}
+
+#[test]
+fn a_request_with_several_zwidth_scenarios_writes_the_comparison_from_their_csv() {
+    let dir = std::env::temp_dir().join("teleop-zwidth-compare");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut files = Vec::new();
+    for s in ["peb", "wave"] {
+        let text =
+            std::fs::read_to_string(root().join(format!("scenarios/zwidth/zwidth-{s}.toml")))
+                .unwrap()
+                .replace("delays_ms = [0, 50, 200]", "delays_ms = [50]")
+                .replace(
+                    "stiffness_n_per_m = [100, 300, 1000, 3000, 10000, 30000, 100000]",
+                    "stiffness_n_per_m = [1000, 30000]",
+                )
+                .replace(
+                    "damping_ns_per_m = [0, 10, 30, 100, 300]",
+                    "damping_ns_per_m = [10]",
+                );
+        let f = dir.join(format!("{s}.toml"));
+        std::fs::write(&f, text).unwrap();
+        files.push(f);
+    }
+    let out = dir.join("out");
+    teleop_lab::run(&LabRequest {
+        scenarios: files,
+        out: out.clone(),
+        seed: None,
+        progress: false,
+    })
+    .unwrap();
+    let md = std::fs::read_to_string(out.join("zwidth-compare.md")).unwrap();
+    assert!(out.join("zwidth-compare.svg").is_file());
+    // PEB at 50 ms renders neither k; waves render both passively.
+    assert!(
+        md.contains("| 50 | 10 | none / none | 30000 / 30000 |"),
+        "{md}"
+    );
+    let csv = std::fs::read_to_string(out.join("zwidth-wave").join("zwidth.csv")).unwrap();
+    let points = zwidth::parse_csv(&csv).expect("parses");
+    assert_eq!(zwidth::csv(&points), csv);
+}
