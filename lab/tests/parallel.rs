@@ -1,32 +1,13 @@
 //! The lab on several threads writes the same bytes as on one: every file of every
 //! run and the table, in request order, whatever the thread count.
 
+mod common;
+use common::files;
 use std::path::{Path, PathBuf};
 use teleop_lab::{LoadedScenario, Report, run_loaded, shipped};
 
 fn tmp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("teleop-lab-par-{}-{tag}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
-/// Every file under `dir` (relative path, bytes), sorted by path.
-fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut out = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                let rel = p.strip_prefix(dir).unwrap().display().to_string();
-                out.push((rel, std::fs::read(&p).unwrap()));
-            }
-        }
-    }
-    out.sort();
-    out
+    common::scratch("par", tag)
 }
 
 /// Shipped scenarios of every scheme and link kind, cut to `duration_s`.

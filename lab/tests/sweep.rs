@@ -2,6 +2,8 @@
 //! the value really applied, one table and plot per metric, the same bytes on one
 //! thread or several, and bad sweeps refused with the key named.
 
+mod common;
+use common::files;
 use std::path::{Path, PathBuf};
 use teleop_lab::sweep::{self, Axis, METRICS};
 use teleop_lab::{LabError, LabRequest};
@@ -40,8 +42,7 @@ start_s = 0.5
 "#;
 
 fn tmp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("teleop-lab-sweep-{}-{tag}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
+    let d = common::scratch("sweep", tag);
     std::fs::create_dir_all(&d).unwrap();
     d
 }
@@ -60,24 +61,6 @@ fn req(scenarios: Vec<PathBuf>, out: PathBuf) -> LabRequest {
         seed: None,
         progress: false,
     }
-}
-
-fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut out = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                let rel = p.strip_prefix(dir).unwrap().display().to_string();
-                out.push((rel, std::fs::read(&p).unwrap()));
-            }
-        }
-    }
-    out.sort();
-    out
 }
 
 fn axes(specs: &[&str]) -> Vec<Axis> {
