@@ -382,6 +382,49 @@ pub fn run_and_write(l: &LoadedScenario, dir: &Path) -> Result<Vec<Point>, LabEr
     Ok(points)
 }
 
+/// One delay's panel of a Z-width chart: log stiffness across (N/m), the damping
+/// grid's index up (labelled with its values, N·s/m), the mesh drawn.
+fn kc_panel<'a, 'b>(
+    area: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    delay_ms: f64,
+    ks: &[f64],
+    cs: &[f64],
+) -> Result<
+    ChartContext<
+        'a,
+        SVGBackend<'b>,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    Box<dyn std::error::Error + 'a>,
+> {
+    let x0 = ks[0].log10() - 0.3;
+    let x1 = ks[ks.len() - 1].log10() + 0.3;
+    let y1 = cs.len() as f64 - 0.5;
+    let mut chart = ChartBuilder::on(area)
+        .caption(format!("{delay_ms} ms"), ("sans-serif", 14))
+        .margin(8)
+        .x_label_area_size(32)
+        .y_label_area_size(56)
+        .build_cartesian_2d(x0..x1, -0.5..y1)?;
+    chart
+        .configure_mesh()
+        .x_desc("k (N/m)")
+        .y_desc("c (N·s/m)")
+        .x_labels(ks.len() + 2)
+        .y_labels(cs.len() * 2 + 1)
+        .x_label_formatter(&|v| format!("{:.0}", 10f64.powf(*v)))
+        .y_label_formatter(&|v| {
+            let i = v.round();
+            if (v - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < cs.len() {
+                format!("{}", cs[i as usize])
+            } else {
+                String::new()
+            }
+        })
+        .draw()?;
+    Ok(chart)
+}
+
 fn plot(path: &Path, s: &Scenario, points: &[Point]) -> Result<(), LabError> {
     let Some(z) = &s.zwidth else {
         return Ok(());
@@ -405,34 +448,8 @@ fn plot(path: &Path, s: &Scenario, points: &[Point]) -> Result<(), LabError> {
         .map_err(|e| err(&e))?;
     let ks = &z.stiffness_n_per_m;
     let cs = &z.damping_ns_per_m;
-    let x0 = ks[0].log10() - 0.3;
-    let x1 = ks[ks.len() - 1].log10() + 0.3;
-    let y1 = cs.len() as f64 - 0.5;
     for (area, &d) in root.split_evenly((1, n)).iter().zip(&z.delays_ms) {
-        let mut chart = ChartBuilder::on(area)
-            .caption(format!("{d} ms"), ("sans-serif", 14))
-            .margin(8)
-            .x_label_area_size(32)
-            .y_label_area_size(56)
-            .build_cartesian_2d(x0..x1, -0.5..y1)
-            .map_err(|e| err(&e))?;
-        chart
-            .configure_mesh()
-            .x_desc("k (N/m)")
-            .y_desc("c (N·s/m)")
-            .x_labels(ks.len() + 2)
-            .y_labels(cs.len() * 2 + 1)
-            .x_label_formatter(&|v| format!("{:.0}", 10f64.powf(*v)))
-            .y_label_formatter(&|v| {
-                let i = v.round();
-                if (v - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < cs.len() {
-                    format!("{}", cs[i as usize])
-                } else {
-                    String::new()
-                }
-            })
-            .draw()
-            .map_err(|e| err(&e))?;
+        let mut chart = kc_panel(area, d, ks, cs).map_err(|e| err(&e))?;
         for p in points.iter().filter(|p| p.delay_ms == d) {
             let Some(j) = cs.iter().position(|&c| c == p.damping_ns_per_m) else {
                 continue;
@@ -570,34 +587,8 @@ pub fn write_comparison(loaded: &[LoadedScenario], out: &Path) -> Result<(), Lab
             ("sans-serif", 16),
         )
         .map_err(|e| err(&e))?;
-    let x0 = ks[0].log10() - 0.3;
-    let x1 = ks[ks.len() - 1].log10() + 0.3;
-    let y1 = dampings.len() as f64 - 0.5;
     for (area, &d) in root.split_evenly((1, delays.len())).iter().zip(&delays) {
-        let mut chart = ChartBuilder::on(area)
-            .caption(format!("{d} ms"), ("sans-serif", 14))
-            .margin(8)
-            .x_label_area_size(32)
-            .y_label_area_size(56)
-            .build_cartesian_2d(x0..x1, -0.5..y1)
-            .map_err(|e| err(&e))?;
-        chart
-            .configure_mesh()
-            .x_desc("k (N/m)")
-            .y_desc("c (N·s/m)")
-            .x_labels(ks.len() + 2)
-            .y_labels(dampings.len() * 2 + 1)
-            .x_label_formatter(&|v| format!("{:.0}", 10f64.powf(*v)))
-            .y_label_formatter(&|v| {
-                let i = v.round();
-                if (v - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < dampings.len() {
-                    format!("{}", dampings[i as usize])
-                } else {
-                    String::new()
-                }
-            })
-            .draw()
-            .map_err(|e| err(&e))?;
+        let mut chart = kc_panel(area, d, &ks, &dampings).map_err(|e| err(&e))?;
         for (r, (name, p)) in runs.iter().enumerate() {
             let color = COLORS[r % COLORS.len()];
             // A small offset per scheme keeps coinciding boundaries visible.
