@@ -63,7 +63,7 @@ fn bench(c: &mut Criterion) {
         let mut buf = Vec::with_capacity(4 << 20);
         b.iter(|| {
             buf.clear();
-            write_rows_fmt(&mut buf, &rec.rows);
+            teleop_lab::output::csv::write_rows_with_fmt(&mut buf, &rec.rows);
             black_box(buf.len())
         })
     });
@@ -81,32 +81,6 @@ fn bench(c: &mut Criterion) {
     });
     g.finish();
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// `series.csv` as the lab wrote it before `output::num`: `write!` with `{}`.
-fn write_rows_fmt(w: &mut Vec<u8>, rows: &[teleop_lab::record::Row]) {
-    use std::io::Write;
-    writeln!(w, "{}", teleop_lab::output::csv::header()).expect("writes");
-    for r in rows {
-        write!(w, "{}", r.t).expect("writes");
-        for v in r
-            .master
-            .iter()
-            .chain(&r.slave)
-            .chain(&r.err_ctrl)
-            .chain(&r.err_fk)
-            .chain(&r.f_env)
-            .chain(&r.f_display)
-        {
-            write!(w, ",{v}").expect("writes");
-        }
-        writeln!(
-            w,
-            ",{},{},{}",
-            r.energy_j, r.contact as u8, r.following as u8
-        )
-        .expect("writes");
-    }
 }
 
 criterion_group! {

@@ -96,6 +96,34 @@ pub fn write_file(path: &Path, rows: &[Row]) -> Result<(), LabError> {
     f.flush().map_err(err)
 }
 
+/// The writer before [`num::push_f64`]: `write!` with `{}` for every number. Kept
+/// as the reference the fast writer must match byte for byte (the unit test) and
+/// as the baseline of `cargo bench -p teleop-lab --bench lab`; not used to write.
+#[doc(hidden)]
+pub fn write_rows_with_fmt(w: &mut Vec<u8>, rows: &[Row]) {
+    // Writing into a Vec cannot fail.
+    let _ = writeln!(w, "{}", header());
+    for r in rows {
+        let _ = write!(w, "{}", r.t);
+        for v in r
+            .master
+            .iter()
+            .chain(&r.slave)
+            .chain(&r.err_ctrl)
+            .chain(&r.err_fk)
+            .chain(&r.f_env)
+            .chain(&r.f_display)
+        {
+            let _ = write!(w, ",{v}");
+        }
+        let _ = writeln!(
+            w,
+            ",{},{},{}",
+            r.energy_j, r.contact as u8, r.following as u8
+        );
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -119,33 +147,6 @@ mod tests {
             assert_eq!(line.split(',').count(), n, "{line}");
         }
         assert!(text.lines().nth(2).unwrap().starts_with("0.5,"));
-    }
-
-    /// The writer before [`num::push_f64`]: `write!` with `{}` for every number.
-    fn write_rows_with_fmt(rows: &[Row]) -> Vec<u8> {
-        let mut w = Vec::new();
-        writeln!(w, "{}", header()).unwrap();
-        for r in rows {
-            write!(w, "{}", r.t).unwrap();
-            for v in r
-                .master
-                .iter()
-                .chain(&r.slave)
-                .chain(&r.err_ctrl)
-                .chain(&r.err_fk)
-                .chain(&r.f_env)
-                .chain(&r.f_display)
-            {
-                write!(w, ",{v}").unwrap();
-            }
-            writeln!(
-                w,
-                ",{},{},{}",
-                r.energy_j, r.contact as u8, r.following as u8
-            )
-            .unwrap();
-        }
-        w
     }
 
     #[test]
@@ -175,6 +176,8 @@ mod tests {
         }
         let mut ours = Vec::new();
         write_rows(&mut ours, &rows).unwrap();
-        assert!(ours == write_rows_with_fmt(&rows));
+        let mut reference = Vec::new();
+        write_rows_with_fmt(&mut reference, &rows);
+        assert!(ours == reference);
     }
 }
