@@ -8,7 +8,7 @@ use teleop_core::kinematics::pantograph::Pantograph;
 use teleop_core::scheme::{BoxedMaster, Mode, pose_to_values};
 use teleop_shell::clock::monotonic_ns;
 use teleop_shell::link::LinkState;
-use teleop_shell::site::SiteController;
+use teleop_shell::site::{PoseFn, SiteController};
 use teleop_shell::snapshot::Snapshot;
 
 /// When the link goes, the force the operator felt fades to zero instead of
@@ -150,10 +150,14 @@ impl<D: MasterDriver> SiteController for MasterController<D> {
         snap.port_power_w = p;
         snap.port_energy_j = self.energy;
         snap.force = self.driver.displayed_wrench();
-        if let Ok(pose) = self.panto.fk(&reading.q) {
-            snap.pose = pose_to_values(&pose);
-        }
         out
+    }
+
+    fn pose_of(&self) -> Option<PoseFn> {
+        let panto = self.panto;
+        Some(Box::new(move |q| {
+            panto.fk(q).ok().map(|p| pose_to_values(&p))
+        }))
     }
 
     fn restart(&mut self, clear_estop: bool) {

@@ -78,6 +78,27 @@ pub trait SiteController: Send + 'static {
     fn torque_limits(&self) -> Vec<f64> {
         Vec::new()
     }
+    /// The snapshot's pose from its joint angles (`snap.io.q`), computed on the
+    /// async side as the snapshots are drained, so the forward kinematics costs
+    /// the loop thread nothing (the pantograph's is about a microsecond, a
+    /// fifth of the master's tick). `None`: the controller fills `snap.pose`.
+    fn pose_of(&self) -> Option<PoseFn> {
+        None
+    }
+}
+
+/// Joint angles (rad; the slave uses the first six) to a pose as
+/// [`Snapshot::pose`] holds it (cm, rad), or `None` where undefined.
+pub type PoseFn = Box<dyn Fn(&[f64; 7]) -> Option<[f64; 6]> + Send>;
+
+/// Fills `s.pose` through `pose_of` (a snapshot just taken off the ring).
+fn with_pose(pose_of: &Option<PoseFn>, mut s: Snapshot) -> Snapshot {
+    if let Some(f) = pose_of
+        && let Some(p) = f(&s.io.q)
+    {
+        s.pose = p;
+    }
+    s
 }
 
 /// Both endpoints of one session, built on the async side.
@@ -591,6 +612,7 @@ pub async fn run_site<C: SiteController>(
     ctrl: C,
 ) -> Result<SiteReport, ShellError> {
     let role = spec.role;
+    let pose_of = ctrl.pose_of();
     let keys = CellKeys::new(&spec.cell);
     // Bind the metrics port first: a port in use is a start-up error.
     let metrics_listener = match spec.metrics {
@@ -994,6 +1016,7 @@ pub async fn run_site<C: SiteController>(
                 while let Ok(old) = ep_ret_cons.pop() { drop(old); }
                 let mut batch = crate::record::Batch::default();
                 while let Ok(s) = snap_cons.pop() {
+                    let s = with_pose(&pose_of, s);
                     metrics.observe(&s);
                     if let Some(w) = series.as_mut() && w.row(&s).is_err() {
                         tracing::error!(site = role.as_str(), "cannot write the series file; series stopped");
@@ -1138,6 +1161,7 @@ pub async fn run_site<C: SiteController>(
     let _ = pump.join();
     let mut batch = crate::record::Batch::default();
     while let Ok(s) = snap_cons.pop() {
+        let s = with_pose(&pose_of, s);
         metrics.observe(&s);
         if let Some(w) = series.as_mut() {
             let _ = w.row(&s);

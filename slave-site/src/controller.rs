@@ -6,7 +6,7 @@ use teleop_core::energy::port_power;
 use teleop_core::kinematics::crs::Crs;
 use teleop_core::scheme::{BoxedSlave, pose_to_values};
 use teleop_shell::clock::monotonic_ns;
-use teleop_shell::site::SiteController;
+use teleop_shell::site::{PoseFn, SiteController};
 use teleop_shell::snapshot::Snapshot;
 
 /// The robot site's controller.
@@ -73,8 +73,15 @@ impl<D: SlaveDriver> SiteController for SlaveController<D> {
         for i in 0..6 {
             snap.force[i] = reading.wrench[i] - self.bias[i];
         }
-        snap.pose = pose_to_values(&self.crs.fk(&reading.q));
         out
+    }
+
+    fn pose_of(&self) -> Option<PoseFn> {
+        let crs = self.crs;
+        Some(Box::new(move |q| {
+            let q6: [f64; 6] = core::array::from_fn(|i| q[i]);
+            Some(pose_to_values(&crs.fk(&q6)))
+        }))
     }
 
     fn restart(&mut self, clear_estop: bool) {
