@@ -154,6 +154,8 @@ pub struct VelocityObserver<const N: usize> {
     settle: f64,
     out: [f64; N],
     sum: [f64; N],
+    /// Per channel, the change of p̂ over the last period ÷ T.
+    rate: [f64; N],
     /// Per channel: position, velocity, unknown force.
     x: [[f64; 3]; N],
     primed: bool,
@@ -218,6 +220,7 @@ impl<const N: usize> VelocityObserver<N> {
             settle: settle_s.max(dt),
             out: [0.0; N],
             sum: [0.0; N],
+            rate: [0.0; N],
             x: [[0.0; 3]; N],
             primed: false,
         })
@@ -229,6 +232,7 @@ impl<const N: usize> VelocityObserver<N> {
             self.x[i] = [y[i], 0.0, 0.0];
         }
         self.out = [0.0; N];
+        self.rate = [0.0; N];
         self.sum = *y;
         self.primed = true;
     }
@@ -260,6 +264,7 @@ impl<const N: usize> VelocityObserver<N> {
             for r in 0..3 {
                 self.x[i][r] = bar[r] + self.l[r] * innovation;
             }
+            self.rate[i] = (self.x[i][0] - x[0]) / self.dt;
             // Sum the outputs to the estimated position: the velocity plus the
             // deficit of the outputs' sum, paid back over `settle`.
             let v = self.x[i][1];
@@ -274,6 +279,14 @@ impl<const N: usize> VelocityObserver<N> {
     /// and the sum of the estimates (module docs).
     pub fn output(&self) -> [f64; N] {
         self.out
+    }
+
+    /// The rate of the position estimate over the last period, (p̂(k) −
+    /// p̂(k−1))/T (u/s): it sums to p̂ exactly, without the payback's lag, and
+    /// changes only by the model's prediction and, when the prediction leaves
+    /// the reading's cell, by a kick L₁·innovation/T.
+    pub fn position_rate(&self) -> [f64; N] {
+        self.rate
     }
 
     /// The estimator's error matrix (I − L C) Φ (for checks of its poles).
@@ -519,6 +532,58 @@ mod tests {
                 drift.abs() < 2.0 * COUNT,
                 "known {known}: drift {drift} rad"
             );
+        }
+    }
+
+    #[test]
+    fn observer_position_rate_sums_to_the_position_without_the_paybacks_lag() {
+        // A hand-driven (input unknown) quantized sine, 0.05 rad at 1 Hz, and a
+        // ramp: the largest gap over 1…5 s between the true angle and the sum of
+        // the position's rate, and the sum of the paid-back output; and the
+        // rate's buzz against the filtered derivative's.
+        let dt = 1e-3;
+        let (a0, w) = (0.05, std::f64::consts::TAU);
+        let sine = move |t: f64| a0 * (w * t).sin();
+        let ramp = |t: f64| 0.5 * t + 0.3;
+        for (what, x) in [
+            ("sine", &sine as &dyn Fn(f64) -> f64),
+            ("ramp", &ramp as &dyn Fn(f64) -> f64),
+        ] {
+            let mut obs =
+                VelocityObserver::<1>::new(1.0, std::f64::consts::TAU * 5.0, 0.5 * COUNT, 0.3, dt)
+                    .unwrap();
+            let mut fd = FilteredDerivative::<1>::new(0.025, dt).unwrap();
+            let (mut s_rate, mut s_out) = (x(0.0), x(0.0));
+            let (mut gap_rate, mut gap_out) = (0.0_f64, 0.0_f64);
+            let (mut rate, mut filt) = (Vec::new(), Vec::new());
+            for k in 0..5000 {
+                let t = k as f64 * dt;
+                let y = [quantized(x(t))];
+                let o = obs.update(&y, &[0.0])[0];
+                let d = fd.update(&y)[0];
+                let r = obs.position_rate()[0];
+                if k > 0 {
+                    s_rate += r * dt;
+                    s_out += o * dt;
+                }
+                if t >= 1.0 {
+                    gap_rate = gap_rate.max((s_rate - x(t)).abs());
+                    gap_out = gap_out.max((s_out - x(t)).abs());
+                    rate.push(r);
+                    filt.push(d);
+                }
+            }
+            let (br, bf) = (buzz(&rate), buzz(&filt));
+            eprintln!(
+                "{what}: gap of the summed rate {:.2} counts, of the summed output {:.2} counts; buzz rate {br:.4}, filtered {bf:.4} rad/s",
+                gap_rate / COUNT,
+                gap_out / COUNT
+            );
+            // The rate sums to p̂, within a count of the reading, itself within
+            // half a count of the truth.
+            assert!(gap_rate < 1.5 * COUNT, "{what}: {gap_rate}");
+            assert!(gap_rate < gap_out, "{what}: {gap_rate} vs {gap_out}");
+            assert!(br < bf, "{what}: buzz {br} vs {bf}");
         }
     }
 

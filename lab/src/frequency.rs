@@ -93,6 +93,20 @@
 //!   (H_v = 0.999∠−2°) gives Z_w itself: measured on `freq-wave-0ms`
 //!   73.0 N·s/m ∠−102°, and 91.5 ∠−56° with `master_velocity = "filtered"`.
 //!
+//! - `"observer-damping"` (wave schemes): the observer's velocity v̂_o (H, K
+//!   above) in the handle's damping, the rate of its position estimate
+//!   v̂_p = jω p̂ = P_y ẋ_m + (1 − P_y) F_d/(jω m) (H_p = P_y, K_p = (1 − P_y)/(jω m),
+//!   [`observer_position_rate`]) in the wave. The wave master's force is
+//!   F_d = −(b v̂_o + √(2b) v_m) and its wave u = √(2b) v̂_p + v_m; with the line's
+//!   reflection v_m = ρ u (ρ as below), F_d = −(b v̂_o + (Z_w − b) v̂_p) (scales
+//!   in b and Z_w), so
+//!
+//!   ```text
+//!   Z_d = (b H + (Z_w − b) H_p) / (1 + b K + (Z_w − b) K_p),
+//!   ```
+//!
+//!   which is H Z_w/(1 + K Z_w) when both estimates are one.
+//!
 //!   The observer takes the innovation beyond a dead band of ± half an encoder
 //!   count (± 3.1 mrad per joint at 1000 CPR). That nonlinearity is left out of
 //!   the model: the linear model's innovation at these lines is far inside the
@@ -536,7 +550,29 @@ pub fn line_model(s: &Scenario, delay_s: f64, w: f64, z_port: C64) -> Option<C64
             }
         };
     let v = master_velocity(s, w);
+    if observer_damping(s) {
+        // The handle's damping b v̂ from the observer's velocity, the wave from
+        // the rate of its position estimate (module docs):
+        // F_d = −(s_f s_m b v̂_o + (Z_w − s_f s_m b) v̂_p).
+        let b = scale * wave_b(s, axis)?;
+        let p = observer_position_rate(
+            TAU * s.supervisor.master_observer_hz,
+            s.supervisor.master_mass_kg,
+            w,
+        );
+        return Some((b * v.h + (z_w - b) * p.h) / (one + v.k * b + (z_w - b) * p.k));
+    }
     Some(v.h * z_w / (one + v.k * z_w))
+}
+
+/// The scenario's wave master takes its damping b v̂ from the observer and its
+/// wave from the filtered derivative (`master_velocity = "observer-damping"`).
+pub fn observer_damping(s: &Scenario) -> bool {
+    s.supervisor.master_velocity == VelocityEstimator::ObserverDamping
+        && matches!(
+            s.scheme,
+            SchemeConfig::Wave(_) | SchemeConfig::WaveMatrix(_)
+        )
 }
 
 /// The master's velocity estimate v̂ at ω, linearized (module docs,
@@ -558,6 +594,7 @@ pub fn master_uses_observer(s: &Scenario) -> bool {
     match s.supervisor.master_velocity {
         VelocityEstimator::Filtered => false,
         VelocityEstimator::Observer => true,
+        VelocityEstimator::ObserverDamping => observer_damping(s),
         VelocityEstimator::Auto => matches!(
             s.scheme,
             SchemeConfig::Wave(_) | SchemeConfig::WaveMatrix(_)
@@ -599,6 +636,20 @@ pub fn observer_response(omega_o: f64, settle_s: f64, mass_kg: f64, w: f64) -> M
     MasterVelocity {
         h,
         k: (one - h) / (jw * mass_kg),
+    }
+}
+
+/// The rate of the velocity observer's position estimate, jω p̂, at ω (rad/s)
+/// for bandwidth `omega_o` (rad/s) and model mass `mass_kg`, linearized: H = P_y,
+/// K = (1 − P_y)/(jω m) (module docs).
+pub fn observer_position_rate(omega_o: f64, mass_kg: f64, w: f64) -> MasterVelocity {
+    let one = C64::new(1.0, 0.0);
+    let jw = C64::new(0.0, w);
+    let x = jw / omega_o;
+    let p_y = (one + 3.0 * x + 3.0 * x * x) / (one + x).powi(3);
+    MasterVelocity {
+        h: p_y,
+        k: (one - p_y) / (jw * mass_kg),
     }
 }
 
@@ -654,7 +705,9 @@ pub fn model_name(s: &Scenario) -> String {
             "Z_p = b (1+Γ H_s)/(1−Γ H_s), Γ = (Z_t − b)/(Z_t + b)",
         ),
     };
-    let velocity = if master_uses_observer(s) {
+    let velocity = if observer_damping(s) {
+        "Z_d = (b' H + (Z_w − b') H_p)/(1 + b' K + (Z_w − b') K_p), b' = s_f s_m b (the observer's velocity in the damping, its position's rate in the wave)"
+    } else if master_uses_observer(s) {
         "Z_d = H Z_w/(1 + K Z_w), v̂ = H ẋ_m + K F_d (the master's velocity observer)"
     } else {
         "Z_d = H_v Z_w, H_v = 1/(1 + jωτ_c)"

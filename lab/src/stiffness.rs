@@ -260,7 +260,7 @@ pub fn model(s: &Scenario) -> Result<StiffnessModel, String> {
         }
     };
     let master_observer = match s.supervisor.master_velocity {
-        VelocityEstimator::Observer => true,
+        VelocityEstimator::Observer | VelocityEstimator::ObserverDamping => true,
         VelocityEstimator::Filtered => false,
         // The wave masters feed b·v̂ back into their own force.
         VelocityEstimator::Auto => {

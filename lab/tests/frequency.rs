@@ -139,6 +139,32 @@ fn on_an_unquantized_master_the_observer_wave_line_holds_within_5_percent_to_3_h
 }
 
 #[test]
+fn on_an_unquantized_master_the_observer_damping_wave_line_holds_within_5_percent_to_3_hz() {
+    // The observer's velocity in the damping, its position's rate in the wave
+    // (`master_velocity = "observer-damping"`), with nothing quantized: the model
+    // Z_d = (b H + (Z_w − b) H_p)/(1 + b K + (Z_w − b) K_p).
+    let edit = |t: String| {
+        supervisor_key(
+            "master_velocity = \"observer-damping\"\nmaster_encoder_counts_per_rev = 1e7",
+        )(t) + "\n[devices.master.params]\nencoder_counts_per_rev = 1e7\n"
+    };
+    let reports = run_frequency_edited(&WAVES, "teleop-freq-wave-damping", edit);
+    check_wave_line(
+        "observer-damping, unquantized",
+        &reports,
+        WAVE_BAND_HZ,
+        0.05,
+    );
+    for r in &reports {
+        assert!(
+            r["model"].as_str().unwrap().contains("H_p"),
+            "{}",
+            r["model"]
+        );
+    }
+}
+
+#[test]
 fn with_the_filtered_derivative_the_wave_line_holds_within_20_percent_to_3_hz() {
     let edit = supervisor_key("master_velocity = \"filtered\"");
     let reports = run_frequency_edited(&WAVES, "teleop-freq-wave-filtered", edit);

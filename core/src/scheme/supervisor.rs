@@ -16,7 +16,20 @@
 //!   torques give a handle of mass m and inertia I (q̈ = J⁻¹ [100·W/m; W/I],
 //!   W = (J⁻¹)ᵀ τ): a 1000-CPR count then no longer becomes a force pulse of
 //!   b·(count velocity), and the estimate's lag does not ring against b
-//!   ([`crate::filter`] has the design).
+//!   ([`crate::filter`] has the design);
+//! - or, with `master_velocity = "observer-damping"`, the observer's two
+//!   outputs: its paid-back velocity where the velocity makes the handle's own
+//!   force (the wave master's damping b v̂, the force's buzz), and the rate of its
+//!   position estimate, (p̂(k) − p̂(k−1))/T, in what the law transmits (the
+//!   outgoing wave √(2b) v̂ + v_m, [`MasterContext::xdot_line`]). That rate sums
+//!   to p̂ at once, where the paid-back velocity follows p̂ only after
+//!   `master_observer_settle_s`: the slave, which integrates the wave, follows
+//!   the master without that lag, and the kicks of the rate when the prediction
+//!   leaves the reading's cell reach the handle only through both wave
+//!   low-passes and the slave. The port's power ½(u² − v²) is then
+//!   F_md·v̂_p + b v̂_p (v̂_p − v̂_o) (v̂_p the rate, v̂_o the velocity): two
+//!   estimates of one velocity that differ by the payback; the channel's S(k)
+//!   is measured from the waves either way.
 //!
 //! Slave ([`SlaveRunner`]):
 //! - averages the F/T reading over the first `bias_time_s` and subtracts it
@@ -96,7 +109,10 @@ pub struct SupervisorConfig {
     /// accelerations the master's own motor torques cause (through the handle
     /// model `master_mass_kg`, `master_inertia_kg_m2`); `auto`, the observer for
     /// the schemes that feed the master's velocity back into its own force (the
-    /// wave schemes: b ẋ_m, 4.4), the filtered derivative for the others.
+    /// wave schemes: b ẋ_m, 4.4), the filtered derivative for the others;
+    /// `observer-damping`, for those schemes the observer's velocity in the
+    /// handle's force and the rate of its position estimate in the transmitted
+    /// wave (module docs), the filtered derivative for the others.
     pub master_velocity: VelocityEstimator,
     /// Translational mass at the handle (kg) the observer's model assumes [0.25]
     /// (the lab's pantograph, `devices.master.params.mass_kg`).
@@ -126,6 +142,12 @@ pub enum VelocityEstimator {
     Filtered,
     /// The velocity observer.
     Observer,
+    /// For the laws that feed the velocity back (the wave schemes): the
+    /// observer's velocity in the handle's own force (the wave master's damping
+    /// b v̂), the rate of its position estimate in what the law transmits
+    /// ([`MasterContext::xdot_line`], the outgoing wave); the filtered
+    /// derivative for the other laws.
+    ObserverDamping,
 }
 
 impl Default for SupervisorConfig {
@@ -267,6 +289,12 @@ pub struct MasterContext<'a> {
     /// Handle velocity ẋ_m = (J⁻¹)⁺ q̇_m (cm/s, rad/s), translation already
     /// motion-scaled: channel units.
     pub xdot: Vector6<f64>,
+    /// The velocity the law transmits (ẋ_m in the outgoing wave, same units):
+    /// [`MasterContext::xdot`] itself, except with `master_velocity =
+    /// "observer-damping"`, where `xdot` is the observer's velocity and this the
+    /// rate of its position estimate
+    /// ([`VelocityObserver::position_rate`]).
+    pub xdot_line: Vector6<f64>,
     /// Motion scale on translation.
     pub motion_scale: f64,
     /// The master kinematics (for the pose, KFB).
@@ -377,6 +405,8 @@ pub struct MasterRunner<K: MasterKinematics, L: MasterLaw> {
     jac_every: u64,
     n: u64,
     deriv: FilteredDerivative<7>,
+    /// The law transmits the rate of the observer's position estimate.
+    line_from_position: bool,
     observer: Option<VelocityObserver<7>>,
     /// Joint accelerations (rad/s²) the motor torques of the last tick cause.
     applied: [f64; 7],
@@ -400,7 +430,10 @@ impl<K: MasterKinematics, L: MasterLaw> MasterRunner<K, L> {
             VelocityEstimator::Auto => law.feeds_back_velocity(),
             VelocityEstimator::Filtered => false,
             VelocityEstimator::Observer => true,
+            VelocityEstimator::ObserverDamping => law.feeds_back_velocity(),
         };
+        let line_from_position =
+            observe && cfg.master_velocity == VelocityEstimator::ObserverDamping;
         let observer = if observe {
             Some(VelocityObserver::new(
                 1.0,
@@ -423,6 +456,7 @@ impl<K: MasterKinematics, L: MasterLaw> MasterRunner<K, L> {
             jac_every: ((rate_hz / cfg.jacobian_rate_hz).round() as u64).max(1),
             n: 0,
             deriv: FilteredDerivative::new(cfg.master_tau_c, dt)?,
+            line_from_position,
             observer,
             applied: [0.0; 7],
             mass_kg: cfg.master_mass_kg,
@@ -507,6 +541,10 @@ impl<K: MasterKinematics, L: MasterLaw> MasterSide for MasterRunner<K, L> {
             Some(o) => o.update(&reading.q, &self.applied),
             None => self.deriv.update(&reading.q),
         };
+        let qd_line = match &self.observer {
+            Some(o) if self.line_from_position => o.position_rate(),
+            _ => qd,
+        };
         if self.state.is_none() || self.n.is_multiple_of(self.jac_every) {
             match self.kin.state(&reading.q) {
                 Some(s) => self.state = Some(s),
@@ -534,18 +572,28 @@ impl<K: MasterKinematics, L: MasterLaw> MasterSide for MasterRunner<K, L> {
         };
         let following = self.mode == Mode::Following;
         let mut xdot = Vector6::zeros();
+        let mut xdot_line = Vector6::zeros();
         if let Some(s) = &self.state {
-            let qdv = SMatrix::<f64, 7, 1>::from_column_slice(&qd);
-            xdot = s.jt.tr_mul(&qdv);
-            for v in xdot.iter_mut().take(3) {
-                *v *= self.motion_scale;
-            }
+            let handle = |qd: &[f64; 7]| {
+                let mut x = s.jt.tr_mul(&SMatrix::<f64, 7, 1>::from_column_slice(qd));
+                for v in x.iter_mut().take(3) {
+                    *v *= self.motion_scale;
+                }
+                x
+            };
+            xdot = handle(&qd);
+            xdot_line = if self.line_from_position {
+                handle(&qd_line)
+            } else {
+                xdot
+            };
         }
         let ctx = MasterContext {
             tick,
             dt: self.dt,
             q: &reading.q,
             xdot,
+            xdot_line,
             motion_scale: self.motion_scale,
             kin: &self.kin,
         };

@@ -322,9 +322,10 @@ impl MasterLaw for WaveMaster {
         if following {
             let mut raw = [0.0; 6];
             for i in 0..6 {
-                let (f, ui) = master_transform(self.b[i], ctx.xdot[i], v[i]);
-                f_md[i] = f;
-                raw[i] = ui;
+                // The handle's force from `xdot`, the wave from `xdot_line`
+                // (the same estimate unless `master_velocity = "observer-damping"`).
+                f_md[i] = master_transform(self.b[i], ctx.xdot[i], v[i]).0;
+                raw[i] = master_transform(self.b[i], ctx.xdot_line[i], v[i]).1;
             }
             u = self.lpf.update(&raw);
         } else {
@@ -542,7 +543,10 @@ impl MasterLaw for WaveMatrixMaster {
         let mut f_md = Vector6::zeros();
         let mut u = Vector6::zeros();
         if following {
-            let (f, raw) = self.w.master(&ctx.xdot, &v);
+            // The handle's force from `xdot`, the wave from `xdot_line` (the same
+            // estimate unless `master_velocity = "observer-damping"`).
+            let f = self.w.master(&ctx.xdot, &v).0;
+            let raw = self.w.master(&ctx.xdot_line, &v).1;
             f_md = f;
             u = Vector6::from(self.lpf.update(&raw.into()));
         } else {
