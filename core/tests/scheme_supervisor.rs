@@ -907,3 +907,58 @@ fn scaled_passive_channels_never_generate_energy() {
         }
     }
 }
+
+/// `master_velocity = "observer-damping"` on the wave master: the handle's force
+/// is the observer's own (the torques equal those of `"observer"`, tick for
+/// tick), while the wave it sends carries the rate of the observer's position
+/// estimate, whose sum reaches the handle's displacement without the payback's
+/// lag: 200 ms after a 1 cm move at 5 cm/s (kinematic handle, no wave coming
+/// back) the sent wave's integral u/√(2b) stands nearer the displacement than the
+/// observer's output does (0.98 against 0.33 cm when measured), within 3 % of it.
+#[test]
+fn observer_damping_displays_the_observers_velocity_and_sends_its_positions_rate() {
+    let scheme = SchemeConfig::Wave(WaveConfig::default());
+    let run = |estimator| {
+        let sup = SupervisorConfig {
+            master_velocity: estimator,
+            ..SupervisorConfig::default()
+        };
+        let (mut m, _) = build(
+            &scheme,
+            1000.0,
+            &sup,
+            CartesianMaster::default(),
+            Crs::default(),
+        )
+        .unwrap();
+        for tick in 0..20 {
+            m.step(tick, &mr(0.0, tick < 10), None);
+        }
+        assert_eq!(m.status().mode, Mode::Following);
+        let r = (2.0 * WaveConfig::default().b[0]).sqrt();
+        let (mut sum, mut sums, mut taus) = (0.0, Vec::new(), Vec::new());
+        for i in 0..400 {
+            let x = (0.005 * i as f64).min(1.0);
+            let (c, out) = m.step(20 + i, &mr(x, false), Some(&cmd([0.0; 6])));
+            sum += out.value[0] / r * 1e-3;
+            sums.push(sum);
+            taus.push(c.tau);
+        }
+        (sums, taus)
+    };
+    let (obs_sum, obs_tau) = run(VelocityEstimator::Observer);
+    let (dmp_sum, dmp_tau) = run(VelocityEstimator::ObserverDamping);
+    assert_eq!(obs_tau, dmp_tau, "the handle's force is the observer's");
+    for k in [299, 399] {
+        eprintln!(
+            "integral of the sent wave {} ms after a 1 cm move: observer {:.4} cm, observer-damping {:.4} cm",
+            k - 199,
+            obs_sum[k],
+            dmp_sum[k]
+        );
+    }
+    // 200 ms after the move ended (the wave's 20 rad/s low-pass has settled).
+    let (o, d) = (obs_sum[399], dmp_sum[399]);
+    assert!((d - 1.0).abs() < (o - 1.0).abs(), "{d} vs {o}");
+    assert!((d - 1.0).abs() < 0.03, "{d}");
+}

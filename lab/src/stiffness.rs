@@ -260,10 +260,13 @@ pub fn model(s: &Scenario) -> Result<StiffnessModel, String> {
         }
     };
     let master_observer = match s.supervisor.master_velocity {
-        VelocityEstimator::Observer | VelocityEstimator::ObserverDamping => true,
+        VelocityEstimator::Observer => true,
         VelocityEstimator::Filtered => false,
-        // The wave masters feed b·v̂ back into their own force.
-        VelocityEstimator::Auto => {
+        // The wave masters feed b·v̂ back into their own force. With
+        // `observer-damping` their wave carries the rate of the observer's p̂,
+        // which sums to p̂ (no DC lag either) and, dead-banded, does not dither
+        // the hold: the same model.
+        VelocityEstimator::Auto | VelocityEstimator::ObserverDamping => {
             matches!(
                 s.scheme,
                 SchemeConfig::Wave(_) | SchemeConfig::WaveMatrix(_)

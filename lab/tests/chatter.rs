@@ -87,3 +87,63 @@ fn the_chatter_left_over_a_30_percent_loss_plain_channel_is_the_lost_samples() {
     eprintln!("{ZERO_ON_LOSS}: chatter {c:.3} N with 1000 CPR, {f:.3} N with 10⁸ CPR");
     assert!(c > 0.3 && (c - f).abs() < 0.1 * c, "{c} N vs {f} N");
 }
+
+/// `master_velocity = "observer-damping"` (the observer's velocity in the wave
+/// master's damping, the rate of its position estimate in the wave) keeps the
+/// chatter bound and passivity of the observer on every shipped wave run, and its
+/// slave, which follows p̂ without the payback's lag, tracks at least as well:
+/// FK RMSE within 3 % of the observer's or below in every run (below in all but
+/// `staircase-wave-200ms-fs1`, 0.463 against 0.452 cm, when measured).
+#[test]
+fn observer_damping_keeps_the_chatter_bound_and_passivity_and_tracks_at_least_as_well_as_the_observer()
+ {
+    let with = |text: &str, estimator: &str| {
+        let mut t: toml::Table = text.parse().expect("TOML");
+        t.entry("supervisor")
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            .as_table_mut()
+            .expect("[supervisor]")
+            .insert("master_velocity".into(), estimator.into());
+        toml::to_string(&t).expect("writes")
+    };
+    let mut failures = Vec::new();
+    let mut waves = 0;
+    for (file, text) in shipped::CHAPTER5 {
+        let observer = run(file, &with(text, "observer"));
+        if !observer.scheme.starts_with("wave") {
+            continue;
+        }
+        waves += 1;
+        let d = run(file, &with(text, "observer-damping"));
+        let (c, fk_o, fk_d) = (
+            d.display_chatter.max_force_n(),
+            observer.rmse_fk.position_norm(),
+            d.rmse_fk.position_norm(),
+        );
+        eprintln!(
+            "{}: chatter {:.3} N (observer {:.3}), FK RMSE {fk_d:.3} cm (observer {fk_o:.3}), force RMSE {:.2} N ({:.2}), min E {:.2e} J",
+            d.scenario,
+            c,
+            observer.display_chatter.max_force_n(),
+            d.force_rmse_n,
+            observer.force_rmse_n,
+            d.min_channel_energy_j
+        );
+        assert!(d.stable, "{}: {:?}", d.scenario, d.instability);
+        let bound = if d.scenario == ZERO_ON_LOSS { 0.7 } else { 0.3 };
+        if c > bound {
+            failures.push(format!("{}: chatter {c} N", d.scenario));
+        }
+        if d.scenario != HOLDS_ON_LOSS && d.min_channel_energy_j < -1e-9 {
+            failures.push(format!(
+                "{}: min E {} J",
+                d.scenario, d.min_channel_energy_j
+            ));
+        }
+        if fk_d > 1.03 * fk_o {
+            failures.push(format!("{}: FK {fk_d} cm vs {fk_o}", d.scenario));
+        }
+    }
+    assert!(waves >= 21, "the shipped set has its wave runs: {waves}");
+    assert!(failures.is_empty(), "{failures:#?}");
+}
