@@ -1,5 +1,6 @@
 //! The composed loop allocates nothing per tick once built: every scheme, over the
-//! constant-delay line and over the emulated link with CSM and wave integrals.
+//! constant-delay line and over the emulated link with CSM and wave integrals,
+//! and the wave master with `master_velocity = "observer-damping"`.
 
 use std::path::Path;
 use teleop_lab::record::{ChatterMeter, Recording};
@@ -33,6 +34,13 @@ fn the_composed_loop_allocates_nothing_per_tick() {
         scenario("kfb", stiff, "plain", "profile = \"lossy-ci\""),
         scenario("wave", stiff, "csm", "profile = \"lossy-ci\""),
         scenario("wave", stiff, "wave-integral", "profile = \"lossy-ci\""),
+        // The observer's two outputs, the damping's and the wave's.
+        scenario(
+            "wave",
+            &format!("{stiff}\n[supervisor]\nmaster_velocity = \"observer-damping\""),
+            "plain",
+            "delay_ms = 50",
+        ),
     ];
     for l in &cases {
         let s = &l.scenario;
