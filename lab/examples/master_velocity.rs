@@ -4,7 +4,8 @@
 //! keys (TOML values: `filtered:master_velocity="filtered"`; a bare label sets
 //! nothing). Prints, per scenario and variant, the displayed force's chatter (the
 //! largest force axis, N), FK RMSE (cm), force RMSE (N), the peak contact force
-//! (N), min E (J) and stability; runs on two threads.
+//! (N), min E (J) and stability; runs on two threads. `--lab OUT FILE…` runs
+//! scenario files through the lab with all their output instead.
 
 use std::path::Path;
 use teleop_lab::output::summary::{Summary, summarize};
