@@ -3,10 +3,11 @@
 //! # Model
 //! M(q) q̈ + C(q, q̇) q̇ + (1 − c_g) g(q) = τ_m + Jᵀ W − τ_f(q̇)
 //!
-//! - **M(q)** = Σᵢ (mᵢ J_vᵢᵀ J_vᵢ + J_ωᵢᵀ Iᵢ J_ωᵢ) + diag(n² J_rotor): link mass
-//!   matrix by the Jacobian method at each link's centre of mass, plus the rotor
-//!   inertia reflected through the 1:100 gears (the rotors' gyroscopic coupling is
-//!   neglected, as usual for n = 100 where n² J dominates).
+//! - **M(q)** = Σᵢ (mᵢ J_vᵢᵀ J_vᵢ + J_ωᵢᵀ Iᵢ J_ωᵢ) + diag(n² J_rotor): the link
+//!   mass matrix at each link's centre of mass, plus the rotor inertia reflected
+//!   through the 1:100 gears (the rotors' gyroscopic coupling is neglected, as usual
+//!   for n = 100 where n² J dominates). The sum is evaluated by the
+//!   composite-rigid-body algorithm (the same matrix regrouped by subtree, O(n²)).
 //! - **C q̇ + g** from one recursive Newton–Euler pass with q̈ = 0 (velocities and
 //!   accelerations propagated outward, forces and moments inward, all in the base
 //!   frame).
@@ -18,6 +19,10 @@
 //! - Motor torques are clamped to [`ArmParams::torque_limit_nm`]; joint speeds to
 //!   the arm's speed limits (the amplifiers' velocity limit: it only ever removes
 //!   kinetic energy); the joints stop inelastically at the [`JointLimits`].
+//!
+//! The DH chain of table 2.1 (joint axes, origins, centres of mass, link inertias
+//! in the base frame) is computed once per sub-step and shared by the mass matrix,
+//! the bias forces, Jᵀ W and the tool pose and twist.
 //!
 //! # Integrator
 //! Semi-implicit (symplectic) Euler with [`ArmParams::substeps`] sub-steps per call
@@ -64,7 +69,7 @@
 use super::{SimError, check_range, finite_or_zero};
 use crate::kinematics::Pose;
 use crate::kinematics::crs::{Crs, CrsGeometry, JointLimits};
-use crate::kinematics::trig::sin_cos;
+use crate::kinematics::trig::sin_cos_n;
 use nalgebra::{Matrix3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{FRAC_PI_2, TAU};
@@ -353,22 +358,35 @@ struct Chain {
     inertia: [Matrix3<f64>; 6],
     /// Tool point (m).
     tool: Vector3<f64>,
+    /// Orientation ⁰R₆ of the flange (= tool) frame.
+    rot: Matrix3<f64>,
 }
 
-/// The CRS A465 arm simulation: state (q, q̇) and the plant of [`ArmParams`].
+impl Chain {
+    const ZERO: Chain = Chain {
+        axis: [Vector3::new(0.0, 0.0, 0.0); 6],
+        origin: [Vector3::new(0.0, 0.0, 0.0); 6],
+        end: [Vector3::new(0.0, 0.0, 0.0); 6],
+        com: [Vector3::new(0.0, 0.0, 0.0); 6],
+        inertia: [Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0); 6],
+        tool: Vector3::new(0.0, 0.0, 0.0),
+        rot: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
+}
+
+/// The constant part of the plant in SI units, precomputed from [`ArmParams`].
 #[derive(Debug, Clone)]
-pub struct SlaveArm {
-    params: ArmParams,
-    crs: Crs,
-    q: [f64; 6],
-    qd: [f64; 6],
-    /// Tool pose (cm) and twist (cm/s, rad/s) of the current state, cached.
-    tool: Pose,
-    twist: [f64; 6],
-    /// Link masses and COMs in their DH frames (m), precomputed from `params`.
+struct Model {
+    /// Link masses (kg).
+    mass: [f64; 6],
+    /// Centres of mass in their DH frames (m).
     com_local: [Vector3<f64>; 6],
+    /// Principal inertias along the DH frame axes (kg·m²).
     inertia_local: [Vector3<f64>; 6],
+    /// Reflected rotor inertia n² J_rotor (kg·m²).
     rotor: [f64; 6],
+    /// Tool point in the flange frame (m).
+    tool_local: Vector3<f64>,
     /// DH lengths (m).
     d1: f64,
     a2: f64,
@@ -376,10 +394,194 @@ pub struct SlaveArm {
     d6: f64,
 }
 
-/// Per-joint data shared by the dynamics routines.
-#[inline]
-fn cross(a: &Vector3<f64>, b: &Vector3<f64>) -> Vector3<f64> {
-    a.cross(b)
+/// Joint-space matrix (row-major), the working form of the mass matrix in a step.
+type Mat6 = [[f64; 6]; 6];
+
+impl Model {
+    /// The kinematic chain of `q` in metres, written into `c`.
+    ///
+    /// Each DH step is ⁰Rᵢ = ⁰Rᵢ₋₁·Rz(θᵢ)·Rx(αᵢ) with αᵢ ∈ {−π/2, 0, π/2} (table
+    /// 2.1), applied as column operations: Rz(θ) mixes the x and y columns by (cos θ,
+    /// sin θ), and Rx(±π/2) swaps y and z with one sign change, so no 3×3 product is
+    /// formed.
+    fn chain_into(&self, q: &[f64; 6], c: &mut Chain) {
+        // (θ offset, d, a, α) of table 2.1 in metres; θ2 carries −π/2; α as its sine
+        // (cos α = 0 for ±π/2, the only other value being α = 0).
+        let th = [q[0], q[1] - FRAC_PI_2, q[2], q[3], q[4], q[5]];
+        let d = [self.d1, 0.0, 0.0, self.d4, 0.0, self.d6];
+        let a = [0.0, self.a2, 0.0, 0.0, 0.0, 0.0];
+        const SA: [f64; 6] = [-1.0, 0.0, -1.0, 1.0, -1.0, 0.0];
+        let (st, ct) = sin_cos_n(&th);
+        let mut x = Vector3::x();
+        let mut y = Vector3::y();
+        let mut z = Vector3::z();
+        let mut o = Vector3::zeros();
+        for i in 0..6 {
+            c.axis[i] = z;
+            c.origin[i] = o;
+            // Rz(θ): x' = c x + s y, y' = −s x + c y.
+            let xr = x * ct[i] + y * st[i];
+            let yr = y * ct[i] - x * st[i];
+            // o += R·(a cos θ, a sin θ, d) = a·x' + d·z.
+            o += xr * a[i] + z * d[i];
+            x = xr;
+            if SA[i] < 0.0 {
+                // Rx(−π/2): y'' = −z, z'' = y'.
+                (y, z) = (-z, yr);
+            } else if SA[i] > 0.0 {
+                // Rx(π/2): y'' = z, z'' = −y'.
+                (y, z) = (z, -yr);
+            } else {
+                y = yr;
+            }
+            c.end[i] = o;
+            let cl = self.com_local[i];
+            c.com[i] = o + x * cl.x + y * cl.y + z * cl.z;
+            // R diag(I) Rᵀ, symmetric.
+            let il = self.inertia_local[i];
+            let (u, v, w) = (x * il.x, y * il.y, z * il.z);
+            let e = |r: usize, s: usize| u[r] * x[s] + v[r] * y[s] + w[r] * z[s];
+            let (xx, yy, zz, xy, xz, yz) = (e(0, 0), e(1, 1), e(2, 2), e(0, 1), e(0, 2), e(1, 2));
+            c.inertia[i] = Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
+        }
+        let t = self.tool_local;
+        c.tool = o + x * t.x + y * t.y + z * t.z;
+        c.rot = Matrix3::from_columns(&[x, y, z]);
+    }
+
+    /// Joint-space mass matrix of the links, without rotors, by the
+    /// composite-rigid-body algorithm (Featherstone's CRBA, in the base frame).
+    ///
+    /// Column i is the momentum of the composite body of links i…6 turning about
+    /// axis zᵢ₋₁ through Oᵢ₋₁ at unit rate: mass M, centre C and inertia I_C about C
+    /// accumulated from link 6 inwards (adding a link of mass m at c: C' = C +
+    /// (c − C)·m/(M + m), I' = I_C + Iᵢ + (M m/(M + m))(|r|² E − r rᵀ), r = c − C);
+    /// linear momentum p = M zᵢ × (C − Oᵢ₋₁), angular momentum about Oᵢ₋₁
+    /// L = I_C zᵢ + (C − Oᵢ₋₁) × p, moved joint by joint inwards as L ← L + (Oⱼ −
+    /// Oⱼ₋₁) × p; Mⱼᵢ = zⱼᵀ L for j ≤ i. This is the Jacobian method's
+    /// Σₖ (mₖ J_vₖᵀ J_vₖ + J_ωₖᵀ Iₖ J_ωₖ) regrouped by subtree (test
+    /// `composite_rigid_body_mass_matrix_equals_the_jacobian_method`), in O(n²)
+    /// instead of O(n³) operations.
+    fn link_mass_matrix(&self, c: &Chain) -> Mat6 {
+        let mut m = [[0.0; 6]; 6];
+        let mut mc = 0.0;
+        let mut cc = Vector3::zeros();
+        let mut ic = Matrix3::zeros();
+        for i in (0..6).rev() {
+            let mi = self.mass[i];
+            let mt = mc + mi;
+            ic += c.inertia[i];
+            if mt > 0.0 {
+                let r = c.com[i] - cc;
+                let mu = mc * mi / mt;
+                let rr = r.dot(&r);
+                ic += (Matrix3::from_diagonal_element(rr) - r * r.transpose()) * mu;
+                cc += r * (mi / mt);
+            }
+            mc = mt;
+            let z = c.axis[i];
+            let rc = cc - c.origin[i];
+            let p = z.cross(&rc) * mc;
+            let mut l = ic * z + rc.cross(&p);
+            m[i][i] = z.dot(&l);
+            for j in (0..i).rev() {
+                l += (c.origin[j + 1] - c.origin[j]).cross(&p);
+                let v = c.axis[j].dot(&l);
+                m[j][i] = v;
+                m[i][j] = v;
+            }
+        }
+        m
+    }
+
+    /// Recursive Newton–Euler with q̈ = 0: C(q, q̇) q̇ + g(q) for gravity `g` (m/s²).
+    fn bias(&self, c: &Chain, qd: &[f64; 6], g: f64) -> [f64; 6] {
+        let mut w = Vector3::zeros();
+        let mut wd = Vector3::zeros();
+        // Acceleration of the joint origin O_{i−1}; gravity enters as an upward
+        // acceleration of the base.
+        let mut ao = Vector3::new(0.0, 0.0, g);
+        let mut f_net = [Vector3::zeros(); 6];
+        let mut n_net = [Vector3::zeros(); 6];
+        for i in 0..6 {
+            let wz = c.axis[i] * qd[i];
+            wd += w.cross(&wz);
+            w += wz;
+            let rc = c.com[i] - c.origin[i];
+            let ac = ao + wd.cross(&rc) + w.cross(&w.cross(&rc));
+            let re = c.end[i] - c.origin[i];
+            ao += wd.cross(&re) + w.cross(&w.cross(&re));
+            f_net[i] = ac * self.mass[i];
+            let iw = c.inertia[i] * w;
+            n_net[i] = c.inertia[i] * wd + w.cross(&iw);
+        }
+        let mut tau = [0.0; 6];
+        let mut f = Vector3::zeros(); // force of link i on link i+1, at O_i
+        let mut n = Vector3::zeros(); // moment of link i on link i+1, about O_i
+        for i in (0..6).rev() {
+            let re = c.end[i] - c.origin[i];
+            let rc = c.com[i] - c.origin[i];
+            n = n + re.cross(&f) + rc.cross(&f_net[i]) + n_net[i];
+            f += f_net[i];
+            tau[i] = n.dot(&c.axis[i]);
+        }
+        tau
+    }
+}
+
+/// Solves A x = b in place for a symmetric positive definite A (lower triangle
+/// read, overwritten by its Cholesky factor L, A = L Lᵀ); `b` becomes x. False (b
+/// untouched beyond use) if A is not positive definite in floating point.
+fn cholesky_solve(a: &mut Mat6, b: &mut [f64; 6]) -> bool {
+    for j in 0..6 {
+        let mut d = a[j][j];
+        for k in 0..j {
+            d -= a[j][k] * a[j][k];
+        }
+        if !(d > 0.0) {
+            return false;
+        }
+        let d = d.sqrt();
+        a[j][j] = d;
+        for i in j + 1..6 {
+            let mut s = a[i][j];
+            for k in 0..j {
+                s -= a[i][k] * a[j][k];
+            }
+            a[i][j] = s / d;
+        }
+    }
+    for i in 0..6 {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= a[i][k] * b[k];
+        }
+        b[i] = s / a[i][i];
+    }
+    for i in (0..6).rev() {
+        let mut s = b[i];
+        for k in i + 1..6 {
+            s -= a[k][i] * b[k];
+        }
+        b[i] = s / a[i][i];
+    }
+    true
+}
+
+/// The CRS A465 arm simulation: state (q, q̇) and the plant of [`ArmParams`].
+#[derive(Debug, Clone)]
+pub struct SlaveArm {
+    params: ArmParams,
+    crs: Crs,
+    model: Model,
+    q: [f64; 6],
+    qd: [f64; 6],
+    /// The chain of the current q (refreshed whenever q changes): shared by the
+    /// next sub-step's mass matrix, bias forces and Jᵀ W, and the tool pose.
+    chain: Chain,
+    /// Tool pose (cm) and twist (cm/s, rad/s) of the current state, cached.
+    tool: Pose,
+    twist: [f64; 6],
 }
 
 impl SlaveArm {
@@ -421,14 +623,23 @@ impl SlaveArm {
             geometry,
             limits: JointLimits::default(),
         };
-        let com_local = params
-            .links
-            .map(|l| Vector3::new(l.com_cm[0], l.com_cm[1], l.com_cm[2]) * 0.01);
-        let inertia_local = params.links.map(|l| Vector3::from(l.inertia_kg_m2));
         let mut rotor = [0.0; 6];
         for (j, r) in rotor.iter_mut().enumerate() {
             *r = params.gear_ratio[j].powi(2) * params.rotor_inertia_kg_m2[j];
         }
+        let model = Model {
+            mass: params.links.map(|l| l.mass_kg),
+            com_local: params
+                .links
+                .map(|l| Vector3::new(l.com_cm[0], l.com_cm[1], l.com_cm[2]) * 0.01),
+            inertia_local: params.links.map(|l| Vector3::from(l.inertia_kg_m2)),
+            rotor,
+            tool_local: Vector3::new(t[0], t[1], t[2]) * 0.01,
+            d1: geometry.d1 * 0.01,
+            a2: geometry.a2 * 0.01,
+            d4: geometry.d4 * 0.01,
+            d6: geometry.d6 * 0.01,
+        };
         let mut q = q0.map(finite_or_zero);
         if params.hard_stops {
             crs.limits.clamp_into(&mut q);
@@ -436,28 +647,37 @@ impl SlaveArm {
         let mut arm = SlaveArm {
             tool: Pose::identity(),
             twist: [0.0; 6],
-            d1: geometry.d1 * 0.01,
-            a2: geometry.a2 * 0.01,
-            d4: geometry.d4 * 0.01,
-            d6: geometry.d6 * 0.01,
             params,
             crs,
+            model,
             q,
             qd: [0.0; 6],
-            com_local,
-            inertia_local,
-            rotor,
+            chain: Chain::ZERO,
         };
         arm.update_tool();
         arm
     }
 
-    /// Refreshes the cached tool pose and twist from (q, q̇) by the [`Crs`] model.
+    /// Refreshes the cached chain, tool pose and twist from (q, q̇). The tool pose
+    /// comes from the dynamics' DH chain, the same product of table 2.1 as the
+    /// [`Crs`] model evaluates in closed form (they agree to rounding: test
+    /// `dynamics_chain_matches_crs_frames`), and the twist is the geometric
+    /// Jacobian (2.3)–(2.5) of that chain times q̇.
     fn update_tool(&mut self) {
-        let f = self.crs.frames(&self.q);
-        let j = Crs::jacobian_from_frames(&f);
-        self.tool = f.tool;
-        self.twist = (j * Vector6::from(self.qd)).into();
+        self.model.chain_into(&self.q, &mut self.chain);
+        let c = &self.chain;
+        let mut v = Vector3::zeros();
+        let mut w = Vector3::zeros();
+        for j in 0..6 {
+            let z = c.axis[j] * self.qd[j];
+            v += z.cross(&(c.tool - c.origin[j]));
+            w += z;
+        }
+        self.tool = Pose::from_parts(
+            Translation3::from(c.tool * 100.0),
+            nalgebra::Rotation3::from_matrix_unchecked(c.rot),
+        );
+        self.twist = [v.x * 100.0, v.y * 100.0, v.z * 100.0, w.x, w.y, w.z];
     }
 
     /// The plant parameters.
@@ -498,7 +718,7 @@ impl SlaveArm {
         self.q.map(|x| (x / step).round() * step)
     }
 
-    /// Tool pose ⁰T₆·tool (cm) by the [`Crs`] forward kinematics (2.1).
+    /// Tool pose ⁰T₆·tool (cm) of the kinematic chain (2.1).
     pub fn tool_pose(&self) -> Pose {
         self.tool
     }
@@ -510,138 +730,31 @@ impl SlaveArm {
 
     /// Kinematic chain of `q` in metres.
     fn chain(&self, q: &[f64; 6]) -> Chain {
-        // (θ offset, d, a, α) of table 2.1 in metres; θ2 carries −π/2.
-        let dh = [
-            (q[0], self.d1, 0.0, -FRAC_PI_2),
-            (q[1] - FRAC_PI_2, 0.0, self.a2, 0.0),
-            (q[2], 0.0, 0.0, -FRAC_PI_2),
-            (q[3], self.d4, 0.0, FRAC_PI_2),
-            (q[4], 0.0, 0.0, -FRAC_PI_2),
-            (q[5], self.d6, 0.0, 0.0),
-        ];
-        let mut r = Matrix3::identity();
-        let mut o = Vector3::zeros();
-        let mut c = Chain {
-            axis: [Vector3::zeros(); 6],
-            origin: [Vector3::zeros(); 6],
-            end: [Vector3::zeros(); 6],
-            com: [Vector3::zeros(); 6],
-            inertia: [Matrix3::zeros(); 6],
-            tool: Vector3::zeros(),
-        };
-        for (i, &(th, d, a, al)) in dh.iter().enumerate() {
-            c.axis[i] = r.column(2).into();
-            c.origin[i] = o;
-            let (st, ct) = sin_cos(th);
-            let (sa, ca) = if al > 0.5 {
-                (1.0, 0.0)
-            } else if al < -0.5 {
-                (-1.0, 0.0)
-            } else {
-                (0.0, 1.0)
-            };
-            let ri = Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca);
-            o += r * Vector3::new(a * ct, a * st, d);
-            r *= ri;
-            c.end[i] = o;
-            c.com[i] = o + r * self.com_local[i];
-            let il = self.inertia_local[i];
-            // R diag(I) Rᵀ.
-            let rs = Matrix3::from_columns(&[
-                r.column(0) * il[0],
-                r.column(1) * il[1],
-                r.column(2) * il[2],
-            ]);
-            c.inertia[i] = rs * r.transpose();
-        }
-        let t = self.params.tool_offset_cm;
-        c.tool = o + r * Vector3::new(t[0], t[1], t[2]) * 0.01;
+        let mut c = Chain::ZERO;
+        self.model.chain_into(q, &mut c);
         c
-    }
-
-    /// Joint-space mass matrix of the links (Jacobian method), without rotors.
-    fn link_mass_matrix(&self, c: &Chain) -> Matrix6<f64> {
-        let mut m = Matrix6::zeros();
-        for i in 0..6 {
-            let mass = self.params.links[i].mass_kg;
-            let mut jv = [Vector3::zeros(); 6];
-            let mut iz = [Vector3::zeros(); 6];
-            for j in 0..=i {
-                jv[j] = cross(&c.axis[j], &(c.com[i] - c.origin[j]));
-                iz[j] = c.inertia[i] * c.axis[j];
-            }
-            for a in 0..=i {
-                for b in 0..=a {
-                    let v = mass * jv[a].dot(&jv[b]) + c.axis[a].dot(&iz[b]);
-                    m[(a, b)] += v;
-                }
-            }
-        }
-        for a in 0..6 {
-            for b in 0..a {
-                m[(b, a)] = m[(a, b)];
-            }
-        }
-        m
-    }
-
-    /// Recursive Newton–Euler with q̈ = 0: C(q, q̇) q̇ + g(q) for gravity `g` (m/s²).
-    fn bias(&self, c: &Chain, qd: &[f64; 6], g: f64) -> [f64; 6] {
-        let mut w = Vector3::zeros();
-        let mut wd = Vector3::zeros();
-        // Acceleration of the joint origin O_{i−1}; gravity enters as an upward
-        // acceleration of the base.
-        let mut ao = Vector3::new(0.0, 0.0, g);
-        let mut f_net = [Vector3::zeros(); 6];
-        let mut n_net = [Vector3::zeros(); 6];
-        for i in 0..6 {
-            let wz = c.axis[i] * qd[i];
-            wd += w.cross(&wz);
-            w += wz;
-            let rc = c.com[i] - c.origin[i];
-            let ac = ao + wd.cross(&rc) + w.cross(&w.cross(&rc));
-            let re = c.end[i] - c.origin[i];
-            ao += wd.cross(&re) + w.cross(&w.cross(&re));
-            f_net[i] = ac * self.params.links[i].mass_kg;
-            let iw = c.inertia[i] * w;
-            n_net[i] = c.inertia[i] * wd + w.cross(&iw);
-        }
-        let mut tau = [0.0; 6];
-        let mut f = Vector3::zeros(); // force of link i on link i+1, at O_i
-        let mut n = Vector3::zeros(); // moment of link i on link i+1, about O_i
-        for i in (0..6).rev() {
-            let re = c.end[i] - c.origin[i];
-            let rc = c.com[i] - c.origin[i];
-            n = n + re.cross(&f) + rc.cross(&f_net[i]) + n_net[i];
-            f += f_net[i];
-            tau[i] = n.dot(&c.axis[i]);
-        }
-        tau
     }
 
     /// Gravity torque g(q) (N·m) of the model at joints `q`: the torque that holds
     /// the arm still against gravity, ∂V/∂q.
     pub fn gravity_torque(&self, q: &[f64; 6]) -> [f64; 6] {
         let c = self.chain(q);
-        self.bias(&c, &[0.0; 6], self.params.gravity_m_s2)
+        self.model.bias(&c, &[0.0; 6], self.params.gravity_m_s2)
     }
 
     /// Potential energy V(q) = Σ mᵢ g z_cᵢ (J) of the links at joints `q`.
     pub fn potential_energy(&self, q: &[f64; 6]) -> f64 {
         let c = self.chain(q);
         (0..6)
-            .map(|i| self.params.links[i].mass_kg * self.params.gravity_m_s2 * c.com[i].z)
+            .map(|i| self.model.mass[i] * self.params.gravity_m_s2 * c.com[i].z)
             .sum()
     }
 
     /// Joint-space mass matrix M(q) (kg·m²) including the reflected rotor inertia.
     pub fn mass_matrix(&self, q: &[f64; 6]) -> Matrix6<f64> {
         let c = self.chain(q);
-        let mut m = self.link_mass_matrix(&c);
-        for j in 0..6 {
-            m[(j, j)] += self.rotor[j];
-        }
-        m
+        let m = self.model.link_mass_matrix(&c);
+        Matrix6::from_fn(|a, b| m[a][b] + if a == b { self.model.rotor[a] } else { 0.0 })
     }
 
     /// Kinetic energy ½ q̇ᵀ M(q) q̇ (J) of links and rotors.
@@ -667,36 +780,40 @@ impl SlaveArm {
         let n = p.substeps.max(1);
         let h = dt / n as f64;
         let g_eff = p.gravity_m_s2 * (1.0 - p.gravity_compensation);
-        for _ in 0..n {
+        for k in 0..n {
+            if k > 0 {
+                self.model.chain_into(&self.q, &mut self.chain);
+            }
             self.substep(h, &tau_m, &w, g_eff);
         }
         self.update_tool();
     }
 
+    /// One sub-step from the state whose chain is `self.chain`.
     fn substep(&mut self, h: f64, tau_m: &[f64; 6], w: &[f64; 6], g_eff: f64) {
         let p = &self.params;
-        let c = self.chain(&self.q);
-        let mut m = self.link_mass_matrix(&c);
-        let bias = self.bias(&c, &self.qd, g_eff);
+        let c = &self.chain;
+        let mut m = self.model.link_mass_matrix(c);
+        let bias = self.model.bias(c, &self.qd, g_eff);
         let f = Vector3::new(w[0], w[1], w[2]);
         let mo = Vector3::new(w[3], w[4], w[5]);
-        let mut rhs = Vector6::zeros();
+        let mut rhs = [0.0; 6];
         let vs = p.coulomb_smoothing_rad_s;
         for j in 0..6 {
             // Jᵀ W: linear part with the lever in metres.
-            let lin = cross(&c.axis[j], &(c.tool - c.origin[j]));
+            let lin = c.axis[j].cross(&(c.tool - c.origin[j]));
             let ext = lin.dot(&f) + c.axis[j].dot(&mo);
             let v = self.qd[j];
             let th = (v / vs).tanh();
             let fr = p.viscous_nms_per_rad[j] * v + p.coulomb_nm[j] * th;
             let dfr = p.viscous_nms_per_rad[j] + p.coulomb_nm[j] / vs * (1.0 - th * th);
             rhs[j] = h * (tau_m[j] + ext - bias[j] - fr);
-            m[(j, j)] += self.rotor[j] + h * dfr;
+            m[j][j] += self.model.rotor[j] + h * dfr;
         }
-        let dv = match m.cholesky() {
-            Some(ch) => ch.solve(&rhs),
-            None => Vector6::zeros(),
-        };
+        if !cholesky_solve(&mut m, &mut rhs) {
+            rhs = [0.0; 6];
+        }
+        let dv = rhs;
         for j in 0..6 {
             let mut v = self.qd[j] + dv[j];
             if !v.is_finite() {
@@ -797,6 +914,153 @@ mod tests {
         }
     }
 
+    /// The chain as it was formed before: one full 3×3 product Rᵢ₋₁·Rz(θ)·Rx(α) per
+    /// DH row and R diag(I) Rᵀ as two products (the reference for the column form).
+    fn chain_by_matrix_products(arm: &SlaveArm, q: &[f64; 6]) -> Chain {
+        let md = &arm.model;
+        let dh = [
+            (q[0], md.d1, 0.0, -FRAC_PI_2),
+            (q[1] - FRAC_PI_2, 0.0, md.a2, 0.0),
+            (q[2], 0.0, 0.0, -FRAC_PI_2),
+            (q[3], md.d4, 0.0, FRAC_PI_2),
+            (q[4], 0.0, 0.0, -FRAC_PI_2),
+            (q[5], md.d6, 0.0, 0.0),
+        ];
+        let mut r = Matrix3::identity();
+        let mut o = Vector3::zeros();
+        let mut c = Chain::ZERO;
+        for (i, &(th, d, a, al)) in dh.iter().enumerate() {
+            c.axis[i] = r.column(2).into();
+            c.origin[i] = o;
+            let (st, ct) = th.sin_cos();
+            let (sa, ca) = al.sin_cos();
+            let ri = Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca);
+            o += r * Vector3::new(a * ct, a * st, d);
+            r *= ri;
+            c.end[i] = o;
+            c.com[i] = o + r * md.com_local[i];
+            c.inertia[i] = r * Matrix3::from_diagonal(&md.inertia_local[i]) * r.transpose();
+        }
+        c.tool = o + r * md.tool_local;
+        c.rot = r;
+        c
+    }
+
+    /// The Jacobian method M = Σᵢ (mᵢ J_vᵢᵀ J_vᵢ + J_ωᵢᵀ Iᵢ J_ωᵢ) at each link's
+    /// centre of mass, as the arm computed it before the composite-rigid-body form.
+    fn mass_matrix_by_jacobians(arm: &SlaveArm, c: &Chain) -> Matrix6<f64> {
+        let mut m = Matrix6::zeros();
+        for i in 0..6 {
+            let mass = arm.model.mass[i];
+            let mut jv = [Vector3::zeros(); 6];
+            let mut iz = [Vector3::zeros(); 6];
+            for j in 0..=i {
+                jv[j] = c.axis[j].cross(&(c.com[i] - c.origin[j]));
+                iz[j] = c.inertia[i] * c.axis[j];
+            }
+            for a in 0..=i {
+                for b in 0..=a {
+                    m[(a, b)] += mass * jv[a].dot(&jv[b]) + c.axis[a].dot(&iz[b]);
+                }
+            }
+        }
+        for a in 0..6 {
+            for b in 0..a {
+                m[(b, a)] = m[(a, b)];
+            }
+        }
+        for j in 0..6 {
+            m[(j, j)] += arm.model.rotor[j];
+        }
+        m
+    }
+
+    fn sample_poses() -> Vec<[f64; 6]> {
+        let mut rng = crate::rng::Rng::new(5);
+        let mut qs = vec![[0.0; 6], tool_down_q0()];
+        for _ in 0..200 {
+            qs.push(std::array::from_fn(|_| (rng.uniform() * 2.0 - 1.0) * 3.0));
+        }
+        qs
+    }
+
+    #[test]
+    fn column_form_chain_equals_the_matrix_product_chain() {
+        let arm = SlaveArm::new(ArmParams::default(), [0.0; 6]);
+        for q in sample_poses() {
+            let (a, b) = (arm.chain(&q), chain_by_matrix_products(&arm, &q));
+            for i in 0..6 {
+                assert!((a.axis[i] - b.axis[i]).norm() < 1e-14);
+                assert!((a.origin[i] - b.origin[i]).norm() < 1e-14);
+                assert!((a.end[i] - b.end[i]).norm() < 1e-14);
+                assert!((a.com[i] - b.com[i]).norm() < 1e-14);
+                assert!((a.inertia[i] - b.inertia[i]).norm() < 1e-14 * b.inertia[i].norm());
+            }
+            assert!((a.tool - b.tool).norm() < 1e-14);
+            assert!((a.rot - b.rot).norm() < 1e-14);
+        }
+    }
+
+    #[test]
+    fn composite_rigid_body_mass_matrix_equals_the_jacobian_method() {
+        // Default links, and one with a tool offset, unequal masses and a massless
+        // link (the composite's centre is then carried unchanged).
+        let mut other = ArmParams::default();
+        other.tool_offset_cm = [1.0, -2.0, 8.0];
+        other.links[3].mass_kg = 0.0;
+        other.links[5].mass_kg = 3.5;
+        other.links[1].com_cm = [-12.0, 1.5, -0.5];
+        let mut worst: f64 = 0.0;
+        for params in [ArmParams::default(), other] {
+            let arm = SlaveArm::new(params, [0.0; 6]);
+            for q in sample_poses() {
+                let c = chain_by_matrix_products(&arm, &q);
+                let reference = mass_matrix_by_jacobians(&arm, &c);
+                let m = arm.mass_matrix(&q);
+                let rel = (m - reference).norm() / reference.norm();
+                worst = worst.max(rel);
+                assert!(rel < 1e-12, "q {q:?}: relative difference {rel:e}");
+                assert_eq!(m, m.transpose());
+            }
+        }
+        assert!(
+            worst > 0.0,
+            "the two formulations round differently somewhere"
+        );
+    }
+
+    #[test]
+    fn bias_forces_on_the_column_chain_equal_those_on_the_product_chain() {
+        let arm = SlaveArm::new(ArmParams::default(), [0.0; 6]);
+        let mut rng = crate::rng::Rng::new(9);
+        for q in sample_poses() {
+            let qd: [f64; 6] = std::array::from_fn(|_| (rng.uniform() * 2.0 - 1.0) * 3.0);
+            let a = arm.model.bias(&arm.chain(&q), &qd, 9.81);
+            let b = arm
+                .model
+                .bias(&chain_by_matrix_products(&arm, &q), &qd, 9.81);
+            let (a, b) = (Vector6::from(a), Vector6::from(b));
+            assert!((a - b).norm() <= 1e-12 * b.norm(), "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn cholesky_solve_matches_nalgebra() {
+        let arm = SlaveArm::new(ArmParams::default(), [0.0; 6]);
+        for (k, q) in sample_poses().into_iter().enumerate() {
+            let m = arm.mass_matrix(&q);
+            let b = Vector6::from_fn(|i, _| (i as f64 + 1.0) * if k % 2 == 0 { 1.0 } else { -0.3 });
+            let x_ref = m.cholesky().expect("positive definite").solve(&b);
+            let mut a: Mat6 = std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]));
+            let mut x: [f64; 6] = b.into();
+            assert!(cholesky_solve(&mut a, &mut x));
+            assert!((Vector6::from(x) - x_ref).norm() <= 1e-13 * x_ref.norm());
+        }
+        let mut not_pd: Mat6 = [[0.0; 6]; 6];
+        not_pd[0][0] = -1.0;
+        assert!(!cholesky_solve(&mut not_pd, &mut [1.0; 6]));
+    }
+
     #[test]
     fn mass_matrix_is_symmetric_positive_definite() {
         let arm = SlaveArm::new(ArmParams::default(), [0.0; 6]);
@@ -812,7 +1076,7 @@ mod tests {
         let q = [0.4, -0.3, 0.5, 0.9, -1.0, 0.2];
         let qd = [0.7, -0.5, 0.9, 1.3, -0.8, 1.1];
         let c = arm.chain(&q);
-        let cq = arm.bias(&c, &qd, 0.0);
+        let cq = arm.model.bias(&c, &qd, 0.0);
         let v = Vector6::from(qd);
         let lhs: f64 = (0..6).map(|i| cq[i] * qd[i]).sum();
         let e = 1e-6;

@@ -4,7 +4,7 @@
 //! default, detailed enough that the thesis's chapter-5 findings show up in them:
 //!
 //! - [`SlaveArm`] ([`arm`]): rigid-body dynamics of the CRS A465 (Newton–Euler bias
-//!   forces, Jacobian-method mass matrix on the DH frames of table 2.1), 1:100 gears
+//!   forces, composite-rigid-body mass matrix on the DH frames of table 2.1), 1:100 gears
 //!   with reflected rotor inertia, viscous and smooth Coulomb friction, gravity,
 //!   torque and speed limits, 100 000 counts/rev encoders;
 //! - [`MasterDevice`] ([`master`]): the twin pantograph as a light Cartesian
