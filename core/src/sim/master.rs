@@ -54,6 +54,12 @@ pub trait HandleKinematics {
     /// The inverse Jacobian J⁻¹ (3.39) and the force map Jᵀ (3.41) at joints `q`,
     /// or `None` if `q` is not a valid configuration.
     fn jacobians(&self, q: &[f64; 7]) -> Option<(InverseJacobian, InverseJacobian)>;
+    /// The inverse Jacobian J⁻¹ alone (what the motor map needs), or `None` if `q`
+    /// is not a valid configuration. By default the first part of
+    /// [`HandleKinematics::jacobians`]; implementations may skip the force map.
+    fn inverse_jacobian(&self, q: &[f64; 7]) -> Option<InverseJacobian> {
+        self.jacobians(q).map(|(j_inv, _)| j_inv)
+    }
 }
 
 impl HandleKinematics for Pantograph {
@@ -62,6 +68,9 @@ impl HandleKinematics for Pantograph {
     }
     fn jacobians(&self, q: &[f64; 7]) -> Option<(InverseJacobian, InverseJacobian)> {
         self.fk_jacobian(q).ok().map(|s| (s.j_inv, s.jt))
+    }
+    fn inverse_jacobian(&self, q: &[f64; 7]) -> Option<InverseJacobian> {
+        Pantograph::inverse_jacobian(self, q).ok()
     }
 }
 
@@ -368,7 +377,7 @@ impl<K: HandleKinematics> MasterDevice<K> {
                 let period = 1.0 / self.params.jacobian_rate_hz;
                 if self.since_jacobian >= period * (1.0 - 1e-9) {
                     self.since_jacobian = 0.0;
-                    if let Some((j_inv, _)) = self.kin.jacobians(&q) {
+                    if let Some(j_inv) = self.kin.inverse_jacobian(&q) {
                         self.j_inv = j_inv;
                     }
                 }

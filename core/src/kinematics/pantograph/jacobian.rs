@@ -110,11 +110,11 @@ fn dexterity(g: &PantographGeometry, f: &Forward) -> f64 {
         .clamp(0.0, 1.0)
 }
 
-/// J⁻¹ (3.39) and Jᵀ (3.41) at the configuration `f`.
-pub(super) fn state(
+/// J⁻¹ (3.39) at the configuration `f`.
+pub(super) fn inverse_jacobian(
     g: &PantographGeometry,
     f: &Forward,
-) -> Result<PantographState, PantographError> {
+) -> Result<SMatrix<f64, 7, 6>, PantographError> {
     let s = skew(&f.j8);
     let (top, t7) = leg_rows(&f.top, &(s * g.l8), "top pseudo-serial arm (T3)")?;
     let (bottom, t7b) = leg_rows(
@@ -149,6 +149,15 @@ pub(super) fn state(
     for c in 0..6 {
         j_inv[(6, c)] = t8_row.x * w[(0, c)] + t8_row.y * w[(1, c)] + t8_row.z * w[(2, c)];
     }
+    Ok(j_inv)
+}
+
+/// J⁻¹ (3.39) and Jᵀ (3.41) at the configuration `f`.
+pub(super) fn state(
+    g: &PantographGeometry,
+    f: &Forward,
+) -> Result<PantographState, PantographError> {
+    let j_inv = inverse_jacobian(g, f)?;
 
     // Jᵀ = H·(HᵀH + μ·diag)⁻¹ (3.41) by Cholesky of the normal matrix.
     let m = dexterity(g, f);
@@ -174,7 +183,7 @@ pub(super) fn state(
         // Not positive definite in floating point: damp harder and retry.
         damping = (damping * 10.0).max(1e-9);
     }
-    let jt = jt.ok_or(PantographError::Singular {
+    let jt = jt.ok_or_else(|| PantographError::Singular {
         what: "normal matrix of J⁻¹ not positive definite",
         value: n.determinant(),
     })?;
@@ -203,6 +212,27 @@ mod tests {
     type M9x6 = SMatrix<f64, 9, 6>;
     type M9 = SMatrix<f64, 9, 9>;
     type M7x9 = SMatrix<f64, 7, 9>;
+
+    /// J⁻¹ alone (the device's motor map) is the J⁻¹ of the full state, bit for bit.
+    #[test]
+    fn inverse_jacobian_alone_equals_that_of_the_full_state() {
+        let p = Pantograph::default();
+        for (dx, dy, dz, tilt) in [
+            (0.0, 0.0, 0.0, 0.0),
+            (2.0, -3.0, 1.5, 0.2),
+            (-4.0, 4.0, -3.0, -0.3),
+        ] {
+            let mut pose = p.home_pose();
+            pose.translation.vector += Vector3::new(dx, dy, dz);
+            pose.rotation =
+                nalgebra::Rotation3::from_euler_angles(tilt, -0.5 * tilt, tilt) * pose.rotation;
+            let q = p.ik(&pose).unwrap();
+            assert_eq!(
+                p.inverse_jacobian(&q).unwrap(),
+                p.fk_jacobian(&q).unwrap().j_inv
+            );
+        }
+    }
 
     /// The block-wise evaluation equals the literal product T6·T4·T2·T1 (3.39)
     /// with every matrix built in full as printed (T7 with 1/V1, see module docs).

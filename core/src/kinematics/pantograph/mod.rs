@@ -239,6 +239,22 @@ impl Pantograph {
         jacobian::state(&self.geometry, &f)
     }
 
+    /// Forward kinematics with the inverse Jacobian J⁻¹ (3.39) alone, without the
+    /// force Jacobian of [`Pantograph::fk_jacobian`] (its normal matrix, Cholesky
+    /// and solve): for a device model that maps motor torques to the handle. Faults
+    /// as [`Pantograph::fk`], and a chain that is singular or not finite.
+    pub fn inverse_jacobian(&self, q: &[f64; 7]) -> Result<SMatrix<f64, 7, 6>, PantographError> {
+        let f = fk::forward(&self.geometry, q)?;
+        let j_inv = jacobian::inverse_jacobian(&self.geometry, &f)?;
+        if !j_inv.iter().all(|v| v.is_finite()) {
+            return Err(PantographError::Singular {
+                what: "inverse Jacobian not finite",
+                value: f64::NAN,
+            });
+        }
+        Ok(j_inv)
+    }
+
     /// Inverse kinematics: the seven active joints (rad) that put O8 at `pose`, in
     /// closed form (both elbows out, passive |q6| < π/2). q4 is wrapped into (−π, π].
     pub fn ik(&self, pose: &Pose) -> Result<[f64; 7], PantographError> {
