@@ -17,6 +17,7 @@ pub mod device;
 pub mod energy;
 pub mod filter;
 pub mod kinematics;
+pub(crate) mod linalg;
 pub mod rng;
 pub mod scheme;
 pub mod sim;

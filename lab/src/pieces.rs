@@ -392,11 +392,11 @@ impl Rig for TeleopRig {
         };
         let (s_cmd, s_tx) = self.slave_side.step(tick, &s_reading, rx_slave.as_ref());
         self.rx_master = self.back.transmit(tick, &s_tx);
-        let f_display = self.master.motor_wrench(&m_cmd.tau);
         let hand = self
             .operator
             .wrench(t, &self.master.pose(), &self.master.twist());
-        self.master.step(self.dt, &m_cmd.tau, &hand);
+        // The wrench the motors put on the handle, as the step applies it.
+        let f_display = self.master.step(self.dt, &m_cmd.tau, &hand);
         self.arm.step(self.dt, &s_cmd.tau, &f_env);
         let energy = self
             .energy

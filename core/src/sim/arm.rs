@@ -70,6 +70,7 @@ use super::{SimError, check_range, finite_or_zero};
 use crate::kinematics::Pose;
 use crate::kinematics::crs::{Crs, CrsGeometry, JointLimits};
 use crate::kinematics::trig::sin_cos_n;
+use crate::linalg;
 use nalgebra::{Matrix3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{FRAC_PI_2, TAU};
@@ -354,6 +355,10 @@ struct Chain {
     end: [Vector3<f64>; 6],
     /// Centre of mass of link i (m).
     com: [Vector3<f64>; 6],
+    /// Lever O_{i−1} → centre of mass of link i (m).
+    rc: [Vector3<f64>; 6],
+    /// Lever O_{i−1} → O_i along link i (m).
+    re: [Vector3<f64>; 6],
     /// Inertia of link i about its centre of mass, base frame (kg·m²).
     inertia: [Matrix3<f64>; 6],
     /// Tool point (m).
@@ -368,6 +373,8 @@ impl Chain {
         origin: [Vector3::new(0.0, 0.0, 0.0); 6],
         end: [Vector3::new(0.0, 0.0, 0.0); 6],
         com: [Vector3::new(0.0, 0.0, 0.0); 6],
+        rc: [Vector3::new(0.0, 0.0, 0.0); 6],
+        re: [Vector3::new(0.0, 0.0, 0.0); 6],
         inertia: [Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0); 6],
         tool: Vector3::new(0.0, 0.0, 0.0),
         rot: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
@@ -423,7 +430,8 @@ impl Model {
             let xr = x * ct[i] + y * st[i];
             let yr = y * ct[i] - x * st[i];
             // o += R·(a cos θ, a sin θ, d) = a·x' + d·z.
-            o += xr * a[i] + z * d[i];
+            let re = xr * a[i] + z * d[i];
+            o += re;
             x = xr;
             if SA[i] < 0.0 {
                 // Rx(−π/2): y'' = −z, z'' = y'.
@@ -436,7 +444,10 @@ impl Model {
             }
             c.end[i] = o;
             let cl = self.com_local[i];
-            c.com[i] = o + x * cl.x + y * cl.y + z * cl.z;
+            let rc = re + x * cl.x + y * cl.y + z * cl.z;
+            c.re[i] = re;
+            c.rc[i] = rc;
+            c.com[i] = c.origin[i] + rc;
             // R diag(I) Rᵀ, symmetric.
             let il = self.inertia_local[i];
             let (u, v, w) = (x * il.x, y * il.y, z * il.z);
@@ -507,10 +518,11 @@ impl Model {
             let wz = c.axis[i] * qd[i];
             wd += w.cross(&wz);
             w += wz;
-            let rc = c.com[i] - c.origin[i];
-            let ac = ao + wd.cross(&rc) + w.cross(&w.cross(&rc));
-            let re = c.end[i] - c.origin[i];
-            ao += wd.cross(&re) + w.cross(&w.cross(&re));
+            // Centripetal ω × (ω × r) = ω (ω·r) − r |ω|².
+            let ww = w.dot(&w);
+            let (rc, re) = (c.rc[i], c.re[i]);
+            let ac = ao + wd.cross(&rc) + (w * w.dot(&rc) - rc * ww);
+            ao += wd.cross(&re) + (w * w.dot(&re) - re * ww);
             f_net[i] = ac * self.mass[i];
             let iw = c.inertia[i] * w;
             n_net[i] = c.inertia[i] * wd + w.cross(&iw);
@@ -519,53 +531,13 @@ impl Model {
         let mut f = Vector3::zeros(); // force of link i on link i+1, at O_i
         let mut n = Vector3::zeros(); // moment of link i on link i+1, about O_i
         for i in (0..6).rev() {
-            let re = c.end[i] - c.origin[i];
-            let rc = c.com[i] - c.origin[i];
+            let (rc, re) = (c.rc[i], c.re[i]);
             n = n + re.cross(&f) + rc.cross(&f_net[i]) + n_net[i];
             f += f_net[i];
             tau[i] = n.dot(&c.axis[i]);
         }
         tau
     }
-}
-
-/// Solves A x = b in place for a symmetric positive definite A (lower triangle
-/// read, overwritten by its Cholesky factor L, A = L Lᵀ); `b` becomes x. False (b
-/// untouched beyond use) if A is not positive definite in floating point.
-fn cholesky_solve(a: &mut Mat6, b: &mut [f64; 6]) -> bool {
-    for j in 0..6 {
-        let mut d = a[j][j];
-        for k in 0..j {
-            d -= a[j][k] * a[j][k];
-        }
-        if !(d > 0.0) {
-            return false;
-        }
-        let d = d.sqrt();
-        a[j][j] = d;
-        for i in j + 1..6 {
-            let mut s = a[i][j];
-            for k in 0..j {
-                s -= a[i][k] * a[j][k];
-            }
-            a[i][j] = s / d;
-        }
-    }
-    for i in 0..6 {
-        let mut s = b[i];
-        for k in 0..i {
-            s -= a[i][k] * b[k];
-        }
-        b[i] = s / a[i][i];
-    }
-    for i in (0..6).rev() {
-        let mut s = b[i];
-        for k in i + 1..6 {
-            s -= a[k][i] * b[k];
-        }
-        b[i] = s / a[i][i];
-    }
-    true
 }
 
 /// The CRS A465 arm simulation: state (q, q̇) and the plant of [`ArmParams`].
@@ -810,12 +782,13 @@ impl SlaveArm {
             rhs[j] = h * (tau_m[j] + ext - bias[j] - fr);
             m[j][j] += self.model.rotor[j] + h * dfr;
         }
-        if !cholesky_solve(&mut m, &mut rhs) {
+        if linalg::cholesky(&mut m) {
+            linalg::cholesky_solve(&m, &mut rhs);
+        } else {
             rhs = [0.0; 6];
         }
-        let dv = rhs;
-        for j in 0..6 {
-            let mut v = self.qd[j] + dv[j];
+        for (j, dv) in rhs.iter().enumerate() {
+            let mut v = self.qd[j] + dv;
             if !v.is_finite() {
                 v = 0.0;
             }
@@ -939,6 +912,8 @@ mod tests {
             r *= ri;
             c.end[i] = o;
             c.com[i] = o + r * md.com_local[i];
+            c.rc[i] = c.com[i] - c.origin[i];
+            c.re[i] = o - c.origin[i];
             c.inertia[i] = r * Matrix3::from_diagonal(&md.inertia_local[i]) * r.transpose();
         }
         c.tool = o + r * md.tool_local;
@@ -1005,8 +980,10 @@ mod tests {
     fn composite_rigid_body_mass_matrix_equals_the_jacobian_method() {
         // Default links, and one with a tool offset, unequal masses and a massless
         // link (the composite's centre is then carried unchanged).
-        let mut other = ArmParams::default();
-        other.tool_offset_cm = [1.0, -2.0, 8.0];
+        let mut other = ArmParams {
+            tool_offset_cm: [1.0, -2.0, 8.0],
+            ..ArmParams::default()
+        };
         other.links[3].mass_kg = 0.0;
         other.links[5].mass_kg = 3.5;
         other.links[1].com_cm = [-12.0, 1.5, -0.5];
@@ -1029,36 +1006,52 @@ mod tests {
         );
     }
 
+    /// The Newton–Euler pass as the arm computed it before (levers from the
+    /// points, ω × (ω × r) as two cross products), on the product chain.
+    fn bias_as_before(arm: &SlaveArm, c: &Chain, qd: &[f64; 6], g: f64) -> [f64; 6] {
+        let mut w = Vector3::zeros();
+        let mut wd = Vector3::zeros();
+        let mut ao = Vector3::new(0.0, 0.0, g);
+        let mut f_net = [Vector3::zeros(); 6];
+        let mut n_net = [Vector3::zeros(); 6];
+        for i in 0..6 {
+            let wz = c.axis[i] * qd[i];
+            wd += w.cross(&wz);
+            w += wz;
+            let rc = c.com[i] - c.origin[i];
+            let ac = ao + wd.cross(&rc) + w.cross(&w.cross(&rc));
+            let re = c.end[i] - c.origin[i];
+            ao += wd.cross(&re) + w.cross(&w.cross(&re));
+            f_net[i] = ac * arm.model.mass[i];
+            let iw = c.inertia[i] * w;
+            n_net[i] = c.inertia[i] * wd + w.cross(&iw);
+        }
+        let mut tau = [0.0; 6];
+        let mut f = Vector3::zeros();
+        let mut n = Vector3::zeros();
+        for i in (0..6).rev() {
+            let re = c.end[i] - c.origin[i];
+            let rc = c.com[i] - c.origin[i];
+            n = n + re.cross(&f) + rc.cross(&f_net[i]) + n_net[i];
+            f += f_net[i];
+            tau[i] = n.dot(&c.axis[i]);
+        }
+        tau
+    }
+
     #[test]
-    fn bias_forces_on_the_column_chain_equal_those_on_the_product_chain() {
+    fn bias_forces_equal_the_previous_newton_euler_pass() {
         let arm = SlaveArm::new(ArmParams::default(), [0.0; 6]);
         let mut rng = crate::rng::Rng::new(9);
         for q in sample_poses() {
             let qd: [f64; 6] = std::array::from_fn(|_| (rng.uniform() * 2.0 - 1.0) * 3.0);
-            let a = arm.model.bias(&arm.chain(&q), &qd, 9.81);
-            let b = arm
-                .model
-                .bias(&chain_by_matrix_products(&arm, &q), &qd, 9.81);
-            let (a, b) = (Vector6::from(a), Vector6::from(b));
-            assert!((a - b).norm() <= 1e-12 * b.norm(), "{a} vs {b}");
+            for g in [0.0, 9.81] {
+                let a = arm.model.bias(&arm.chain(&q), &qd, g);
+                let b = bias_as_before(&arm, &chain_by_matrix_products(&arm, &q), &qd, g);
+                let (a, b) = (Vector6::from(a), Vector6::from(b));
+                assert!((a - b).norm() <= 1e-12 * b.norm(), "{a} vs {b}");
+            }
         }
-    }
-
-    #[test]
-    fn cholesky_solve_matches_nalgebra() {
-        let arm = SlaveArm::new(ArmParams::default(), [0.0; 6]);
-        for (k, q) in sample_poses().into_iter().enumerate() {
-            let m = arm.mass_matrix(&q);
-            let b = Vector6::from_fn(|i, _| (i as f64 + 1.0) * if k % 2 == 0 { 1.0 } else { -0.3 });
-            let x_ref = m.cholesky().expect("positive definite").solve(&b);
-            let mut a: Mat6 = std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]));
-            let mut x: [f64; 6] = b.into();
-            assert!(cholesky_solve(&mut a, &mut x));
-            assert!((Vector6::from(x) - x_ref).norm() <= 1e-13 * x_ref.norm());
-        }
-        let mut not_pd: Mat6 = [[0.0; 6]; 6];
-        not_pd[0][0] = -1.0;
-        assert!(!cholesky_solve(&mut not_pd, &mut [1.0; 6]));
     }
 
     #[test]

@@ -316,12 +316,15 @@ impl<K: HandleKinematics> MasterDevice<K> {
 
     /// Advance `dt` (s) with motor torques `tau` (N·m, clamped to the motors'
     /// limits) and the hand's wrench on the handle (base frame, N, N·m). Non-finite
-    /// inputs count as zero; `dt` outside (0, 1] s does nothing.
-    pub fn step(&mut self, dt: f64, tau: &[f64; 7], hand_wrench: &[f64; 6]) {
-        if !(dt > 0.0 && dt <= 1.0) {
-            return;
-        }
+    /// inputs count as zero; `dt` outside (0, 1] s does nothing. Returns the motor
+    /// wrench the step applied, [`MasterDevice::motor_wrench`] of `tau` at the state
+    /// before the step (what the handle displays), so a caller need not compute it
+    /// again.
+    pub fn step(&mut self, dt: f64, tau: &[f64; 7], hand_wrench: &[f64; 6]) -> [f64; 6] {
         let wm = self.motor_wrench(tau);
+        if !(dt > 0.0 && dt <= 1.0) {
+            return wm;
+        }
         let p = &self.params;
         let mut w = [0.0; 6];
         for k in 0..6 {
@@ -391,5 +394,6 @@ impl<K: HandleKinematics> MasterDevice<K> {
                 self.twist = [0.0; 6];
             }
         }
+        wm
     }
 }
