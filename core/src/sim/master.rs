@@ -208,6 +208,8 @@ pub struct MasterDevice<K: HandleKinematics = Pantograph> {
     steps: u64,
     /// Time since the motor map was last recomputed (s).
     since_jacobian: f64,
+    /// cos of [`MasterParams::max_tilt_rad`].
+    cos_max_tilt: f64,
 }
 
 impl MasterDevice<Pantograph> {
@@ -237,6 +239,7 @@ impl<K: HandleKinematics> MasterDevice<K> {
             }
             *lim = s;
         }
+        let cos_max_tilt = params.max_tilt_rad.cos();
         Ok(MasterDevice {
             kin,
             params,
@@ -248,6 +251,7 @@ impl<K: HandleKinematics> MasterDevice<K> {
             tau_limit,
             steps: 0,
             since_jacobian: 0.0,
+            cos_max_tilt,
         })
     }
 
@@ -359,7 +363,14 @@ impl<K: HandleKinematics> MasterDevice<K> {
             r.renormalize();
         }
         let tilt = r * self.home.rotation.inverse();
-        let (axis_angle, angle) = (tilt.scaled_axis(), tilt.angle());
+        // cos of the tilt angle from the trace; well inside the limit (a margin
+        // far above the rounding of cos and acos) the angle itself is not needed.
+        let cos_tilt = (tilt.matrix().trace() - 1.0) * 0.5;
+        let (axis_angle, angle) = if cos_tilt > self.cos_max_tilt + 1e-12 {
+            (Vector3::zeros(), 0.0)
+        } else {
+            (tilt.scaled_axis(), tilt.angle())
+        };
         if angle > p.max_tilt_rad {
             let scaled = axis_angle * (p.max_tilt_rad / angle);
             r = Rotation3::new(scaled) * self.home.rotation;
