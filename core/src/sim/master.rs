@@ -54,6 +54,12 @@ pub trait HandleKinematics {
     /// The inverse Jacobian J⁻¹ (3.39) and the force map Jᵀ (3.41) at joints `q`,
     /// or `None` if `q` is not a valid configuration.
     fn jacobians(&self, q: &[f64; 7]) -> Option<(InverseJacobian, InverseJacobian)>;
+    /// The inverse Jacobian J⁻¹ alone (what the motor map needs), or `None` if `q`
+    /// is not a valid configuration. By default the first part of
+    /// [`HandleKinematics::jacobians`]; implementations may skip the force map.
+    fn inverse_jacobian(&self, q: &[f64; 7]) -> Option<InverseJacobian> {
+        self.jacobians(q).map(|(j_inv, _)| j_inv)
+    }
 }
 
 impl HandleKinematics for Pantograph {
@@ -62,6 +68,9 @@ impl HandleKinematics for Pantograph {
     }
     fn jacobians(&self, q: &[f64; 7]) -> Option<(InverseJacobian, InverseJacobian)> {
         self.fk_jacobian(q).ok().map(|s| (s.j_inv, s.jt))
+    }
+    fn inverse_jacobian(&self, q: &[f64; 7]) -> Option<InverseJacobian> {
+        Pantograph::inverse_jacobian(self, q).ok()
     }
 }
 
@@ -199,6 +208,8 @@ pub struct MasterDevice<K: HandleKinematics = Pantograph> {
     steps: u64,
     /// Time since the motor map was last recomputed (s).
     since_jacobian: f64,
+    /// cos of [`MasterParams::max_tilt_rad`].
+    cos_max_tilt: f64,
 }
 
 impl MasterDevice<Pantograph> {
@@ -228,6 +239,7 @@ impl<K: HandleKinematics> MasterDevice<K> {
             }
             *lim = s;
         }
+        let cos_max_tilt = params.max_tilt_rad.cos();
         Ok(MasterDevice {
             kin,
             params,
@@ -239,6 +251,7 @@ impl<K: HandleKinematics> MasterDevice<K> {
             tau_limit,
             steps: 0,
             since_jacobian: 0.0,
+            cos_max_tilt,
         })
     }
 
@@ -307,12 +320,15 @@ impl<K: HandleKinematics> MasterDevice<K> {
 
     /// Advance `dt` (s) with motor torques `tau` (N·m, clamped to the motors'
     /// limits) and the hand's wrench on the handle (base frame, N, N·m). Non-finite
-    /// inputs count as zero; `dt` outside (0, 1] s does nothing.
-    pub fn step(&mut self, dt: f64, tau: &[f64; 7], hand_wrench: &[f64; 6]) {
-        if !(dt > 0.0 && dt <= 1.0) {
-            return;
-        }
+    /// inputs count as zero; `dt` outside (0, 1] s does nothing. Returns the motor
+    /// wrench the step applied, [`MasterDevice::motor_wrench`] of `tau` at the state
+    /// before the step (what the handle displays), so a caller need not compute it
+    /// again.
+    pub fn step(&mut self, dt: f64, tau: &[f64; 7], hand_wrench: &[f64; 6]) -> [f64; 6] {
         let wm = self.motor_wrench(tau);
+        if !(dt > 0.0 && dt <= 1.0) {
+            return wm;
+        }
         let p = &self.params;
         let mut w = [0.0; 6];
         for k in 0..6 {
@@ -347,7 +363,14 @@ impl<K: HandleKinematics> MasterDevice<K> {
             r.renormalize();
         }
         let tilt = r * self.home.rotation.inverse();
-        let (axis_angle, angle) = (tilt.scaled_axis(), tilt.angle());
+        // cos of the tilt angle from the trace; well inside the limit (a margin
+        // far above the rounding of cos and acos) the angle itself is not needed.
+        let cos_tilt = (tilt.matrix().trace() - 1.0) * 0.5;
+        let (axis_angle, angle) = if cos_tilt > self.cos_max_tilt + 1e-12 {
+            (Vector3::zeros(), 0.0)
+        } else {
+            (tilt.scaled_axis(), tilt.angle())
+        };
         if angle > p.max_tilt_rad {
             let scaled = axis_angle * (p.max_tilt_rad / angle);
             r = Rotation3::new(scaled) * self.home.rotation;
@@ -368,7 +391,7 @@ impl<K: HandleKinematics> MasterDevice<K> {
                 let period = 1.0 / self.params.jacobian_rate_hz;
                 if self.since_jacobian >= period * (1.0 - 1e-9) {
                     self.since_jacobian = 0.0;
-                    if let Some((j_inv, _)) = self.kin.jacobians(&q) {
+                    if let Some(j_inv) = self.kin.inverse_jacobian(&q) {
                         self.j_inv = j_inv;
                     }
                 }
@@ -382,5 +405,6 @@ impl<K: HandleKinematics> MasterDevice<K> {
                 self.twist = [0.0; 6];
             }
         }
+        wm
     }
 }
