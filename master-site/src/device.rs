@@ -125,11 +125,10 @@ impl MasterDriver for SimMaster {
             }
             _ => self.waiting_since = None,
         }
-        self.last_wrench = self.device.motor_wrench(&cmd.tau);
         let hand = self
             .operator
             .wrench(self.script_t(), &self.device.pose(), &self.device.twist());
-        self.device.step(self.dt, &cmd.tau, &hand);
+        self.last_wrench = self.device.step(self.dt, &cmd.tau, &hand);
         self.t += self.dt;
     }
 
