@@ -18,6 +18,21 @@
 //! The Z-width boundary at a damping c is the largest k of the grid such that every
 //! k′ ≤ k at that c is passive (and likewise "stable" for stable or active).
 //!
+//! **What limits it: the scheme or the simulation.** The rig evaluates the
+//! environment's wrench once per tick (T = 1/`rate_hz`) and holds it over the
+//! arm's step (`teleop_core::sim::arm`, "Integrator"). A held penalty spring k on
+//! the tool's effective mass m_z = 1/(J_z M⁻¹ J_zᵀ) along the normal is stable under
+//! the arm's semi-implicit Euler only while ω T < 2, that is k < 4 m_z/T²
+//! ([`contact_limit_stiffness`]: 3.0·10⁷ N/m at the 5.2 contact point, m_z = 7.45
+//! kg, 1 kHz). Beyond it the simulated contact diverges with no scheme in the loop,
+//! so every point is also run *bare* ([`bare_contact_bounded`]: the scenario's arm
+//! at the contact point, zero motor torque, pressed with a constant 20 N for 2 s)
+//! and the boundary says which stopped it: the scheme (the next k of the grid is
+//! rejected while the bare contact there is bounded), the simulation (the bare
+//! contact diverges there too) or the grid's end. A row where the slave never
+//! touches the environment (largest contact force 0 at every k: TDPA at 50 and
+//! 200 ms in the 5.2 press) is marked `no contact`: it tests nothing.
+//!
 //! The points run in parallel on `threads` threads (0: all cores;
 //! `std::thread::scope`, each thread taking the next point index); results are
 //! stored by index, so the output does not depend on the number of threads.
@@ -37,7 +52,7 @@ use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use teleop_core::sim::EnvironmentConfig;
+use teleop_core::sim::{Environment, EnvironmentConfig, SlaveArm};
 
 /// `[zwidth]`: the grid and the judgement.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
@@ -45,7 +60,8 @@ use teleop_core::sim::EnvironmentConfig;
 pub struct ZWidthSection {
     /// One-way constant delays (ms). Default 0, 50, 200.
     pub delays_ms: Vec<f64>,
-    /// Environment stiffnesses k (N/m), increasing. Default 10² … 10⁵ (7 points).
+    /// Environment stiffnesses k (N/m), increasing. Default 10² … 10⁸ in half decades
+    /// (13 points; the simulated contact's own limit is near 3·10⁷ N/m).
     pub stiffness_n_per_m: Vec<f64>,
     /// Environment dampings c (N·s/m), increasing. Default 0, 10, 30, 100, 300.
     pub damping_ns_per_m: Vec<f64>,
@@ -59,7 +75,9 @@ impl Default for ZWidthSection {
     fn default() -> Self {
         ZWidthSection {
             delays_ms: vec![0.0, 50.0, 200.0],
-            stiffness_n_per_m: vec![100.0, 300.0, 1e3, 3e3, 1e4, 3e4, 1e5],
+            stiffness_n_per_m: vec![
+                100.0, 300.0, 1e3, 3e3, 1e4, 3e4, 1e5, 3e5, 1e6, 3e6, 1e7, 3e7, 1e8,
+            ],
             damping_ns_per_m: vec![0.0, 10.0, 30.0, 100.0, 300.0],
             passive_tolerance_j: 1e-3,
             threads: 0,
@@ -182,6 +200,8 @@ pub struct Point {
     pub min_channel_energy_j: f64,
     /// Largest contact force (N).
     pub max_contact_force_n: f64,
+    /// The bare simulated contact at (k, c) stays bounded ([`bare_contact_bounded`]).
+    pub bare_contact_bounded: bool,
 }
 
 /// The scenario of one grid point.
@@ -234,7 +254,85 @@ pub fn run_point(
         oscillating: sum.oscillating,
         min_channel_energy_j: sum.min_channel_energy_j,
         max_contact_force_n: sum.max_contact_force_n,
+        bare_contact_bounded: bare_contact_bounded(s, k, c)?,
     })
+}
+
+/// The push of the bare-contact run (N).
+const BARE_PUSH_N: f64 = 20.0;
+
+/// The scenario's arm (its parameters and start) moved by inverse kinematics, the
+/// tool's orientation kept, to the environment's contact point (the surface's
+/// `point_cm`, the spring's anchor, else the start), at rest.
+fn arm_at_contact(s: &Scenario) -> Result<SlaveArm, LabError> {
+    let fail = |message: String| LabError::Build {
+        scenario: s.name.clone(),
+        what: "arm",
+        message,
+    };
+    let q0 = s.devices.arm.q0.unwrap_or_else(pieces::default_arm_q0);
+    let mut arm =
+        SlaveArm::try_new(s.devices.arm.params.clone(), q0).map_err(|e| fail(e.to_string()))?;
+    let point = match &s.environment {
+        EnvironmentConfig::StiffSurface(e) => Some(e.point_cm),
+        EnvironmentConfig::SpringDamper(e) => e.anchor_cm,
+        _ => None,
+    };
+    if let Some(p) = point {
+        let mut target = arm.tool_pose();
+        target.translation.vector = p.into();
+        let q = arm
+            .kinematics()
+            .ik_least_motion(&target, &arm.q())
+            .map_err(|e| fail(format!("the contact point {p:?} cm: {e}")))?;
+        arm.set_state(q, [0.0; 6]);
+    }
+    Ok(arm)
+}
+
+/// The tool's effective mass along the base z axis at the contact point (kg):
+/// m_z = 1/(J_z M⁻¹ J_zᵀ), J_z the linear z row of the geometric Jacobian in metres,
+/// M the arm's joint mass matrix (reflected rotor inertia included).
+pub fn effective_mass_z(s: &Scenario) -> Result<f64, LabError> {
+    let arm = arm_at_contact(s)?;
+    let q = arm.q();
+    let minv = arm
+        .mass_matrix(&q)
+        .try_inverse()
+        .expect("M(q) is positive definite");
+    let j = arm.kinematics().jacobian(&q);
+    let jz = nalgebra::Vector6::from_fn(|i, _| 0.01 * j[(2, i)]);
+    Ok(1.0 / (jz.transpose() * minv * jz)[(0, 0)])
+}
+
+/// The stiffness above which a held penalty spring on m_z diverges under
+/// semi-implicit Euler at the scenario's tick: 4 m_z/T² (N/m).
+pub fn contact_limit_stiffness(s: &Scenario) -> Result<f64, LabError> {
+    Ok(4.0 * effective_mass_z(s)? * s.rate_hz * s.rate_hz)
+}
+
+/// The simulated contact alone at (k, c): the scenario's arm at the contact point
+/// (no scheme, no servo, zero motor torque) pressed along −z with a constant 20 N
+/// for 2 s at the scenario's tick, the environment's wrench held over each step as
+/// in the rig. True if the normal force stayed finite and within 100× the push.
+pub fn bare_contact_bounded(s: &Scenario, k: f64, c: f64) -> Result<bool, LabError> {
+    let mut arm = arm_at_contact(s)?;
+    let p = point_scenario(s, 0.0, k, c);
+    let mut env = p.environment.build().map_err(|e| LabError::Build {
+        scenario: s.name.clone(),
+        what: "environment",
+        message: e.to_string(),
+    })?;
+    let dt = 1.0 / s.rate_hz;
+    for _ in 0..(2.0 * s.rate_hz) as usize {
+        let mut w = env.wrench(&arm.tool_pose(), &arm.tool_twist(), dt);
+        if !w[2].is_finite() || w[2].abs() > 100.0 * BARE_PUSH_N {
+            return Ok(false);
+        }
+        w[2] -= BARE_PUSH_N;
+        arm.step(dt, &[0.0; 6], &w);
+    }
+    Ok(true)
 }
 
 /// Runs the whole grid (delay-major, then damping, then stiffness) in parallel and
@@ -300,6 +398,47 @@ pub fn boundary(
     last
 }
 
+/// What stops the boundary of [`boundary`] at (delay, c): `"no contact"` (the
+/// slave never touched the environment at any k: the row tests nothing), `"grid
+/// end"` (every k accepted), `"simulation"` (the first rejected k is one where the
+/// bare simulated contact diverges too, [`bare_contact_bounded`]) or `"scheme"`.
+pub fn limited_by(
+    points: &[Point],
+    delay_ms: f64,
+    c: f64,
+    ok: impl Fn(Verdict) -> bool,
+) -> &'static str {
+    let mut row = points
+        .iter()
+        .filter(|p| p.delay_ms == delay_ms && p.damping_ns_per_m == c)
+        .peekable();
+    if row.peek().is_some()
+        && points
+            .iter()
+            .filter(|p| p.delay_ms == delay_ms && p.damping_ns_per_m == c)
+            .all(|p| p.max_contact_force_n == 0.0)
+    {
+        return "no contact";
+    }
+    match row.find(|p| !ok(p.verdict)) {
+        None => "grid end",
+        Some(p) if !p.bare_contact_bounded => "simulation",
+        Some(_) => "scheme",
+    }
+}
+
+/// The boundary with its limit marked: `k` (the scheme), `k sim` (the
+/// simulation), `k+` (the grid's end), `no contact`.
+fn fmt_bound(points: &[Point], d: f64, c: f64, ok: fn(Verdict) -> bool) -> String {
+    let k = fmt_k(boundary(points, d, c, ok));
+    match limited_by(points, d, c, ok) {
+        "no contact" => "no contact".to_string(),
+        "simulation" => format!("{k} sim"),
+        "grid end" => format!("{k}+"),
+        _ => k,
+    }
+}
+
 fn passive(v: Verdict) -> bool {
     v == Verdict::Passive
 }
@@ -318,11 +457,12 @@ pub fn markdown(s: &Scenario, points: &[Point]) -> String {
         return String::new();
     };
     let mut t = format!(
-        "# Z-width of {} ({})\n\nLargest environment stiffness k of the grid rendered passively (stable, not oscillating, min E(k) ≥ −{} J) and stably, with every smaller k of the grid too; grid k = {:?} N/m.\n\n| delay (ms) | c (N·s/m) | passive up to k (N/m) | stable up to k (N/m) | passive / active / unstable points |\n|---:|---:|---:|---:|:---:|\n",
+        "# Z-width of {} ({})\n\nLargest environment stiffness k of the grid rendered passively (stable, not oscillating, min E(k) ≥ −{} J) and stably, with every smaller k of the grid too; grid k = {:?} N/m. `sim`: the next k is one where the simulated contact alone (the arm pressed with no scheme) diverges, so the simulation, not the scheme, sets that limit (4 m_z/T² = {:.3e} N/m here); `+`: the grid's end; `no contact`: the slave never touched the environment at any k of the row, which therefore tests nothing.\n\n| delay (ms) | c (N·s/m) | passive up to k (N/m) | stable up to k (N/m) | passive / active / unstable points |\n|---:|---:|---:|---:|:---:|\n",
         s.name,
         s.scheme.name(),
         z.passive_tolerance_j,
-        z.stiffness_n_per_m
+        z.stiffness_n_per_m,
+        contact_limit_stiffness(s).unwrap_or(f64::NAN)
     );
     for &d in &z.delays_ms {
         for &c in &z.damping_ns_per_m {
@@ -333,8 +473,8 @@ pub fn markdown(s: &Scenario, points: &[Point]) -> String {
             let count = |v: Verdict| row.iter().filter(|p| p.verdict == v).count();
             t.push_str(&format!(
                 "| {d} | {c} | {} | {} | {} / {} / {} |\n",
-                fmt_k(boundary(points, d, c, passive)),
-                fmt_k(boundary(points, d, c, stable)),
+                fmt_bound(points, d, c, passive),
+                fmt_bound(points, d, c, stable),
                 count(Verdict::Passive),
                 count(Verdict::Active),
                 count(Verdict::Unstable)
@@ -347,11 +487,11 @@ pub fn markdown(s: &Scenario, points: &[Point]) -> String {
 /// The CSV of every point.
 pub fn csv(points: &[Point]) -> String {
     let mut t = String::from(
-        "delay_ms,stiffness_n_per_m,damping_ns_per_m,verdict,stable,oscillating,min_channel_energy_j,max_contact_force_n\n",
+        "delay_ms,stiffness_n_per_m,damping_ns_per_m,verdict,stable,oscillating,min_channel_energy_j,max_contact_force_n,bare_contact_bounded\n",
     );
     for p in points {
         t.push_str(&format!(
-            "{},{},{},{},{},{},{:.6e},{:.4}\n",
+            "{},{},{},{},{},{},{:.6e},{:.4},{}\n",
             p.delay_ms,
             p.stiffness_n_per_m,
             p.damping_ns_per_m,
@@ -359,7 +499,8 @@ pub fn csv(points: &[Point]) -> String {
             p.stable,
             p.oscillating,
             p.min_channel_energy_j,
-            p.max_contact_force_n
+            p.max_contact_force_n,
+            p.bare_contact_bounded
         ));
     }
     t
@@ -439,7 +580,7 @@ fn plot(path: &Path, s: &Scenario, points: &[Point]) -> Result<(), LabError> {
     let root = root
         .titled(
             &format!(
-                "{} ({}): Z-width — green passive, orange active, red unstable; line: passive boundary",
+                "{} ({}): Z-width — green passive, orange active, red unstable; ×: the simulated contact alone diverges; line: passive boundary",
                 s.name,
                 s.scheme.name()
             ),
@@ -463,6 +604,11 @@ fn plot(path: &Path, s: &Scenario, points: &[Point]) -> Result<(), LabError> {
             chart
                 .draw_series(std::iter::once(Circle::new(at, 6, color.filled())))
                 .map_err(|e| err(&e))?;
+            if !p.bare_contact_bounded {
+                chart
+                    .draw_series(std::iter::once(Cross::new(at, 5, BLACK.stroke_width(2))))
+                    .map_err(|e| err(&e))?;
+            }
         }
         let edge: Vec<(f64, f64)> = cs
             .iter()
@@ -484,7 +630,7 @@ pub fn parse_csv(text: &str) -> Option<Vec<Point>> {
         .filter(|l| !l.is_empty())
         .map(|l| {
             let c: Vec<&str> = l.split(',').collect();
-            if c.len() != 8 {
+            if c.len() != 9 {
                 return None;
             }
             Some(Point {
@@ -501,6 +647,7 @@ pub fn parse_csv(text: &str) -> Option<Vec<Point>> {
                 oscillating: c[5].parse().ok()?,
                 min_channel_energy_j: c[6].parse().ok()?,
                 max_contact_force_n: c[7].parse().ok()?,
+                bare_contact_bounded: c[8].parse().ok()?,
             })
         })
         .collect()
@@ -541,7 +688,7 @@ pub fn write_comparison(loaded: &[LoadedScenario], out: &Path) -> Result<(), Lab
     let dampings = all(|p| p.damping_ns_per_m);
     let ks = all(|p| p.stiffness_n_per_m);
     let mut md = String::from(
-        "# Z-width comparison\n\nPer delay and damping, the largest environment stiffness k (N/m) of each grid rendered passively / stably with every smaller k too (`zwidth.md` of each run says how a point is judged).\n\n| delay (ms) | c (N·s/m) |",
+        "# Z-width comparison\n\nPer delay and damping, the largest environment stiffness k (N/m) of each grid rendered passively / stably with every smaller k too (`zwidth.md` of each run says how a point is judged); `sim`: the next k is one where the simulated contact alone diverges (the simulation's limit, not the scheme's); `+`: the grid's end; `no contact`: the slave never touched the environment in that row.\n\n| delay (ms) | c (N·s/m) |",
     );
     for (name, _) in &runs {
         md.push_str(&format!(" {name} |"));
@@ -557,8 +704,8 @@ pub fn write_comparison(loaded: &[LoadedScenario], out: &Path) -> Result<(), Lab
             for (_, p) in &runs {
                 md.push_str(&format!(
                     " {} / {} |",
-                    fmt_k(boundary(p, d, c, passive)),
-                    fmt_k(boundary(p, d, c, stable))
+                    fmt_bound(p, d, c, passive),
+                    fmt_bound(p, d, c, stable)
                 ));
             }
             md.push('\n');
