@@ -602,17 +602,108 @@ pub fn observer_response(omega_o: f64, settle_s: f64, mass_kg: f64, w: f64) -> M
     }
 }
 
+/// The slave arm along the analysed axis, linearised at the operating pose (the
+/// arm moved to the spring's anchor, [`crate::zwidth`]'s contact pose) with the
+/// servo holding the other five Cartesian directions: u = J⁻¹ e_a (joint rates per
+/// m/s of tool velocity along axis a, J the geometric Jacobian in metres) and
+/// Z_a = jω m_a + B_v + B_c (module docs, "The slave arm").
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ArmTermination {
+    /// Effective Cartesian mass m_a = uᵀ M(q) u (kg).
+    pub mass_kg: f64,
+    /// Viscous friction B_v = Σ b_j u_j² (N·s/m).
+    pub viscous_ns_per_m: f64,
+    /// Coulomb friction's equivalent viscous term B_c = Σ g_j u_j², g_j the
+    /// Gaussian-input gain of F_c,j tanh(q̇/v_s) at the joint rate σ_j = |u_j| σ_v
+    /// ([`coulomb_gain`]), σ_v the tool's measured RMS velocity (N·s/m).
+    pub coulomb_ns_per_m: f64,
+}
+
+impl ArmTermination {
+    /// Z_a(jω) = jω m_a + B_v + B_c (N·s/m).
+    pub fn impedance(&self, w: f64) -> C64 {
+        C64::new(
+            self.viscous_ns_per_m + self.coulomb_ns_per_m,
+            w * self.mass_kg,
+        )
+    }
+}
+
+/// The equivalent viscous gain (N·m·s/rad) of the joint friction F_c tanh(q̇/v_s)
+/// for a zero-mean Gaussian joint rate of standard deviation σ (rad/s), by
+/// Bussgang's theorem: E[q̇ f(q̇)]/σ² = E[f′(q̇)] = (F_c/v_s) E[sech²(q̇/v_s)]
+/// (trapezoid over ±8σ, 801 points). It tends to F_c/v_s for σ ≪ v_s (the
+/// smoothing's linear part) and to √(2/π) F_c/σ for σ ≫ v_s (a relay).
+pub fn coulomb_gain(f_c: f64, v_s: f64, sigma: f64) -> f64 {
+    if f_c == 0.0 {
+        return 0.0;
+    }
+    if !(sigma > 0.0) {
+        return f_c / v_s;
+    }
+    const N: usize = 800;
+    let h = 16.0 / N as f64;
+    let mut acc = 0.0;
+    for i in 0..=N {
+        let z = -8.0 + h * i as f64;
+        let wgt = if i == 0 || i == N { 0.5 } else { 1.0 };
+        let sech = 1.0 / (z * sigma / v_s).cosh();
+        acc += wgt * (-0.5 * z * z).exp() * sech * sech;
+    }
+    f_c / v_s * acc * h / (std::f64::consts::TAU).sqrt()
+}
+
+/// The arm's termination of scenario `s` along its analysed axis, Coulomb friction
+/// linearised at the tool's RMS velocity `v_rms` (m/s); `None` off a frequency
+/// scenario, at a singular pose or without motion.
+pub fn arm_termination(s: &Scenario, v_rms: f64) -> Option<ArmTermination> {
+    let axis = s.frequency_response.as_ref()?.axis;
+    let arm = crate::zwidth::arm_at_contact(s).ok()?;
+    let q = arm.q();
+    let mut j = arm.kinematics().jacobian(&q);
+    for r in 0..3 {
+        for c in 0..6 {
+            j[(r, c)] *= 0.01;
+        }
+    }
+    let u = j.try_inverse()?.column(axis).into_owned();
+    let m = arm.mass_matrix(&q);
+    let p = arm.params();
+    let viscous = (0..6).map(|i| p.viscous_nms_per_rad[i] * u[i] * u[i]).sum();
+    if !(v_rms > 0.0) {
+        return None;
+    }
+    let coulomb = (0..6)
+        .map(|i| {
+            u[i] * u[i]
+                * coulomb_gain(
+                    p.coulomb_nm[i],
+                    p.coulomb_smoothing_rad_s,
+                    u[i].abs() * v_rms,
+                )
+        })
+        .sum();
+    Some(ArmTermination {
+        mass_kg: (u.transpose() * m * u)[(0, 0)],
+        viscous_ns_per_m: viscous,
+        coulomb_ns_per_m: coulomb,
+    })
+}
+
 /// The analytic impedance at the slave side's channel port at ω (N·s/m): the
-/// environment Z_e for KFB; Z_t = C Z_e/(C + Z_e) for PEB and TDPA; for waves the
-/// port of the slave's reflection Γ = (Z_t − b)/(Z_t + b) behind its filter,
-/// b (1 + Γ H_s)/(1 − Γ H_s). The slave arm's mass and friction are neglected.
-pub fn port_model(s: &Scenario, w: f64) -> Option<C64> {
+/// environment Z_e for KFB; for PEB and TDPA the servo C = K_pi + K_i/(jω) in
+/// series with the arm and the environment in parallel on the tool,
+/// Z_t = C (Z_a + Z_e)/(C + Z_a + Z_e) (Z_a = 0 without `arm`); for waves the port
+/// of the slave's reflection Γ = (Z_t − b)/(Z_t + b) behind its filter,
+/// b (1 + Γ H_s)/(1 − Γ H_s).
+pub fn port_model(s: &Scenario, arm: Option<&ArmTermination>, w: f64) -> Option<C64> {
     let axis = s.frequency_response.as_ref().map_or(2, |f| f.axis);
     let (k, c) = environment_kc(&s.environment)?;
+    let z_load = spring_damper(k, c, w) + arm.map_or(C64::new(0.0, 0.0), |a| a.impedance(w));
     let z_e = spring_damper(k, c, w);
     let servo = |ki: &[f64; 6], kpi: &[f64; 6]| {
         let cs = spring_damper(ki[axis] * 100.0, kpi[axis] * 100.0, w);
-        cs * z_e / (cs + z_e)
+        cs * z_load / (cs + z_load)
     };
     let one = C64::new(1.0, 0.0);
     Some(match &s.scheme {
@@ -635,8 +726,8 @@ pub fn port_model(s: &Scenario, w: f64) -> Option<C64> {
 
 /// The fully analytic displayed impedance of the scenario's scheme at ω (rad/s),
 /// N·s/m: [`line_model`] terminated by [`port_model`]; `None` where there is no model.
-pub fn model(s: &Scenario, delay_s: f64, w: f64) -> Option<C64> {
-    line_model(s, delay_s, w, port_model(s, w)?)
+pub fn model(s: &Scenario, arm: Option<&ArmTermination>, delay_s: f64, w: f64) -> Option<C64> {
+    line_model(s, delay_s, w, port_model(s, arm, w)?)
 }
 
 /// What the model of [`model`] is, for the JSON.
@@ -647,11 +738,11 @@ pub fn model_name(s: &Scenario) -> String {
         }
         SchemeConfig::Peb(_) | SchemeConfig::Tdpa(_) => (
             "Z_w = s_f s_m e^{-jωτ} Z_p",
-            "Z_p = Z_t = C Z_e/(C + Z_e), C = K_pi + K_i/(jω)",
+            "Z_p = Z_t = C (Z_a + Z_e)/(C + Z_a + Z_e), C = K_pi + K_i/(jω), Z_a = jω m_a + B_v + B_c",
         ),
         SchemeConfig::Wave(_) | SchemeConfig::WaveMatrix(_) => (
             "Z_w = s_f s_m b (1+ρ)/(1−ρ), ρ = ρ_p H_m e^{-jωτ}, ρ_p = (Z_p − b)/(Z_p + b)",
-            "Z_p = b (1+Γ H_s)/(1−Γ H_s), Γ = (Z_t − b)/(Z_t + b)",
+            "Z_p = b (1+Γ H_s)/(1−Γ H_s), Γ = (Z_t − b)/(Z_t + b), Z_t = C (Z_a + Z_e)/(C + Z_a + Z_e)",
         ),
     };
     let velocity = if master_uses_observer(s) {
@@ -723,6 +814,8 @@ pub struct FrequencyReport {
     pub scale: f64,
     /// The model's form.
     pub model: String,
+    /// The slave arm's linearised termination in the analytic model ([`arm_termination`]).
+    pub arm: Option<ArmTermination>,
     /// Largest model error over the lines.
     pub max_model_error: Option<f64>,
     /// Largest line-model error over the lines.
@@ -786,6 +879,10 @@ pub fn analyse(s: &Scenario, info: &RunInfo, data: &ProbeData) -> Option<Frequen
         &f.harmonics,
     );
     let scale = s.supervisor.force_scale * s.supervisor.motion_scale;
+    let v = &data.v_tool[start..end];
+    let mean = v.iter().sum::<f64>() / v.len() as f64;
+    let v_rms = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
+    let arm = arm_termination(s, v_rms);
     let lines: Vec<Line> = f
         .lines_hz()
         .iter()
@@ -793,7 +890,7 @@ pub fn analyse(s: &Scenario, info: &RunInfo, data: &ProbeData) -> Option<Frequen
         .map(|(&hz, (d, (e, p)))| {
             let w = TAU * hz;
             let z_e = spring_damper(k, c, w);
-            let m = model(s, info.delay_s, w);
+            let m = model(s, arm.as_ref(), info.delay_s, w);
             // The port's F/ẋ is not negated: F is the force the port exerts.
             let z_p = -p.z;
             let lm = line_model(s, info.delay_s, w, z_p);
@@ -837,6 +934,7 @@ pub fn analyse(s: &Scenario, info: &RunInfo, data: &ProbeData) -> Option<Frequen
         environment_c_ns_per_m: c,
         scale,
         model: model_name(s),
+        arm,
         max_model_error,
         max_line_model_error,
         distortion_force: distortion(&data.f_display[start..end], np, periods, &f.harmonics),
@@ -852,7 +950,7 @@ pub fn analyse(s: &Scenario, info: &RunInfo, data: &ProbeData) -> Option<Frequen
             (0..=MODEL_POINTS)
                 .filter_map(|i| {
                     let hz = lo * (hi / lo).powf(i as f64 / MODEL_POINTS as f64);
-                    model(s, info.delay_s, TAU * hz).map(|z| (hz, z))
+                    model(s, arm.as_ref(), info.delay_s, TAU * hz).map(|z| (hz, z))
                 })
                 .collect()
         },

@@ -264,7 +264,7 @@ const BARE_PUSH_N: f64 = 20.0;
 /// The scenario's arm (its parameters and start) moved by inverse kinematics, the
 /// tool's orientation kept, to the environment's contact point (the surface's
 /// `point_cm`, the spring's anchor, else the start), at rest.
-fn arm_at_contact(s: &Scenario) -> Result<SlaveArm, LabError> {
+pub(crate) fn arm_at_contact(s: &Scenario) -> Result<SlaveArm, LabError> {
     let fail = |message: String| LabError::Build {
         scenario: s.name.clone(),
         what: "arm",

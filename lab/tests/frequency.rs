@@ -223,22 +223,6 @@ fn zwidth_output_is_the_same_on_one_thread_and_on_many() {
 }
 
 #[test]
-fn the_arm_friction_is_what_the_analytic_termination_misses_at_the_lowest_line() {
-    let names = [
-        "freq-peb-0ms",
-        "freq-peb-0ms-frictionless",
-        "freq-wave-0ms",
-        "freq-wave-0ms-frictionless",
-    ];
-    let r = run_frequency(&names, "teleop-freq-friction");
-    let low = |i: usize| f(&lines(&r[i])[0], "model_error");
-    // With the joints' viscous and Coulomb friction the slave port adds a real part
-    // the servo-in-series model lacks; without it the model holds at 0.25 Hz.
-    assert!(low(0) > 0.5 && low(2) > 0.5, "{} {}", low(0), low(2));
-    assert!(low(1) < 0.1 && low(3) < 0.1, "{} {}", low(1), low(3));
-}
-
-#[test]
 fn frequency_output_is_byte_identical_run_to_run() {
     let read = |out: &str| {
         run_frequency(&["freq-wave-50ms"], out);
@@ -304,7 +288,7 @@ fn a_request_with_several_zwidth_scenarios_writes_the_comparison_from_their_csv(
                 .unwrap()
                 .replace("delays_ms = [0, 50, 200]", "delays_ms = [50]")
                 .replace(
-                    "stiffness_n_per_m = [100, 300, 1000, 3000, 10000, 30000, 100000]",
+                    "stiffness_n_per_m = [100, 300, 1000, 3000, 10000, 30000, 100000, 300000, 1000000, 3000000, 10000000, 30000000, 100000000]",
                     "stiffness_n_per_m = [1000, 30000]",
                 )
                 .replace(
@@ -325,12 +309,56 @@ fn a_request_with_several_zwidth_scenarios_writes_the_comparison_from_their_csv(
     .unwrap();
     let md = std::fs::read_to_string(out.join("zwidth-compare.md")).unwrap();
     assert!(out.join("zwidth-compare.svg").is_file());
-    // PEB at 50 ms renders neither k; waves render both passively.
+    // PEB at 50 ms renders neither k; waves render both passively, to the grid's end.
     assert!(
-        md.contains("| 50 | 10 | none / none | 30000 / 30000 |"),
+        md.contains("| 50 | 10 | none / none | 30000+ / 30000+ |"),
         "{md}"
     );
     let csv = std::fs::read_to_string(out.join("zwidth-wave").join("zwidth.csv")).unwrap();
     let points = zwidth::parse_csv(&csv).expect("parses");
     assert_eq!(zwidth::csv(&points), csv);
+}
+
+#[test]
+fn the_analytic_termination_with_the_arms_mass_and_friction_holds_on_the_shipped_runs() {
+    // (run, band's upper end in Hz, tolerance): PEB on every line; TDPA at 0 ms (its
+    // controller idle); the wave runs to 0.75 Hz (the observer's dead band, above)
+    // and looser to 3 Hz; frictionless runs at 0.25 Hz, where the arm's mass is
+    // negligible.
+    let cases = [
+        ("freq-peb-0ms", 8.0, 0.20),
+        ("freq-tdpa-0ms", 8.0, 0.35),
+        ("freq-wave-0ms", 0.75, 0.20),
+        ("freq-wave-50ms", 0.75, 0.20),
+        ("freq-wave-200ms", 0.75, 0.20),
+        ("freq-wave-matrix-0ms", 0.75, 0.20),
+        ("freq-wave-0ms", 3.0, 0.30),
+        ("freq-wave-50ms", 3.0, 0.30),
+        ("freq-wave-200ms", 3.0, 0.30),
+        ("freq-wave-matrix-0ms", 3.0, 0.30),
+        ("freq-peb-0ms-frictionless", 0.25, 0.10),
+        ("freq-wave-0ms-frictionless", 0.25, 0.10),
+    ];
+    let mut names: Vec<&str> = cases.iter().map(|c| c.0).collect();
+    names.sort();
+    names.dedup();
+    let r = run_frequency(&names, "teleop-freq-arm");
+    let run = |n: &str| &r[names.iter().position(|m| *m == n).unwrap()];
+    for (n, hz, tol) in cases {
+        let v = run(n);
+        let worst = lines(v)
+            .iter()
+            .filter(|l| f(l, "frequency_hz") <= hz + 1e-9)
+            .map(|l| f(l, "model_error"))
+            .fold(0.0, f64::max);
+        eprintln!(
+            "{n} to {hz} Hz: max model_error {:.1} % (arm {})",
+            100.0 * worst,
+            v["arm"]
+        );
+        assert!(worst < tol, "{n} to {hz} Hz: {worst} ≥ {tol}");
+    }
+    // The friction is the large term: with it the arm's port adds hundreds of N·s/m.
+    let b = |n: &str| f(&run(n)["arm"], "coulomb_ns_per_m") + f(&run(n)["arm"], "viscous_ns_per_m");
+    assert!(b("freq-peb-0ms") > 100.0 && b("freq-peb-0ms-frictionless") == 0.0);
 }
