@@ -105,19 +105,60 @@
 //!   unquantized encoder within 2.5 % (tests).
 //!
 //! Two curves are drawn from it: the **analytic model** ([`model`]), terminated by
-//! [`port_model`] — the slave's velocity PI of (4.3), C(jω) = K_pi + K_i/(jω),
-//! in series with the environment, Z_t = C Z_e/(C + Z_e), behind the slave's
-//! outgoing-wave filter H_s for waves, the arm's mass and friction neglected — and
-//! the **model on the measured port**, terminated by the Z_p the run measured. The
-//! second isolates the two-port (delay, b, filters, scaling) from the slave arm.
-//! Both claim to hold in the linear regime (coherence near 1, the master's motors
-//! unsaturated) and at low frequency, where the multisine's lines stand well above
-//! the master's 1000-CPR velocity noise (to 3 Hz here: the tests hold the wave
-//! schemes' measured Z_d to the model on the measured port within 20 % there with
-//! the filtered derivative or the observer without its dead band, to 0.75 Hz with
-//! the dead band; the figures are in the README). The analytic termination does not
-//! hold on the simulated CRS A465: the arm's reflected friction and inertia add
-//! a large real part to Z_p (README, "does not hold yet").
+//! [`port_model`] — the slave's velocity PI of (4.3), C(jω) = K_pi + K_i/(jω), in
+//! series with the arm and the environment on the tool, behind the slave's
+//! outgoing-wave filter H_s for waves — and the **model on the measured port**,
+//! terminated by the Z_p the run measured. The second isolates the two-port
+//! (delay, b, filters, scaling) from the slave arm.
+//!
+//! # The slave arm (the analytic termination)
+//! The PI's force F_s = C (ẋ_sd − ẋ) drives the tool, which the arm's inertia and
+//! friction and the environment load: along the analysed axis a,
+//! F_s = Z_a ẋ + Z_e ẋ, so the port the channel sees (F_s, ẋ_sd) is
+//!
+//! ```text
+//! Z_t = C (Z_a + Z_e) / (C + Z_a + Z_e),     Z_a = jω m_a + B_v + B_c
+//! ```
+//!
+//! ([`ArmTermination`], [`arm_termination`]), linearised at the operating pose q
+//! (the arm moved by inverse kinematics to the spring's anchor) with the servo
+//! holding the other five Cartesian directions, so the tool moving at ẋ along a
+//! means joint rates q̇ = u ẋ, u = J(q)⁻¹ e_a (J the geometric Jacobian, linear rows
+//! in metres). Then, from `core::sim::arm`'s model (M(q) q̈ + … = τ − b q̇ − F_c
+//! tanh(q̇/v_s)):
+//!
+//! - **mass** m_a = uᵀ M(q) u (kinetic energy ½ m_a ẋ²; reflected rotor inertia
+//!   included): 8.33 kg on the shipped runs' z axis (with the other directions
+//!   free instead, 1/(J_a M⁻¹ J_aᵀ) = 7.39 kg, which fits the frictionless PEB run
+//!   worse: 85 % against 37 % at 1.5–2 Hz);
+//! - **viscous friction** exactly: B_v = Σ_j b_j u_j² (power b q̇² per joint),
+//!   22.1 N·s/m;
+//! - **Coulomb friction** by its equivalent gain for a Gaussian joint rate
+//!   (Bussgang: the gain that best fits f(q̇) in the mean square is E[f′(q̇)]),
+//!   g_j = (F_c,j/v_s) E[sech²(q̇/v_s)] at σ_j = |u_j| σ_v ([`coulomb_gain`]),
+//!   σ_v the tool's RMS velocity over the analysed periods (measured: the
+//!   multisine's ten Schroeder-phased lines add to a nearly Gaussian rate):
+//!   B_c = Σ_j g_j u_j², 455–465 N·s/m on PEB and TDPA, 556–561 N·s/m on the
+//!   wave runs. One gain for all lines: the equivalent gain of the sum of
+//!   sines, not a describing function per line. The joint rates (σ_j of the
+//!   order of v_s = 0.02 rad/s) sit on the tanh's knee: the relay's gain
+//!   √(2/π) F_c/σ_j, the smoothing ignored, gave 864 N·s/m for PEB and errors to
+//!   43 %.
+//!
+//! Measured (`cargo test --release -p teleop-lab --test frequency`,
+//! `the_analytic_termination_with_the_arms_mass_and_friction_holds_on_the_shipped_runs`),
+//! largest |Z_d − Z_model|/|Z_model|: PEB 0 ms 16 % on every line (was 6.4 without
+//! the arm), TDPA 0 ms 31 %, the wave runs 10–16 % to 0.75 Hz and 19–26 % to 3 Hz
+//! (the observer's dead band above 0.75 Hz, see above); the frictionless runs
+//! 3.2 % (PEB) and 9.3 % (waves) at 0.25 Hz, but up to 37 % near the arm's
+//! resonance with the 500 N/m spring (√(k/m_a)/2π = 1.2 Hz), where the lightly
+//! damped minimum of |Z_t| is sensitive to m_a. Both claim to hold in the linear
+//! regime (coherence near 1, the master's motors unsaturated) and at low
+//! frequency, where the multisine's lines stand well above the master's 1000-CPR
+//! velocity noise (to 3 Hz here: the tests hold the wave schemes' measured Z_d to
+//! the model on the measured port within 20 % there with the filtered derivative
+//! or the observer without its dead band, to 0.75 Hz with the dead band; the
+//! figures are in the README).
 //!
 //! The transmitted-impedance error is Z_d/(s_f s_m Z_e) − 1, written as a gain in
 //! dB and a phase in degrees: 0 dB and 0° for a transparent link (Lawrence 1993).
@@ -632,25 +673,29 @@ impl ArmTermination {
 /// The equivalent viscous gain (N·m·s/rad) of the joint friction F_c tanh(q̇/v_s)
 /// for a zero-mean Gaussian joint rate of standard deviation σ (rad/s), by
 /// Bussgang's theorem: E[q̇ f(q̇)]/σ² = E[f′(q̇)] = (F_c/v_s) E[sech²(q̇/v_s)]
-/// (trapezoid over ±8σ, 801 points). It tends to F_c/v_s for σ ≪ v_s (the
+/// (trapezoid, both scales resolved). It tends to F_c/v_s for σ ≪ v_s (the
 /// smoothing's linear part) and to √(2/π) F_c/σ for σ ≫ v_s (a relay).
 pub fn coulomb_gain(f_c: f64, v_s: f64, sigma: f64) -> f64 {
     if f_c == 0.0 {
         return 0.0;
     }
-    if !(sigma > 0.0) {
+    if sigma.is_nan() || sigma <= 0.0 {
         return f_c / v_s;
     }
-    const N: usize = 800;
-    let h = 16.0 / N as f64;
+    // Over |q̇| ≤ R, R = min(8σ, 20 v_s) (beyond, the Gaussian or sech² is
+    // below 10⁻¹⁴), in steps of min(σ, v_s)/50: both scales resolved.
+    let r = (8.0 * sigma).min(20.0 * v_s);
+    let h = sigma.min(v_s) / 50.0;
+    let n = (2.0 * r / h).ceil() as usize;
+    let h = 2.0 * r / n as f64;
     let mut acc = 0.0;
-    for i in 0..=N {
-        let z = -8.0 + h * i as f64;
-        let wgt = if i == 0 || i == N { 0.5 } else { 1.0 };
-        let sech = 1.0 / (z * sigma / v_s).cosh();
-        acc += wgt * (-0.5 * z * z).exp() * sech * sech;
+    for i in 0..=n {
+        let x = -r + h * i as f64;
+        let wgt = if i == 0 || i == n { 0.5 } else { 1.0 };
+        let sech = 1.0 / (x / v_s).cosh();
+        acc += wgt * (-0.5 * (x / sigma).powi(2)).exp() * sech * sech;
     }
-    f_c / v_s * acc * h / (std::f64::consts::TAU).sqrt()
+    f_c / v_s * acc * h / (sigma * std::f64::consts::TAU.sqrt())
 }
 
 /// The arm's termination of scenario `s` along its analysed axis, Coulomb friction
@@ -670,7 +715,7 @@ pub fn arm_termination(s: &Scenario, v_rms: f64) -> Option<ArmTermination> {
     let m = arm.mass_matrix(&q);
     let p = arm.params();
     let viscous = (0..6).map(|i| p.viscous_nms_per_rad[i] * u[i] * u[i]).sum();
-    if !(v_rms > 0.0) {
+    if v_rms.is_nan() || v_rms <= 0.0 {
         return None;
     }
     let coulomb = (0..6)

@@ -362,3 +362,17 @@ fn the_analytic_termination_with_the_arms_mass_and_friction_holds_on_the_shipped
     let b = |n: &str| f(&run(n)["arm"], "coulomb_ns_per_m") + f(&run(n)["arm"], "viscous_ns_per_m");
     assert!(b("freq-peb-0ms") > 100.0 && b("freq-peb-0ms-frictionless") == 0.0);
 }
+
+#[test]
+fn coulomb_gain_tends_to_the_smoothings_slope_and_to_the_relays_gain() {
+    use teleop_lab::frequency::coulomb_gain;
+    let (f_c, v_s) = (2.0, 0.02);
+    // σ ≪ v_s: the tanh's linear part F_c/v_s.
+    let small = coulomb_gain(f_c, v_s, 1e-4);
+    assert!((small / (f_c / v_s) - 1.0).abs() < 1e-3, "{small}");
+    // σ ≫ v_s: a relay's Gaussian-input gain √(2/π) F_c/σ.
+    let sigma = 10.0;
+    let big = coulomb_gain(f_c, v_s, sigma);
+    let relay = (2.0 / std::f64::consts::PI).sqrt() * f_c / sigma;
+    assert!((big / relay - 1.0).abs() < 0.01, "{big} {relay}");
+}
