@@ -551,9 +551,17 @@ fn kc_panel<'a, 'b>(
         .configure_mesh()
         .x_desc("k (N/m)")
         .y_desc("c (N·s/m)")
-        .x_labels(ks.len() + 2)
+        .x_labels((x1 - x0).ceil() as usize + 1)
         .y_labels(cs.len() * 2 + 1)
-        .x_label_formatter(&|v| format!("{:.0}", 10f64.powf(*v)))
+        .x_label_formatter(&|v| {
+            // Decades only: the half-decade grid would crowd the axis.
+            let i = v.round();
+            if (v - i).abs() < 1e-6 {
+                format!("1e{i}")
+            } else {
+                String::new()
+            }
+        })
         .y_label_formatter(&|v| {
             let i = v.round();
             if (v - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < cs.len() {
@@ -564,6 +572,46 @@ fn kc_panel<'a, 'b>(
         })
         .draw()?;
     Ok(chart)
+}
+
+/// The smallest k of `points` where the bare simulated contact diverged, if any.
+fn simulation_limit(points: &[Point]) -> Option<f64> {
+    points
+        .iter()
+        .filter(|p| !p.bare_contact_bounded)
+        .map(|p| p.stiffness_n_per_m)
+        .min_by(f64::total_cmp)
+}
+
+/// A dashed grey vertical line at the simulation's limit across a k–c panel.
+fn draw_simulation_limit<DB: DrawingBackend>(
+    chart: &mut ChartContext<
+        '_,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    k: Option<f64>,
+    n_c: usize,
+) -> Result<(), String> {
+    let Some(k) = k else { return Ok(()) };
+    let x = k.log10();
+    let grey = RGBColor(120, 120, 120);
+    chart
+        .draw_series(DashedLineSeries::new(
+            vec![(x, -0.5), (x, n_c as f64 - 0.5)],
+            6,
+            4,
+            grey.stroke_width(2),
+        ))
+        .map_err(|e| e.to_string())?;
+    chart
+        .draw_series(std::iter::once(Text::new(
+            "simulated contact diverges",
+            (x, n_c as f64 - 0.6),
+            ("sans-serif", 11).into_font().color(&grey),
+        )))
+        .map_err(|e| e.to_string())?;
+    Ok(())
 }
 
 fn plot(path: &Path, s: &Scenario, points: &[Point]) -> Result<(), LabError> {
@@ -617,6 +665,9 @@ fn plot(path: &Path, s: &Scenario, points: &[Point]) -> Result<(), LabError> {
             .collect();
         chart
             .draw_series(LineSeries::new(edge, BLACK.stroke_width(2)))
+            .map_err(|e| err(&e))?;
+        let here: Vec<Point> = points.iter().filter(|p| p.delay_ms == d).copied().collect();
+        draw_simulation_limit(&mut chart, simulation_limit(&here), cs.len())
             .map_err(|e| err(&e))?;
     }
     root.present().map_err(|e| err(&e))?;
@@ -730,12 +781,18 @@ pub fn write_comparison(loaded: &[LoadedScenario], out: &Path) -> Result<(), Lab
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let root = root
         .titled(
-            "Z-width: largest k rendered passively (solid) and stably (thin), per scheme",
+            "Z-width: largest k rendered passively (solid) and stably (thin), per scheme; dashed: the simulated contact alone diverges from there",
             ("sans-serif", 16),
         )
         .map_err(|e| err(&e))?;
     for (area, &d) in root.split_evenly((1, delays.len())).iter().zip(&delays) {
         let mut chart = kc_panel(area, d, &ks, &dampings).map_err(|e| err(&e))?;
+        let here: Vec<Point> = runs
+            .iter()
+            .flat_map(|(_, p)| p.iter().filter(|p| p.delay_ms == d).copied())
+            .collect();
+        draw_simulation_limit(&mut chart, simulation_limit(&here), dampings.len())
+            .map_err(|e| err(&e))?;
         for (r, (name, p)) in runs.iter().enumerate() {
             let color = COLORS[r % COLORS.len()];
             // A small offset per scheme keeps coinciding boundaries visible.
@@ -744,6 +801,8 @@ pub fn write_comparison(loaded: &[LoadedScenario], out: &Path) -> Result<(), Lab
                 dampings
                     .iter()
                     .enumerate()
+                    // A row where the slave never touched tests nothing: not drawn.
+                    .filter(|&(_, &c)| limited_by(p, d, c, ok) != "no contact")
                     .filter_map(|(j, &c)| boundary(p, d, c, ok).map(|k| (k.log10(), j as f64 + dy)))
                     .collect()
             };
