@@ -598,6 +598,18 @@ struct View {
     started: Instant,
 }
 
+/// The channel's energy S = E_in − E_out: what entered at the master's port minus
+/// what left at the slave's (≥ 0 for a passive channel, as `teleop demo` reckons it), from the
+/// two sites' newest state samples (not paired by time: the figure lags by up to a
+/// sample period, 10 ms at the default 100 Hz). `-` until both sites have sent one.
+fn channel_energy(snap: &[SiteSeen; 2]) -> String {
+    let e = |v: &SiteSeen| v.doc.as_ref().and_then(|d| d["port_energy_j"].as_f64());
+    match (e(&snap[0]), e(&snap[1])) {
+        (Some(m), Some(s)) => format!("{:.4} J", m - s),
+        _ => "-".into(),
+    }
+}
+
 /// One row: the label on a terminal, the key in plain lines, and the value.
 struct Row {
     label: &'static str,
@@ -626,15 +638,21 @@ impl View {
         for (a, b) in m.iter().zip(&s) {
             lines.push(format!("{:LABEL_W$}{:COL_W$}{}", a.label, a.value, b.value));
         }
+        lines.push(format!(
+            "{:LABEL_W$}{}",
+            "channel energy S",
+            channel_energy(snap)
+        ));
         lines.push(String::new());
         lines.push("q or Ctrl-C quits".into());
         lines
     }
 
-    /// One plain line: `cell=… t=… | master key=value … | slave key=value …`.
+    /// One plain line: `cell=… t=… channel_energy=… | master key=value … | slave key=value …`.
     fn line(&self, snap: &[SiteSeen; 2], now: Instant, hz: [Option<f64>; 2]) -> String {
+        let e: String = channel_energy(snap).split_whitespace().collect();
         let mut l = format!(
-            "cell={} t={:.1}s",
+            "cell={} t={:.1}s channel_energy={e}",
             self.cell,
             (now - self.started).as_secs_f64()
         );

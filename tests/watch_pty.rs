@@ -144,8 +144,10 @@ fn number(cell: &str, unit: &str) -> Option<f64> {
     cell.strip_suffix(unit)?.trim().parse().ok()
 }
 
-/// Everything a good frame of cell `cell` shows: both sites alive and engaged,
-/// a round trip in milliseconds, packets flowing, fresh samples.
+/// Everything a good frame of cell `cell` shows: both sites alive, engaged and
+/// following, a round trip in milliseconds, packets flowing, fresh samples, the
+/// jitter buffer's fill, port energies, passivity margin, tracking error and
+/// force, and the channel energy S as the master's port energy minus the slave's.
 fn frame_problems(frame: &[String], cell: &str) -> Vec<String> {
     let mut bad = Vec::new();
     if !frame
@@ -178,6 +180,37 @@ fn frame_problems(frame: &[String], cell: &str) -> Vec<String> {
         number(v, "%").is_some_and(|x| (0.0..=100.0).contains(&x))
     });
     want(&mut bad, "e-stop", &|v| v == "no");
+    want(&mut bad, "mode", &|v| v == "following");
+    want(&mut bad, "jitter buffer", &|v| {
+        v.parse::<f64>().is_ok_and(|x| (0.0..=1.0).contains(&x))
+    });
+    want(&mut bad, "port energy", &|v| {
+        number(v, "J").is_some_and(f64::is_finite)
+    });
+    want(&mut bad, "passivity margin", &|v| {
+        v == "-" || number(v, "J").is_some_and(f64::is_finite)
+    });
+    let pair_of = |v: &str, a: &str, b: &str| -> Option<(f64, f64)> {
+        let (x, y) = v.split_once(", ")?;
+        Some((number(x, a)?, number(y, b)?))
+    };
+    want(&mut bad, "tracking error", &|v| {
+        pair_of(v, "cm", "rad").is_some_and(|(x, y)| x >= 0.0 && y >= 0.0)
+    });
+    want(&mut bad, "force", &|v| {
+        pair_of(v, "N", "Nm").is_some_and(|(x, y)| x >= 0.0 && y >= 0.0)
+    });
+    let s = frame
+        .iter()
+        .find(|l| l.starts_with("channel energy S"))
+        .and_then(|l| number(l.get(18..)?.trim(), "J"));
+    let ports =
+        columns(frame, "port energy").and_then(|(m, s)| Some(number(&m, "J")? - number(&s, "J")?));
+    match (s, ports) {
+        // Both shown to 4 decimals: the difference rounds by at most 1.5e-4.
+        (Some(s), Some(d)) if (s - d).abs() <= 1.5e-4 => {}
+        other => bad.push(format!("channel energy S against the ports: {other:?}")),
+    }
     want(&mut bad, "session", &|v| {
         v.len() == 16 && v.chars().all(|c| c.is_ascii_hexdigit())
     });
@@ -329,6 +362,12 @@ fn watch_on_a_pty_shows_both_sites_engaged_and_quits_on_q_and_ctrl_c() {
         "| slave alive=alive",
         "rtt=",
         "sent=",
+        "channel_energy=",
+        "energy=",
+        "margin=",
+        "fill=",
+        "error=",
+        "force=",
     ] {
         assert!(stdout.contains(want), "no {want:?} in {stdout}");
     }
