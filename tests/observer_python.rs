@@ -2,7 +2,9 @@
 //! README alone with the Python binding of Zenoh (`eclipse-zenoh`, pinned in
 //! tests/python/requirements.txt), connects to a running slave as a Zenoh
 //! client, decodes `teleop/<cell>/state` and validates every documented field;
-//! its figures must agree with the slave's own Prometheus metrics.
+//! its figures must agree with the slave's own Prometheus metrics: on a pair of
+//! sites over loopback, and on `teleop demo` as a user runs it (its relay between
+//! the sites).
 //!
 //! The interpreter is `$TELEOP_PYTHON`, which `scripts/test` sets to its venv.
 //! Without it the test is skipped, or fails when `CI=true`.
@@ -79,27 +81,107 @@ fn a_python_zenoh_observer_decodes_the_state_and_agrees_with_the_metrics() {
             master.log_text()
         )
     };
+    observe_and_check(
+        &py,
+        &p.dir,
+        &endpoint,
+        &cell,
+        p.slave_metrics,
+        Link::Clean,
+        &logs,
+    );
+    let _ = master.stop();
+    let _ = slave.stop();
+}
+
+/// The same observer on `teleop demo` as a user runs it (both sites, the relay
+/// and its emulated internet link: 40 ms each way, jitter and loss), connected to
+/// the robot site's TCP endpoint (`--base-port`).
+#[test]
+fn a_python_zenoh_observer_of_a_running_demo_agrees_with_its_metrics() {
+    let Some(py) = python("observer_python") else {
+        return;
+    };
+    let _serial = serial();
+    let dir = tempdir("pydemo");
+    let cell = format!("pydemo{}", std::process::id());
+    let base = free_tcp();
+    let mut cmd = Command::new(TELEOP);
+    cmd.env("NO_COLOR", "1");
+    let demo = Proc::spawn_with(
+        cmd,
+        &dir,
+        "demo",
+        &[
+            "demo",
+            "--out",
+            dir.join("out").to_str().unwrap(),
+            "--quiet",
+            "--no-record",
+            "--cell",
+            &cell,
+            "--base-port",
+            &base.to_string(),
+            "--duration",
+            "20",
+        ],
+    );
+    let logs = |extra: &str| format!("--- demo\n{}\n{extra}", demo.log_text());
+    observe_and_check(
+        &py,
+        &dir,
+        &format!("tcp/127.0.0.1:{base}"),
+        &cell,
+        // The demo's slave metrics: --base-port + 4.
+        base + 4,
+        Link::Emulated,
+        &logs,
+    );
+    let _ = demo.stop();
+}
+
+/// What the link between the sites is.
+#[derive(PartialEq)]
+enum Link {
+    /// Loopback: engaged throughout, one packet accepted per tick.
+    Clean,
+    /// Through the demo's relay: it may flip to degraded on a late packet and loses some.
+    Emulated,
+}
+
+/// Runs the observer on `endpoint` for [`SECONDS`] once the slave (metrics on
+/// `metrics_port`) engaged and followed, and checks what it saw against the
+/// slave's metrics scraped before and after.
+fn observe_and_check(
+    py: &str,
+    dir: &Path,
+    endpoint: &str,
+    cell: &str,
+    metrics_port: u16,
+    link: Link,
+    logs: &dyn Fn(&str) -> String,
+) {
     let engaged = |m: &[(String, f64)]| {
         metric(m, "teleop_link_state", "") == 1.0 && metric(m, "teleop_mode", "") == 1.0
     };
     assert!(
-        wait_metrics(p.slave_metrics, Duration::from_secs(30), engaged),
+        wait_metrics(metrics_port, Duration::from_secs(30), engaged),
         "the slave never engaged and followed\n{}",
         logs("")
     );
 
-    let m0 = scrape(p.slave_metrics).expect("slave metrics");
+    let m0 = scrape(metrics_port).expect("slave metrics");
     let t0 = monotonic_ns();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/observe_state.py");
     let seconds = SECONDS.to_string();
     let mut observer = Proc::spawn_with(
-        Command::new(&py),
-        &p.dir,
+        Command::new(py),
+        dir,
         "observer",
         &[
             script.to_str().unwrap(),
-            &endpoint,
-            &cell,
+            endpoint,
+            cell,
             "--mode",
             "client",
             "--seconds",
@@ -121,7 +203,7 @@ fn a_python_zenoh_observer_decodes_the_state_and_agrees_with_the_metrics() {
         std::thread::sleep(Duration::from_millis(50));
     };
     let t1 = monotonic_ns();
-    let m1 = scrape(p.slave_metrics).expect("slave metrics after the observer");
+    let m1 = scrape(metrics_port).expect("slave metrics after the observer");
     let out = observer.log_text();
     let ctx = logs(&format!("--- observer\n{out}"));
     assert!(status.success(), "the observer failed ({status})\n{ctx}");
@@ -158,16 +240,21 @@ fn a_python_zenoh_observer_decodes_the_state_and_agrees_with_the_metrics() {
         "samples at {rate} Hz, state_hz {STATE_HZ}\n{ctx}"
     );
 
-    // Engaged and following throughout, in one session, as the metrics say.
+    // Engaged (or, over the emulated link, degraded for a late packet) and
+    // following throughout, in one session, as the metrics say.
     let engaged_samples = s["links"]["engaged"].as_f64().unwrap_or(0.0);
+    let up_samples = engaged_samples + s["links"]["degraded"].as_f64().unwrap_or(0.0);
     assert!(
-        engaged_samples >= 0.9 * samples
+        up_samples == samples
+            && (link == Link::Emulated || engaged_samples >= 0.9 * samples)
             && s["links"].get("lost").is_none()
             && s["links"].get("connecting").is_none(),
         "links seen: {}\n{ctx}",
         s["links"]
     );
-    assert_eq!(s["last"]["link"], "engaged", "{ctx}");
+    if link == Link::Clean {
+        assert_eq!(s["last"]["link"], "engaged", "{ctx}");
+    }
     assert_eq!(s["last"]["mode"], "following", "{ctx}");
     assert_eq!(s["last"]["estop"], false, "{ctx}");
     assert_eq!(
@@ -177,7 +264,11 @@ fn a_python_zenoh_observer_decodes_the_state_and_agrees_with_the_metrics() {
         s["sessions"]
     );
     for m in [&m0, &m1] {
-        assert_eq!(metric(m, "teleop_link_state", ""), 1.0, "{ctx}");
+        let state = metric(m, "teleop_link_state", "");
+        assert!(
+            state == 1.0 || (link == Link::Emulated && state == 2.0),
+            "link state {state}\n{ctx}"
+        );
         assert_eq!(metric(m, "teleop_mode", ""), 1.0, "{ctx}");
         assert_eq!(metric(m, "teleop_estop_latched", ""), 0.0, "{ctx}");
     }
@@ -254,10 +345,12 @@ fn a_python_zenoh_observer_decodes_the_state_and_agrees_with_the_metrics() {
         c1 - last_tick,
         (t1f - last_t) * 1e-9
     );
-    // Accepted packets: one per master tick on a clean loopback link.
+    // Accepted packets: one per master tick on a clean loopback link; over the
+    // emulated one, those the relay delivered (it loses a few per cent).
     let accepted = u(&s, "/last/packets/accepted") - u(&s, "/first/packets/accepted");
+    let low = if link == Link::Clean { 0.95 } else { 0.8 };
     assert!(
-        (accepted - RATE_HZ * span_s).abs() <= 0.05 * RATE_HZ * span_s + 20.0,
+        accepted >= low * RATE_HZ * span_s - 20.0 && accepted <= 1.05 * RATE_HZ * span_s + 20.0,
         "{accepted} packets accepted in {span_s:.3} s at {RATE_HZ} Hz\n{ctx}"
     );
     let acc1 = metric(&m1, "teleop_packets_accepted_total", "");
@@ -283,6 +376,4 @@ fn a_python_zenoh_observer_decodes_the_state_and_agrees_with_the_metrics() {
     );
 
     drop(observer);
-    let _ = master.stop();
-    let _ = slave.stop();
 }
