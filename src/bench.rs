@@ -95,7 +95,8 @@ pub fn kin() -> anyhow::Result<()> {
 /// controller's inputs and outputs, one datagram out and one in), against the
 /// same tick without the recorder's datagram pushes, in the same run, with a
 /// consumer draining every 10 ms as the site's async side does. On the recorder
-/// thread: JSON encoding, zstd chunks and writing, per tick; and the file size.
+/// thread: JSON encoding, zstd chunks and writing, per tick (its CPU time, and the
+/// wall time beside it); and the file size.
 pub fn record(out: &std::path::Path) -> anyhow::Result<()> {
     use teleop_shell::queue::{Datagram, DropCounter, push_or_drop};
     use teleop_shell::record::{self, Batch, RecDatagram, RecordSection, Verdict};
@@ -225,16 +226,19 @@ pub fn record(out: &std::path::Path) -> anyhow::Result<()> {
             ..Batch::default()
         });
     }
-    let (files, took) =
+    let (files, wall, cpu) =
         record::write_batches(&section, info, batches).map_err(anyhow::Error::msg)?;
     let bytes: u64 = files
         .iter()
         .map(|f| std::fs::metadata(f).map(|m| m.len()).unwrap_or(0))
         .sum();
-    let us_per_tick = took.as_secs_f64() * 1e6 / ticks as f64;
+    // Its CPU time: the work, however loaded the machine is; the wall time beside.
+    let us_per_tick = cpu.as_secs_f64() * 1e6 / ticks as f64;
+    let wall_us = wall.as_secs_f64() * 1e6 / ticks as f64;
     println!(
         "{}",
         json!({"name": "record: recorder thread per tick (JSON, zstd chunks, write)", "us_per_tick": (us_per_tick * 100.0).round() / 100.0,
+               "wall_us_per_tick": (wall_us * 100.0).round() / 100.0,
                "share_of_one_core": us_per_tick / 1000.0,
                "mb_per_10_min": (bytes as f64 / ticks as f64 * 600_000.0 / 1e6).round(),
                "file": path.display().to_string()})

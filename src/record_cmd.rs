@@ -107,10 +107,12 @@ fn info(file: &Path, rec: &Recording) -> String {
     if let Some(r) = rec.recorder.last() {
         let _ = writeln!(
             s,
-            "drops: {} snapshots, {} datagrams (loop queues full), {} ticks (recorder behind); {}",
+            "drops: {} snapshots, {} datagrams (loop queues full), {} ticks, {} datagrams, {} events (recorder behind); {}",
             r.snapshots_dropped,
             r.datagrams_dropped,
             r.batch_ticks_dropped,
+            r.batch_datagrams_dropped,
+            r.batch_events_dropped,
             if r.last {
                 "its site closed it"
             } else {

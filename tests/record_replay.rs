@@ -265,6 +265,11 @@ fn a_killed_site_leaves_a_readable_file_that_repair_completes_and_replay_reprodu
         slave.log_text()
     );
     std::thread::sleep(Duration::from_secs(3));
+    // What the recorder had taken just before the kill, and its bytes per tick
+    // before compression: a chunk (256 KiB) holds about this many ticks.
+    let m = scrape(p.slave_metrics).expect("slave metrics");
+    let io_written = metric(&m, "teleop_record_messages_total", "topic=\"/teleop/io\"");
+    let per_tick = metric(&m, "teleop_record_bytes_total", "") / io_written;
     slave.signal(libc::SIGKILL);
     let _ = slave.child.wait();
     drop(master);
@@ -272,6 +277,14 @@ fn a_killed_site_leaves_a_readable_file_that_repair_completes_and_replay_reprodu
     assert!(
         cut.recorder.last().is_none_or(|r| !r.last),
         "a killed site's file has a closing report"
+    );
+    // All but the last chunk: what is lost is at most the chunk being filled
+    // (about 256 KiB / per_tick ticks) and the ticks since the scrape are extra.
+    let chunk_ticks = 256.0 * 1024.0 / per_tick;
+    assert!(
+        cut.io.len() as f64 >= io_written - chunk_ticks - 20.0,
+        "{} ticks survived of {io_written} taken before the kill; a chunk holds {chunk_ticks:.0}",
+        cut.io.len()
     );
     assert!(cut.io.len() > 2000, "only {} ticks survived", cut.io.len());
     let (ok, info) = teleop(&["record", "info", sf.to_str().unwrap()]);
@@ -382,7 +395,14 @@ fn a_demo_recording_replays_and_its_what_if_under_waves_has_no_oscillation() {
         dir.join("slave.mcap").to_str().unwrap(),
     ]);
     assert!(ok && text.matches("bit-identical").count() == 2, "{text}");
-    let out = dir.join("whatif");
+    // Under waves over the jitter buffer, and over the wave-integral channel.
+    for channel in ["csm", "wave-integral"] {
+        what_if_under_waves(&dir, channel);
+    }
+}
+
+fn what_if_under_waves(dir: &Path, channel: &str) {
+    let out = dir.join(format!("whatif-{channel}"));
     let (ok, text) = teleop(&[
         "replay",
         dir.join("master.mcap").to_str().unwrap(),
@@ -390,11 +410,12 @@ fn a_demo_recording_replays_and_its_what_if_under_waves_has_no_oscillation() {
         "--scheme",
         "wave",
         "--channel",
-        "csm",
+        channel,
         "--out",
         out.to_str().unwrap(),
     ]);
     assert!(ok, "{text}");
+    println!("{text}");
     let w: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("whatif.json")).unwrap()).unwrap();
     let frac = |k: &str| {
@@ -405,6 +426,7 @@ fn a_demo_recording_replays_and_its_what_if_under_waves_has_no_oscillation() {
     // session and in its lab rerun alike; waves over the same link do not, and
     // stay passive. (Runs have given waves 1 to 3 ringing windows of 21, against
     // 9 to 10 of 22 for KFB: the link is whatever the machine made of it.)
+    assert_eq!(w["what_if"]["channel"], channel, "{w}");
     assert!(frac("recorded") >= 0.25, "{w}");
     assert!(frac("as_recorded") >= 0.25, "{w}");
     assert!(frac("what_if") <= 0.2, "{w}");

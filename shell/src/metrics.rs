@@ -315,7 +315,7 @@ impl SiteMetrics {
                 GaugeVec::new(
                     Opts::new(
                         "teleop_record_dropped_total",
-                        "Items the recording lost, by cause: snapshot (ticks, loop ring full), datagram (loop ring full), batch (ticks, recorder thread behind)",
+                        "Items the recording lost, by cause: snapshot (ticks, loop ring full), datagram (loop ring full), batch, batch_datagram, batch_event (ticks, datagrams, events: recorder thread behind)",
                     ),
                     &["cause"],
                 )
@@ -355,6 +355,8 @@ impl SiteMetrics {
             ("snapshot", snapshot_drops),
             ("datagram", datagram_drops),
             ("batch", c.batch_ticks_dropped.load(Relaxed)),
+            ("batch_datagram", c.batch_datagrams_dropped.load(Relaxed)),
+            ("batch_event", c.batch_events_dropped.load(Relaxed)),
         ] {
             self.record_dropped
                 .with_label_values(&[cause])

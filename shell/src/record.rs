@@ -81,7 +81,8 @@ pub struct RecordSection {
     /// The MCAP file [none: no recording]. With rotation, later files are
     /// `<stem>.1.mcap`, `<stem>.2.mcap`, …
     pub path: Option<String>,
-    /// Start a new file once this one holds this many MB [never].
+    /// Start a new file once this one is this many MB on disk (compressed; it
+    /// grows a whole chunk at a time) [never].
     pub rotate_mb: Option<f64>,
     /// Start a new file after this many seconds [never].
     pub rotate_s: Option<f64>,
@@ -548,6 +549,10 @@ pub struct RecorderRec {
     pub batch_ticks_dropped: u64,
     /// Datagrams in batches the recorder thread could not take in time.
     pub batch_datagrams_dropped: u64,
+    /// Events of the async side in batches the recorder thread could not take in
+    /// time.
+    #[serde(default)]
+    pub batch_events_dropped: u64,
     /// Messages written so far by topic (this file).
     pub messages: BTreeMap<String, u64>,
     /// The file is complete (written at the end or at a rotation).
@@ -576,6 +581,10 @@ pub struct RecorderCounters {
     pub messages: [AtomicU64; 7],
     /// Ticks lost because the channel to the recorder thread was full.
     pub batch_ticks_dropped: AtomicU64,
+    /// Datagrams lost with those batches.
+    pub batch_datagrams_dropped: AtomicU64,
+    /// Events of the async side lost with those batches.
+    pub batch_events_dropped: AtomicU64,
     /// Bytes written (all files).
     pub bytes: AtomicU64,
     /// Files started.
@@ -596,24 +605,24 @@ pub struct Recorder {
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
     /// File system.
-    #[error("{what} {path}: {source}")]
+    #[error("{what} {path}: {cause}")]
     Io {
         /// What was done.
         what: &'static str,
         /// The file.
         path: String,
         /// The cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// MCAP.
-    #[error("MCAP {what} {path}: {source}")]
+    #[error("MCAP {what} {path}: {cause}")]
     Mcap {
         /// What was done.
         what: &'static str,
         /// The file.
         path: String,
         /// The cause.
-        source: mcap::McapError,
+        cause: mcap::McapError,
     },
     /// Not a teleop recording, or unreadable.
     #[error("{0}")]
@@ -639,7 +648,7 @@ impl Recorder {
             std::fs::create_dir_all(dir).map_err(|e| RecordError::Io {
                 what: "cannot create the folder of",
                 path: path.display().to_string(),
-                source: e,
+                cause: e,
             })?;
         }
         let counters = Arc::new(RecorderCounters::default());
@@ -657,7 +666,7 @@ impl Recorder {
             .map_err(|e| RecordError::Io {
                 what: "cannot start the recorder thread for",
                 path: String::new(),
-                source: e,
+                cause: e,
             })?;
         Ok(Recorder {
             tx: Some(tx),
@@ -667,15 +676,20 @@ impl Recorder {
     }
 
     /// Hands a batch over; if the recorder thread is behind, the batch is dropped
-    /// and its ticks counted (and recorded as dropped). Never blocks.
+    /// and its ticks, datagrams and events counted (and recorded as dropped).
+    /// Never blocks.
     pub fn send(&self, batch: Batch) {
         let Some(tx) = &self.tx else { return };
         match tx.try_send(batch) {
             Ok(()) => {}
             Err(TrySendError::Full(b)) | Err(TrySendError::Disconnected(b)) => {
-                self.counters
-                    .batch_ticks_dropped
+                let c = &self.counters;
+                c.batch_ticks_dropped
                     .fetch_add(b.snaps.len() as u64, Ordering::Relaxed);
+                c.batch_datagrams_dropped
+                    .fetch_add(b.datagrams.len() as u64, Ordering::Relaxed);
+                c.batch_events_dropped
+                    .fetch_add(b.events.len() as u64, Ordering::Relaxed);
             }
         }
     }
@@ -693,12 +707,14 @@ impl Recorder {
 }
 
 /// Writes `batches` to a new recording on this thread, as the recorder thread
-/// does (for benchmarks): the files written and the time spent writing.
+/// does (for benchmarks): the files written, the wall time spent writing and the
+/// CPU time this thread spent on it (user and system: the work itself, whatever
+/// else the machine runs meanwhile).
 pub fn write_batches(
     section: &RecordSection,
     info: SessionInfo,
     batches: Vec<Batch>,
-) -> Result<(Vec<PathBuf>, std::time::Duration), String> {
+) -> Result<(Vec<PathBuf>, std::time::Duration, std::time::Duration), String> {
     let path = PathBuf::from(section.path.as_deref().unwrap_or("session.mcap"));
     let counters = Arc::new(RecorderCounters::default());
     let out = McapOut::create(&path, section, &info, &counters).map_err(|e| e.to_string())?;
@@ -707,9 +723,21 @@ pub fn write_batches(
         let _ = tx.send(b);
     }
     drop(tx);
-    let t0 = std::time::Instant::now();
+    let (t0, c0) = (std::time::Instant::now(), thread_cpu_ns());
     let files = record_thread(rx, out, section.clone(), info, path, counters)?;
-    Ok((files, t0.elapsed()))
+    let cpu = std::time::Duration::from_nanos(thread_cpu_ns().saturating_sub(c0));
+    Ok((files, t0.elapsed(), cpu))
+}
+
+/// CPU time of the calling thread (ns, `CLOCK_THREAD_CPUTIME_ID`).
+fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec we own.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
 /// Puts the calling thread at nice 10 (Linux's nice is per thread): the
@@ -737,6 +765,8 @@ pub fn rotated_path(first: &Path, index: u32) -> PathBuf {
 
 struct McapOut {
     w: mcap::Writer<File>,
+    /// The same file, for its size on disk.
+    file: File,
     path: PathBuf,
     channels: [u16; 7],
     seq: [u32; 7],
@@ -779,13 +809,18 @@ impl McapOut {
         let file = File::create(path).map_err(|e| RecordError::Io {
             what: "cannot create the recording",
             path: p.clone(),
-            source: e,
+            cause: e,
         })?;
         let mcap_err = |what, e| RecordError::Mcap {
             what,
             path: p.clone(),
-            source: e,
+            cause: e,
         };
+        let size_handle = file.try_clone().map_err(|e| RecordError::Io {
+            what: "cannot open",
+            path: p.clone(),
+            cause: e,
+        })?;
         let compression = match sec.compression.as_str() {
             "none" => None,
             _ => Some(mcap::Compression::Zstd),
@@ -826,6 +861,7 @@ impl McapOut {
         counters.files.fetch_add(1, Ordering::Relaxed);
         let mut out = McapOut {
             w,
+            file: size_handle,
             path: path.to_path_buf(),
             channels,
             seq: [0; 7],
@@ -861,7 +897,7 @@ impl McapOut {
             .map_err(|e| RecordError::Mcap {
                 what: "cannot write to",
                 path: self.path.display().to_string(),
-                source: e,
+                cause: e,
             })?;
         *self.written.entry(TOPICS[topic].to_string()).or_insert(0) += 1;
         counters.messages[topic].fetch_add(1, Ordering::Relaxed);
@@ -871,25 +907,47 @@ impl McapOut {
         Ok(())
     }
 
+    /// Bytes on disk so far (whole chunks; the one being filled is in memory).
+    fn size(&self) -> u64 {
+        self.file.metadata().map(|m| m.len()).unwrap_or(0)
+    }
+
     fn finish(mut self) -> Result<PathBuf, RecordError> {
         self.w.finish().map_err(|e| RecordError::Mcap {
             what: "cannot finish",
             path: self.path.display().to_string(),
-            source: e,
+            cause: e,
         })?;
         let f = self.w.into_inner();
         f.sync_all().map_err(|e| RecordError::Io {
             what: "cannot sync",
             path: self.path.display().to_string(),
-            source: e,
+            cause: e,
         })?;
         Ok(self.path)
     }
 }
 
 /// Derives events from consecutive snapshots.
+#[derive(Default)]
 struct EventTracker {
     prev: Option<Snapshot>,
+    /// Per safety counter ([`safety_counts`]): the tick its current run of
+    /// increments began, while it increments every tick.
+    runs: [Option<u64>; 7],
+}
+
+/// The safety counters by name, in a fixed order.
+fn safety_counts(e: &teleop_core::scheme::SafetyEvents) -> [(&'static str, u64); 7] {
+    [
+        ("non_finite_input", e.non_finite_input),
+        ("stale_command", e.stale_command),
+        ("ik_infeasible", e.ik_infeasible),
+        ("joint_limit", e.joint_limit),
+        ("velocity_limit", e.velocity_limit),
+        ("saturated", e.saturated),
+        ("kinematics_fault", e.kinematics_fault),
+    ]
 }
 
 impl EventTracker {
@@ -949,8 +1007,27 @@ impl EventTracker {
                 ),
             ));
         }
-        if p.events != s.events {
-            out.push(ev("safety", format!("{:?}", s.events)));
+        // A safety counter that increments tick after tick (a torque saturated
+        // through a contact) is one event when it begins and one when it ends.
+        for (i, ((name, was), (_, now))) in safety_counts(&p.events)
+            .into_iter()
+            .zip(safety_counts(&s.events))
+            .enumerate()
+        {
+            match (now > was, self.runs[i]) {
+                (true, None) => {
+                    self.runs[i] = Some(s.tick);
+                    out.push(ev("safety", format!("{name}: began (count {now})")));
+                }
+                (false, Some(from)) => {
+                    self.runs[i] = None;
+                    out.push(ev(
+                        "safety",
+                        format!("{name}: ended after {} ticks (count {was})", s.tick - from),
+                    ));
+                }
+                _ => {}
+            }
         }
         if s.tick > p.tick + 1 {
             out.push(ev(
@@ -975,11 +1052,10 @@ fn record_thread(
 ) -> Result<Vec<PathBuf>, String> {
     let mut out = first;
     let mut done = Vec::new();
-    let mut tracker = EventTracker { prev: None };
+    let mut tracker = EventTracker::default();
     let mut events = Vec::new();
     let mut rec = RecorderRec::default();
     let mut last_report = crate::clock::monotonic_ns();
-    let mut file_bytes_at_start = 0u64;
     let state_every = ((info.rate_hz / sec.state_hz).round() as u64).max(1);
     let fail = |e: RecordError, c: &RecorderCounters| {
         c.errors.fetch_add(1, Ordering::Relaxed);
@@ -989,6 +1065,8 @@ fn record_thread(
     let report = |out: &mut McapOut, rec: &mut RecorderRec, last: bool, c: &RecorderCounters| {
         rec.t_ns = crate::clock::monotonic_ns();
         rec.batch_ticks_dropped = c.batch_ticks_dropped.load(Ordering::Relaxed);
+        rec.batch_datagrams_dropped = c.batch_datagrams_dropped.load(Ordering::Relaxed);
+        rec.batch_events_dropped = c.batch_events_dropped.load(Ordering::Relaxed);
         rec.last = last;
         rec.messages = out.written.clone();
         // The report counts itself.
@@ -1044,10 +1122,9 @@ fn record_thread(
             return Err(fail(e, &counters));
         }
         // Rotation.
-        let bytes = counters.bytes.load(Ordering::Relaxed);
         let by_size = sec
             .rotate_mb
-            .is_some_and(|mb| (bytes - file_bytes_at_start) as f64 >= mb * 1e6);
+            .is_some_and(|mb| out.size() as f64 >= mb * 1e6);
         let by_time = sec
             .rotate_s
             .is_some_and(|s| (crate::clock::monotonic_ns() - out.started_ns) as f64 >= s * 1e9);
@@ -1065,7 +1142,6 @@ fn record_thread(
                 Ok(o) => o,
                 Err(e) => return Err(fail(e, &counters)),
             };
-            file_bytes_at_start = counters.bytes.load(Ordering::Relaxed);
         }
     }
     if let Err(e) = report(&mut out, &mut rec, true, &counters) {
@@ -1277,7 +1353,7 @@ const SCHEMA_DATAGRAM: &str = r#"{"$schema":"https://json-schema.org/draft/2020-
 
 const SCHEMA_EVENT: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"teleop.Event","type":"object","properties":{"tick":{"type":"integer"},"t_ns":{"type":"integer"},"kind":{"type":"string"},"detail":{"type":"string"}},"required":["tick","t_ns","kind","detail"]}"#;
 
-const SCHEMA_RECORDER: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"teleop.Recorder","type":"object","properties":{"t_ns":{"type":"integer"},"snapshots_dropped":{"type":"integer"},"datagrams_dropped":{"type":"integer"},"batch_ticks_dropped":{"type":"integer"},"batch_datagrams_dropped":{"type":"integer"},"messages":{"type":"object","additionalProperties":{"type":"integer"}},"last":{"type":"boolean"}},"required":["t_ns","messages","last"]}"#;
+const SCHEMA_RECORDER: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"teleop.Recorder","type":"object","properties":{"t_ns":{"type":"integer"},"snapshots_dropped":{"type":"integer"},"datagrams_dropped":{"type":"integer"},"batch_ticks_dropped":{"type":"integer"},"batch_datagrams_dropped":{"type":"integer"},"batch_events_dropped":{"type":"integer"},"messages":{"type":"object","additionalProperties":{"type":"integer"}},"last":{"type":"boolean"}},"required":["t_ns","messages","last"]}"#;
 
 // ---- Reading ----
 
@@ -1320,7 +1396,7 @@ pub fn read(path: &Path, select: Select) -> Result<Recording, RecordError> {
     let bytes = std::fs::read(path).map_err(|e| RecordError::Io {
         what: "cannot read",
         path: path.display().to_string(),
-        source: e,
+        cause: e,
     })?;
     let mut rec = Recording::default();
     read_into(&bytes, path, select, &mut rec)?;
@@ -1412,7 +1488,7 @@ fn each_record(
     .map_err(|e| RecordError::Mcap {
         what: "cannot read",
         path: p.clone(),
-        source: e,
+        cause: e,
     })?;
     for r in reader {
         let r = match r {
@@ -1425,7 +1501,7 @@ fn each_record(
                     mcap::read::ChunkReader::new(header, &data).map_err(|e| RecordError::Mcap {
                         what: "cannot open a chunk of",
                         path: p.clone(),
-                        source: e,
+                        cause: e,
                     })?;
                 for r in inner {
                     match r {
@@ -1460,7 +1536,7 @@ pub fn repair(input: &Path, out: &Path) -> Result<RepairReport, RecordError> {
     let bytes = std::fs::read(input).map_err(|e| RecordError::Io {
         what: "cannot read",
         path: p.clone(),
-        source: e,
+        cause: e,
     })?;
     if !bytes.starts_with(mcap::MAGIC) {
         return Err(RecordError::Format(format!(
@@ -1470,7 +1546,7 @@ pub fn repair(input: &Path, out: &Path) -> Result<RepairReport, RecordError> {
     let mcap_err = |what, path: &Path, e| RecordError::Mcap {
         what,
         path: path.display().to_string(),
-        source: e,
+        cause: e,
     };
     // Written next to the output and renamed over it at the end: an input and
     // output that are the same file lose nothing if the copy fails.
@@ -1478,7 +1554,7 @@ pub fn repair(input: &Path, out: &Path) -> Result<RepairReport, RecordError> {
     let file = File::create(&tmp).map_err(|e| RecordError::Io {
         what: "cannot create",
         path: tmp.display().to_string(),
-        source: e,
+        cause: e,
     })?;
     let mut w = mcap::WriteOptions::new()
         .profile("teleop")
@@ -1489,7 +1565,8 @@ pub fn repair(input: &Path, out: &Path) -> Result<RepairReport, RecordError> {
     let mut schemas: BTreeMap<u16, u16> = BTreeMap::new();
     let mut channels: BTreeMap<u16, u16> = BTreeMap::new();
     let mut messages = 0u64;
-    let truncated = each_record(&bytes, input, |r| {
+    let (mut session_channel, mut sessions) = (None, 0u64);
+    let copied = each_record(&bytes, input, |r| {
         match r {
             Record::Schema { header, data } => {
                 let id = w
@@ -1503,8 +1580,14 @@ pub fn repair(input: &Path, out: &Path) -> Result<RepairReport, RecordError> {
                     .add_channel(sid, &c.topic, &c.message_encoding, &c.metadata)
                     .map_err(|e| mcap_err("cannot write", &tmp, e))?;
                 channels.insert(c.id, id);
+                if c.topic == TOPIC_SESSION {
+                    session_channel = Some(c.id);
+                }
             }
             Record::Message { header, data } => {
+                if session_channel == Some(header.channel_id) {
+                    sessions += 1;
+                }
                 if let Some(&id) = channels.get(&header.channel_id) {
                     let h = mcap::records::MessageHeader {
                         channel_id: id,
@@ -1521,19 +1604,28 @@ pub fn repair(input: &Path, out: &Path) -> Result<RepairReport, RecordError> {
             _ => {}
         }
         Ok(())
+    });
+    let truncated = match copied {
+        Ok(_) if sessions == 0 => Err(RecordError::Format(format!(
+            "{p} is not a teleop recording, or was cut off before its first chunk (no {TOPIC_SESSION} message): nothing to repair"
+        ))),
+        other => other,
+    }
+    .inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
     })?;
     w.finish().map_err(|e| mcap_err("cannot finish", &tmp, e))?;
     let mut f = w.into_inner();
     f.flush().map_err(|e| RecordError::Io {
         what: "cannot write",
         path: tmp.display().to_string(),
-        source: e,
+        cause: e,
     })?;
     drop(f);
     std::fs::rename(&tmp, out).map_err(|e| RecordError::Io {
         what: "cannot rename the repaired file to",
         path: out.display().to_string(),
-        source: e,
+        cause: e,
     })?;
     Ok(RepairReport {
         messages,
@@ -1726,11 +1818,169 @@ mod tests {
         assert!(f.truncated.is_none());
         assert_eq!(f.counts, c.counts);
         assert_eq!(rep.messages, c.counts.values().sum::<u64>());
+        // Cut inside its first chunk: nothing to repair, said so, nothing written.
+        std::fs::write(&cut, &bytes[..100]).unwrap();
+        let none = dir.join("none.mcap");
+        let e = repair(&cut, &none).unwrap_err().to_string();
+        assert!(e.contains("nothing to repair"), "{e}");
+        assert!(!none.exists() && !none.with_extension("mcap.partial").exists());
+        // A missing file: the cause said once, by the error and its chain of
+        // sources as `teleop` prints them.
+        let e = read(&dir.join("missing.mcap"), Select::default()).unwrap_err();
+        let mut chain = e.to_string();
+        let mut src = std::error::Error::source(&e);
+        while let Some(s) = src {
+            chain += &format!(": {s}");
+            src = s.source();
+        }
+        assert_eq!(chain.matches("No such file").count(), 1, "{chain}");
         // Not an MCAP file at all: a clear error.
         std::fs::write(&cut, b"hello").unwrap();
         let e = read(&cut, Select::default()).unwrap_err().to_string();
         assert!(e.contains("not an MCAP file"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// `n` ticks from `first` on, a datagram sent each, and one event of the async
+    /// side.
+    fn batch(first: u64, n: u64) -> Batch {
+        let mut b = Batch::default();
+        for tick in first..first + n {
+            let s = snap(tick);
+            b.datagrams.push(RecDatagram {
+                tick,
+                verdict: Verdict::Sent,
+                d: Datagram::from_bytes(s.t_ns, &tick.to_le_bytes()),
+            });
+            b.snaps.push(s);
+        }
+        b.events
+            .push((snap(first).t_ns, "peer_alive", format!("batch at {first}")));
+        b
+    }
+
+    #[test]
+    fn a_recorder_behind_drops_whole_batches_and_records_every_tick_datagram_and_event_lost() {
+        let dir = std::env::temp_dir().join(format!("teleop-record-drop-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("d.mcap");
+        let sec = RecordSection {
+            path: Some(path.display().to_string()),
+            ..RecordSection::default()
+        };
+        let r = Recorder::start(&sec, info()).unwrap();
+        // Far more batches at once than the channel holds (256): the recorder
+        // thread encodes a 50-tick batch in about a millisecond, the loop side
+        // hands all 400 over in microseconds.
+        let (n, per) = (400u64, 50u64);
+        let batches: Vec<Batch> = (0..n).map(|b| batch(b * per, per)).collect();
+        for b in batches {
+            r.send(b);
+        }
+        let dropped = r.counters.batch_ticks_dropped.load(Ordering::Relaxed);
+        assert!(dropped >= 100 * per, "only {dropped} ticks dropped");
+        // One batch more once the thread has caught up: the ticks before it that
+        // are missing show as a gap.
+        while r.counters.messages[1].load(Ordering::Relaxed) + dropped < n * per {
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        r.send(batch(n * per, per));
+        r.finish().unwrap();
+        let rec = read(
+            &path,
+            Select {
+                state: false,
+                datagrams: true,
+            },
+        )
+        .unwrap();
+        let total = (n + 1) * per;
+        let last = rec.recorder.last().unwrap();
+        assert!(last.last);
+        assert_eq!(last.batch_ticks_dropped, dropped);
+        assert_eq!(rec.io.len() as u64 + last.batch_ticks_dropped, total);
+        assert_eq!(rec.tx.len() as u64 + last.batch_datagrams_dropped, total);
+        assert_eq!(last.batch_datagrams_dropped, dropped);
+        let alive = rec.events.iter().filter(|e| e.kind == "peer_alive").count() as u64;
+        assert_eq!(alive + last.batch_events_dropped, n + 1);
+        assert_eq!(last.batch_events_dropped * per, dropped);
+        // Every missing tick is inside a recorded gap.
+        let gaps: u64 = rec
+            .events
+            .iter()
+            .filter(|e| e.kind == "gap")
+            .map(|e| {
+                let range = e.detail.split_whitespace().nth(1).unwrap();
+                let (a, b) = range.split_once("..").unwrap();
+                b.parse::<u64>().unwrap() - a.parse::<u64>().unwrap()
+            })
+            .sum();
+        assert_eq!(gaps, dropped);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn rotation_by_size_starts_a_new_file_once_this_one_is_that_large_on_disk() {
+        let dir = std::env::temp_dir().join(format!("teleop-record-size-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("r.mcap");
+        let sec = RecordSection {
+            path: Some(path.display().to_string()),
+            rotate_mb: Some(1.0),
+            chunk_kb: 64,
+            ..RecordSection::default()
+        };
+        let per = 10u64;
+        let batches: Vec<Batch> = (0..2500).map(|b| batch(b * per, per)).collect();
+        let (files, _, _) = write_batches(&sec, info(), batches).unwrap();
+        let sizes: Vec<u64> = files
+            .iter()
+            .map(|f| std::fs::metadata(f).unwrap().len())
+            .collect();
+        assert!(files.len() >= 3, "{sizes:?}");
+        // All but the last: past 1 MB by less than a chunk (64 KiB before
+        // compression) and the summary section.
+        for s in &sizes[..sizes.len() - 1] {
+            assert!((1_000_000..1_150_000).contains(s), "{sizes:?}");
+        }
+        let mut io = 0;
+        for (i, f) in files.iter().enumerate() {
+            assert_eq!(*f, rotated_path(&path, i as u32));
+            io += read(f, Select::default()).unwrap().io.len();
+        }
+        assert_eq!(io as u64, 2500 * per);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_safety_counter_counting_tick_after_tick_is_one_event_as_it_begins_and_one_as_it_ends() {
+        let mut t = EventTracker::default();
+        let mut out = Vec::new();
+        let mut s = Snapshot::default();
+        for tick in 0..100u64 {
+            s.tick = tick;
+            // Saturated on ticks 10..=59, then again on 80 alone.
+            if (10..60).contains(&tick) || tick == 80 {
+                s.events.saturated += 1;
+            }
+            t.events(&s, &mut out);
+        }
+        let safety: Vec<(u64, &str)> = out
+            .iter()
+            .filter(|e| e.kind == "safety")
+            .map(|e| (e.tick, e.detail.as_str()))
+            .collect();
+        assert_eq!(
+            safety,
+            [
+                (10, "saturated: began (count 1)"),
+                (60, "saturated: ended after 50 ticks (count 50)"),
+                (80, "saturated: began (count 51)"),
+                (81, "saturated: ended after 1 ticks (count 51)"),
+            ]
+        );
     }
 
     #[test]
