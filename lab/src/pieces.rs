@@ -515,6 +515,18 @@ pub fn build(s: &Scenario) -> Result<(Box<TeleopRig>, RunInfo), LabError> {
         Some(cfg) => {
             link_desc = match &s.link.profile {
                 Some(p) => format!("emulator `{p}`"),
+                // A per-packet trace sets each datagram's delay and loss itself.
+                None if cfg.trace.is_some() => {
+                    match cfg.trace.as_ref().and_then(|t| t.path.as_ref()) {
+                        Some(path) => format!(
+                            "trace {}",
+                            path.file_name()
+                                .unwrap_or(path.as_os_str())
+                                .to_string_lossy()
+                        ),
+                        None => "trace (inline)".into(),
+                    }
+                }
                 None if s.link.emulator.is_some() => format!(
                     "emulator {} ± {} ms, {}",
                     cfg.delay.mean_ms,

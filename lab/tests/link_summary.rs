@@ -58,3 +58,37 @@ fn summary_link_stats_count_corrupted_datagrams_as_crc_or_malformed() {
         assert!(json.contains(&format!("\"malformed\":{}", ls.malformed)));
     }
 }
+
+/// A recorded link as `teleop record trace` writes it (`delay_ms,lost` per
+/// datagram): every datagram takes the row of its index, so a trace losing every
+/// tenth datagram loses exactly a tenth each way, and the run's link is named as
+/// the trace, not as the emulator's zero default delay.
+#[test]
+fn a_per_packet_trace_sets_each_datagrams_fate_and_names_the_link() {
+    let dir = std::env::temp_dir().join(format!("teleop-lab-trace-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let trace = dir.join("m2s.csv");
+    let mut csv = String::from("# teleop record trace: m2s\ndelay_ms,lost\n");
+    for k in 0..10 {
+        csv += &format!("{:.3},{}\n", 40.0 + k as f64 * 0.5, u8::from(k == 9));
+    }
+    std::fs::write(&trace, csv).unwrap();
+    let text = format!(
+        "name = \"traced\"\nduration_s = 3.0\n[scheme]\nkind = \"wave\"\n\
+         [environment]\nkind = \"stiff_surface\"\npoint_cm = [35.0, 0.0, 33.86]\n\
+         [operator]\npreset = \"stiff-press\"\n\
+         [link.emulator.trace]\npath = {:?}\nend = \"loop\"\n\
+         [link.emulator_back.trace]\npath = {:?}\nend = \"loop\"\n",
+        trace.display().to_string(),
+        trace.display().to_string()
+    );
+    let l = LoadedScenario::from_source(Path::new("traced.toml"), text).expect("valid");
+    let s = &l.scenario;
+    let (mut rig, info) = pieces::build(s).expect("builds");
+    assert_eq!(info.link, "trace m2s.csv");
+    runner::run_rig(s, rig.as_mut(), info.force_scale, None);
+    let ls = rig.link_summary().expect("emulated link");
+    assert!(ls.sent >= 5000, "{ls:?}");
+    assert_eq!(ls.lost, ls.sent / 10, "{ls:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
