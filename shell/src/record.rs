@@ -63,7 +63,7 @@ pub const TOPICS: [&str; 7] = [
 pub const TOPIC_SESSION: &str = "/teleop/session";
 /// Controller inputs and outputs, every tick.
 pub const TOPIC_IO: &str = "/teleop/io";
-/// The tick's state, every tick.
+/// The tick's state, at `[record] state_hz` (200 Hz).
 pub const TOPIC_STATE: &str = "/teleop/state";
 /// Datagrams sent.
 pub const TOPIC_TX: &str = "/teleop/datagram/tx";
