@@ -449,6 +449,8 @@ fn demo_flags(
         loop_keys: keys.iter().map(|k| k.to_string()).collect(),
         direct,
         no_record: !record,
+        force_scale: 0.25,
+        hand: None,
         quiet_summary: true,
     }
 }

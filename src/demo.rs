@@ -59,9 +59,35 @@ pub struct DemoFlags {
     /// the output folder).
     #[arg(long)]
     pub no_record: bool,
+    /// Force scale: the robot's contact force is shown at the handle times this
+    /// (`[supervisor] force_scale` of both sites; the pantograph renders at most
+    /// 2.25 / 0.5 / 2.6 N, table 5.1, so contacts of 5–10 N are shown at 1/4).
+    #[arg(long, default_value_t = 0.25)]
+    pub force_scale: f64,
+    /// The scripted operator's grip on the handle, `STIFFNESS,DAMPING` (N/m,
+    /// N·s/m; `[operator.hand]`), for example `100,5` for the light grip with
+    /// which KFB rings on the stiff surface [the hand's defaults].
+    #[arg(long, value_parser = parse_hand)]
+    pub hand: Option<(f64, f64)>,
     /// Do not print the summary table (the bench reads the returned figures).
     #[arg(skip)]
     pub quiet_summary: bool,
+}
+
+/// `STIFFNESS,DAMPING`: two finite non-negative numbers.
+fn parse_hand(s: &str) -> Result<(f64, f64), String> {
+    let (k, c) = s.split_once(',').ok_or_else(|| {
+        format!("--hand {s:?}: expected STIFFNESS,DAMPING (N/m,N·s/m), like 100,5")
+    })?;
+    let num = |x: &str, what: &str| -> Result<f64, String> {
+        match x.trim().parse::<f64>() {
+            Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+            _ => Err(format!(
+                "--hand {s:?}: the {what} {x:?} is not a finite number ≥ 0"
+            )),
+        }
+    };
+    Ok((num(k, "stiffness")?, num(c, "damping")?))
 }
 
 struct Ports {
@@ -206,11 +232,9 @@ fn link_name(code: f64) -> &'static str {
 }
 
 fn site_toml(role: &str, f: &DemoFlags, p: &Ports, out: &Path) -> String {
-    // The pantograph renders at most 2.25 / 0.5 / 2.6 N (table 5.1): contacts of
-    // 5–10 N at the robot are shown scaled by 1/4, as in the lab's scenarios.
-    let scale = 0.25;
+    let scale = f.force_scale;
     let common = format!(
-        "[site]\ncell = {cell:?}\nmetrics = \"127.0.0.1:{metrics}\"\nseries = {series:?}\nwatchdog_ms = 30\ndegraded_ms = 10\n\n[loop]\nrate_hz = 1000\n{loop_keys}\n[scheme]\nkind = {scheme:?}\n\n[supervisor]\nforce_scale = {scale}\n\n[channel]\nkind = {channel:?}\n\n",
+        "[site]\ncell = {cell:?}\nmetrics = \"127.0.0.1:{metrics}\"\nseries = {series:?}\nwatchdog_ms = 30\ndegraded_ms = 10\n\n[loop]\nrate_hz = 1000\n{loop_keys}\n[scheme]\nkind = {scheme:?}\n\n[supervisor]\nforce_scale = {scale:?}\n\n[channel]\nkind = {channel:?}\n\n",
         cell = f.cell,
         metrics = if role == "slave" {
             p.slave_metrics
@@ -246,8 +270,12 @@ fn site_toml(role: &str, f: &DemoFlags, p: &Ports, out: &Path) -> String {
         )
     } else {
         format!(
-            "# Written by `teleop demo`: the operator site as the demo ran it. Both links go\n# through `teleop netem` (unless --direct): TCP (delay only) for Zenoh's session,\n# UDP (delay and loss) for the real-time data.\n{common}[zenoh]\nmode = \"peer\"\nconnect = [\"tcp/127.0.0.1:{}\", \"udp/127.0.0.1:{}?prio=1-1;rel=0#exit_on_failure=false;retry_period_init_ms=200;retry_period_max_ms=1000\"]\nconnect_timeout_ms = 10000\n\n[operator]\npreset = \"press-and-glide\"\ndepth_cm = 2.0\n",
-            via_tcp, via_udp
+            "# Written by `teleop demo`: the operator site as the demo ran it. Both links go\n# through `teleop netem` (unless --direct): TCP (delay only) for Zenoh's session,\n# UDP (delay and loss) for the real-time data.\n{common}[zenoh]\nmode = \"peer\"\nconnect = [\"tcp/127.0.0.1:{}\", \"udp/127.0.0.1:{}?prio=1-1;rel=0#exit_on_failure=false;retry_period_init_ms=200;retry_period_max_ms=1000\"]\nconnect_timeout_ms = 10000\n\n[operator]\npreset = \"press-and-glide\"\ndepth_cm = 2.0\n{}",
+            via_tcp,
+            via_udp,
+            f.hand.map_or(String::new(), |(k, c)| format!(
+                "\n[operator.hand]\nstiffness_n_per_m = {k:?}\ndamping_ns_per_m = {c:?}\n"
+            ))
         )
     }
 }

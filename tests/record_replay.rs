@@ -382,7 +382,21 @@ fn a_demo_recording_replays_and_its_what_if_under_waves_has_no_oscillation() {
     let _serial = serial();
     let (dir, summary, _) = demo(
         "whatif",
-        &["--scheme", "kfb", "--channel", "plain", "--duration", "20"],
+        // The force reflected unscaled to a light grip, with which KFB over
+        // the 40 ms link bounces on the stiff surface (the session itself is
+        // active and rings; the lab's 5.2 KFB scenario says why).
+        &[
+            "--scheme",
+            "kfb",
+            "--channel",
+            "plain",
+            "--duration",
+            "20",
+            "--force-scale",
+            "1",
+            "--hand",
+            "100,5",
+        ],
     );
     assert!(
         summary["following_s"].as_f64().unwrap_or(0.0) > 10.0,
@@ -422,15 +436,22 @@ fn what_if_under_waves(dir: &Path, channel: &str) {
         w[k]["force_windows_oscillating"].as_f64().unwrap()
             / w[k]["force_windows"].as_f64().unwrap().max(1.0)
     };
-    // KFB over the recorded 40 ms link at the stiff surface rings, in the real
-    // session and in its lab rerun alike; waves over the same link do not, and
-    // stay passive. (Runs have given waves 1 to 3 ringing windows of 21, against
-    // 9 to 10 of 22 for KFB: the link is whatever the machine made of it.)
+    // KFB over the recorded 40 ms link at the stiff surface oscillates, in the
+    // real session and in its lab rerun alike (one run: 9 of 9 and 7 of 7
+    // contact-force windows ringing, up to 50 N, S down to −4.4 J); waves over
+    // the same link do not (0 of 14 over CSM, 2 of 16 over the wave integral)
+    // and stay passive.
     assert_eq!(w["what_if"]["channel"], channel, "{w}");
-    assert!(frac("recorded") >= 0.25, "{w}");
-    assert!(frac("as_recorded") >= 0.25, "{w}");
+    assert_eq!(w["recorded"]["oscillating"], true, "{w}");
+    assert_eq!(w["as_recorded"]["oscillating"], true, "{w}");
+    assert!(frac("recorded") >= 0.5, "{w}");
+    assert!(frac("as_recorded") >= 0.5, "{w}");
+    assert!(
+        w["recorded"]["min_channel_energy_j"].as_f64().unwrap() < -0.1,
+        "{w}"
+    );
     assert!(frac("what_if") <= 0.2, "{w}");
-    assert!(frac("what_if") <= 0.5 * frac("as_recorded"), "{w}");
+    assert!(frac("what_if") <= 0.25 * frac("as_recorded"), "{w}");
     assert_eq!(w["what_if"]["oscillating"], false, "{w}");
     assert!(
         w["what_if"]["min_channel_energy_j"].as_f64().unwrap() >= -1e-9,
