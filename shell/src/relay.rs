@@ -319,15 +319,11 @@ fn new_direction(ctx: &Ctx, name: String, seed: u64) -> Arc<Direction> {
     d
 }
 
-/// Hands `datagrams` (arrived together) to `d`'s emulator under one lock and
-/// wakes its delivery thread if one of them is due before it would wake.
-fn offer<'a>(ctx: &Ctx, d: &Direction, datagrams: impl IntoIterator<Item = &'a [u8]>) {
+fn offer(ctx: &Ctx, d: &Direction, bytes: &[u8]) {
     let wake = match d.emu.lock() {
         Ok(mut e) => {
             let now = ctx.epoch.elapsed();
-            for bytes in datagrams {
-                e.send(now, bytes);
-            }
+            e.send(now, bytes);
             let sleeping = d.sleeping_until_ns.load(Ordering::Relaxed);
             sleeping != 0
                 && e.next_event(now)
@@ -521,113 +517,6 @@ fn sockaddr(a: &SocketAddr) -> (libc::sockaddr_storage, libc::socklen_t) {
     }
 }
 
-/// Datagrams read per `recvmmsg` call.
-const RECV_BATCH: usize = 32;
-/// Room for one datagram (the largest UDP payload).
-const RECV_BYTES: usize = 65_536;
-
-/// Buffers for reading up to [`RECV_BATCH`] datagrams with one `recvmmsg`: at
-/// 100 k datagrams/s one syscall (and one emulator lock) per datagram left the
-/// relay's receive threads behind on two cores.
-struct RecvBatch {
-    bufs: Vec<u8>,
-    lens: [usize; RECV_BATCH],
-    from: [libc::sockaddr_storage; RECV_BATCH],
-    n: usize,
-}
-
-impl RecvBatch {
-    fn new() -> Self {
-        RecvBatch {
-            bufs: vec![0; RECV_BATCH * RECV_BYTES],
-            lens: [0; RECV_BATCH],
-            // SAFETY: an all-zero sockaddr_storage is valid.
-            from: unsafe { std::mem::zeroed() },
-            n: 0,
-        }
-    }
-
-    /// Waits (up to the socket's read timeout) for at least one datagram and
-    /// takes what else is queued, up to [`RECV_BATCH`]. Returns how many
-    /// (0: timeout or error).
-    fn recv(&mut self, sock: &UdpSocket) -> usize {
-        use std::os::fd::AsRawFd;
-        let mut iov: [libc::iovec; RECV_BATCH] = std::array::from_fn(|i| libc::iovec {
-            iov_base: self.bufs[i * RECV_BYTES..].as_mut_ptr() as *mut libc::c_void,
-            iov_len: RECV_BYTES,
-        });
-        let from = self.from.as_mut_ptr();
-        let mut msgs: [libc::mmsghdr; RECV_BATCH] = std::array::from_fn(|i| {
-            // SAFETY: an all-zero msghdr is valid; the fields set point into `iov`
-            // and `self.from`, which outlive the recvmmsg call.
-            let mut h: libc::msghdr = unsafe { std::mem::zeroed() };
-            h.msg_iov = &mut iov[i] as *mut libc::iovec;
-            h.msg_iovlen = 1;
-            // SAFETY: `i` < RECV_BATCH, the length of `self.from`.
-            h.msg_name = unsafe { from.add(i) } as *mut libc::c_void;
-            h.msg_namelen = std::mem::size_of::<libc::sockaddr_storage>() as libc::socklen_t;
-            libc::mmsghdr {
-                msg_hdr: h,
-                msg_len: 0,
-            }
-        });
-        // SAFETY: `msgs` are valid mmsghdrs whose buffers live until return;
-        // MSG_WAITFORONE blocks (within SO_RCVTIMEO) for the first datagram only.
-        let r = unsafe {
-            libc::recvmmsg(
-                sock.as_raw_fd(),
-                msgs.as_mut_ptr(),
-                RECV_BATCH as libc::c_uint,
-                libc::MSG_WAITFORONE,
-                std::ptr::null_mut(),
-            )
-        };
-        self.n = if r > 0 { r as usize } else { 0 };
-        for (len, m) in self.lens.iter_mut().zip(&msgs).take(self.n) {
-            *len = m.msg_len as usize;
-        }
-        self.n
-    }
-
-    /// Datagram `i` of the last read.
-    fn datagram(&self, i: usize) -> &[u8] {
-        &self.bufs[i * RECV_BYTES..i * RECV_BYTES + self.lens[i]]
-    }
-
-    /// The datagrams of the last read.
-    fn datagrams(&self) -> impl Iterator<Item = &[u8]> {
-        (0..self.n).map(|i| self.datagram(i))
-    }
-
-    /// The sender of datagram `i` (`None`: not an IP address).
-    fn from(&self, i: usize) -> Option<SocketAddr> {
-        from_sockaddr(&self.from[i])
-    }
-}
-
-/// A C socket address (IPv4 or IPv6) as a `SocketAddr`.
-fn from_sockaddr(ss: &libc::sockaddr_storage) -> Option<SocketAddr> {
-    match ss.ss_family as libc::c_int {
-        libc::AF_INET => {
-            // SAFETY: the family says the storage holds a sockaddr_in.
-            let sin = unsafe { &*(ss as *const _ as *const libc::sockaddr_in) };
-            let ip = std::net::Ipv4Addr::from(u32::from_be(sin.sin_addr.s_addr));
-            Some(SocketAddr::from((ip, u16::from_be(sin.sin_port))))
-        }
-        libc::AF_INET6 => {
-            // SAFETY: the family says the storage holds a sockaddr_in6.
-            let sin6 = unsafe { &*(ss as *const _ as *const libc::sockaddr_in6) };
-            Some(SocketAddr::V6(std::net::SocketAddrV6::new(
-                std::net::Ipv6Addr::from(sin6.sin6_addr.s6_addr),
-                u16::from_be(sin6.sin6_port),
-                sin6.sin6_flowinfo,
-                sin6.sin6_scope_id,
-            )))
-        }
-        _ => None,
-    }
-}
-
 fn udp_listener(
     ctx: Arc<Ctx>,
     down: UdpSocket,
@@ -637,75 +526,63 @@ fn udp_listener(
 ) {
     let down = Arc::new(down);
     let mut clients: HashMap<SocketAddr, (Arc<Direction>, Arc<UdpSocket>)> = HashMap::new();
-    let mut batch = RecvBatch::new();
+    let mut buf = vec![0u8; 65_536];
     let mut count = 0u64;
     while !ctx.stop.load(Ordering::Relaxed) {
-        let n = batch.recv(&down); // 0: timeout, check stop
-        // Runs of datagrams from one client go to its emulator under one lock.
-        let mut i = 0;
-        while i < n {
-            let Some(from) = batch.from(i) else {
-                i += 1;
+        let (n, from) = match down.recv_from(&mut buf) {
+            Ok(x) => x,
+            Err(_) => continue, // timeout: check stop
+        };
+        #[allow(clippy::map_entry)] // the new entry needs threads started first
+        if !clients.contains_key(&from) {
+            let bind: SocketAddr = if forward.is_ipv4() {
+                "0.0.0.0:0".parse().unwrap()
+            } else {
+                "[::]:0".parse().unwrap()
+            };
+            let Ok(up) = UdpSocket::bind(bind).and_then(|s| s.connect(forward).map(|()| s)) else {
+                tracing::error!("netem: cannot open an upstream socket to {forward}");
                 continue;
             };
-            let mut end = i + 1;
-            while end < n && batch.from(end) == Some(from) {
-                end += 1;
+            let _ = up.set_read_timeout(Some(Duration::from_millis(100)));
+            big_buffers(&up);
+            let up = Arc::new(up);
+            count += 1;
+            let seed = ctx.seed ^ (base << 32) ^ (count << 1);
+            let fwd = new_direction(&ctx, format!("udp {listen} {from} ->"), seed);
+            let back = new_direction(
+                &ctx,
+                format!("udp {listen} {from} <-"),
+                seed ^ 0x9E37_79B9_7F4A_7C15,
+            );
+            tracing::info!("netem: new UDP client {from} on {listen}, upstream {forward}");
+            // client → forward delivery
+            {
+                let (c, d, u) = (ctx.clone(), fwd.clone(), up.clone());
+                ctx.spawn(format!("netem-fwd-{from}"), move || {
+                    deliver(c, d, move |bs| send_all(&u, None, bs))
+                });
             }
-            let run = i..end;
-            i = end;
-            #[allow(clippy::map_entry)] // the new entry needs threads started first
-            if !clients.contains_key(&from) {
-                let bind: SocketAddr = if forward.is_ipv4() {
-                    "0.0.0.0:0".parse().unwrap()
-                } else {
-                    "[::]:0".parse().unwrap()
-                };
-                let Ok(up) = UdpSocket::bind(bind).and_then(|s| s.connect(forward).map(|()| s))
-                else {
-                    tracing::error!("netem: cannot open an upstream socket to {forward}");
-                    continue;
-                };
-                let _ = up.set_read_timeout(Some(Duration::from_millis(100)));
-                big_buffers(&up);
-                let up = Arc::new(up);
-                count += 1;
-                let seed = ctx.seed ^ (base << 32) ^ (count << 1);
-                let fwd = new_direction(&ctx, format!("udp {listen} {from} ->"), seed);
-                let back = new_direction(
-                    &ctx,
-                    format!("udp {listen} {from} <-"),
-                    seed ^ 0x9E37_79B9_7F4A_7C15,
-                );
-                tracing::info!("netem: new UDP client {from} on {listen}, upstream {forward}");
-                // client → forward delivery
-                {
-                    let (c, d, u) = (ctx.clone(), fwd.clone(), up.clone());
-                    ctx.spawn(format!("netem-fwd-{from}"), move || {
-                        deliver(c, d, move |bs| send_all(&u, None, bs))
-                    });
-                }
-                // forward → client: receive upstream, deliver downstream
-                {
-                    let (c, d, u) = (ctx.clone(), back.clone(), up.clone());
-                    ctx.spawn(format!("netem-up-{from}"), move || {
-                        let mut b = RecvBatch::new();
-                        while !c.stop.load(Ordering::Relaxed) {
-                            if b.recv(&u) > 0 {
-                                offer(&c, &d, b.datagrams());
-                            }
+            // forward → client: receive upstream, deliver downstream
+            {
+                let (c, d, u) = (ctx.clone(), back.clone(), up.clone());
+                ctx.spawn(format!("netem-up-{from}"), move || {
+                    let mut b = vec![0u8; 65_536];
+                    while !c.stop.load(Ordering::Relaxed) {
+                        if let Ok(n) = u.recv(&mut b) {
+                            offer(&c, &d, &b[..n]);
                         }
-                    });
-                    let (c, d, s) = (ctx.clone(), back.clone(), down.clone());
-                    ctx.spawn(format!("netem-back-{from}"), move || {
-                        deliver(c, d, move |bs| send_all(&s, Some(&from), bs))
-                    });
-                }
-                clients.insert(from, (fwd, up));
+                    }
+                });
+                let (c, d, s) = (ctx.clone(), back.clone(), down.clone());
+                ctx.spawn(format!("netem-back-{from}"), move || {
+                    deliver(c, d, move |bs| send_all(&s, Some(&from), bs))
+                });
             }
-            if let Some((fwd, _)) = clients.get(&from) {
-                offer(&ctx, fwd, run.map(|k| batch.datagram(k)));
-            }
+            clients.insert(from, (fwd, up));
+        }
+        if let Some((fwd, _)) = clients.get(&from) {
+            offer(&ctx, fwd, &buf[..n]);
         }
     }
 }
