@@ -845,6 +845,10 @@ pub async fn run_site<C: SiteController>(
     };
     tokio::pin!(sleep_end);
     let mut last = Snapshot::default();
+    // The state stream carries each tick once: a state period that finds no
+    // tick newer than the one last published waits for the next drain.
+    let mut state_tick: Option<u64> = None;
+    let mut state_due = false;
     let mut snapshots = 0u64;
     let mut ctrl_index = 0u64;
     let mut peer_session: u64 = 0; // slave: the session it engaged
@@ -1039,6 +1043,12 @@ pub async fn run_site<C: SiteController>(
                     metrics.observe_recorder(&r.counters, shared.snap_drops.get(), shared.rec_drops.get());
                 }
                 metrics.set_latest(&last);
+                if state_due && snapshots > 0 && state_tick != Some(last.tick) {
+                    state_due = false;
+                    state_tick = Some(last.tick);
+                    let doc = state_json(role, &spec.cell, &last);
+                    let _ = state_pub.put(doc.to_string()).encoding(zenoh::bytes::Encoding::APPLICATION_JSON).await;
+                }
                 metrics.rx_queue_drops.set(rx_prod.drops.get() as i64);
                 metrics.snapshot_drops.set(shared.snap_drops.get() as i64);
                 metrics.data_link_up.set(shared.data_link_up.load(Ordering::Relaxed) as i64);
@@ -1142,8 +1152,14 @@ pub async fn run_site<C: SiteController>(
                 }
             }
             _ = state_timer.tick() => {
-                let doc = state_json(role, &spec.cell, &last);
-                let _ = state_pub.put(doc.to_string()).encoding(zenoh::bytes::Encoding::APPLICATION_JSON).await;
+                if snapshots > 0 && state_tick != Some(last.tick) {
+                    state_due = false;
+                    state_tick = Some(last.tick);
+                    let doc = state_json(role, &spec.cell, &last);
+                    let _ = state_pub.put(doc.to_string()).encoding(zenoh::bytes::Encoding::APPLICATION_JSON).await;
+                } else {
+                    state_due = true;
+                }
             }
             _ = progress_timer.tick(), if spec.progress => {
                 let l = &last;

@@ -98,8 +98,9 @@ def validate(doc, site, cell):
 
 def validate_sequence(prev, doc):
     """What must hold between consecutive samples of one publisher."""
-    if doc["tick"] < prev["tick"]:
-        raise Invalid(f"tick went back from {prev['tick']} to {doc['tick']}")
+    if doc["tick"] <= prev["tick"]:
+        raise Invalid(f"tick did not advance: {prev['tick']} then {doc['tick']} "
+                      "(each sample is a newer tick)")
     if doc["t_ns"] < prev["t_ns"]:
         raise Invalid(f"t_ns went back from {prev['t_ns']} to {doc['t_ns']}")
     if doc["deadline_misses"] < prev["deadline_misses"]:
