@@ -409,16 +409,7 @@ impl SiteMetrics {
         let n3 = |v: &[f64; 6]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
         self.tracking_error.set(n3(&s.tracking_error));
         self.contact_force.set(n3(&s.force));
-        let e = &s.events;
-        for (name, v) in [
-            ("non_finite_input", e.non_finite_input),
-            ("stale_command", e.stale_command),
-            ("ik_infeasible", e.ik_infeasible),
-            ("joint_limit", e.joint_limit),
-            ("velocity_limit", e.velocity_limit),
-            ("saturated", e.saturated),
-            ("kinematics_fault", e.kinematics_fault),
-        ] {
+        for (name, v) in crate::snapshot::safety_counts(&s.events) {
             self.safety.with_label_values(&[name]).set(v as f64);
         }
         self.link_state.set(s.link as i64);

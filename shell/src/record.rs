@@ -932,22 +932,9 @@ impl McapOut {
 #[derive(Default)]
 struct EventTracker {
     prev: Option<Snapshot>,
-    /// Per safety counter ([`safety_counts`]): the tick its current run of
+    /// Per safety counter ([`crate::snapshot::safety_counts`]): the tick its current run of
     /// increments began, while it increments every tick.
     runs: [Option<u64>; 7],
-}
-
-/// The safety counters by name, in a fixed order.
-fn safety_counts(e: &teleop_core::scheme::SafetyEvents) -> [(&'static str, u64); 7] {
-    [
-        ("non_finite_input", e.non_finite_input),
-        ("stale_command", e.stale_command),
-        ("ik_infeasible", e.ik_infeasible),
-        ("joint_limit", e.joint_limit),
-        ("velocity_limit", e.velocity_limit),
-        ("saturated", e.saturated),
-        ("kinematics_fault", e.kinematics_fault),
-    ]
 }
 
 impl EventTracker {
@@ -1009,9 +996,9 @@ impl EventTracker {
         }
         // A safety counter that increments tick after tick (a torque saturated
         // through a contact) is one event when it begins and one when it ends.
-        for (i, ((name, was), (_, now))) in safety_counts(&p.events)
+        for (i, ((name, was), (_, now))) in crate::snapshot::safety_counts(&p.events)
             .into_iter()
-            .zip(safety_counts(&s.events))
+            .zip(crate::snapshot::safety_counts(&s.events))
             .enumerate()
         {
             match (now > was, self.runs[i]) {

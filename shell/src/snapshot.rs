@@ -33,6 +33,20 @@ impl Role {
     }
 }
 
+/// The safety counters by name (the metrics' `kind` label, the recording's
+/// events), in a fixed order.
+pub fn safety_counts(e: &SafetyEvents) -> [(&'static str, u64); 7] {
+    [
+        ("non_finite_input", e.non_finite_input),
+        ("stale_command", e.stale_command),
+        ("ik_infeasible", e.ik_infeasible),
+        ("joint_limit", e.joint_limit),
+        ("velocity_limit", e.velocity_limit),
+        ("saturated", e.saturated),
+        ("kinematics_fault", e.kinematics_fault),
+    ]
+}
+
 /// The mode as a lower-case name.
 pub fn mode_name(m: Mode) -> &'static str {
     match m {
