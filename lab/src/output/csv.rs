@@ -60,18 +60,22 @@ pub fn write_rows<W: Write>(w: &mut W, rows: &[Row]) -> std::io::Result<()> {
     w.write_all(&buf)
 }
 
-/// Appends one row (with its newline) to `buf`.
-fn push_row(buf: &mut Vec<u8>, r: &Row) {
-    num::push_f64(buf, r.t);
-    for &v in r
-        .master
+/// A row's vector columns in the header's order: master, slave, the two
+/// errors, the environment's and the displayed force.
+fn vector_columns(r: &Row) -> impl Iterator<Item = &f64> {
+    r.master
         .iter()
         .chain(&r.slave)
         .chain(&r.err_ctrl)
         .chain(&r.err_fk)
         .chain(&r.f_env)
         .chain(&r.f_display)
-    {
+}
+
+/// Appends one row (with its newline) to `buf`.
+fn push_row(buf: &mut Vec<u8>, r: &Row) {
+    num::push_f64(buf, r.t);
+    for &v in vector_columns(r) {
         buf.push(b',');
         num::push_f64(buf, v);
     }
@@ -105,15 +109,7 @@ pub fn write_rows_with_fmt(w: &mut Vec<u8>, rows: &[Row]) {
     let _ = writeln!(w, "{}", header());
     for r in rows {
         let _ = write!(w, "{}", r.t);
-        for v in r
-            .master
-            .iter()
-            .chain(&r.slave)
-            .chain(&r.err_ctrl)
-            .chain(&r.err_fk)
-            .chain(&r.f_env)
-            .chain(&r.f_display)
-        {
+        for v in vector_columns(r) {
             let _ = write!(w, ",{v}");
         }
         let _ = writeln!(
