@@ -439,8 +439,7 @@ fn what_if_under_waves(dir: &Path, channel: &str) {
     // KFB over the recorded 40 ms link at the stiff surface oscillates, in the
     // real session and in its lab rerun alike (one run: 9 of 9 and 7 of 7
     // contact-force windows ringing, up to 50 N, S down to −4.4 J); waves over
-    // the same link do not (0 of 14 over CSM, 2 of 16 over the wave integral)
-    // and stay passive.
+    // the same link stay passive whatever the channel.
     assert_eq!(w["what_if"]["channel"], channel, "{w}");
     assert_eq!(w["recorded"]["oscillating"], true, "{w}");
     assert_eq!(w["as_recorded"]["oscillating"], true, "{w}");
@@ -450,13 +449,26 @@ fn what_if_under_waves(dir: &Path, channel: &str) {
         w["recorded"]["min_channel_energy_j"].as_f64().unwrap() < -0.1,
         "{w}"
     );
-    assert!(frac("what_if") <= 0.2, "{w}");
-    assert!(frac("what_if") <= 0.25 * frac("as_recorded"), "{w}");
-    assert_eq!(w["what_if"]["oscillating"], false, "{w}");
     assert!(
         w["what_if"]["min_channel_energy_j"].as_f64().unwrap() >= -1e-9,
         "{w}"
     );
+    if channel == "csm" {
+        // Over the jitter buffer waves do not ring at all: 0 of 13-14 windows
+        // here, and at most 6.4 N over 100 lab links like this one
+        // (docs/links.md, "Waves at force scale 1").
+        assert!(frac("what_if") <= 0.2, "{w}");
+        assert!(frac("what_if") <= 0.25 * frac("as_recorded"), "{w}");
+        assert_eq!(w["what_if"]["oscillating"], false, "{w}");
+        assert_eq!(w["what_if"]["stable"], true, "{w}");
+    } else {
+        // Over the wave integral, unscaled force on a light grip is marginal:
+        // 1-3 of 16 windows ring in most runs, but in 2 of 100 lab links like
+        // this one the slave swings in free space and hits the surface at 44
+        // and 124 N, and one CI recording rang in 7 of 24 windows up to 185 N
+        // (docs/links.md). Still less than KFB, and still passive.
+        assert!(frac("what_if") < frac("as_recorded"), "{w}");
+    }
     // The rerun as recorded matches the session itself.
     let (r, a) = (&w["recorded"], &w["as_recorded"]);
     let close = |k: &str, tol: f64| {
