@@ -453,22 +453,16 @@ fn what_if_under_waves(dir: &Path, channel: &str) {
         w["what_if"]["min_channel_energy_j"].as_f64().unwrap() >= -1e-9,
         "{w}"
     );
-    if channel == "csm" {
-        // Over the jitter buffer waves do not ring at all: 0 of 13-14 windows
-        // here, and at most 6.4 N over 100 lab links like this one
-        // (docs/links.md, "Waves at force scale 1").
-        assert!(frac("what_if") <= 0.2, "{w}");
-        assert!(frac("what_if") <= 0.25 * frac("as_recorded"), "{w}");
-        assert_eq!(w["what_if"]["oscillating"], false, "{w}");
-        assert_eq!(w["what_if"]["stable"], true, "{w}");
-    } else {
-        // Over the wave integral, unscaled force on a light grip is marginal:
-        // 1-3 of 16 windows ring in most runs, but in 2 of 100 lab links like
-        // this one the slave swings in free space and hits the surface at 44
-        // and 124 N, and one CI recording rang in 7 of 24 windows up to 185 N
-        // (docs/links.md). Still less than KFB, and still passive.
-        assert!(frac("what_if") < frac("as_recorded"), "{w}");
-    }
+    // Waves over the same link do not ring: 2 of 15-16 windows over CSM, 1 of
+    // 16-17 over the wave integral (three recordings). Before the master paid back what its
+    // clipped moments booked (core's scheme::wave, "Saturation"), one CI
+    // recording rang over the wave integral in 7 of 24 windows up to 185 N; over
+    // 100 lab links like this one the wave integral now peaks at 4.8 N, where it
+    // peaked at 44 and 124 N in two of them (README, "Recording and replay").
+    assert!(frac("what_if") <= 0.2, "{w}");
+    assert!(frac("what_if") <= 0.25 * frac("as_recorded"), "{w}");
+    assert_eq!(w["what_if"]["oscillating"], false, "{w}");
+    assert_eq!(w["what_if"]["stable"], true, "{w}");
     // The rerun as recorded matches the session itself.
     let (r, a) = (&w["recorded"], &w["as_recorded"]);
     let close = |k: &str, tol: f64| {

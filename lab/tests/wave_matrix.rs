@@ -8,7 +8,8 @@ use teleop_lab::output::summary::{Summary, summarize};
 use teleop_lab::record::Recording;
 use teleop_lab::{LoadedScenario, pieces, runner, shipped};
 
-/// The shipped scenario `name`, its master's velocity by the filtered derivative:
+/// The shipped scenario `name`, its master's velocity by the filtered derivative
+/// (and, for one wave per DOF, no saturation payback, which the matrix lacks):
 /// the wave masters' default observer corrects only when a reading leaves its
 /// count's dead band, so a rounding-sized difference can move a correction by a
 /// tick and the two runs part by a count; with the filtered derivative the loop
@@ -23,6 +24,12 @@ fn run(name: &str) -> (Summary, Recording) {
         "[supervisor]\nmaster_velocity = \"filtered\"\n",
     );
     assert_ne!(&filtered, text, "{name} has a [supervisor] table");
+    // The per-DOF master's saturation payback has no matrix form yet: off here,
+    // so the two compare as transforms.
+    let filtered = filtered.replace(
+        "kind = \"wave\"\n",
+        "kind = \"wave\"\nsaturation_payback = [false, false, false, false, false, false]\n",
+    );
     let l = LoadedScenario::from_source(Path::new(file), filtered).expect("valid");
     let (mut rig, info) = pieces::build(&l.scenario).expect("builds");
     let rec = runner::run_rig(&l.scenario, rig.as_mut(), info.force_scale, None);

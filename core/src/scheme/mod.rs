@@ -97,7 +97,8 @@ pub struct SideStatus {
     /// minus the pose (translation, and the rotation vector); PEB/waves/TDPA the
     /// PI integral ∫(ẋ_sd − ẋ_s) of (4.3), the error of figure 5.4.
     pub tracking_error: [f64; 6],
-    /// TDPA: energy dissipated by this side's passivity controller (J); 0 otherwise.
+    /// Energy dissipated by this side (J): TDPA's passivity controller, the wave
+    /// master's saturation payback; 0 otherwise.
     pub dissipated: f64,
 }
 

@@ -312,7 +312,8 @@ pub struct MasterOut {
     pub energy: f64,
     /// The channel port this tick.
     pub port: Port,
-    /// TDPA: energy dissipated so far (J).
+    /// Energy dissipated so far (J): TDPA's passivity controller; the wave
+    /// master's saturation payback.
     pub dissipated: f64,
 }
 
@@ -326,6 +327,22 @@ pub trait MasterLaw: Send {
     /// estimates the velocity with the observer. Default false.
     fn feeds_back_velocity(&self) -> bool {
         false
+    }
+    /// After the tick's force went through the device's per-axis limits: the
+    /// handle force the law asked for, `asked` (F_md, channel units, the sign of
+    /// [`MasterOut::handle`] negated), and what the motors were told to render of
+    /// it, `rendered` (the clipped display divided by the force scale), with the
+    /// velocity the law transmitted, `xdot_line`. A law whose outgoing value
+    /// carries the port's energy books F_md·ẋ into the channel while the operator
+    /// only works against the rendered force; it must not be credited with the
+    /// difference (issue 11's what-if: a 0.5 N axis asked for 16 N pumped about
+    /// 12 W into the channel). Called each following tick. Default: nothing.
+    fn rendered(
+        &mut self,
+        _asked: &Vector6<f64>,
+        _rendered: &Vector6<f64>,
+        _xdot_line: &Vector6<f64>,
+    ) {
     }
 }
 
@@ -368,7 +385,8 @@ pub struct SlaveOut {
     pub ik_infeasible: bool,
     /// See [`SideStatus::tracking_error`].
     pub tracking_error: [f64; 6],
-    /// TDPA: energy dissipated so far (J).
+    /// Energy dissipated so far (J): TDPA's passivity controller; the wave
+    /// master's saturation payback.
     pub dissipated: f64,
 }
 
@@ -612,6 +630,12 @@ impl<K: MasterKinematics, L: MasterLaw> MasterSide for MasterRunner<K, L> {
                         sat = true;
                     }
                 }
+                let inv = if self.force_scale != 0.0 {
+                    1.0 / self.force_scale
+                } else {
+                    0.0
+                };
+                self.law.rendered(&-out.handle, &(-f * inv), &xdot_line);
                 let fw = Vector6::from_fn(|i, _| SI_POWER_WEIGHTS[i] * f[i]);
                 let t = s.jt * fw;
                 for i in 0..7 {

@@ -20,6 +20,22 @@
 //! the channel ([`crate::wave::port_from_waves`]), so E(k) = S(k); without filters
 //! these are (F_md, ẋ_m) and (F_s, ẋ_sd).
 //!
+//! **Saturation** ([`WaveConfig::saturation_payback`]). The master's port books
+//! F_md·ẋ_m into the channel, but the device renders only the clipped force
+//! (table 5.1's 2.25 / 0.5 / 2.6 N, the handle's 0.1 N·m), so while the operator
+//! moves against a clipped force the channel is credited with energy nobody
+//! supplied: T·(F_md − F_r)·ẋ_m a tick. The moments sit at their limit (the
+//! rotational b ω_m is far above what 0.1 N·m renders), and over the wave
+//! integral that credit, passed on to the slave, made it swing in free space and
+//! strike the surface at up to 185 N (README, "Recording and replay"). The master
+//! books the credit per DOF (banking at most [`SATURATION_BANK_J`] of the
+//! opposite case, where the limit withholds energy from the operator) and pays it back out of its outgoing wave:
+//! |u_m| shrinks until ½T·u_m² has given up the credit. Shrinking an outgoing
+//! wave only removes energy, so the port is passive whatever the limits. On by
+//! default for φ θ ψ only: on x y z the limits bite in short transients, and
+//! paying them back there costs the slave its track (the y axis' 0.5 N against
+//! b·ẋ in a 3 cm/s glide: FK RMSE 0.86 → 3.05 cm in the what-if below).
+//!
 //! [`WaveMatrixMaster`]/[`WaveMatrixSlave`] are the n-DOF form of table 1.3 with
 //! the power-conserving D = ½Q(I−S)A⁻ᵀ ([`crate::wave::WaveMatrix`]).
 //!
@@ -58,6 +74,7 @@ use super::supervisor::{
 };
 use super::{Port, SchemeError, check_all, nonneg};
 use crate::channel::Sample;
+use crate::energy::SI_POWER_WEIGHTS;
 use crate::filter::LowPass;
 use crate::wave::{
     WaveError, WaveMatrix, master_transform, port_from_waves, slave_transform, validate_impedances,
@@ -108,6 +125,10 @@ pub struct WaveConfig {
     /// Share ρ of the banked wave energy B one tick's correction may spend, in
     /// (0, 1] [0.1].
     pub drift_fraction: f64,
+    /// Per DOF, whether the master pays back the energy its port books beyond
+    /// what the device renders (module docs, "Saturation") [false ×3 on x y z,
+    /// true ×3 on φ θ ψ].
+    pub saturation_payback: [bool; 6],
 }
 
 impl Default for WaveConfig {
@@ -121,6 +142,7 @@ impl Default for WaveConfig {
             drift_gain: 0.0,
             drift_round_trip_s: 0.0,
             drift_fraction: 0.1,
+            saturation_payback: [false, false, false, true, true, true],
         }
     }
 }
@@ -296,6 +318,14 @@ fn limit_energy(v: f64, c: f64, extra: f64) -> f64 {
 pub struct WaveMaster {
     b: [f64; 6],
     lpf: LowPass<6>,
+    dt: f64,
+    /// Energy the channel was credited with and the operator never supplied,
+    /// per DOF (J): the saturated part of F_md·ẋ_m, paid back by shrinking |u_m|.
+    deficit: [f64; 6],
+    /// Energy paid back so far (J).
+    paid: f64,
+    /// [`WaveConfig::saturation_payback`].
+    payback: [bool; 6],
 }
 
 impl WaveMaster {
@@ -305,6 +335,10 @@ impl WaveMaster {
         Ok(WaveMaster {
             b: cfg.b,
             lpf: LowPass::new(&cutoffs(&cfg.master_cutoff), dt)?,
+            dt,
+            deficit: [0.0; 6],
+            paid: 0.0,
+            payback: cfg.saturation_payback,
         })
     }
 }
@@ -328,8 +362,10 @@ impl MasterLaw for WaveMaster {
                 raw[i] = master_transform(self.b[i], ctx.xdot_line[i], v[i]).1;
             }
             u = self.lpf.update(&raw);
+            self.paid += pay_back(&mut self.deficit, &mut u, self.dt);
         } else {
             self.lpf.reset();
+            self.deficit = [0.0; 6];
         }
         let mut port = Port::default();
         for i in 0..6 {
@@ -342,9 +378,64 @@ impl MasterLaw for WaveMaster {
             value: u,
             energy: 0.0,
             port,
-            dissipated: 0.0,
+            dissipated: self.paid,
         }
     }
+
+    fn rendered(&mut self, asked: &Vector6<f64>, rendered: &Vector6<f64>, xdot: &Vector6<f64>) {
+        book_saturation(
+            &mut self.deficit,
+            &self.payback,
+            asked,
+            rendered,
+            xdot,
+            self.dt,
+        );
+    }
+}
+
+/// How much of the opposite error (the limit withholding energy from the operator)
+/// a DOF may bank against later credit (J): enough that the velocity estimate's
+/// tick-to-tick noise under a steady clipped force cancels rather than being
+/// rectified into payback (which made the payback grow with the loop rate), far
+/// below the joules the credit reached unpaid.
+pub const SATURATION_BANK_J: f64 = 0.01;
+
+/// Adds one tick's saturation error to `deficit` (J per DOF): T·w·(F_md − F_r)·ẋ,
+/// the energy the port books beyond what the operator worked against. Negative
+/// errors bank down to −[`SATURATION_BANK_J`].
+fn book_saturation(
+    deficit: &mut [f64; 6],
+    on: &[bool; 6],
+    asked: &Vector6<f64>,
+    rendered: &Vector6<f64>,
+    xdot: &Vector6<f64>,
+    dt: f64,
+) {
+    for i in 0..6 {
+        let e = dt * SI_POWER_WEIGHTS[i] * (asked[i] - rendered[i]) * xdot[i];
+        if on[i] && e.is_finite() {
+            deficit[i] = (deficit[i] + e).max(-SATURATION_BANK_J);
+        }
+    }
+}
+
+/// Pays `deficit` back out of the outgoing waves `u`: |u_i| shrinks so that the
+/// energy it carries, ½T·w·u², falls by up to the DOF's deficit (never grows, so
+/// the change is dissipation at the port). Returns the energy paid (J).
+fn pay_back(deficit: &mut [f64; 6], u: &mut [f64; 6], dt: f64) -> f64 {
+    let mut paid = 0.0;
+    for i in 0..6 {
+        if deficit[i] <= 0.0 || u[i] == 0.0 {
+            continue;
+        }
+        let e = 0.5 * dt * SI_POWER_WEIGHTS[i] * u[i] * u[i];
+        let take = deficit[i].min(e);
+        u[i] *= (1.0 - take / e).max(0.0).sqrt();
+        deficit[i] -= take;
+        paid += take;
+    }
+    paid
 }
 
 /// Wave slave law, one wave per DOF (4.5), PI force of (4.3).
@@ -638,5 +729,55 @@ impl SlaveLaw for WaveMatrixSlave {
             tracking_error: self.pi.integral.into(),
             dissipated: 0.0,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_payback_only_shrinks_waves_and_pays_exactly_the_credit() {
+        let dt = 1e-3;
+        // 0.1 N·m rendered of 2 N·m asked while the handle turns against it at
+        // 1 rad/s: 1.9 mJ a tick credited on φ; on x the limit withholds.
+        let asked = Vector6::new(3.0, 0.0, 0.0, 2.0, 0.0, 0.0);
+        let rendered = Vector6::new(2.25, 0.0, 0.0, 0.1, 0.0, 0.0);
+        let xdot = Vector6::new(-1.0, 0.0, 0.0, 1.0, 0.0, 0.0);
+        let mut deficit = [0.0; 6];
+        let on = [true; 6];
+        book_saturation(&mut deficit, &on, &asked, &rendered, &xdot, dt);
+        assert!((deficit[3] - 1.9e-3).abs() < 1e-12, "{deficit:?}");
+        // x: −T·w·0.75·1 banked, within the bank's floor.
+        assert!((deficit[0] + 7.5e-6).abs() < 1e-15, "{deficit:?}");
+        // A wave of 1 carries ½T = 0.5 mJ a tick on φ: four ticks pay 1.9 mJ.
+        let mut paid = 0.0;
+        for k in 0..4 {
+            let mut u = [0.0, 0.0, 0.0, 1.0, -2.0, 0.0];
+            let before = u;
+            paid += pay_back(&mut deficit, &mut u, dt);
+            assert!(
+                u[3].abs() <= before[3].abs() && u[3] >= 0.0,
+                "tick {k}: {u:?}"
+            );
+            assert_eq!(u[4], before[4], "no credit on θ: untouched");
+            if k < 3 {
+                assert_eq!(u[3], 0.0, "tick {k}: the whole wave paid");
+            } else {
+                // 0.4 mJ of the 0.5 left: u = √(1 − 0.4/0.5).
+                assert!((u[3] - 0.2f64.sqrt()).abs() < 1e-9, "{u:?}");
+            }
+        }
+        assert!((paid - 1.9e-3).abs() < 1e-12, "paid {paid}");
+        assert!(deficit[3].abs() < 1e-15, "{deficit:?}");
+        // The bank is bounded: a long withholding stops at −SATURATION_BANK_J.
+        for _ in 0..100_000 {
+            book_saturation(&mut deficit, &on, &asked, &rendered, &xdot, dt);
+        }
+        assert_eq!(deficit[0], -SATURATION_BANK_J);
+        // Off: nothing booked.
+        let mut d = [0.0; 6];
+        book_saturation(&mut d, &[false; 6], &asked, &rendered, &xdot, dt);
+        assert_eq!(d, [0.0; 6]);
     }
 }
