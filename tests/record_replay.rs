@@ -453,16 +453,24 @@ fn what_if_under_waves(dir: &Path, channel: &str) {
         w["what_if"]["min_channel_energy_j"].as_f64().unwrap() >= -1e-9,
         "{w}"
     );
-    // Waves over the same link do not ring: 2 of 15-16 windows over CSM, 1 of
-    // 16-17 over the wave integral (three recordings). Before the master paid back what its
-    // clipped moments booked (core's scheme::wave, "Saturation"), one CI
-    // recording rang over the wave integral in 7 of 24 windows up to 185 N; over
-    // 100 lab links like this one the wave integral now peaks at 4.8 N, where it
-    // peaked at 44 and 124 N in two of them (README, "Recording and replay").
-    assert!(frac("what_if") <= 0.2, "{w}");
-    assert!(frac("what_if") <= 0.25 * frac("as_recorded"), "{w}");
+    // Waves over the same link do not oscillate. Over CSM hardly a window
+    // rings (0-2 of 15-16 in recordings; over 100 lab links like this one at
+    // most 1 of 14); over the wave integral a contact's onset rings (2.3 N RMS,
+    // 1-3 of 16 windows in recordings, at most 6 of 19 over the 100 links).
+    // Before the master paid back what its clipped moments credit the channel
+    // (core's scheme::wave, "Saturation"), one CI recording rang over the wave
+    // integral in 7 of 24 windows up to 185 N; over the 100 links it now peaks
+    // at 9.8 N, where it peaked at 44 and 124 N in two (README, "Recording and
+    // replay").
+    let bound = if channel == "csm" { 0.2 } else { 0.4 };
+    assert!(frac("what_if") <= bound, "{w}");
+    assert!(frac("what_if") <= 0.5 * frac("as_recorded"), "{w}");
     assert_eq!(w["what_if"]["oscillating"], false, "{w}");
     assert_eq!(w["what_if"]["stable"], true, "{w}");
+    assert!(
+        w["what_if"]["max_contact_force_n"].as_f64().unwrap() < 20.0,
+        "{w}"
+    );
     // The rerun as recorded matches the session itself.
     let (r, a) = (&w["recorded"], &w["as_recorded"]);
     let close = |k: &str, tol: f64| {

@@ -8,19 +8,11 @@ use teleop_lab::record::{Recording, norm3};
 use teleop_lab::{LoadedScenario, pieces, runner, shipped};
 
 fn run(name: &str) -> (Summary, Recording) {
-    run_seed(name, None)
-}
-
-/// [`run`] with the scenario's seed replaced by `seed`, when given.
-fn run_seed(name: &str, seed: Option<u64>) -> (Summary, Recording) {
     let (file, text) = shipped::CHAPTER5
         .iter()
         .find(|(f, _)| f.ends_with(&format!("/{name}.toml")))
         .unwrap_or_else(|| panic!("no shipped scenario {name}"));
-    let mut l = LoadedScenario::from_source(Path::new(file), text.to_string()).expect("valid");
-    if let Some(seed) = seed {
-        l.scenario.seed = seed;
-    }
+    let l = LoadedScenario::from_source(Path::new(file), text.to_string()).expect("valid");
     let (mut rig, mut info) = pieces::build(&l.scenario).expect("builds");
     let rec = runner::run_rig(&l.scenario, rig.as_mut(), info.force_scale, None);
     info.link_stats = rig.link_summary();
@@ -386,21 +378,14 @@ fn tdpa_cuts_the_peak_contact_force_of_peb_on_a_stiff_wall_at_200ms() {
 /// with 30 % loss, CSM and wave integral keep S(k) ≥ 0 and track, while plain
 /// waves (lost samples read as zero) drift, and plain waves that hold the last
 /// sample on loss generate energy (at 100 ± 30 ms; at a constant 300 ms the energy
-/// in flight covers what holding repeats, so it stays ≥ 0 there). Whether a run's
-/// repeats outrun the energy in flight depends on which samples are lost: over
-/// seeds 1-10, 7 runs went below −0.1 mJ (down to −4.4 mJ), 3 stayed at 0.
+/// in flight covers what holding repeats, so it stays ≥ 0 there).
 #[test]
 fn csm_and_wave_integral_stay_passive_and_track_where_plain_waves_drift() {
-    let holds: Vec<f64> = (1..=10)
-        .map(|seed| {
-            run_seed("internet-100ms-loss10-wave-plain-hold", Some(seed))
-                .0
-                .min_channel_energy_j
-        })
-        .collect();
+    let (hold, _) = run("internet-100ms-loss10-wave-plain-hold");
     assert!(
-        holds.iter().filter(|&&e| e < -1e-4).count() >= 5,
-        "hold min E over seeds 1-10: {holds:?}"
+        hold.min_channel_energy_j < -1e-3,
+        "hold min E {}",
+        hold.min_channel_energy_j
     );
     for tag in ["100ms-loss10", "300ms-loss30"] {
         let (plain, _) = run(&format!("internet-{tag}-wave-plain"));

@@ -77,8 +77,8 @@ fn run(seed: u64, payback: bool) -> Summary {
 
 /// Links 9 and 45 of the 100 behind the README's figures: without the payback the
 /// slave strikes the surface at 44 and 124 N (the task's press asks 10 N; the
-/// other 98 links peaked at 4.7-19 N); with it both stay under 5 N, as all 100
-/// did (at most 4.8 N), and track as well or better.
+/// other 98 links peaked at 4.7-19 N); with it both peak at 9.5 N, the press
+/// itself (all 100: median 9.6 N, at most 9.8 N), and track better.
 #[test]
 fn the_payback_keeps_the_unscaled_wave_integral_off_the_surface() {
     for seed in [9, 45] {
@@ -92,7 +92,7 @@ fn the_payback_keeps_the_unscaled_wave_integral_off_the_surface() {
             on.rmse_fk.position_norm()
         );
         assert!(off.max_contact_force_n > 40.0, "link {seed}: {off:?}");
-        assert!(on.max_contact_force_n < 6.0, "link {seed}: {on:?}");
+        assert!(on.max_contact_force_n < 11.0, "link {seed}: {on:?}");
         assert!(on.stable && !on.oscillating, "link {seed}: {on:?}");
         assert!(on.contact_time_s > 3.0, "the surface was pressed: {on:?}");
         assert!(

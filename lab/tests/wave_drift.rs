@@ -65,10 +65,9 @@ fn drift_compensated_waves_stay_passive_at_every_tick_over_a_lossy_200ms_link() 
 }
 
 /// Goal 2 (not met yet: 0.5 × 0.834 cm): the FK RMSE over the lossy link stays
-/// within 1.5 % of today's waves on the lossless 200 ms link (measured with the
-/// master's saturation payback 0.869 cm against 0.860 cm, 0.870 cm with the
-/// compensation off; before the payback 0.866 / 0.859 / 0.865 cm, before the
-/// velocity observer 0.837 / 0.834 / 0.838 cm). Most of the error is
+/// within 1 % of today's waves on the lossless 200 ms link (measured with the
+/// master's velocity observer 0.866 cm against 0.859 cm, 0.865 cm with the
+/// compensation off; before the observer 0.837 / 0.834 / 0.838 cm). Most of the error is
 /// the 3 s hold, where the master sits 1.13 cm into the wall whatever the channel.
 #[test]
 fn drift_compensated_waves_over_loss_track_as_well_as_plain_waves_without_loss() {
@@ -82,7 +81,7 @@ fn drift_compensated_waves_over_loss_track_as_well_as_plain_waves_without_loss()
         off.rmse_fk.position_norm(),
     );
     eprintln!("FK RMSE: lossless waves {a:.4} cm, compensated over loss {b:.4} cm, off {c:.4} cm");
-    assert!(b <= 1.015 * a, "compensated {b} cm vs lossless {a} cm");
+    assert!(b <= 1.01 * a, "compensated {b} cm vs lossless {a} cm");
     let hold: Vec<f64> = rec
         .rows
         .iter()

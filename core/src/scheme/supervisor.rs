@@ -328,22 +328,16 @@ pub trait MasterLaw: Send {
     fn feeds_back_velocity(&self) -> bool {
         false
     }
-    /// After the tick's force went through the device's per-axis limits: the
-    /// handle force the law asked for, `asked` (F_md, channel units, the sign of
-    /// [`MasterOut::handle`] negated), and what the motors were told to render of
-    /// it, `rendered` (the clipped display divided by the force scale), with the
-    /// velocity the law transmitted, `xdot_line`. A law whose outgoing value
-    /// carries the port's energy books F_md·ẋ into the channel while the operator
-    /// only works against the rendered force; it must not be credited with the
-    /// difference (issue 11's what-if: a 0.5 N axis asked for 16 N pumped about
-    /// 12 W into the channel). Called each following tick. Default: nothing.
-    fn rendered(
-        &mut self,
-        _asked: &Vector6<f64>,
-        _rendered: &Vector6<f64>,
-        _xdot_line: &Vector6<f64>,
-    ) {
-    }
+    /// After the tick's force went through the device's per-axis limits: what
+    /// the motors were told to render, `rendered` (the clipped display divided by
+    /// the force scale, channel units, the sign of [`MasterOut::handle`]
+    /// negated), with the velocity the law transmitted, `xdot_line`. A law whose
+    /// outgoing value carries the port's energy books its own power into the
+    /// channel while the operator only works against the rendered force; it must
+    /// not be credited with the difference (the what-if of README "Recording and
+    /// replay": the handle's 0.1 N·m against the wave's rotational b·ω). Called
+    /// each following tick. Default: nothing.
+    fn rendered(&mut self, _rendered: &Vector6<f64>, _xdot_line: &Vector6<f64>) {}
 }
 
 /// What a slave law sees each tick.
@@ -635,7 +629,7 @@ impl<K: MasterKinematics, L: MasterLaw> MasterSide for MasterRunner<K, L> {
                 } else {
                     0.0
                 };
-                self.law.rendered(&-out.handle, &(-f * inv), &xdot_line);
+                self.law.rendered(&(-f * inv), &xdot_line);
                 let fw = Vector6::from_fn(|i, _| SI_POWER_WEIGHTS[i] * f[i]);
                 let t = s.jt * fw;
                 for i in 0..7 {

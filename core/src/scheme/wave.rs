@@ -21,20 +21,22 @@
 //! these are (F_md, ẋ_m) and (F_s, ẋ_sd).
 //!
 //! **Saturation** ([`WaveConfig::saturation_payback`]). The master's port books
-//! F_md·ẋ_m into the channel, but the device renders only the clipped force
-//! (table 5.1's 2.25 / 0.5 / 2.6 N, the handle's 0.1 N·m), so while the operator
-//! moves against a clipped force the channel is credited with energy nobody
-//! supplied: T·(F_md − F_r)·ẋ_m a tick. The moments sit at their limit (the
-//! rotational b ω_m is far above what 0.1 N·m renders), and over the wave
-//! integral that credit, passed on to the slave, made it swing in free space and
-//! strike the surface at up to 185 N (README, "Recording and replay"). The master
-//! books the credit per DOF (banking at most [`SATURATION_BANK_J`] of the
-//! opposite case, where the limit withholds energy from the operator) and pays it back out of its outgoing wave:
-//! |u_m| shrinks until ½T·u_m² has given up the credit. Shrinking an outgoing
-//! wave only removes energy, so the port is passive whatever the limits. On by
-//! default for φ θ ψ only: on x y z the limits bite in short transients, and
-//! paying them back there costs the slave its track (the y axis' 0.5 N against
-//! b·ẋ in a 3 cm/s glide: FK RMSE 0.86 → 3.05 cm in the what-if below).
+//! ½(u_m² − v_m²) into the channel (its F·ẋ), but the device renders only the
+//! clipped force (table 5.1's 2.25 / 0.5 / 2.6 N, the handle's 0.1 N·m), so while
+//! the operator moves against a clipped force the channel is credited with energy
+//! nobody supplied. The moments sit at their limit (the rotational b ω_m is far
+//! above what 0.1 N·m renders), and over the wave integral at force scale 1 that
+//! credit, passed on to the slave, made it swing in free space and strike the
+//! surface at up to 185 N (README, "Recording and replay"). The master books, per
+//! DOF, T·(½(u_m² − v_m²) − F_r·ẋ_m), what its port booked minus the operator's
+//! work against the rendered force F_r (banking at most [`SATURATION_BANK_J`] of
+//! the opposite sign), and pays a positive balance back out of its next outgoing
+//! waves: |u_m| shrinks until ½T·u_m² has given it up. Shrinking an outgoing wave
+//! only removes energy; a balance stays owed only while the outgoing wave has
+//! less energy than it. On by default for φ θ ψ only: on x y z the limits bite
+//! in glides, and paying them back there costs the slave its track (FK RMSE
+//! 0.86 → 1.54 cm over the wave integral, 1.19 → 1.77 cm over CSM in those links,
+//! measured with a 10 mJ bank).
 //!
 //! [`WaveMatrixMaster`]/[`WaveMatrixSlave`] are the n-DOF form of table 1.3 with
 //! the power-conserving D = ½Q(I−S)A⁻ᵀ ([`crate::wave::WaveMatrix`]).
@@ -326,6 +328,8 @@ pub struct WaveMaster {
     paid: f64,
     /// [`WaveConfig::saturation_payback`].
     payback: [bool; 6],
+    /// ½(u_m² − v_m²) per DOF this tick, the power the port books (raw units).
+    booked: [f64; 6],
 }
 
 impl WaveMaster {
@@ -339,6 +343,7 @@ impl WaveMaster {
             deficit: [0.0; 6],
             paid: 0.0,
             payback: cfg.saturation_payback,
+            booked: [0.0; 6],
         })
     }
 }
@@ -372,6 +377,7 @@ impl MasterLaw for WaveMaster {
             let (f, x) = port_from_waves(self.b[i], u[i], v[i]);
             port.force[i] = f;
             port.velocity[i] = x;
+            self.booked[i] = 0.5 * (u[i] * u[i] - v[i] * v[i]);
         }
         MasterOut {
             handle: -f_md,
@@ -382,11 +388,11 @@ impl MasterLaw for WaveMaster {
         }
     }
 
-    fn rendered(&mut self, asked: &Vector6<f64>, rendered: &Vector6<f64>, xdot: &Vector6<f64>) {
+    fn rendered(&mut self, rendered: &Vector6<f64>, xdot: &Vector6<f64>) {
         book_saturation(
             &mut self.deficit,
             &self.payback,
-            asked,
+            &self.booked,
             rendered,
             xdot,
             self.dt,
@@ -394,26 +400,30 @@ impl MasterLaw for WaveMaster {
     }
 }
 
-/// How much of the opposite error (the limit withholding energy from the operator)
-/// a DOF may bank against later credit (J): enough that the velocity estimate's
-/// tick-to-tick noise under a steady clipped force cancels rather than being
-/// rectified into payback (which made the payback grow with the loop rate), far
-/// below the joules the credit reached unpaid.
-pub const SATURATION_BANK_J: f64 = 0.01;
+/// How much of the opposite imbalance (the operator working more than the port
+/// booked: the limit, the low-pass or the velocity estimate's noise withholding
+/// energy) a DOF may bank against later credit (J): enough that what the
+/// low-pass stores and later releases, and the velocity estimate's tick-to-tick
+/// noise, cancel rather than being rectified into payback (with 10 mJ the
+/// payback grew with the loop rate: the box press peaked 22 % higher at 10 kHz
+/// than at 1 kHz, against 14 % without it), small beside the joules the credit
+/// reached unpaid.
+pub const SATURATION_BANK_J: f64 = 0.1;
 
-/// Adds one tick's saturation error to `deficit` (J per DOF): T·w·(F_md − F_r)·ẋ,
-/// the energy the port books beyond what the operator worked against. Negative
-/// errors bank down to −[`SATURATION_BANK_J`].
+/// Adds one tick's imbalance at the master's port to `deficit` (J per DOF):
+/// T·w·(½(u_m² − v_m²) − F_r·ẋ_m), what the port booked into the channel minus
+/// the work of the operator against the force the device rendered. Negative
+/// imbalances bank down to −[`SATURATION_BANK_J`].
 fn book_saturation(
     deficit: &mut [f64; 6],
     on: &[bool; 6],
-    asked: &Vector6<f64>,
+    booked: &[f64; 6],
     rendered: &Vector6<f64>,
     xdot: &Vector6<f64>,
     dt: f64,
 ) {
     for i in 0..6 {
-        let e = dt * SI_POWER_WEIGHTS[i] * (asked[i] - rendered[i]) * xdot[i];
+        let e = dt * SI_POWER_WEIGHTS[i] * (booked[i] - rendered[i] * xdot[i]);
         if on[i] && e.is_finite() {
             deficit[i] = (deficit[i] + e).max(-SATURATION_BANK_J);
         }
@@ -739,17 +749,17 @@ mod tests {
     #[test]
     fn the_payback_only_shrinks_waves_and_pays_exactly_the_credit() {
         let dt = 1e-3;
-        // 0.1 N·m rendered of 2 N·m asked while the handle turns against it at
-        // 1 rad/s: 1.9 mJ a tick credited on φ; on x the limit withholds.
-        let asked = Vector6::new(3.0, 0.0, 0.0, 2.0, 0.0, 0.0);
-        let rendered = Vector6::new(2.25, 0.0, 0.0, 0.1, 0.0, 0.0);
-        let xdot = Vector6::new(-1.0, 0.0, 0.0, 1.0, 0.0, 0.0);
+        // φ: the port booked ½(u² − v²) = 2 W while the operator worked 0.1 W
+        // against the 0.1 N·m rendered: 1.9 mJ credited. x: the port booked 1
+        // raw unit (0.01 W) while the operator worked 1.5 (0.015 W): banked.
+        let booked = [1.0, 0.0, 0.0, 2.0, 0.0, 0.0];
+        let rendered = Vector6::new(1.5, 0.0, 0.0, 0.1, 0.0, 0.0);
+        let xdot = Vector6::new(1.0, 0.0, 0.0, 1.0, 0.0, 0.0);
         let mut deficit = [0.0; 6];
         let on = [true; 6];
-        book_saturation(&mut deficit, &on, &asked, &rendered, &xdot, dt);
+        book_saturation(&mut deficit, &on, &booked, &rendered, &xdot, dt);
         assert!((deficit[3] - 1.9e-3).abs() < 1e-12, "{deficit:?}");
-        // x: −T·w·0.75·1 banked, within the bank's floor.
-        assert!((deficit[0] + 7.5e-6).abs() < 1e-15, "{deficit:?}");
+        assert!((deficit[0] + 5e-6).abs() < 1e-15, "{deficit:?}");
         // A wave of 1 carries ½T = 0.5 mJ a tick on φ: four ticks pay 1.9 mJ.
         let mut paid = 0.0;
         for k in 0..4 {
@@ -772,12 +782,12 @@ mod tests {
         assert!(deficit[3].abs() < 1e-15, "{deficit:?}");
         // The bank is bounded: a long withholding stops at −SATURATION_BANK_J.
         for _ in 0..100_000 {
-            book_saturation(&mut deficit, &on, &asked, &rendered, &xdot, dt);
+            book_saturation(&mut deficit, &on, &booked, &rendered, &xdot, dt);
         }
         assert_eq!(deficit[0], -SATURATION_BANK_J);
         // Off: nothing booked.
         let mut d = [0.0; 6];
-        book_saturation(&mut d, &[false; 6], &asked, &rendered, &xdot, dt);
+        book_saturation(&mut d, &[false; 6], &booked, &rendered, &xdot, dt);
         assert_eq!(d, [0.0; 6]);
     }
 }
