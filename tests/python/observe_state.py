@@ -217,7 +217,7 @@ def main():
         "same_host_delay_ms": {"median": round(delays[len(delays) // 2], 3),
                                "max": round(delays[-1], 3)},
         "first": {"arrival_ns": a0, "tick": d0["tick"], "t_ns": d0["t_ns"],
-                  "packets": d0["packets"]},
+                  "packets": d0["packets"], "deadline_misses": d0["deadline_misses"]},
         "last": {"arrival_ns": a1, "tick": d1["tick"], "t_ns": d1["t_ns"],
                  "packets": d1["packets"], "link": d1["link"], "mode": d1["mode"],
                  "session": d1["session"], "estop": d1["estop"], "loss": d1["loss"],
