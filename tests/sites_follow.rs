@@ -46,7 +46,7 @@ fn slave_follows_the_master_for_every_scheme_and_channel() {
         // must travel with it, and stay within 2 cm RMS of it (PEB drifts most,
         // 1.3 cm here, as the thesis found), 2.5 cm for waves over the plain
         // channel, whose drift varies most from run to run (1.24-2.25 cm over
-        // eleven runs on this machine).
+        // thirteen runs on this machine).
         let rows = teleop_shell::series::read(&dir.join("slave-series.csv")).unwrap();
         let xs: Vec<f64> = rows
             .iter()
