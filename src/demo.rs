@@ -8,6 +8,7 @@
 //! lab's plots under the output folder.
 
 use anyhow::{Context, bail};
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -196,13 +197,30 @@ fn spawn(out: &Path, name: &str, args: &[String]) -> anyhow::Result<Child> {
     let exe = std::env::current_exe().context("cannot find this program's path")?;
     let log = std::fs::File::create(out.join(format!("{name}.log")))
         .with_context(|| format!("cannot create {name}.log"))?;
-    Command::new(exe)
-        .args(args)
+    let mut cmd = Command::new(exe);
+    cmd.args(args)
         .stdin(Stdio::null())
         .stdout(log.try_clone()?)
         .stderr(log)
-        .env("NO_COLOR", "1")
-        .spawn()
+        .env("NO_COLOR", "1");
+    // The child stops (SIGTERM: the sites close their recordings) when the demo
+    // dies, even by SIGKILL: a killed demo left both sites and the relay running.
+    let parent = std::process::id();
+    // SAFETY: between fork and exec the closure calls only prctl(2), getppid(2)
+    // and raise(3), which are async-signal-safe, and allocates nothing.
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            // The demo died before prctl took effect.
+            if libc::getppid() as u32 != parent {
+                libc::raise(libc::SIGTERM);
+            }
+            Ok(())
+        });
+    }
+    cmd.spawn()
         .with_context(|| format!("cannot start teleop {name}"))
 }
 
