@@ -360,12 +360,6 @@ impl TeleopRig {
         self.slave_side.port()
     }
 
-    /// The master side's channel port (F in N, N·m; ẋ in cm/s, rad/s) after the
-    /// last tick, in the same terms as [`TeleopRig::slave_port`].
-    pub fn master_port(&self) -> teleop_core::scheme::Port {
-        self.master_side.port()
-    }
-
     fn raw_poses(&self) -> ([f64; 6], [f64; 6]) {
         let m = self
             .panto
