@@ -79,11 +79,52 @@ pub fn free_udp() -> u16 {
         .port()
 }
 
-pub fn tempdir(name: &str) -> PathBuf {
+/// A test's scratch folder under the system's temporary directory, removed when
+/// the guard drops after a passing test (hundreds of megabytes of recordings and
+/// lab output a run otherwise leaves behind), kept after a failing one, or always
+/// with `TELEOP_KEEP_TEST_DIRS=1`, for its logs.
+pub struct TempDir(PathBuf);
+
+impl TempDir {
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl std::ops::Deref for TempDir {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for TempDir {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::ffi::OsStr> for TempDir {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.0.as_os_str()
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("kept for its logs: {}", self.0.display());
+        } else if std::env::var_os("TELEOP_KEEP_TEST_DIRS").is_none() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+pub fn tempdir(name: &str) -> TempDir {
     let d = std::env::temp_dir().join(format!("teleop-e2e-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
-    d
+    TempDir(d)
 }
 
 /// Prometheus text of `port`'s /metrics, as (series, value) pairs.
@@ -115,7 +156,7 @@ pub fn wait_metrics(port: u16, timeout: Duration, cond: impl Fn(&[(String, f64)]
 
 /// A pair of site configs on loopback, peer to peer (no relay).
 pub struct Pair {
-    pub dir: PathBuf,
+    pub dir: TempDir,
     pub master_cfg: PathBuf,
     pub slave_cfg: PathBuf,
     pub master_metrics: u16,
@@ -153,7 +194,7 @@ pub fn pair(name: &str, scheme: &str, preset: &str, extra_slave: &str) -> Pair {
 }
 
 /// `teleop demo` with `args` into a fresh folder; returns the folder and summary.json.
-pub fn demo(name: &str, args: &[&str]) -> (PathBuf, serde_json::Value, String) {
+pub fn demo(name: &str, args: &[&str]) -> (TempDir, serde_json::Value, String) {
     let dir = tempdir(name);
     let out = Command::new(TELEOP)
         .arg("demo")
