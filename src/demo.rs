@@ -249,6 +249,32 @@ fn link_name(code: f64) -> &'static str {
     }
 }
 
+/// The share of the simulated arm's Coulomb friction the demo's robot site
+/// compensates, and the compensation's tanh speed (rad/s): under the plant's
+/// (`FrictionCompensation`'s docs: passive only when not overestimated). On the
+/// demo's task over `internet` (the lab, 100 links) the wave scheme's force
+/// RMSE, displayed against the environment, fell 6.17 → 3.42 N and its FK RMSE
+/// 1.69 → 1.19 cm; 1.0 of F_c and 0.03 rad/s gained a little more and left
+/// less margin.
+const DEMO_FRICTION_SHARE: f64 = 0.8;
+const DEMO_FRICTION_SPEED: f64 = 0.05;
+
+/// `[supervisor.slave_friction]` for the demo's simulated arm, except under
+/// KFB, which shows the F/T sensor's force, not the controller's effort: there
+/// the compensation buys no transparency, and on the demo's task it made KFB's
+/// contact ring in 12 of 22 windows instead of 7.
+fn friction_toml(scheme: &str) -> String {
+    if scheme == "kfb" {
+        return String::new();
+    }
+    let fc = teleop_core::sim::ArmParams::default()
+        .coulomb_nm
+        .map(|c| (c * DEMO_FRICTION_SHARE * 1e3).round() / 1e3);
+    format!(
+        "\n# The arm's gear friction, compensated below its model (F_c x {DEMO_FRICTION_SHARE}):\n# the schemes that reflect the controller's effort would otherwise show it.\n[supervisor.slave_friction]\ncoulomb_nm = {fc:?}\nsmoothing_rad_s = {DEMO_FRICTION_SPEED:?}\n"
+    )
+}
+
 fn site_toml(role: &str, f: &DemoFlags, p: &Ports, out: &Path) -> String {
     let scale = f.force_scale;
     let common = format!(
@@ -283,8 +309,10 @@ fn site_toml(role: &str, f: &DemoFlags, p: &Ports, out: &Path) -> String {
     };
     if role == "slave" {
         format!(
-            "# Written by `teleop demo`: the robot site as the demo ran it.\n{common}[zenoh]\nmode = \"peer\"\nlisten = [\"tcp/127.0.0.1:{}\", \"udp/127.0.0.1:{}\"]\n\n[environment]\nkind = \"stiff_surface\"\npoint_cm = [35.0, 0.0, 33.86]\nstiffness_n_per_m = 30000.0\n",
-            p.slave_tcp, p.slave_udp
+            "# Written by `teleop demo`: the robot site as the demo ran it.\n{common}[zenoh]\nmode = \"peer\"\nlisten = [\"tcp/127.0.0.1:{}\", \"udp/127.0.0.1:{}\"]\n\n[environment]\nkind = \"stiff_surface\"\npoint_cm = [35.0, 0.0, 33.86]\nstiffness_n_per_m = 30000.0\n{}",
+            p.slave_tcp,
+            p.slave_udp,
+            friction_toml(&f.scheme)
         )
     } else {
         format!(

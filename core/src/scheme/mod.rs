@@ -36,7 +36,7 @@ use crate::kinematics::pantograph::Pantograph;
 use crate::kinematics::{Pose, rotation_from_ypr, yaw_pitch_roll};
 use crate::wave::WaveError;
 
-pub use supervisor::SupervisorConfig;
+pub use supervisor::{FrictionCompensation, SupervisorConfig};
 
 /// Force and velocity at one side's channel port: [Fx Fy Fz τx τy τz] (N, N·m) and
 /// [ẋ ẏ ż ωx ωy ωz] (cm/s, rad/s), base frame, channel units.

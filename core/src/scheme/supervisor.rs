@@ -128,6 +128,67 @@ pub struct SupervisorConfig {
     /// Time over which the observer pays back the gap between its position and
     /// the sum of its velocities (s) [0.3].
     pub master_observer_settle_s: f64,
+    /// `[supervisor.slave_friction]`: the slave's joint Coulomb-friction
+    /// compensation while following [off].
+    pub slave_friction: FrictionCompensation,
+}
+
+/// Coulomb-friction compensation at the slave's joints
+/// (`[supervisor.slave_friction]`), added to the scheme's joint torques while
+/// following: τ_c = F̂_c tanh(q̇ / v̂) on the slave's own joint velocity, before
+/// table 4.3's joint limits, the velocity limit and the torque clamp (which
+/// still have the last word).
+///
+/// Why: the position-error schemes (PEB, waves, TDPA) reflect the slave
+/// controller's effort, and a geared arm's Coulomb friction takes a share of
+/// it. The PI winds up until its integral breaks the friction loose, and the
+/// operator feels that wound-up spring, with nothing touched, until the slave
+/// creeps back: on the simulated CRS A465 (F_c = 2 N·m on joints 1–2, about
+/// 6 N at the tool) the demo's displayed x force sat at the 9 N display limit
+/// over a 1 N contact and took 8 s to decay (README, "Slave friction
+/// compensation").
+///
+/// Passive where the model is not overestimated: with F̂_c ≤ F_c and v̂ ≥ v_s
+/// per joint, F̂_c tanh(q̇/v̂) has the sign of q̇ and at most the magnitude of
+/// the plant's F_c tanh(q̇/v_s), so the friction left, F_c tanh(q̇/v_s) −
+/// F̂_c tanh(q̇/v̂), still takes power (q̇ · τ ≥ 0): the compensated joint is
+/// dissipative, and no energy enters the loop from it. The joint velocity is
+/// the supervisor's filtered derivative of the encoders, not the true one; its
+/// noise around zero speed is why v̂ is wider than the plant's v_s, and a joint
+/// standing on one encoder count reads zero velocity and gets no torque.
+/// Viscous friction is not compensated: it is the damping the wave loop leans
+/// on (the demo's task without the arm's viscous friction hit 52 N and rang).
+/// For a real arm, identify F_c and stay below it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FrictionCompensation {
+    /// F̂_c per joint (N·m) [0 ×6: off].
+    pub coulomb_nm: [f64; 6],
+    /// v̂ (rad/s), the tanh's speed [0.1].
+    pub smoothing_rad_s: f64,
+}
+
+impl Default for FrictionCompensation {
+    fn default() -> Self {
+        FrictionCompensation {
+            coulomb_nm: [0.0; 6],
+            smoothing_rad_s: 0.1,
+        }
+    }
+}
+
+impl FrictionCompensation {
+    /// τ_c at the joint velocities `qd` (N·m).
+    #[inline]
+    pub fn torque(&self, qd: &[f64; 6]) -> Vector6<f64> {
+        let inv = 1.0 / self.smoothing_rad_s;
+        Vector6::from_fn(|j, _| self.coulomb_nm[j] * (qd[j] * inv).tanh())
+    }
+
+    /// On for some joint.
+    pub fn active(&self) -> bool {
+        self.coulomb_nm.iter().any(|&c| c > 0.0)
+    }
 }
 
 /// The master's velocity estimator ([`SupervisorConfig::master_velocity`]).
@@ -173,6 +234,7 @@ impl Default for SupervisorConfig {
             master_encoder_counts_per_rev: 1000.0,
             master_observer_hz: 5.0,
             master_observer_settle_s: 0.3,
+            slave_friction: FrictionCompensation::default(),
         }
     }
 }
@@ -271,6 +333,18 @@ impl SupervisorConfig {
         check_all(
             "supervisor.master_observer_settle_s",
             &[self.master_observer_settle_s],
+            positive,
+            "positive",
+        )?;
+        check_all(
+            "supervisor.slave_friction.coulomb_nm",
+            &self.slave_friction.coulomb_nm,
+            nonneg,
+            "≥ 0",
+        )?;
+        check_all(
+            "supervisor.slave_friction.smoothing_rad_s",
+            &[self.slave_friction.smoothing_rad_s],
             positive,
             "positive",
         )?;
@@ -736,6 +810,7 @@ pub struct SlaveRunner<L: SlaveLaw> {
     port: Port,
     tracking_error: [f64; 6],
     dissipated: f64,
+    friction: Option<FrictionCompensation>,
 }
 
 impl<L: SlaveLaw> SlaveRunner<L> {
@@ -780,6 +855,10 @@ impl<L: SlaveLaw> SlaveRunner<L> {
             port: Port::default(),
             tracking_error: [0.0; 6],
             dissipated: 0.0,
+            friction: cfg
+                .slave_friction
+                .active()
+                .then(|| cfg.slave_friction.clone()),
         })
     }
 
@@ -936,6 +1015,9 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
         let mut tau = match (following, out.tau) {
             (true, Some(t)) => {
                 let mut t = t;
+                if let Some(fc) = &self.friction {
+                    t += fc.torque(&qd);
+                }
                 // Table 4.3: at a limit with torque pushing past it, PD to the limit.
                 let mut at_limit = false;
                 for j in 0..6 {
