@@ -492,3 +492,48 @@ fn what_if_under_waves(dir: &Path, channel: &str) {
         assert!(out.join(f).exists(), "no {f}");
     }
 }
+
+/// The default demo's robot site compensates its arm's gear friction
+/// (`[supervisor.slave_friction]` in its own file only): the replay's lab runs
+/// carry it, so the rerun as recorded still matches the session (one run: FK
+/// RMSE 1.23 / 1.23 cm, peak 6.11 / 6.16 N; without the compensation the lab
+/// gives 1.69 cm on this task).
+#[test]
+fn a_wave_demo_whose_robot_compensates_friction_replays_as_recorded() {
+    let _serial = serial();
+    let (dir, summary, _) = demo("friction", &["--duration", "20"]);
+    let slave = std::fs::read_to_string(dir.join("slave.toml")).unwrap();
+    assert!(slave.contains("[supervisor.slave_friction]"), "{slave}");
+    assert!(
+        summary["following_s"].as_f64().unwrap_or(0.0) > 10.0,
+        "{summary}"
+    );
+    let out = dir.join("whatif");
+    let (ok, text) = teleop(&[
+        "replay",
+        dir.join("master.mcap").to_str().unwrap(),
+        dir.join("slave.mcap").to_str().unwrap(),
+        "--channel",
+        "wave-integral",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{text}");
+    for s in ["recorded-as-run", "what-if"] {
+        let sc = std::fs::read_to_string(out.join(format!("scenarios/{s}.toml"))).unwrap();
+        assert!(sc.contains("[supervisor.slave_friction]"), "{s}: {sc}");
+    }
+    let w: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("whatif.json")).unwrap()).unwrap();
+    let (r, a) = (&w["recorded"], &w["as_recorded"]);
+    for (k, tol) in [("rmse_fk_cm", 0.15), ("max_contact_force_n", 0.15)] {
+        let (x, y) = (r[k].as_f64().unwrap(), a[k].as_f64().unwrap());
+        assert!(
+            (x - y).abs() <= tol * x.abs().max(1e-3),
+            "{k}: recorded {x}, lab {y}\n{w}"
+        );
+    }
+    for k in ["recorded", "as_recorded", "what_if"] {
+        assert_eq!(w[k]["oscillating"], false, "{k}: {w}");
+    }
+}
