@@ -262,9 +262,11 @@ const DEMO_FRICTION_SPEED: f64 = 0.05;
 /// `[supervisor.slave_friction]` for the demo's simulated arm, except under
 /// KFB, which shows the F/T sensor's force, not the controller's effort: there
 /// the compensation buys no transparency, and on the demo's task it made KFB's
-/// contact ring in 12 of 22 windows instead of 7.
+/// contact ring in 12 of 22 windows instead of 7; and under PEB, which has no
+/// passivity over a delayed link and leans on every damping the slave has (on
+/// the demo's task in the lab it peaked at 81 N without, 111 N with it).
 fn friction_toml(scheme: &str) -> String {
-    if scheme == "kfb" {
+    if scheme == "kfb" || scheme == "peb" {
         return String::new();
     }
     let fc = teleop_core::sim::ArmParams::default()
