@@ -55,15 +55,15 @@ fn scheme_ticks_allocate_nothing() {
         SchemeConfig::Tdpa(TdpaConfig::default()),
     ];
     let q_slave = [0.1, -0.4, 1.0, 0.2, 0.6, 0.3];
-    for scheme in &schemes {
-        let (mut m, mut s) = build(
-            scheme,
-            1000.0,
-            &SupervisorConfig::default(),
-            panto,
-            Crs::default(),
-        )
-        .unwrap();
+    // The supervisor as it comes, and with the slave's friction compensation.
+    let mut compensated = SupervisorConfig::default();
+    compensated.slave_friction.coulomb_nm = [1.6, 1.6, 1.2, 0.24, 0.24, 0.16];
+    let supervisors = [SupervisorConfig::default(), compensated];
+    for (scheme, sup) in schemes
+        .iter()
+        .flat_map(|s| supervisors.iter().map(move |v| (s, v)))
+    {
+        let (mut m, mut s) = build(scheme, 1000.0, sup, panto, Crs::default()).unwrap();
         let (mut fwd, mut back) = (DelayLine::new(30), DelayLine::new(30));
         let mut from_slave = Sample::default();
         let mut q = q_slave;
