@@ -74,7 +74,16 @@ fn bench(c: &mut Criterion) {
             energy: 0.0,
             flags: Flags::default(),
         };
-        s.step(0, &slave_readings[0], Some(&rx));
+        // The slave follows once it has seen the master's clutch flag.
+        let clutched = Sample {
+            flags: Flags {
+                clutch: true,
+                ..Flags::default()
+            },
+            ..rx
+        };
+        s.step(0, &slave_readings[0], Some(&clutched));
+        s.step(1, &slave_readings[0], Some(&rx));
         assert_eq!(s.status().mode, Mode::Following);
         let back = Sample {
             value: [0.2, 0.0, -0.1, 0.0, 0.0, 0.0],
@@ -97,6 +106,35 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
+    // The wave slave with the robot's friction compensation (the demo's
+    // `[supervisor.slave_friction]`): six tanh more per tick.
+    let mut comp = sup.clone();
+    comp.slave_friction.coulomb_nm = [1.6, 1.6, 1.2, 0.24, 0.24, 0.16];
+    comp.slave_friction.smoothing_rad_s = 0.05;
+    let (_, mut s) = build(&schemes[2], 1000.0, &comp, panto, crs).unwrap();
+    let rx = Sample {
+        value: [0.1, 0.0, 0.0, 0.0, 0.0, 0.0],
+        energy: 0.0,
+        flags: Flags::default(),
+    };
+    let clutched = Sample {
+        flags: Flags {
+            clutch: true,
+            ..Flags::default()
+        },
+        ..rx
+    };
+    s.step(0, &slave_readings[0], Some(&clutched));
+    s.step(1, &slave_readings[0], Some(&rx));
+    assert_eq!(s.status().mode, Mode::Following);
+    let mut tick = 1u64;
+    c.bench_function("wave/slave_tick_friction_compensated", |b| {
+        b.iter(|| {
+            tick += 1;
+            let r = &slave_readings[(tick % 64) as usize];
+            black_box(s.step(tick, black_box(r), Some(&rx)))
+        })
+    });
 }
 
 criterion_group!(benches, bench);
