@@ -14,7 +14,9 @@ use teleop_core::scheme::kfb::KfbConfig;
 use teleop_core::scheme::peb::PebConfig;
 use teleop_core::scheme::tdpa::TdpaConfig;
 use teleop_core::scheme::wave::{WaveConfig, WaveMatrixConfig};
-use teleop_core::scheme::{Mode, SchemeConfig, SupervisorConfig, build, pose_to_values};
+use teleop_core::scheme::{
+    BoxedSlave, Mode, SchemeConfig, SupervisorConfig, build, pose_to_values,
+};
 
 fn bench(c: &mut Criterion) {
     let panto = Pantograph::default();
@@ -74,17 +76,7 @@ fn bench(c: &mut Criterion) {
             energy: 0.0,
             flags: Flags::default(),
         };
-        // The slave follows once it has seen the master's clutch flag.
-        let clutched = Sample {
-            flags: Flags {
-                clutch: true,
-                ..Flags::default()
-            },
-            ..rx
-        };
-        s.step(0, &slave_readings[0], Some(&clutched));
-        s.step(1, &slave_readings[0], Some(&rx));
-        assert_eq!(s.status().mode, Mode::Following);
+        start_following(&mut s, &slave_readings[0], &rx);
         let back = Sample {
             value: [0.2, 0.0, -0.1, 0.0, 0.0, 0.0],
             ..rx
@@ -97,14 +89,13 @@ fn bench(c: &mut Criterion) {
                 black_box(m.step(tick, black_box(r), Some(&back)))
             })
         });
-        let mut tick = 1u64;
-        c.bench_function(&format!("{}/slave_tick", scheme.name()), |b| {
-            b.iter(|| {
-                tick += 1;
-                let r = &slave_readings[(tick % 64) as usize];
-                black_box(s.step(tick, black_box(r), Some(&rx)))
-            })
-        });
+        bench_slave(
+            c,
+            &format!("{}/slave_tick", scheme.name()),
+            &mut s,
+            &slave_readings,
+            &rx,
+        );
     }
     // The wave slave with the robot's friction compensation (the demo's
     // `[supervisor.slave_friction]`): six tanh more per tick.
@@ -117,22 +108,44 @@ fn bench(c: &mut Criterion) {
         energy: 0.0,
         flags: Flags::default(),
     };
+    start_following(&mut s, &slave_readings[0], &rx);
+    bench_slave(
+        c,
+        "wave/slave_tick_friction_compensated",
+        &mut s,
+        &slave_readings,
+        &rx,
+    );
+}
+
+/// Ticks 0 and 1: the slave follows once it has seen the master's clutch flag.
+fn start_following(s: &mut BoxedSlave, reading: &SlaveReading, rx: &Sample) {
     let clutched = Sample {
         flags: Flags {
             clutch: true,
             ..Flags::default()
         },
-        ..rx
+        ..*rx
     };
-    s.step(0, &slave_readings[0], Some(&clutched));
-    s.step(1, &slave_readings[0], Some(&rx));
+    s.step(0, reading, Some(&clutched));
+    s.step(1, reading, Some(rx));
     assert_eq!(s.status().mode, Mode::Following);
+}
+
+/// One following slave tick per iteration, from tick 2 on.
+fn bench_slave(
+    c: &mut Criterion,
+    name: &str,
+    s: &mut BoxedSlave,
+    readings: &[SlaveReading],
+    rx: &Sample,
+) {
     let mut tick = 1u64;
-    c.bench_function("wave/slave_tick_friction_compensated", |b| {
+    c.bench_function(name, |b| {
         b.iter(|| {
             tick += 1;
-            let r = &slave_readings[(tick % 64) as usize];
-            black_box(s.step(tick, black_box(r), Some(&rx)))
+            let r = &readings[(tick % 64) as usize];
+            black_box(s.step(tick, black_box(r), Some(rx)))
         })
     });
 }
