@@ -306,10 +306,12 @@ fn canary(stop: Arc<AtomicBool>) -> std::thread::JoinHandle<Vec<f64>> {
 }
 
 /// The relay at a paced offered load: `rate` datagrams per second for `secs`, in
-/// bursts every 100 µs, through a 1 ms fixed-delay UDP relay to a sink thread.
-/// Returns the delivered fraction and the relay's delivery-time error quantiles.
-fn relay_at(rate: f64, secs: f64) -> anyhow::Result<(f64, f64, [f64; 4])> {
-    use teleop_shell::relay::{Relay, RelayConfig};
+/// bursts every 100 µs (one `sendmmsg` each), through a 1 ms fixed-delay UDP
+/// relay whose UDP threads run at SCHED_FIFO `fifo` (0: normal scheduler) to a
+/// sink thread (`recvmmsg`). Returns the delivered fraction and the relay's
+/// delivery-time error quantiles.
+fn relay_at(rate: f64, secs: f64, fifo: i32) -> anyhow::Result<(f64, f64, [f64; 4])> {
+    use teleop_shell::relay::{MultiRecv, MultiSend, Relay, RelayConfig};
     let sink = UdpSocket::bind("127.0.0.1:0")?;
     sink.set_read_timeout(Some(Duration::from_millis(300)))?;
     set_rcvbuf(&sink, 8 << 20);
@@ -322,33 +324,42 @@ fn relay_at(rate: f64, secs: f64) -> anyhow::Result<(f64, f64, [f64; 4])> {
         tcp: vec![],
         link,
         seed: 1,
+        fifo_priority: fifo,
+        spin_us: if fifo > 0 {
+            RelayConfig::DEFAULT_SPIN_US
+        } else {
+            0
+        },
     })?;
     let recv = std::thread::spawn(move || {
-        let mut b = [0u8; 2048];
+        let mut rx = MultiRecv::new();
         let mut n = 0u64;
-        while sink.recv(&mut b).is_ok() {
-            n += 1;
+        loop {
+            match rx.recv(&sink) {
+                0 => break, // 300 ms without a datagram: the run is over
+                k => n += k as u64,
+            }
         }
         n
     });
     let s = UdpSocket::bind("127.0.0.1:0")?;
     s.connect(listen)?;
     let _ = teleop_shell::rt::set_timer_slack(1);
-    let p = [7u8; PING_BYTES];
-    let bursts = (secs * 10_000.0) as u64;
     let per_burst = rate / 10_000.0;
+    let most = per_burst.ceil() as usize + 1;
+    let burst = vec![7u8; PING_BYTES * most];
+    let parts: Vec<(usize, usize)> = (0..most).map(|i| (i * PING_BYTES, PING_BYTES)).collect();
+    let mut tx = MultiSend::default();
+    let bursts = (secs * 10_000.0) as u64;
     let (mut sent, mut owed) = (0u64, 0.0f64);
     let mut next = monotonic_ns();
     for _ in 0..bursts {
         sleep_until_ns(next);
         next += 100_000;
         owed += per_burst;
-        while owed >= 1.0 {
-            if s.send(&p).is_ok() {
-                sent += 1;
-            }
-            owed -= 1.0;
-        }
+        let k = (owed as usize).min(most);
+        owed -= k as f64;
+        sent += tx.send(&s, None, &burst, &parts[..k]) as u64;
     }
     let n = recv.join().map_err(|_| anyhow::anyhow!("sink panicked"))?;
     let (dirs, err) = relay.stop();
@@ -673,13 +684,29 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
         eprintln!("bench sites: the relay at 50k, 100k, 200k and 400k datagrams/s");
         let _ = writeln!(
             md,
-            "\n### The relay alone (UDP, 1 ms fixed delay, {PING_BYTES}-byte datagrams, 2 s at each offered rate)\n\n| offered | reached the relay | delivered | delivery-time error p50 | p99 | p99.9 |\n|---|---|---|---|---|---|"
+            "\n### The relay alone (UDP, 1 ms fixed delay, {PING_BYTES}-byte datagrams, 2 s at each offered rate)\n\n| offered | relay threads | reached the relay | delivered | delivery-time error p50 | p99 | p99.9 |\n|---|---|---|---|---|---|---|"
         );
-        for rate in [50_000.0, 100_000.0, 200_000.0, 400_000.0] {
-            let (delivered, reached, err) = relay_at(rate, 2.0)?;
+        for (rate, fifo) in [50_000.0, 100_000.0, 200_000.0, 400_000.0]
+            .into_iter()
+            .flat_map(|r| {
+                [
+                    (r, 0),
+                    (r, teleop_shell::relay::RelayConfig::DEFAULT_FIFO_PRIORITY),
+                ]
+            })
+        {
+            let (delivered, reached, err) = relay_at(rate, 2.0, fifo)?;
+            let sched = if fifo > 0 {
+                format!(
+                    "SCHED_FIFO {fifo}, spin {} µs (the default)",
+                    teleop_shell::relay::RelayConfig::DEFAULT_SPIN_US
+                )
+            } else {
+                "normal".to_string()
+            };
             let _ = writeln!(
                 md,
-                "| {:.0} k/s | {:.2} % | {:.2} % | {:.1} µs | {:.1} µs | {:.1} µs |",
+                "| {:.0} k/s | {sched} | {:.2} % | {:.2} % | {:.1} µs | {:.1} µs | {:.1} µs |",
                 rate / 1000.0,
                 100.0 * reached,
                 100.0 * delivered,
@@ -687,7 +714,7 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
                 err[1],
                 err[2]
             );
-            let fig = json!({"name": format!("relay at {} k/s", rate / 1000.0), "reached_fraction": reached, "delivered_fraction": delivered, "delivery_error_us": [err[0], err[1], err[2]]});
+            let fig = json!({"name": format!("relay at {} k/s, {sched}", rate / 1000.0), "fifo_priority": fifo, "reached_fraction": reached, "delivered_fraction": delivered, "delivery_error_us": [err[0], err[1], err[2]]});
             println!("{fig}");
             figures.push(fig);
         }

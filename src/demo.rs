@@ -395,6 +395,8 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
         seed: f.seed,
         metrics: None,
         duration: None,
+        fifo_priority: teleop_shell::relay::RelayConfig::DEFAULT_FIFO_PRIORITY,
+        spin_us: teleop_shell::relay::RelayConfig::DEFAULT_SPIN_US,
         log_json: false,
     };
     let link = if f.direct {

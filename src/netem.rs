@@ -36,6 +36,17 @@ pub struct NetemFlags {
     /// Stop after this many seconds (default: until SIGINT/SIGTERM).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// SCHED_FIFO priority of the UDP receive and delivery threads (0: the
+    /// normal scheduler). Below the sites' loops (10), so a relay on their host
+    /// never delays a tick; without the privilege it warns once and runs on the
+    /// normal scheduler.
+    #[arg(long, default_value_t = RelayConfig::DEFAULT_FIFO_PRIORITY)]
+    pub fifo_priority: i32,
+    /// How long (µs) a delivery thread spins before a due time instead of
+    /// sleeping through it, at most a tenth of the time (0: never). A wake-up of
+    /// an idle virtual CPU is tens of µs late.
+    #[arg(long, default_value_t = RelayConfig::DEFAULT_SPIN_US)]
+    pub spin_us: u32,
     /// Logs as JSON lines.
     #[arg(long)]
     pub log_json: bool,
@@ -104,6 +115,8 @@ pub fn run(f: NetemFlags) -> anyhow::Result<()> {
         tcp,
         link: link.clone(),
         seed: f.seed,
+        fifo_priority: f.fifo_priority,
+        spin_us: f.spin_us,
     })
     .context("cannot start the relay")?;
     tracing::info!(

@@ -37,6 +37,22 @@ pub struct RelayConfig {
     pub link: LinkConfig,
     /// Seed.
     pub seed: u64,
+    /// SCHED_FIFO priority of the UDP receive and delivery threads (1 ..= 99),
+    /// or 0 for the normal scheduler. Without the privilege the relay warns once
+    /// and runs them on the normal scheduler. Below the sites' loops (10) by
+    /// default, so a relay on the sites' host never delays their ticks.
+    pub fifo_priority: i32,
+    /// A delivery thread spins this long (µs, 0 ..= 500) before a due time
+    /// instead of sleeping through it, when it has not spun in the last ten
+    /// times as long: the wake-up of an idle virtual CPU is tens of µs late.
+    pub spin_us: u32,
+}
+
+impl RelayConfig {
+    /// The default SCHED_FIFO priority of the relay's UDP threads.
+    pub const DEFAULT_FIFO_PRIORITY: i32 = 5;
+    /// The default spin before a due time (µs).
+    pub const DEFAULT_SPIN_US: u32 = 30;
 }
 
 /// One emulated direction and its counters.
@@ -135,13 +151,35 @@ struct Ctx {
     epoch: Instant,
     link: LinkConfig,
     seed: u64,
+    fifo_priority: i32,
+    fifo_warned: Arc<AtomicBool>,
+    spin: Duration,
 }
 
 impl Ctx {
-    fn spawn(&self, name: String, f: impl FnOnce() + Send + 'static) {
+    /// A relay thread; `realtime`: a UDP receive or delivery thread, run under
+    /// SCHED_FIFO when the configuration asks for it and the process may.
+    fn spawn_thread(&self, name: String, realtime: bool, f: impl FnOnce() + Send + 'static) {
+        let prio = if realtime { self.fifo_priority } else { 0 };
+        let warned = self.fifo_warned.clone();
         // Delivery on time needs wake-ups on time: no 50 µs timer slack.
         let f = move || {
             let _ = crate::rt::set_timer_slack(1);
+            if prio > 0 {
+                let param = libc::sched_param {
+                    sched_priority: prio,
+                };
+                // SAFETY: a valid param for the calling thread.
+                let r = unsafe {
+                    libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param)
+                };
+                if r != 0 && !warned.swap(true, Ordering::Relaxed) {
+                    tracing::warn!(
+                        "netem: cannot use SCHED_FIFO priority {prio} ({}); the relay's threads run on the normal scheduler and deliver later under load (grant CAP_SYS_NICE or an rtprio limit, or pass --fifo-priority 0)",
+                        std::io::Error::from_raw_os_error(r)
+                    );
+                }
+            }
             f()
         };
         if let Ok(h) = std::thread::Builder::new().name(name).spawn(f)
@@ -149,6 +187,16 @@ impl Ctx {
         {
             t.push(h);
         }
+    }
+
+    /// A UDP receive or delivery thread (real-time when configured).
+    fn spawn(&self, name: String, f: impl FnOnce() + Send + 'static) {
+        self.spawn_thread(name, true, f)
+    }
+
+    /// A TCP splice thread (normal scheduler: delay only, Zenoh's session traffic).
+    fn spawn_normal(&self, name: String, f: impl FnOnce() + Send + 'static) {
+        self.spawn_thread(name, false, f)
     }
 }
 
@@ -161,6 +209,18 @@ impl Relay {
         // Check the model once, so a bad config fails here and not per client.
         LinkEmulator::new(link.clone(), cfg.seed)
             .map_err(|e| std::io::Error::other(e.to_string()))?;
+        if !(0..=99).contains(&cfg.fifo_priority) {
+            return Err(std::io::Error::other(format!(
+                "the relay's SCHED_FIFO priority must be 0 (off) or 1..=99, got {}",
+                cfg.fifo_priority
+            )));
+        }
+        if cfg.spin_us > 500 {
+            return Err(std::io::Error::other(format!(
+                "the relay's spin before a due time must be in [0, 500] µs, got {}",
+                cfg.spin_us
+            )));
+        }
         let ctx = Arc::new(Ctx {
             stop: Arc::new(AtomicBool::new(false)),
             threads: Default::default(),
@@ -170,6 +230,9 @@ impl Relay {
             epoch: Instant::now(),
             link,
             seed: cfg.seed,
+            fifo_priority: cfg.fifo_priority,
+            fifo_warned: Arc::new(AtomicBool::new(false)),
+            spin: Duration::from_micros(cfg.spin_us as u64),
         });
         for (n, (listen, forward)) in cfg.udp.iter().enumerate() {
             let sock = UdpSocket::bind(listen)
@@ -190,7 +253,7 @@ impl Relay {
             let c = ctx.clone();
             let f = *forward;
             let delay = Duration::from_secs_f64(cfg.link.delay.mean_ms.max(0.0) * 1e-3);
-            ctx.spawn(format!("netem-tcp-{listen}"), move || {
+            ctx.spawn_normal(format!("netem-tcp-{listen}"), move || {
                 tcp_listener(c, lst, f, delay)
             });
         }
@@ -319,13 +382,19 @@ fn new_direction(ctx: &Ctx, name: String, seed: u64) -> Arc<Direction> {
     d
 }
 
-fn offer(ctx: &Ctx, d: &Direction, bytes: &[u8]) {
+/// Hands `datagrams`, just received, to the direction's emulator under one lock,
+/// and wakes its delivery thread if one of them is due before it would wake.
+fn offer_all<'a>(ctx: &Ctx, d: &Direction, datagrams: impl Iterator<Item = &'a [u8]>) {
     let wake = match d.emu.lock() {
         Ok(mut e) => {
             let now = ctx.epoch.elapsed();
-            e.send(now, bytes);
+            let mut any = false;
+            for b in datagrams {
+                e.send(now, b);
+                any = true;
+            }
             let sleeping = d.sleeping_until_ns.load(Ordering::Relaxed);
-            sleeping != 0
+            any && sleeping != 0
                 && e.next_event(now)
                     .is_some_and(|t| (t.as_nanos() as u64) < sleeping)
         }
@@ -337,7 +406,12 @@ fn offer(ctx: &Ctx, d: &Direction, bytes: &[u8]) {
 }
 
 /// Delivers what is due on `d` through `send` until the relay stops.
-fn deliver(ctx: Arc<Ctx>, d: Arc<Direction>, send: impl Fn(&[&[u8]])) {
+fn deliver(
+    ctx: Arc<Ctx>,
+    d: Arc<Direction>,
+    mut send: impl FnMut(&mut MultiSend, &[u8], &[(usize, usize)]),
+) {
+    let mut tx = MultiSend::default();
     let mut buf = vec![0u8; 65_536];
     // What is due is taken out under the lock and sent after it is released, so
     // the receiving thread never waits for a send syscall.
@@ -345,6 +419,7 @@ fn deliver(ctx: Arc<Ctx>, d: Arc<Direction>, send: impl Fn(&[&[u8]])) {
     let mut due_at: Vec<(usize, Duration)> = Vec::with_capacity(256);
     let mut late_ns: Vec<u64> = Vec::with_capacity(256);
     let mut slices: Vec<(usize, usize)> = Vec::with_capacity(256);
+    let mut spun_until = Duration::ZERO;
     let Ok(mut g) = d.emu.lock() else { return };
     while !ctx.stop.load(Ordering::Relaxed) {
         let now = ctx.epoch.elapsed();
@@ -372,8 +447,7 @@ fn deliver(ctx: Arc<Ctx>, d: Arc<Direction>, send: impl Fn(&[&[u8]])) {
                     slices.push((off, n));
                     off += n;
                 }
-                let views: Vec<&[u8]> = slices.iter().map(|&(o, n)| &batch[o..o + n]).collect();
-                send(&views);
+                send(&mut tx, &batch, &slices);
                 // Counted once the batch is out (pessimistic for its first datagrams).
                 let out = ctx.epoch.elapsed();
                 for &(_, sched) in &due_at {
@@ -392,7 +466,27 @@ fn deliver(ctx: Arc<Ctx>, d: Arc<Direction>, send: impl Fn(&[&[u8]])) {
                 };
             }
             Some(t) => {
-                let wait = (t - now).min(Duration::from_millis(100));
+                let left = t - now;
+                // The last stretch before a due time is spun, with the lock
+                // released: a wake-up from an idle virtual CPU takes tens of µs.
+                // At most a tenth of the time, so that under a high load (when
+                // the thread hardly sleeps anyway) a real-time relay thread never
+                // spins a core away from everything else.
+                let may_spin = ctx.spin > Duration::ZERO && now >= spun_until + ctx.spin * 10;
+                if may_spin && left <= ctx.spin {
+                    drop(g);
+                    while ctx.epoch.elapsed() < t && !ctx.stop.load(Ordering::Relaxed) {
+                        std::hint::spin_loop();
+                    }
+                    spun_until = ctx.epoch.elapsed();
+                    g = match d.emu.lock() {
+                        Ok(g) => g,
+                        Err(_) => return,
+                    };
+                    continue;
+                }
+                let wait = if may_spin { left - ctx.spin } else { left };
+                let wait = wait.min(Duration::from_millis(100));
                 d.sleeping_until_ns
                     .store((now + wait).as_nanos() as u64, Ordering::Relaxed);
                 match d.wake.wait_timeout(g, wait) {
@@ -413,28 +507,45 @@ fn deliver(ctx: Arc<Ctx>, d: Arc<Direction>, send: impl Fn(&[&[u8]])) {
     }
 }
 
-/// Sends `datagrams` on `sock` (to `to`, or its connected peer) with one
-/// `sendmmsg` per call where possible, falling back to one `send` each.
-fn send_all(sock: &UdpSocket, to: Option<&SocketAddr>, datagrams: &[&[u8]]) {
-    use std::os::fd::AsRawFd;
-    if datagrams.is_empty() {
-        return;
-    }
-    let (mut addr, addr_len) = match to {
-        Some(a) => sockaddr(a),
-        // SAFETY: an all-zero sockaddr_storage is valid (and unused: no name).
-        None => (unsafe { std::mem::zeroed() }, 0),
-    };
-    let mut iov: Vec<libc::iovec> = datagrams
-        .iter()
-        .map(|b| libc::iovec {
-            iov_base: b.as_ptr() as *mut libc::c_void,
-            iov_len: b.len(),
-        })
-        .collect();
-    let mut msgs: Vec<libc::mmsghdr> = iov
-        .iter_mut()
-        .map(|v| {
+/// Batched UDP send: one `sendmmsg` per batch where possible, falling back to
+/// one `send` each. Its header arrays are kept between batches (no allocation
+/// per batch once they have grown).
+#[derive(Default)]
+pub struct MultiSend {
+    iov: Vec<libc::iovec>,
+    msgs: Vec<libc::mmsghdr>,
+}
+
+// SAFETY: the raw pointers in `iov` and `msgs` are only written and read inside
+// `send`, which rebuilds them on every call; between calls they are dead values.
+unsafe impl Send for MultiSend {}
+
+impl MultiSend {
+    /// Sends the `parts` (offset, length) of `batch` on `sock`, to `to` or to its
+    /// connected peer; returns how many the kernel took.
+    pub fn send(
+        &mut self,
+        sock: &UdpSocket,
+        to: Option<&SocketAddr>,
+        batch: &[u8],
+        parts: &[(usize, usize)],
+    ) -> usize {
+        use std::os::fd::AsRawFd;
+        if parts.is_empty() {
+            return 0;
+        }
+        let (mut addr, addr_len) = match to {
+            Some(a) => sockaddr(a),
+            // SAFETY: an all-zero sockaddr_storage is valid (and unused: no name).
+            None => (unsafe { std::mem::zeroed() }, 0),
+        };
+        self.iov.clear();
+        self.iov.extend(parts.iter().map(|&(o, n)| libc::iovec {
+            iov_base: batch[o..o + n].as_ptr() as *mut libc::c_void,
+            iov_len: n,
+        }));
+        self.msgs.clear();
+        for v in self.iov.iter_mut() {
             // SAFETY: an all-zero msghdr is valid; the fields set below point into
             // `iov` and `addr`, which outlive the sendmmsg call.
             let mut h: libc::msghdr = unsafe { std::mem::zeroed() };
@@ -444,34 +555,38 @@ fn send_all(sock: &UdpSocket, to: Option<&SocketAddr>, datagrams: &[&[u8]]) {
                 h.msg_name = &mut addr as *mut libc::sockaddr_storage as *mut libc::c_void;
                 h.msg_namelen = addr_len;
             }
-            libc::mmsghdr {
+            self.msgs.push(libc::mmsghdr {
                 msg_hdr: h,
                 msg_len: 0,
-            }
-        })
-        .collect();
-    let mut done = 0usize;
-    while done < msgs.len() {
-        // SAFETY: `msgs[done..]` are valid mmsghdrs whose buffers live until return.
-        let r = unsafe {
-            libc::sendmmsg(
-                sock.as_raw_fd(),
-                msgs[done..].as_mut_ptr(),
-                (msgs.len() - done) as libc::c_uint,
-                0,
-            )
-        };
-        if r <= 0 {
-            // One at a time for the rest (an error drops that datagram only).
-            for b in &datagrams[done..] {
-                let _ = match to {
-                    Some(a) => sock.send_to(b, a),
-                    None => sock.send(b),
-                };
-            }
-            return;
+            });
         }
-        done += r as usize;
+        let mut done = 0usize;
+        while done < self.msgs.len() {
+            // SAFETY: `msgs[done..]` are valid mmsghdrs whose buffers live until return.
+            let r = unsafe {
+                libc::sendmmsg(
+                    sock.as_raw_fd(),
+                    self.msgs[done..].as_mut_ptr(),
+                    (self.msgs.len() - done) as libc::c_uint,
+                    0,
+                )
+            };
+            if r <= 0 {
+                // One at a time for the rest (an error drops that datagram only).
+                let mut ok = done;
+                for &(o, n) in &parts[done..] {
+                    let b = &batch[o..o + n];
+                    let r = match to {
+                        Some(a) => sock.send_to(b, a),
+                        None => sock.send(b),
+                    };
+                    ok += usize::from(r.is_ok());
+                }
+                return ok;
+            }
+            done += r as usize;
+        }
+        done
     }
 }
 
@@ -526,64 +641,192 @@ fn udp_listener(
 ) {
     let down = Arc::new(down);
     let mut clients: HashMap<SocketAddr, (Arc<Direction>, Arc<UdpSocket>)> = HashMap::new();
-    let mut buf = vec![0u8; 65_536];
+    let mut rx = MultiRecv::new();
     let mut count = 0u64;
     while !ctx.stop.load(Ordering::Relaxed) {
-        let (n, from) = match down.recv_from(&mut buf) {
-            Ok(x) => x,
-            Err(_) => continue, // timeout: check stop
-        };
-        #[allow(clippy::map_entry)] // the new entry needs threads started first
-        if !clients.contains_key(&from) {
-            let bind: SocketAddr = if forward.is_ipv4() {
-                "0.0.0.0:0".parse().unwrap()
-            } else {
-                "[::]:0".parse().unwrap()
-            };
-            let Ok(up) = UdpSocket::bind(bind).and_then(|s| s.connect(forward).map(|()| s)) else {
-                tracing::error!("netem: cannot open an upstream socket to {forward}");
+        let n = rx.recv(&down); // 0: timeout, check stop
+        let mut i = 0;
+        while i < n {
+            let Some(from) = rx.from(i) else {
+                i += 1;
                 continue;
             };
-            let _ = up.set_read_timeout(Some(Duration::from_millis(100)));
-            big_buffers(&up);
-            let up = Arc::new(up);
-            count += 1;
-            let seed = ctx.seed ^ (base << 32) ^ (count << 1);
-            let fwd = new_direction(&ctx, format!("udp {listen} {from} ->"), seed);
-            let back = new_direction(
-                &ctx,
-                format!("udp {listen} {from} <-"),
-                seed ^ 0x9E37_79B9_7F4A_7C15,
-            );
-            tracing::info!("netem: new UDP client {from} on {listen}, upstream {forward}");
-            // client → forward delivery
-            {
-                let (c, d, u) = (ctx.clone(), fwd.clone(), up.clone());
-                ctx.spawn(format!("netem-fwd-{from}"), move || {
-                    deliver(c, d, move |bs| send_all(&u, None, bs))
-                });
-            }
-            // forward → client: receive upstream, deliver downstream
-            {
-                let (c, d, u) = (ctx.clone(), back.clone(), up.clone());
-                ctx.spawn(format!("netem-up-{from}"), move || {
-                    let mut b = vec![0u8; 65_536];
-                    while !c.stop.load(Ordering::Relaxed) {
-                        if let Ok(n) = u.recv(&mut b) {
-                            offer(&c, &d, &b[..n]);
+            #[allow(clippy::map_entry)] // the new entry needs threads started first
+            if !clients.contains_key(&from) {
+                let bind: SocketAddr = if forward.is_ipv4() {
+                    "0.0.0.0:0".parse().unwrap()
+                } else {
+                    "[::]:0".parse().unwrap()
+                };
+                let Ok(up) = UdpSocket::bind(bind).and_then(|s| s.connect(forward).map(|()| s))
+                else {
+                    tracing::error!("netem: cannot open an upstream socket to {forward}");
+                    i += 1;
+                    continue;
+                };
+                let _ = up.set_read_timeout(Some(Duration::from_millis(100)));
+                big_buffers(&up);
+                let up = Arc::new(up);
+                count += 1;
+                let seed = ctx.seed ^ (base << 32) ^ (count << 1);
+                let fwd = new_direction(&ctx, format!("udp {listen} {from} ->"), seed);
+                let back = new_direction(
+                    &ctx,
+                    format!("udp {listen} {from} <-"),
+                    seed ^ 0x9E37_79B9_7F4A_7C15,
+                );
+                tracing::info!("netem: new UDP client {from} on {listen}, upstream {forward}");
+                // client → forward delivery
+                {
+                    let (c, d, u) = (ctx.clone(), fwd.clone(), up.clone());
+                    ctx.spawn(format!("netem-fwd-{from}"), move || {
+                        deliver(c, d, move |tx, batch, parts| {
+                            tx.send(&u, None, batch, parts);
+                        })
+                    });
+                }
+                // forward → client: receive upstream, deliver downstream
+                {
+                    let (c, d, u) = (ctx.clone(), back.clone(), up.clone());
+                    ctx.spawn(format!("netem-up-{from}"), move || {
+                        let mut rx = MultiRecv::new();
+                        while !c.stop.load(Ordering::Relaxed) {
+                            let n = rx.recv(&u);
+                            offer_all(&c, &d, (0..n).map(|i| rx.bytes(i)));
                         }
-                    }
-                });
-                let (c, d, s) = (ctx.clone(), back.clone(), down.clone());
-                ctx.spawn(format!("netem-back-{from}"), move || {
-                    deliver(c, d, move |bs| send_all(&s, Some(&from), bs))
-                });
+                    });
+                    let (c, d, s) = (ctx.clone(), back.clone(), down.clone());
+                    ctx.spawn(format!("netem-back-{from}"), move || {
+                        deliver(c, d, move |tx, batch, parts| {
+                            tx.send(&s, Some(&from), batch, parts);
+                        })
+                    });
+                }
+                clients.insert(from, (fwd, up));
             }
-            clients.insert(from, (fwd, up));
+            // This client's run of datagrams in the batch, offered under one lock.
+            let mut j = i + 1;
+            while j < n && rx.from(j) == Some(from) {
+                j += 1;
+            }
+            if let Some((fwd, _)) = clients.get(&from) {
+                offer_all(&ctx, fwd, (i..j).map(|k| rx.bytes(k)));
+            }
+            i = j;
         }
-        if let Some((fwd, _)) = clients.get(&from) {
-            offer(&ctx, fwd, &buf[..n]);
+    }
+}
+
+/// Datagrams one `recvmmsg` call takes at most.
+pub const RECV_BATCH: usize = 32;
+/// Bytes of each receive buffer: the largest UDP payload.
+pub const RECV_BYTES: usize = 65_536;
+
+/// Batched UDP receive: one `recvmmsg` system call takes every datagram waiting
+/// (up to [`RECV_BATCH`]), blocking, with the socket's read timeout, for the
+/// first one only. At 100 k datagrams/s the system calls, not the emulator, are
+/// what a relay thread spends its time on.
+pub struct MultiRecv {
+    bufs: Vec<u8>,
+    lens: [usize; RECV_BATCH],
+    addrs: Box<[libc::sockaddr_storage; RECV_BATCH]>,
+    n: usize,
+}
+
+impl Default for MultiRecv {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl MultiRecv {
+    /// Buffers for one batch, allocated once.
+    pub fn new() -> Self {
+        MultiRecv {
+            bufs: vec![0; RECV_BATCH * RECV_BYTES],
+            lens: [0; RECV_BATCH],
+            // SAFETY: all-zero sockaddr_storage values are valid.
+            addrs: Box::new(unsafe { std::mem::zeroed() }),
+            n: 0,
         }
+    }
+
+    /// Receives a batch; the number of datagrams (0 on a timeout or an error).
+    pub fn recv(&mut self, sock: &UdpSocket) -> usize {
+        use std::os::fd::AsRawFd;
+        let base = self.bufs.as_mut_ptr();
+        let mut iov: [libc::iovec; RECV_BATCH] = std::array::from_fn(|i| libc::iovec {
+            // SAFETY: `i * RECV_BYTES` is inside `bufs` (RECV_BATCH buffers).
+            iov_base: unsafe { base.add(i * RECV_BYTES) } as *mut libc::c_void,
+            iov_len: RECV_BYTES,
+        });
+        let addrs = self.addrs.as_mut_ptr();
+        let mut msgs: [libc::mmsghdr; RECV_BATCH] = std::array::from_fn(|i| {
+            // SAFETY: an all-zero msghdr is valid; the fields set below point into
+            // `iov` and `addrs`, which outlive the recvmmsg call.
+            let mut h: libc::msghdr = unsafe { std::mem::zeroed() };
+            h.msg_iov = &mut iov[i] as *mut libc::iovec;
+            h.msg_iovlen = 1;
+            // SAFETY: `i` < RECV_BATCH, inside `addrs`.
+            h.msg_name = unsafe { addrs.add(i) } as *mut libc::c_void;
+            h.msg_namelen = std::mem::size_of::<libc::sockaddr_storage>() as libc::socklen_t;
+            libc::mmsghdr {
+                msg_hdr: h,
+                msg_len: 0,
+            }
+        });
+        // SAFETY: `msgs` holds RECV_BATCH valid headers whose buffers and names
+        // live until the call returns; no timeout pointer (the socket's applies).
+        let r = unsafe {
+            libc::recvmmsg(
+                sock.as_raw_fd(),
+                msgs.as_mut_ptr(),
+                RECV_BATCH as libc::c_uint,
+                libc::MSG_WAITFORONE,
+                std::ptr::null_mut(),
+            )
+        };
+        self.n = if r > 0 { r as usize } else { 0 };
+        for (len, m) in self.lens.iter_mut().zip(&msgs).take(self.n) {
+            *len = (m.msg_len as usize).min(RECV_BYTES);
+        }
+        self.n
+    }
+
+    /// The `i`-th datagram of the last batch.
+    pub fn bytes(&self, i: usize) -> &[u8] {
+        &self.bufs[i * RECV_BYTES..i * RECV_BYTES + self.lens[i]]
+    }
+
+    /// Who sent the `i`-th datagram of the last batch.
+    pub fn from(&self, i: usize) -> Option<SocketAddr> {
+        if i >= self.n {
+            return None;
+        }
+        socket_addr(&self.addrs[i])
+    }
+}
+
+/// A C socket address as a `SocketAddr` (IPv4 and IPv6 only).
+fn socket_addr(ss: &libc::sockaddr_storage) -> Option<SocketAddr> {
+    match ss.ss_family as libc::c_int {
+        libc::AF_INET => {
+            // SAFETY: the family says the storage holds a sockaddr_in.
+            let a = unsafe { &*(ss as *const _ as *const libc::sockaddr_in) };
+            let ip = std::net::Ipv4Addr::from(a.sin_addr.s_addr.to_ne_bytes());
+            Some(SocketAddr::from((ip, u16::from_be(a.sin_port))))
+        }
+        libc::AF_INET6 => {
+            // SAFETY: the family says the storage holds a sockaddr_in6.
+            let a = unsafe { &*(ss as *const _ as *const libc::sockaddr_in6) };
+            Some(SocketAddr::V6(std::net::SocketAddrV6::new(
+                std::net::Ipv6Addr::from(a.sin6_addr.s6_addr),
+                u16::from_be(a.sin6_port),
+                a.sin6_flowinfo,
+                a.sin6_scope_id,
+            )))
+        }
+        _ => None,
     }
 }
 
@@ -631,7 +874,7 @@ fn splice(
     let _ = r.set_read_timeout(Some(Duration::from_millis(100)));
     {
         let (c, q, done) = (ctx.clone(), q.clone(), done.clone());
-        ctx.spawn(format!("netem-tcp-r{k}"), move || {
+        ctx.spawn_normal(format!("netem-tcp-r{k}"), move || {
             let mut buf = vec![0u8; 65_536];
             while !c.stop.load(Ordering::Relaxed) {
                 match r.read(&mut buf) {
@@ -655,7 +898,7 @@ fn splice(
         });
     }
     let (c, metrics) = (ctx.clone(), ctx.metrics.clone());
-    ctx.spawn(format!("netem-tcp-w{k}"), move || {
+    ctx.spawn_normal(format!("netem-tcp-w{k}"), move || {
         let gauge = metrics.tcp_bytes.with_label_values(&[name.as_str()]);
         let Ok(mut g) = q.0.lock() else { return };
         loop {
@@ -702,6 +945,20 @@ mod tests {
 
     #[test]
     fn udp_relay_delays_each_way_and_counts_what_it_drops() {
+        relay_delays_each_way(0, 0);
+    }
+
+    #[test]
+    fn a_real_time_spinning_relay_delays_each_way_and_counts_what_it_drops() {
+        // SCHED_FIFO where the process may (else one warning and the normal
+        // scheduler): the same delays, losses and counts.
+        relay_delays_each_way(
+            RelayConfig::DEFAULT_FIFO_PRIORITY,
+            RelayConfig::DEFAULT_SPIN_US,
+        );
+    }
+
+    fn relay_delays_each_way(fifo_priority: i32, spin_us: u32) {
         let echo = UdpSocket::bind("127.0.0.1:0").unwrap();
         let echo_addr = echo.local_addr().unwrap();
         std::thread::spawn(move || {
@@ -726,6 +983,8 @@ mod tests {
             tcp: vec![],
             link,
             seed: 3,
+            fifo_priority,
+            spin_us,
         })
         .unwrap();
         probe
@@ -758,5 +1017,70 @@ mod tests {
             "p99 delivery error {} µs",
             err[1]
         );
+    }
+
+    #[test]
+    fn bad_priorities_and_spins_are_refused_by_name() {
+        let cfg = |fifo_priority, spin_us| RelayConfig {
+            udp: vec![],
+            tcp: vec![],
+            link: LinkConfig::default(),
+            seed: 1,
+            fifo_priority,
+            spin_us,
+        };
+        let e = Relay::start(cfg(100, 0))
+            .err()
+            .expect("priority 100 refused");
+        assert!(e.to_string().contains("SCHED_FIFO priority"), "{e}");
+        let e = Relay::start(cfg(0, 501)).err().expect("spin 501 refused");
+        assert!(e.to_string().contains("spin"), "{e}");
+        assert!(Relay::start(cfg(0, 500)).is_ok());
+    }
+
+    #[test]
+    fn one_batched_receive_takes_every_waiting_datagram_with_its_sender() {
+        let sink = UdpSocket::bind("127.0.0.1:0").unwrap();
+        sink.set_read_timeout(Some(Duration::from_millis(200)))
+            .unwrap();
+        let a = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let b = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let to = sink.local_addr().unwrap();
+        // 40 datagrams waiting: one call takes a full batch, the next the rest.
+        for i in 0..40u8 {
+            let from = if i % 2 == 0 { &a } else { &b };
+            from.send_to(&vec![i; 1 + i as usize], to).unwrap();
+        }
+        let mut big = vec![9u8; 60_000];
+        big[0] = 200;
+        a.send_to(&big, to).unwrap();
+        let mut rx = MultiRecv::new();
+        let mut got = Vec::new();
+        while got.len() < 41 {
+            let n = rx.recv(&sink);
+            assert!(n > 0 && n <= RECV_BATCH, "batch of {n}");
+            for i in 0..n {
+                got.push((rx.bytes(i).to_vec(), rx.from(i).unwrap()));
+            }
+        }
+        for (i, (bytes, from)) in got.iter().take(40).enumerate() {
+            let want = if i % 2 == 0 { &a } else { &b };
+            assert_eq!(bytes, &vec![i as u8; 1 + i], "datagram {i}");
+            assert_eq!(*from, want.local_addr().unwrap(), "sender of {i}");
+        }
+        assert_eq!(got[40].0, big, "a 60 kB datagram whole");
+        assert!(rx.from(RECV_BATCH).is_none());
+        // Nothing waiting: the socket's timeout, and 0.
+        assert_eq!(rx.recv(&sink), 0);
+        // A batch sent back the same way arrives whole and in order.
+        let mut tx = MultiSend::default();
+        let batch: Vec<u8> = (0..30u8).collect();
+        let parts = [(0, 10), (10, 10), (20, 10)];
+        assert_eq!(tx.send(&a, Some(&to), &batch, &parts), 3);
+        let n = rx.recv(&sink);
+        assert_eq!(n, 3);
+        for (i, &(o, l)) in parts.iter().enumerate() {
+            assert_eq!(rx.bytes(i), &batch[o..o + l]);
+        }
     }
 }
