@@ -537,6 +537,8 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
     // that a disturbance of the machine does not fall on one variant only.
     let mut runs: Vec<Vec<LoopFigures>> = VARIANTS.iter().map(|_| Vec::new()).collect();
     let mut direct_rtt: Vec<[f64; 3]> = Vec::new();
+    let mut woken_rtt: Vec<[f64; 3]> = Vec::new();
+    let mut bare_rtt: Vec<[f64; 3]> = Vec::new();
     for r in 0..f.rounds {
         for (k, v) in VARIANTS.iter().enumerate().filter(|_| part("loop")) {
             eprintln!(
@@ -551,14 +553,26 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
         if !part("rtt") {
             continue;
         }
+        // The baseline in the same round: bare Zenoh over the sites' links, then
+        // the two sites straight to each other, with the send thread spinning
+        // for its datagram (the default) and woken by the tick.
         eprintln!(
-            "bench sites: round {}/{}: the two sites straight to each other ({} s)",
+            "bench sites: round {}/{}: bare Zenoh ping-pong, then the two sites straight to each other ({} s, twice)",
             r + 1,
             f.rounds,
             f.duration
         );
+        bare_rtt.push(quantiles(zenoh_pingpong(f.pings, ZenohLinks::Multilink)?));
         let d = crate::demo::run_summary(demo_flags(&f, &format!("direct-{r}"), &[], true, false))?;
         direct_rtt.push(d.rtt_us);
+        let d = crate::demo::run_summary(demo_flags(
+            &f,
+            &format!("direct-woken-{r}"),
+            &["send_spin_us = 0"],
+            true,
+            false,
+        ))?;
+        woken_rtt.push(d.rtt_us);
     }
     if part("loop") {
         let _ = writeln!(
@@ -615,6 +629,7 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
             md,
             "\n### Round trip on loopback, 1 kHz, {PING_BYTES}-byte payloads\n\n| path | p50 | p99 | p99.9 | samples |\n|---|---|---|---|---|"
         );
+        let mut summary_lines = String::new();
         let rtt_row = |name: &str, v: Vec<f64>, figures: &mut Vec<Value>, md: &mut String| {
             let n = v.len();
             let q = quantiles(v);
@@ -634,12 +649,15 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
             &mut figures,
             &mut md,
         );
-        let zq = rtt_row(
-            "bare Zenoh ping-pong, the sites' links (TCP + UDP, QoS)",
-            zenoh_pingpong(f.pings, ZenohLinks::Multilink)?,
-            &mut figures,
-            &mut md,
+        let zq = [0, 1, 2].map(|i| median(bare_rtt.iter().map(|r| r[i]).collect()));
+        let _ = writeln!(
+            md,
+            "| bare Zenoh ping-pong, the sites' links (TCP + UDP, QoS), in each round | {:.1} µs | {:.1} µs | {:.1} µs | {} × {} |",
+            zq[0], zq[1], zq[2], f.rounds, f.pings
         );
+        let fig = json!({"name": "rtt bare Zenoh ping-pong, the sites' links (TCP + UDP, QoS)", "p50_us": r1(zq[0]), "p99_us": r1(zq[1]), "p999_us": r1(zq[2]), "p50_us_per_round": bare_rtt.iter().map(|r| r1(r[0])).collect::<Vec<_>>()});
+        println!("{fig}");
+        figures.push(fig);
         rtt_row(
             "bare Zenoh ping-pong, low-latency mode, TCP",
             zenoh_pingpong(f.pings, ZenohLinks::LowLatencyTcp)?,
@@ -664,20 +682,45 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
             &mut figures,
             &mut md,
         );
-        let q = [0, 1, 2].map(|i| median(direct_rtt.iter().map(|r| r[i]).collect()));
-        let _ = writeln!(
-            md,
-            "| the two sites (`teleop demo --direct`, echo RTT) | {:.1} µs | {:.1} µs | {:.1} µs | {} runs |",
-            q[0], q[1], q[2], f.rounds
-        );
-        let added = 100.0 * (q[0] - zq[0]) / zq[0];
-        let _ = writeln!(
-            md,
-            "\nAt p50 the sites' round trip is {added:+.0} % of the bare Zenoh ping-pong's over the same links (goal: at most +10 %)."
-        );
-        let fig = json!({"name": "rtt the two sites", "p50_us": r1(q[0]), "p99_us": r1(q[1]), "p999_us": r1(q[2]), "added_to_bare_zenoh_p50_percent": r1(added)});
-        println!("{fig}");
-        figures.push(fig);
+        // Each round's sites against that round's bare Zenoh, then the median.
+        let added = |v: &[[f64; 3]]| -> Vec<f64> {
+            v.iter()
+                .zip(&bare_rtt)
+                .map(|(s, b)| 100.0 * (s[0] - b[0]) / b[0])
+                .collect()
+        };
+        for (name, v) in [
+            (
+                "the two sites (`teleop demo --direct`, echo RTT), send thread spinning (the default)",
+                &direct_rtt,
+            ),
+            (
+                "the two sites, send thread woken by the tick (`send_spin_us = 0`)",
+                &woken_rtt,
+            ),
+        ] {
+            let q = [0, 1, 2].map(|i| median(v.iter().map(|r| r[i]).collect()));
+            let per_round = added(v);
+            let mid = median(per_round.clone());
+            let (lo, hi) = per_round
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                    (a.min(x), b.max(x))
+                });
+            let _ = writeln!(
+                md,
+                "| {name} | {:.1} µs | {:.1} µs | {:.1} µs | {} runs |",
+                q[0], q[1], q[2], f.rounds
+            );
+            let _ = writeln!(
+                summary_lines,
+                "- {name}: p50 {mid:+.0} % of the same round's bare Zenoh ping-pong (median over the rounds; {lo:+.0} to {hi:+.0} %; goal: at most +10 %)."
+            );
+            let fig = json!({"name": format!("rtt {name}"), "p50_us": r1(q[0]), "p99_us": r1(q[1]), "p999_us": r1(q[2]), "p50_us_per_round": v.iter().map(|r| r1(r[0])).collect::<Vec<_>>(), "added_to_bare_zenoh_p50_percent": r1(mid), "added_percent_per_round": per_round.iter().map(|&x| r1(x)).collect::<Vec<_>>()});
+            println!("{fig}");
+            figures.push(fig);
+        }
+        let _ = writeln!(md, "\n{summary_lines}");
     }
     if part("relay") {
         // 3. The relay alone.

@@ -69,6 +69,12 @@ pub struct LoopConfig {
     /// the kernel may wake a sleep to batch timers. Linux gives ordinary threads
     /// 50 000 (50 µs), which shows directly as loop jitter [1].
     pub timer_slack_ns: u64,
+    /// The send thread's spin (µs), 0 ..= 500: once the datagrams flow, the send
+    /// thread wakes this long before the next one is due and spins until the
+    /// tick hands it over, instead of being woken by the tick (a woken thread on
+    /// an idle virtual CPU starts tens of µs later); 0: woken only. Only when the
+    /// loop waits with `sleep-spin` [50].
+    pub send_spin_us: u32,
 }
 
 impl Default for LoopConfig {
@@ -81,6 +87,7 @@ impl Default for LoopConfig {
             lock_memory: false,
             cpu: None,
             timer_slack_ns: 1,
+            send_spin_us: 50,
         }
     }
 }
@@ -101,6 +108,15 @@ impl LoopConfig {
             return Err((
                 "loop.spin_us".into(),
                 format!("loop.spin_us must be in [0, 500] µs, got {}", self.spin_us),
+            ));
+        }
+        if self.send_spin_us > 500 {
+            return Err((
+                "loop.send_spin_us".into(),
+                format!(
+                    "loop.send_spin_us must be in [0, 500] µs, got {}",
+                    self.send_spin_us
+                ),
             ));
         }
         if !(0..=99).contains(&self.fifo_priority) {
@@ -127,6 +143,16 @@ impl LoopConfig {
     /// The period in nanoseconds.
     pub fn period_ns(&self) -> u64 {
         (1e9 / self.rate_hz).round() as u64
+    }
+
+    /// The wait strategy the loop thread uses once its real-time settings are
+    /// applied (`auto` resolved with `fifo`: the thread got SCHED_FIFO).
+    pub fn effective_wait(&self, fifo: bool) -> WaitStrategy {
+        match self.wait {
+            WaitStrategy::Auto if fifo => WaitStrategy::SleepSpin,
+            WaitStrategy::Auto => WaitStrategy::Sleep,
+            w => w,
+        }
     }
 }
 
@@ -244,11 +270,7 @@ pub fn run_loop(
     let mut release = monotonic_ns() + period;
     let mut last_start = 0u64;
     let mut tick = 0u64;
-    let wait = match cfg.wait {
-        WaitStrategy::Auto if on_fifo() => WaitStrategy::SleepSpin,
-        WaitStrategy::Auto => WaitStrategy::Sleep,
-        w => w,
-    };
+    let wait = cfg.effective_wait(on_fifo());
     while !stop.load(Ordering::Relaxed) {
         match wait {
             WaitStrategy::Auto | WaitStrategy::Sleep => sleep_until_ns(release),

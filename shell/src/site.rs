@@ -139,6 +139,62 @@ impl Endpoints {
     }
 }
 
+/// What the send thread does next ([`Anticipation::next`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Next {
+    /// Park (an unpark from the tick ends it early) for at most this long.
+    Park(Duration),
+    /// Spin, watching the queue, until this time (ns, monotonic).
+    SpinUntil(u64),
+}
+
+/// The send thread's schedule: once datagrams flow, one is made every period,
+/// so the thread wakes `spin` before the next one is due and spins until the
+/// tick hands it over. A datagram that does not come within `spin` after it was
+/// due (the link went, the loop stopped, an overrun moved the schedule) sends
+/// the thread back to being woken by the tick, until datagrams flow again.
+#[derive(Debug, Clone)]
+pub struct Anticipation {
+    period_ns: u64,
+    spin_ns: u64,
+    /// When the next datagram should be made (ns), if they flow.
+    due_ns: Option<u64>,
+}
+
+impl Anticipation {
+    /// A schedule for one datagram per `period_ns`, spinning `spin_ns` (0: never).
+    pub fn new(period_ns: u64, spin_ns: u64) -> Self {
+        Anticipation {
+            period_ns,
+            // Less than half a period, so a spin never runs into the next one.
+            spin_ns: spin_ns.min(period_ns / 2),
+            due_ns: None,
+        }
+    }
+
+    /// A datagram made at `at_ns` was taken from the queue.
+    pub fn made(&mut self, at_ns: u64) {
+        if self.spin_ns > 0 {
+            self.due_ns = Some(at_ns + self.period_ns);
+        }
+    }
+
+    /// The spin ended without a datagram.
+    pub fn missed(&mut self) {
+        self.due_ns = None;
+    }
+
+    /// What to do at `now_ns`, the queue empty.
+    pub fn next(&self, now_ns: u64) -> Next {
+        const IDLE: Duration = Duration::from_millis(5);
+        match self.due_ns {
+            None => Next::Park(IDLE),
+            Some(due) if now_ns + self.spin_ns >= due => Next::SpinUntil(due + self.spin_ns),
+            Some(due) => Next::Park(Duration::from_nanos(due - self.spin_ns - now_ns)),
+        }
+    }
+}
+
 /// Flags shared by the loop thread and the async side (atomics only).
 #[derive(Default)]
 pub struct Shared {
@@ -754,19 +810,43 @@ pub async fn run_site<C: SiteController>(
         cpu: None,
         ..spec.loop_cfg.clone()
     };
+    let period_ns = spec.loop_cfg.period_ns();
+    let send_spin_ns = spec.loop_cfg.send_spin_us as u64 * 1000;
     let pump = std::thread::Builder::new()
         .name(format!("teleop-{}-send", role.as_str()))
         .spawn(move || {
             let _ = crate::rt::apply_realtime(&send_rt);
+            // Spin for the next datagram only where the loop spins too (FIFO, or
+            // `sleep-spin` asked for): a spinning thread on the normal scheduler
+            // is preempted mid-spin.
+            let spin = if send_rt.effective_wait(crate::rt::on_fifo())
+                == crate::rt::WaitStrategy::SleepSpin
+            {
+                send_spin_ns
+            } else {
+                0
+            };
+            let mut sender = Anticipation::new(period_ns, spin);
             while !ps.load(Ordering::Relaxed) {
                 while let Ok(d) = tx_cons.pop() {
+                    sender.made(d.at_ns);
                     if psh.data_link_up.load(Ordering::Relaxed) {
                         let _ = data_pub.put(d.as_slice().to_vec()).wait();
                     } else {
                         psh.held_back.fetch_add(1, Ordering::Relaxed);
                     }
                 }
-                std::thread::park_timeout(Duration::from_millis(5));
+                match sender.next(monotonic_ns()) {
+                    Next::Park(d) => std::thread::park_timeout(d),
+                    Next::SpinUntil(end) => {
+                        while tx_cons.is_empty() && monotonic_ns() < end {
+                            std::hint::spin_loop();
+                        }
+                        if tx_cons.is_empty() {
+                            sender.missed();
+                        }
+                    }
+                }
             }
         })
         .map_err(|e| ShellError::Loop(format!("cannot start the send thread: {e}")))?;
@@ -1280,4 +1360,63 @@ pub fn state_json(role: Role, cell: &str, s: &Snapshot) -> serde_json::Value {
         "contact": s.contact,
         "deadline_misses": s.deadline_misses,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+    const US: u64 = 1_000;
+
+    #[test]
+    fn the_send_thread_spins_only_around_the_next_datagram_once_they_flow() {
+        let mut a = Anticipation::new(MS, 50 * US);
+        // Nothing sent yet: woken by the tick.
+        assert_eq!(a.next(0), Next::Park(Duration::from_millis(5)));
+        a.made(10 * MS);
+        // Due at 11 ms: park until 50 µs before it, then spin until 50 µs after.
+        assert_eq!(
+            a.next(10 * MS + 20 * US),
+            Next::Park(Duration::from_micros(930))
+        );
+        assert_eq!(
+            a.next(11 * MS - 50 * US),
+            Next::SpinUntil(11 * MS + 50 * US)
+        );
+        assert_eq!(
+            a.next(11 * MS - 10 * US),
+            Next::SpinUntil(11 * MS + 50 * US)
+        );
+        // It came (made a little late): the next is due a period after it.
+        a.made(11 * MS + 7 * US);
+        assert_eq!(
+            a.next(11 * MS + 8 * US),
+            Next::Park(Duration::from_micros(949))
+        );
+        // It did not come: back to being woken, until one comes again.
+        a.missed();
+        assert_eq!(
+            a.next(12 * MS + 60 * US),
+            Next::Park(Duration::from_millis(5))
+        );
+        a.made(15 * MS);
+        assert_eq!(a.next(16 * MS - 1), Next::SpinUntil(16 * MS + 50 * US));
+    }
+
+    #[test]
+    fn without_a_spin_the_send_thread_is_only_woken() {
+        let mut a = Anticipation::new(MS, 0);
+        a.made(10 * MS);
+        assert_eq!(
+            a.next(11 * MS - 10 * US),
+            Next::Park(Duration::from_millis(5))
+        );
+        // A spin is kept to half a period: a 10 kHz loop asking for 500 µs
+        // spins 50 µs.
+        let mut a = Anticipation::new(100 * US, 500 * US);
+        a.made(0);
+        assert_eq!(a.next(40 * US), Next::Park(Duration::from_micros(10)));
+        assert_eq!(a.next(50 * US), Next::SpinUntil(150 * US));
+    }
 }
