@@ -400,6 +400,8 @@ struct Variant {
     keys: &'static [&'static str],
     /// The sites record their sessions (the demo's default).
     record: bool,
+    /// The relay's SCHED_FIFO priority and spin (µs).
+    relay: (i32, u32),
 }
 
 const VARIANTS: &[Variant] = &[
@@ -411,33 +413,50 @@ const VARIANTS: &[Variant] = &[
             "timer_slack_ns = 50000",
         ],
         record: true,
+        relay: RELAY_DEFAULT,
     },
     Variant {
         name: "sleep, normal scheduler",
         keys: &["fifo_priority = 0", "wait = \"sleep\""],
         record: true,
+        relay: RELAY_DEFAULT,
     },
     Variant {
         name: "sleep-spin 50 µs, normal scheduler",
         keys: &["fifo_priority = 0", "wait = \"sleep-spin\""],
         record: true,
+        relay: RELAY_DEFAULT,
     },
     Variant {
         name: "sleep, SCHED_FIFO 10",
         keys: &["wait = \"sleep\""],
         record: true,
+        relay: RELAY_DEFAULT,
     },
     Variant {
         name: "sleep-spin 50 µs, SCHED_FIFO 10 (the default)",
         keys: &[],
         record: true,
+        relay: RELAY_DEFAULT,
     },
     Variant {
         name: "the default, not recording",
         keys: &[],
         record: false,
+        relay: RELAY_DEFAULT,
+    },
+    Variant {
+        name: "the default, but the send thread woken by the tick and the relay on the normal scheduler without a spin",
+        keys: &["send_spin_us = 0"],
+        record: true,
+        relay: (0, 0),
     },
 ];
+
+const RELAY_DEFAULT: (i32, u32) = (
+    teleop_shell::relay::RelayConfig::DEFAULT_FIFO_PRIORITY,
+    teleop_shell::relay::RelayConfig::DEFAULT_SPIN_US,
+);
 
 fn demo_flags(
     f: &SitesBenchFlags,
@@ -462,6 +481,8 @@ fn demo_flags(
         no_record: !record,
         force_scale: 0.25,
         hand: None,
+        relay_fifo_priority: RELAY_DEFAULT.0,
+        relay_spin_us: RELAY_DEFAULT.1,
         quiet_summary: true,
     }
 }
@@ -489,7 +510,9 @@ struct LoopFigures {
 fn loop_run(f: &SitesBenchFlags, dir: &str, v: &Variant) -> anyhow::Result<LoopFigures> {
     let stop = Arc::new(AtomicBool::new(false));
     let c = canary(stop.clone());
-    let s = crate::demo::run_summary(demo_flags(f, dir, v.keys, false, v.record));
+    let mut flags = demo_flags(f, dir, v.keys, false, v.record);
+    (flags.relay_fifo_priority, flags.relay_spin_us) = v.relay;
+    let s = crate::demo::run_summary(flags);
     stop.store(true, Ordering::Relaxed);
     let late = quantiles(c.join().unwrap_or_default());
     let s = s?;

@@ -70,6 +70,13 @@ pub struct DemoFlags {
     /// which KFB rings on the stiff surface [the hand's defaults].
     #[arg(long, value_parser = parse_hand)]
     pub hand: Option<(f64, f64)>,
+    /// The relay's SCHED_FIFO priority (`teleop netem --fifo-priority`; 0: the
+    /// normal scheduler).
+    #[arg(long, default_value_t = teleop_shell::relay::RelayConfig::DEFAULT_FIFO_PRIORITY)]
+    pub relay_fifo_priority: i32,
+    /// The relay's spin before a due time, µs (`teleop netem --spin-us`).
+    #[arg(long, default_value_t = teleop_shell::relay::RelayConfig::DEFAULT_SPIN_US)]
+    pub relay_spin_us: u32,
     /// Do not print the summary table (the bench reads the returned figures).
     #[arg(skip)]
     pub quiet_summary: bool,
@@ -385,6 +392,18 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
     if !(f.duration.is_finite() && (1.0..=3600.0).contains(&f.duration)) {
         bail!("--duration must be in [1, 3600] s, got {}", f.duration);
     }
+    if !(0..=99).contains(&f.relay_fifo_priority) {
+        bail!(
+            "--relay-fifo-priority must be 0 (off) or 1..=99, got {}",
+            f.relay_fifo_priority
+        );
+    }
+    if f.relay_spin_us > 500 {
+        bail!(
+            "--relay-spin-us must be in [0, 500] µs, got {}",
+            f.relay_spin_us
+        );
+    }
     // Check the relay's link before starting anything.
     let netem_flags = crate::netem::NetemFlags {
         listen: vec![],
@@ -395,8 +414,8 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
         seed: f.seed,
         metrics: None,
         duration: None,
-        fifo_priority: teleop_shell::relay::RelayConfig::DEFAULT_FIFO_PRIORITY,
-        spin_us: teleop_shell::relay::RelayConfig::DEFAULT_SPIN_US,
+        fifo_priority: f.relay_fifo_priority,
+        spin_us: f.relay_spin_us,
         log_json: false,
     };
     let link = if f.direct {
@@ -468,6 +487,10 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
         f.seed.to_string(),
         s("--metrics"),
         format!("127.0.0.1:{}", p.relay_metrics),
+        s("--fifo-priority"),
+        f.relay_fifo_priority.to_string(),
+        s("--spin-us"),
+        f.relay_spin_us.to_string(),
     ];
     if f.set.is_empty() {
         netem_args.extend([s("--profile"), f.profile.clone()]);
