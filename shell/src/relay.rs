@@ -52,7 +52,7 @@ impl RelayConfig {
     /// The default SCHED_FIFO priority of the relay's UDP threads.
     pub const DEFAULT_FIFO_PRIORITY: i32 = 5;
     /// The default spin before a due time (µs).
-    pub const DEFAULT_SPIN_US: u32 = 30;
+    pub const DEFAULT_SPIN_US: u32 = 20;
 }
 
 /// One emulated direction and its counters.

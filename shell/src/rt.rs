@@ -73,7 +73,7 @@ pub struct LoopConfig {
     /// thread wakes this long before the next one is due and spins until the
     /// tick hands it over, instead of being woken by the tick (a woken thread on
     /// an idle virtual CPU starts tens of µs later); 0: woken only. Only when the
-    /// loop waits with `sleep-spin` [50].
+    /// loop waits with `sleep-spin` [20].
     pub send_spin_us: u32,
 }
 
@@ -87,7 +87,7 @@ impl Default for LoopConfig {
             lock_memory: false,
             cpu: None,
             timer_slack_ns: 1,
-            send_spin_us: 50,
+            send_spin_us: 20,
         }
     }
 }
