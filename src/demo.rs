@@ -685,6 +685,30 @@ pub struct DemoSummary {
     slave_ticks: usize,
 }
 
+/// The master's pose carried to the slave's frame by the anchors taken when both
+/// started following (`(master, slave)` then; none: the slave's own pose), and the
+/// FK error, that minus the slave's pose. Angles are differences wrapped to
+/// (−π, π]: a roll near ±π (the tool pointing down) crosses the cut without being
+/// a turn.
+fn fk_error(
+    anchors: Option<([f64; 6], [f64; 6])>,
+    master: &[f64; 6],
+    slave: &[f64; 6],
+) -> ([f64; 6], [f64; 6]) {
+    let wrap = |i: usize, d: f64| {
+        if i < 3 {
+            d
+        } else {
+            teleop_core::kinematics::wrap_angle(d)
+        }
+    };
+    let mapped = anchors.map_or(*slave, |(am, as_)| {
+        core::array::from_fn(|i| as_[i] + wrap(i, master[i] - am[i]))
+    });
+    let err = core::array::from_fn(|i| wrap(i, mapped[i] - slave[i]));
+    (mapped, err)
+}
+
 fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<DemoSummary> {
     let m =
         series::read(&out.join("master-series.csv")).context("cannot read the master's series")?;
@@ -720,10 +744,7 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<DemoS
         if !both {
             anchors = None;
         }
-        let mapped = anchors.map_or(sr.pose, |(am, as_)| {
-            core::array::from_fn(|i| as_[i] + (mr.pose[i] - am[i]))
-        });
-        let err_fk: [f64; 6] = core::array::from_fn(|i| mapped[i] - sr.pose[i]);
+        let (mapped, err_fk) = fk_error(anchors, &mr.pose, &sr.pose);
         if both {
             following_ticks += 1;
             fk_sq += err_fk[..3].iter().map(|x| x * x).sum::<f64>();
@@ -922,4 +943,31 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<DemoS
         );
     }
     Ok(sum)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    #[test]
+    fn a_roll_across_pi_is_a_small_error_not_a_turn() {
+        // Both started following with the roll at +π − 0.01 (master) and
+        // −π + 0.01 (slave: 0.02 rad away, across the cut).
+        let am = [35.0, 0.0, 34.0, 0.0, 0.0, PI - 0.01];
+        let as_ = [35.0, 0.0, 34.0, 0.0, 0.0, -PI + 0.01];
+        // The master's roll has since crossed +π (read back as −π + 0.01), x moved 1 cm.
+        let m = [36.0, 0.0, 34.0, 0.0, 0.0, -PI + 0.01];
+        let s = [35.5, 0.0, 34.0, 0.0, 0.0, PI - 0.02];
+        let (mapped, err) = fk_error(Some((am, as_)), &m, &s);
+        assert!((mapped[0] - 36.0).abs() < 1e-12);
+        assert!((err[0] - 0.5).abs() < 1e-12);
+        // Mapped roll: −π + 0.01 + 0.02 = −π + 0.03; the slave at π − 0.02 is
+        // 0.05 rad behind it, not 2π − 0.05.
+        assert!((err[5] - 0.05).abs() < 1e-9, "roll error {}", err[5]);
+        // Without anchors the slave is its own reference: no error.
+        let (mapped, err) = fk_error(None, &m, &s);
+        assert_eq!(mapped, s);
+        assert!(err.iter().all(|e| e.abs() < 1e-12));
+    }
 }

@@ -191,6 +191,36 @@ pub(crate) fn draw(
     Ok(())
 }
 
+/// The master's and the slave's angle `a` (3..6) of each row as drawn: the
+/// master's unwrapped (a step of more than π between rows is a turn through ±π,
+/// not a jump), the slave's on the branch nearest the master's at the same row.
+/// An orientation near ±π (the roll of a tool pointing down) then draws as the
+/// small motion it is instead of lines across the plot. Non-finite values stay
+/// non-finite and do not move the branch.
+pub fn unwrapped_angles(rows: &[Row], a: usize) -> (Vec<f64>, Vec<f64>) {
+    use teleop_core::kinematics::wrap_angle;
+    let mut prev: Option<f64> = None;
+    let mut m = Vec::with_capacity(rows.len());
+    let mut s = Vec::with_capacity(rows.len());
+    for r in rows {
+        let x = r.master[a];
+        let mu = match prev {
+            Some(p) if x.is_finite() => p + wrap_angle(x - p),
+            _ => x,
+        };
+        if mu.is_finite() {
+            prev = Some(mu);
+        }
+        m.push(mu);
+        let y = r.slave[a];
+        s.push(match prev {
+            Some(p) if y.is_finite() => p + wrap_angle(y - p),
+            _ => y,
+        });
+    }
+    (m, s)
+}
+
 const AXIS_TITLES: [&str; 6] = [
     "x (cm)",
     "y (cm)",
@@ -210,10 +240,32 @@ pub fn write_all(dir: &Path, name: &str, rows: &[Row], force_scale: f64) -> Resu
         .map(|a| Panel {
             title: AXIS_TITLES[a].to_string(),
             x_desc: T_DESC.to_string(),
-            series: vec![
-                series(rows, "master", BLUE_M, |r| r.master[a]),
-                series(rows, "slave", ORANGE_S, |r| r.slave[a]),
-            ],
+            series: if a < 3 {
+                vec![
+                    series(rows, "master", BLUE_M, |r| r.master[a]),
+                    series(rows, "slave", ORANGE_S, |r| r.slave[a]),
+                ]
+            } else {
+                let (m, s) = unwrapped_angles(rows, a);
+                let at = |v: &[f64]| {
+                    let v: Vec<(f64, f64)> = rows.iter().zip(v).map(|(r, &y)| (r.t, y)).collect();
+                    envelope(&v, MAX_POINTS, |&p| p)
+                };
+                vec![
+                    Series {
+                        label: "master".to_string(),
+                        color: BLUE_M,
+                        points: at(&m),
+                        markers: false,
+                    },
+                    Series {
+                        label: "slave".to_string(),
+                        color: ORANGE_S,
+                        points: at(&s),
+                        markers: false,
+                    },
+                ]
+            },
         })
         .collect();
     draw(
@@ -272,6 +324,48 @@ pub fn write_all(dir: &Path, name: &str, rows: &[Row], force_scale: f64) -> Resu
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn angles_near_pi_draw_as_the_small_motion_they_are() {
+        use std::f64::consts::PI;
+        // The master's roll creeps through +π into −π; the slave sits just
+        // across the cut from it.
+        let rows: Vec<Row> = (0..40)
+            .map(|i| {
+                let mut r = Row {
+                    t: i as f64 * 0.01,
+                    ..Row::default()
+                };
+                let m = PI - 0.02 + 0.001 * i as f64; // crosses π at i = 20
+                r.master[5] = teleop_core::kinematics::wrap_angle(m);
+                r.slave[5] =
+                    teleop_core::kinematics::wrap_angle(m + if i % 2 == 0 { 0.01 } else { -0.01 });
+                r
+            })
+            .collect();
+        assert!(rows.iter().any(|r| r.master[5] < 0.0), "the raw roll wraps");
+        let (m, s) = unwrapped_angles(&rows, 5);
+        for i in 0..40 {
+            let want = PI - 0.02 + 0.001 * i as f64;
+            assert!(
+                (m[i] - want).abs() < 1e-9,
+                "master {i}: {} against {want}",
+                m[i]
+            );
+            assert!(
+                (s[i] - m[i]).abs() < 0.0100001,
+                "slave {i}: {} against {}",
+                s[i],
+                m[i]
+            );
+        }
+        // A lost value stays lost and does not move the branch.
+        let mut rows = rows;
+        rows[10].master[5] = f64::NAN;
+        let (m2, _) = unwrapped_angles(&rows, 5);
+        assert!(m2[10].is_nan());
+        assert!((m2[39] - m[39]).abs() < 1e-12);
+    }
 
     #[test]
     fn envelope_keeps_every_run_extreme_in_time_order_and_at_most_max_points() {
