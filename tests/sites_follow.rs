@@ -48,7 +48,7 @@ fn slave_follows_the_master_for_every_scheme_and_channel() {
         // plain channel, whose drift varies most from run to run (waves 1.24-2.25
         // cm over thirteen runs on this machine; the wave matrix, the same law in
         // n-DOF form, 1.23 cm on a quiet machine and 2.02 cm once on a loaded one,
-        // where 0.8-1 % of the datagrams missed their tick and read as zero).
+        // where 0.8-1 % of the datagrams were lost on the ideal link, 42 ticks missed).
         let rows = teleop_shell::series::read(&dir.join("slave-series.csv")).unwrap();
         let xs: Vec<f64> = rows
             .iter()
