@@ -481,7 +481,11 @@ fn what_if_under_waves(dir: &Path, channel: &str) {
         );
     };
     close("rmse_fk_cm", 0.25);
-    close("max_contact_force_n", 0.25);
+    // The recorded KFB session rings, and the peak of a ringing contact depends
+    // on the phase its cycles build up in, which the rerun (the recorded link
+    // replayed on the tick grid) does not keep: one CI run gave 44.0 N in the
+    // session and 59.0 N in the lab, both with 9-11 of 10-11 windows ringing.
+    close("max_contact_force_n", 0.5);
     for f in [
         "whatif.md",
         "link/m2s.csv",

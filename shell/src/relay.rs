@@ -643,6 +643,7 @@ fn udp_listener(
     let mut clients: HashMap<SocketAddr, (Arc<Direction>, Arc<UdpSocket>)> = HashMap::new();
     let mut rx = MultiRecv::new();
     let mut count = 0u64;
+    let mut refused = 0u64;
     while !ctx.stop.load(Ordering::Relaxed) {
         let n = rx.recv(&down); // 0: timeout, check stop
         let mut i = 0;
@@ -651,6 +652,18 @@ fn udp_listener(
                 i += 1;
                 continue;
             };
+            if !clients.contains_key(&from) && clients.len() >= MAX_UDP_CLIENTS {
+                // Each client costs an upstream socket and three threads: a
+                // scan or spoofed sources must not grow them without bound.
+                refused += 1;
+                if refused == 1 {
+                    tracing::warn!(
+                        "netem: {listen} already relays {MAX_UDP_CLIENTS} UDP clients; datagrams from new sources ({from} first) are dropped"
+                    );
+                }
+                i += 1;
+                continue;
+            }
             #[allow(clippy::map_entry)] // the new entry needs threads started first
             if !clients.contains_key(&from) {
                 let bind: SocketAddr = if forward.is_ipv4() {
@@ -716,6 +729,10 @@ fn udp_listener(
         }
     }
 }
+
+/// UDP clients (source addresses) one listen address relays at most; datagrams
+/// from further sources are dropped (one warning).
+pub const MAX_UDP_CLIENTS: usize = 64;
 
 /// Datagrams one `recvmmsg` call takes at most.
 pub const RECV_BATCH: usize = 32;
@@ -1017,6 +1034,45 @@ mod tests {
             "p99 delivery error {} µs",
             err[1]
         );
+    }
+
+    #[test]
+    fn new_udp_sources_beyond_the_limit_are_dropped_not_given_threads() {
+        let echo = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let echo_addr = echo.local_addr().unwrap();
+        std::thread::spawn(move || {
+            let mut b = [0u8; 64];
+            while let Ok((n, from)) = echo.recv_from(&mut b) {
+                let _ = echo.send_to(&b[..n], from);
+            }
+        });
+        let listen: SocketAddr = {
+            let s = UdpSocket::bind("127.0.0.1:0").unwrap();
+            s.local_addr().unwrap()
+        };
+        let relay = Relay::start(RelayConfig {
+            udp: vec![(listen, echo_addr)],
+            tcp: vec![],
+            link: LinkConfig::default(),
+            seed: 1,
+            fifo_priority: 0,
+            spin_us: 0,
+        })
+        .unwrap();
+        // One at a time, so the first MAX_UDP_CLIENTS sources are the ones kept.
+        let mut echoed = Vec::new();
+        for i in 0..MAX_UDP_CLIENTS + 3 {
+            let s = UdpSocket::bind("127.0.0.1:0").unwrap();
+            s.set_read_timeout(Some(Duration::from_millis(500)))
+                .unwrap();
+            s.send_to(&[i as u8], listen).unwrap();
+            let mut b = [0u8; 4];
+            echoed.push(matches!(s.recv_from(&mut b), Ok((1, _)) if b[0] == i as u8));
+        }
+        let (reports, _) = relay.stop();
+        assert!(echoed[..MAX_UDP_CLIENTS].iter().all(|&e| e), "{echoed:?}");
+        assert!(echoed[MAX_UDP_CLIENTS..].iter().all(|&e| !e), "{echoed:?}");
+        assert_eq!(reports.len(), 2 * MAX_UDP_CLIENTS);
     }
 
     #[test]

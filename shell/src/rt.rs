@@ -73,7 +73,8 @@ pub struct LoopConfig {
     /// thread wakes this long before the next one is due and spins until the
     /// tick hands it over, instead of being woken by the tick (a woken thread on
     /// an idle virtual CPU starts tens of µs later); 0: woken only. Only when the
-    /// loop waits with `sleep-spin` [20].
+    /// loop waits with `sleep-spin`; at most a quarter period each side of the
+    /// due time [20].
     pub send_spin_us: u32,
 }
 
@@ -116,6 +117,17 @@ impl LoopConfig {
                 format!(
                     "loop.send_spin_us must be in [0, 500] µs, got {}",
                     self.send_spin_us
+                ),
+            ));
+        }
+        if let Some(cpu) = self.cpu
+            && cpu >= libc::CPU_SETSIZE as usize
+        {
+            return Err((
+                "loop.cpu".into(),
+                format!(
+                    "loop.cpu must be a CPU number below {}, got {cpu}",
+                    libc::CPU_SETSIZE
                 ),
             ));
         }
@@ -376,5 +388,21 @@ mod tests {
             assert!(msg.contains("rate_hz"), "{msg}");
         }
         assert!(LoopConfig::default().validate().is_ok());
+    }
+
+    #[test]
+    fn a_cpu_beyond_what_an_affinity_mask_holds_is_refused_by_name() {
+        let c = LoopConfig {
+            cpu: Some(5000),
+            ..LoopConfig::default()
+        };
+        let (key, msg) = c.validate().unwrap_err();
+        assert_eq!(key, "loop.cpu");
+        assert!(msg.contains("5000"), "{msg}");
+        let ok = LoopConfig {
+            cpu: Some(1),
+            ..LoopConfig::default()
+        };
+        assert!(ok.validate().is_ok());
     }
 }

@@ -166,8 +166,10 @@ impl Anticipation {
     pub fn new(period_ns: u64, spin_ns: u64) -> Self {
         Anticipation {
             period_ns,
-            // Less than half a period, so a spin never runs into the next one.
-            spin_ns: spin_ns.min(period_ns / 2),
+            // The spin runs from `spin` before a due time to `spin` after it:
+            // at most a quarter period each way, so the thread spins at most half
+            // of each period and never into the next datagram's window.
+            spin_ns: spin_ns.min(period_ns / 4),
             due_ns: None,
         }
     }
@@ -1412,11 +1414,12 @@ mod tests {
             a.next(11 * MS - 10 * US),
             Next::Park(Duration::from_millis(5))
         );
-        // A spin is kept to half a period: a 10 kHz loop asking for 500 µs
-        // spins 50 µs.
+        // A spin is kept to a quarter period each side of the due time: a
+        // 10 kHz loop asking for 500 µs spins from 25 µs before to 25 µs after,
+        // half of each period.
         let mut a = Anticipation::new(100 * US, 500 * US);
         a.made(0);
-        assert_eq!(a.next(40 * US), Next::Park(Duration::from_micros(10)));
-        assert_eq!(a.next(50 * US), Next::SpinUntil(150 * US));
+        assert_eq!(a.next(40 * US), Next::Park(Duration::from_micros(35)));
+        assert_eq!(a.next(75 * US), Next::SpinUntil(125 * US));
     }
 }
