@@ -1059,8 +1059,10 @@ mod tests {
             spin_us: 0,
         })
         .unwrap();
-        // One at a time, so the first MAX_UDP_CLIENTS sources are the ones kept.
+        // One at a time, so the first MAX_UDP_CLIENTS sources are the ones kept;
+        // every socket stays open, so no later one gets an earlier one's port.
         let mut echoed = Vec::new();
+        let mut sockets = Vec::new();
         for i in 0..MAX_UDP_CLIENTS + 3 {
             let s = UdpSocket::bind("127.0.0.1:0").unwrap();
             s.set_read_timeout(Some(Duration::from_millis(500)))
@@ -1068,6 +1070,7 @@ mod tests {
             s.send_to(&[i as u8], listen).unwrap();
             let mut b = [0u8; 4];
             echoed.push(matches!(s.recv_from(&mut b), Ok((1, _)) if b[0] == i as u8));
+            sockets.push(s);
         }
         let (reports, _) = relay.stop();
         assert!(echoed[..MAX_UDP_CLIENTS].iter().all(|&e| e), "{echoed:?}");
