@@ -334,10 +334,17 @@ fn relay_at(rate: f64, secs: f64, fifo: i32) -> anyhow::Result<(f64, f64, [f64; 
     let recv = std::thread::spawn(move || {
         let mut rx = MultiRecv::new();
         let mut n = 0u64;
+        let mut last = std::time::Instant::now();
         loop {
             match rx.recv(&sink) {
-                0 => break, // 300 ms without a datagram: the run is over
-                k => n += k as u64,
+                // 300 ms without a datagram: the run is over (a 0 sooner is an
+                // interrupted call or an error, not the end).
+                0 if last.elapsed() >= Duration::from_millis(300) => break,
+                0 => {}
+                k => {
+                    n += k as u64;
+                    last = std::time::Instant::now();
+                }
             }
         }
         n

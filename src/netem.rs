@@ -168,6 +168,7 @@ pub fn run(f: NetemFlags) -> anyhow::Result<()> {
                 "duplicated": s.duplicated,
                 "reordered": s.reordered,
                 "corrupted": s.corrupted,
+                "send_failed": r.send_failed,
                 "loss_rate": s.loss_rate(),
             })
         );

@@ -64,6 +64,9 @@ struct Direction {
     /// is not sleeping), written under `emu`'s lock: a new datagram due no earlier
     /// needs no wake-up, which saves a futex call per datagram at high rates.
     sleeping_until_ns: AtomicU64,
+    /// Datagrams the emulator delivered whose send failed (counted as delivered
+    /// by the emulator, which cannot know).
+    send_failed: AtomicU64,
 }
 
 /// Statistics of a direction at the end.
@@ -73,6 +76,8 @@ pub struct DirectionReport {
     pub name: String,
     /// The emulator's counters.
     pub stats: LinkStats,
+    /// Of `stats.delivered`, the datagrams whose send failed.
+    pub send_failed: u64,
 }
 
 /// Relay metrics.
@@ -279,6 +284,7 @@ impl Relay {
                         ("duplicated", s.duplicated),
                         ("reordered", s.reordered),
                         ("corrupted", s.corrupted),
+                        ("send_failed", d.send_failed.load(Ordering::Relaxed)),
                     ] {
                         self.metrics
                             .datagrams
@@ -318,6 +324,7 @@ impl Relay {
                         d.emu.lock().ok().map(|e| DirectionReport {
                             name: d.name.clone(),
                             stats: e.stats().clone(),
+                            send_failed: d.send_failed.load(Ordering::Relaxed),
                         })
                     })
                     .collect()
@@ -375,6 +382,7 @@ fn new_direction(ctx: &Ctx, name: String, seed: u64) -> Arc<Direction> {
         emu: Mutex::new(emu),
         wake: Condvar::new(),
         sleeping_until_ns: AtomicU64::new(0),
+        send_failed: AtomicU64::new(0),
     });
     if let Ok(mut dirs) = ctx.directions.lock() {
         dirs.push(d.clone());
@@ -409,7 +417,7 @@ fn offer_all<'a>(ctx: &Ctx, d: &Direction, datagrams: impl Iterator<Item = &'a [
 fn deliver(
     ctx: Arc<Ctx>,
     d: Arc<Direction>,
-    mut send: impl FnMut(&mut MultiSend, &[u8], &[(usize, usize)]),
+    mut send: impl FnMut(&mut MultiSend, &[u8], &[(usize, usize)]) -> usize,
 ) {
     let mut tx = MultiSend::default();
     let mut buf = vec![0u8; 65_536];
@@ -447,7 +455,11 @@ fn deliver(
                     slices.push((off, n));
                     off += n;
                 }
-                send(&mut tx, &batch, &slices);
+                let sent = send(&mut tx, &batch, &slices);
+                let failed = slices.len().saturating_sub(sent) as u64;
+                if failed > 0 {
+                    d.send_failed.fetch_add(failed, Ordering::Relaxed);
+                }
                 // Counted once the batch is out (pessimistic for its first datagrams).
                 let out = ctx.epoch.elapsed();
                 for &(_, sched) in &due_at {
@@ -694,7 +706,7 @@ fn udp_listener(
                     let (c, d, u) = (ctx.clone(), fwd.clone(), up.clone());
                     ctx.spawn(format!("netem-fwd-{from}"), move || {
                         deliver(c, d, move |tx, batch, parts| {
-                            tx.send(&u, None, batch, parts);
+                            tx.send(&u, None, batch, parts)
                         })
                     });
                 }
@@ -711,7 +723,7 @@ fn udp_listener(
                     let (c, d, s) = (ctx.clone(), back.clone(), down.clone());
                     ctx.spawn(format!("netem-back-{from}"), move || {
                         deliver(c, d, move |tx, batch, parts| {
-                            tx.send(&s, Some(&from), batch, parts);
+                            tx.send(&s, Some(&from), batch, parts)
                         })
                     });
                 }
@@ -810,8 +822,11 @@ impl MultiRecv {
         self.n
     }
 
-    /// The `i`-th datagram of the last batch.
+    /// The `i`-th datagram of the last batch (empty past its end).
     pub fn bytes(&self, i: usize) -> &[u8] {
+        if i >= self.n {
+            return &[];
+        }
         &self.bufs[i * RECV_BYTES..i * RECV_BYTES + self.lens[i]]
     }
 
@@ -1129,8 +1144,13 @@ mod tests {
         }
         assert_eq!(got[40].0, big, "a 60 kB datagram whole");
         assert!(rx.from(RECV_BATCH).is_none());
+        assert!(
+            rx.bytes(RECV_BATCH).is_empty(),
+            "past the batch: empty, no panic"
+        );
         // Nothing waiting: the socket's timeout, and 0.
         assert_eq!(rx.recv(&sink), 0);
+        assert!(rx.bytes(0).is_empty(), "an empty batch holds no datagram");
         // A batch sent back the same way arrives whole and in order.
         let mut tx = MultiSend::default();
         let batch: Vec<u8> = (0..30u8).collect();
