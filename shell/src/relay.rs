@@ -990,20 +990,31 @@ mod tests {
         );
     }
 
-    fn relay_delays_each_way(fifo_priority: i32, spin_us: u32) {
+    /// A loopback UDP echo server (it lives as long as the test process).
+    fn echo_server() -> SocketAddr {
         let echo = UdpSocket::bind("127.0.0.1:0").unwrap();
-        let echo_addr = echo.local_addr().unwrap();
+        let addr = echo.local_addr().unwrap();
         std::thread::spawn(move || {
             let mut b = [0u8; 2048];
             while let Ok((n, from)) = echo.recv_from(&mut b) {
                 let _ = echo.send_to(&b[..n], from);
             }
         });
+        addr
+    }
+
+    /// A loopback UDP address nothing listens on (for the relay to take).
+    fn free_udp_addr() -> SocketAddr {
+        UdpSocket::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+    }
+
+    fn relay_delays_each_way(fifo_priority: i32, spin_us: u32) {
+        let echo_addr = echo_server();
         let probe = UdpSocket::bind("127.0.0.1:0").unwrap();
-        let listen: SocketAddr = {
-            let s = UdpSocket::bind("127.0.0.1:0").unwrap();
-            s.local_addr().unwrap()
-        };
+        let listen = free_udp_addr();
         let mut link = LinkConfig::default();
         link.delay.mean_ms = 20.0;
         link.loss = teleop_net::emulator::LossConfig::Bernoulli {
@@ -1053,18 +1064,8 @@ mod tests {
 
     #[test]
     fn new_udp_sources_beyond_the_limit_are_dropped_not_given_threads() {
-        let echo = UdpSocket::bind("127.0.0.1:0").unwrap();
-        let echo_addr = echo.local_addr().unwrap();
-        std::thread::spawn(move || {
-            let mut b = [0u8; 64];
-            while let Ok((n, from)) = echo.recv_from(&mut b) {
-                let _ = echo.send_to(&b[..n], from);
-            }
-        });
-        let listen: SocketAddr = {
-            let s = UdpSocket::bind("127.0.0.1:0").unwrap();
-            s.local_addr().unwrap()
-        };
+        let echo_addr = echo_server();
+        let listen = free_udp_addr();
         let relay = Relay::start(RelayConfig {
             udp: vec![(listen, echo_addr)],
             tcp: vec![],

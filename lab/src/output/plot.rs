@@ -64,6 +64,17 @@ fn series(rows: &[Row], label: &'static str, color: RGBColor, f: impl Fn(&Row) -
     }
 }
 
+/// [`series`] of values computed beforehand, one per row.
+fn series_of(rows: &[Row], label: &'static str, color: RGBColor, values: &[f64]) -> Series {
+    let points: Vec<(f64, f64)> = rows.iter().zip(values).map(|(r, &y)| (r.t, y)).collect();
+    Series {
+        label: label.to_string(),
+        color,
+        points: envelope(&points, MAX_POINTS, |&p| p),
+        markers: false,
+    }
+}
+
 /// The points of a series to draw, at most `max` of them: all of them when there
 /// are few enough; otherwise the rows are cut into `max / 2` runs of consecutive
 /// rows (equal lengths up to one row, fixed by the row count alone) and each run
@@ -247,23 +258,9 @@ pub fn write_all(dir: &Path, name: &str, rows: &[Row], force_scale: f64) -> Resu
                 ]
             } else {
                 let (m, s) = unwrapped_angles(rows, a);
-                let at = |v: &[f64]| {
-                    let v: Vec<(f64, f64)> = rows.iter().zip(v).map(|(r, &y)| (r.t, y)).collect();
-                    envelope(&v, MAX_POINTS, |&p| p)
-                };
                 vec![
-                    Series {
-                        label: "master".to_string(),
-                        color: BLUE_M,
-                        points: at(&m),
-                        markers: false,
-                    },
-                    Series {
-                        label: "slave".to_string(),
-                        color: ORANGE_S,
-                        points: at(&s),
-                        markers: false,
-                    },
+                    series_of(rows, "master", BLUE_M, &m),
+                    series_of(rows, "slave", ORANGE_S, &s),
                 ]
             },
         })
