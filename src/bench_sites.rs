@@ -308,9 +308,15 @@ fn canary(stop: Arc<AtomicBool>) -> std::thread::JoinHandle<Vec<f64>> {
 /// The relay at a paced offered load: `rate` datagrams per second for `secs`, in
 /// bursts every 100 µs (one `sendmmsg` each), through a 1 ms fixed-delay UDP
 /// relay whose UDP threads run at SCHED_FIFO `fifo` (0: normal scheduler) to a
-/// sink thread (`recvmmsg`). Returns the delivered fraction and the relay's
+/// sink thread (`recvmmsg`), holding a CPU latency request of `cpu_latency_us`
+/// (-1: none). Returns the delivered fraction and the relay's
 /// delivery-time error quantiles.
-fn relay_at(rate: f64, secs: f64, fifo: i32) -> anyhow::Result<(f64, f64, [f64; 4])> {
+fn relay_at(
+    rate: f64,
+    secs: f64,
+    fifo: i32,
+    cpu_latency_us: i32,
+) -> anyhow::Result<(f64, f64, [f64; 4])> {
     use teleop_shell::relay::{MultiRecv, MultiSend, Relay, RelayConfig};
     let sink = UdpSocket::bind("127.0.0.1:0")?;
     sink.set_read_timeout(Some(Duration::from_millis(300)))?;
@@ -330,6 +336,7 @@ fn relay_at(rate: f64, secs: f64, fifo: i32) -> anyhow::Result<(f64, f64, [f64; 
         } else {
             0
         },
+        cpu_latency_us,
     })?;
     let recv = std::thread::spawn(move || {
         let mut rx = MultiRecv::new();
@@ -407,8 +414,9 @@ struct Variant {
     keys: &'static [&'static str],
     /// The sites record their sessions (the demo's default).
     record: bool,
-    /// The relay's SCHED_FIFO priority and spin (µs).
-    relay: (i32, u32),
+    /// The relay's SCHED_FIFO priority, spin (µs) and CPU latency request (µs,
+    /// -1: none).
+    relay: (i32, u32, i32),
 }
 
 const VARIANTS: &[Variant] = &[
@@ -447,6 +455,18 @@ const VARIANTS: &[Variant] = &[
         relay: RELAY_DEFAULT,
     },
     Variant {
+        name: "the default, without the CPU latency request",
+        keys: &["cpu_latency_us = -1"],
+        record: true,
+        relay: (RELAY_DEFAULT.0, RELAY_DEFAULT.1, -1),
+    },
+    Variant {
+        name: "the default, without the warm-up before the tick",
+        keys: &["warm = false"],
+        record: true,
+        relay: RELAY_DEFAULT,
+    },
+    Variant {
         name: "the default, not recording",
         keys: &[],
         record: false,
@@ -456,13 +476,14 @@ const VARIANTS: &[Variant] = &[
         name: "the default, but the send thread woken by the tick and the relay on the normal scheduler without a spin",
         keys: &["send_spin_us = 0"],
         record: true,
-        relay: (0, 0),
+        relay: (0, 0, -1),
     },
 ];
 
-const RELAY_DEFAULT: (i32, u32) = (
+const RELAY_DEFAULT: (i32, u32, i32) = (
     teleop_shell::relay::RelayConfig::DEFAULT_FIFO_PRIORITY,
     teleop_shell::relay::RelayConfig::DEFAULT_SPIN_US,
+    0,
 );
 
 fn demo_flags(
@@ -490,6 +511,7 @@ fn demo_flags(
         hand: None,
         relay_fifo_priority: RELAY_DEFAULT.0,
         relay_spin_us: RELAY_DEFAULT.1,
+        relay_cpu_latency_us: RELAY_DEFAULT.2,
         quiet_summary: true,
     }
 }
@@ -518,7 +540,11 @@ fn loop_run(f: &SitesBenchFlags, dir: &str, v: &Variant) -> anyhow::Result<LoopF
     let stop = Arc::new(AtomicBool::new(false));
     let c = canary(stop.clone());
     let mut flags = demo_flags(f, dir, v.keys, false, v.record);
-    (flags.relay_fifo_priority, flags.relay_spin_us) = v.relay;
+    (
+        flags.relay_fifo_priority,
+        flags.relay_spin_us,
+        flags.relay_cpu_latency_us,
+    ) = v.relay;
     let s = crate::demo::run_summary(flags);
     stop.store(true, Ordering::Relaxed);
     let late = quantiles(c.join().unwrap_or_default());
@@ -759,23 +785,19 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
             md,
             "\n### The relay alone (UDP, 1 ms fixed delay, {PING_BYTES}-byte datagrams, 2 s at each offered rate)\n\n| offered | relay threads | reached the relay | delivered | delivery-time error p50 | p99 | p99.9 |\n|---|---|---|---|---|---|---|"
         );
-        for (rate, fifo) in [50_000.0, 100_000.0, 200_000.0, 400_000.0]
+        let fifo5 = teleop_shell::relay::RelayConfig::DEFAULT_FIFO_PRIORITY;
+        for (rate, fifo, qos) in [50_000.0, 100_000.0, 200_000.0, 400_000.0]
             .into_iter()
-            .flat_map(|r| {
-                [
-                    (r, 0),
-                    (r, teleop_shell::relay::RelayConfig::DEFAULT_FIFO_PRIORITY),
-                ]
-            })
+            .flat_map(|r| [(r, 0, -1), (r, fifo5, -1), (r, fifo5, 0)])
         {
-            let (delivered, reached, err) = relay_at(rate, 2.0, fifo)?;
-            let sched = if fifo > 0 {
-                format!(
-                    "SCHED_FIFO {fifo}, spin {} µs (the default)",
-                    teleop_shell::relay::RelayConfig::DEFAULT_SPIN_US
-                )
-            } else {
-                "normal".to_string()
+            let (delivered, reached, err) = relay_at(rate, 2.0, fifo, qos)?;
+            let spin = teleop_shell::relay::RelayConfig::DEFAULT_SPIN_US;
+            let sched = match (fifo > 0, qos >= 0) {
+                (false, _) => "normal".to_string(),
+                (true, false) => format!("SCHED_FIFO {fifo}, spin {spin} µs"),
+                (true, true) => format!(
+                    "SCHED_FIFO {fifo}, spin {spin} µs, CPU latency request {qos} µs (the default)"
+                ),
             };
             let _ = writeln!(
                 md,
@@ -787,7 +809,7 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
                 err[1],
                 err[2]
             );
-            let fig = json!({"name": format!("relay at {} k/s, {sched}", rate / 1000.0), "fifo_priority": fifo, "reached_fraction": reached, "delivered_fraction": delivered, "delivery_error_us": [err[0], err[1], err[2]]});
+            let fig = json!({"name": format!("relay at {} k/s, {sched}", rate / 1000.0), "fifo_priority": fifo, "cpu_latency_us": qos, "reached_fraction": reached, "delivered_fraction": delivered, "delivery_error_us": [err[0], err[1], err[2]]});
             println!("{fig}");
             figures.push(fig);
         }

@@ -77,6 +77,10 @@ pub struct DemoFlags {
     /// The relay's spin before a due time, µs (`teleop netem --spin-us`).
     #[arg(long, default_value_t = teleop_shell::relay::RelayConfig::DEFAULT_SPIN_US)]
     pub relay_spin_us: u32,
+    /// The relay's CPU latency request, µs (`teleop netem --cpu-latency-us`;
+    /// -1: none).
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
+    pub relay_cpu_latency_us: i32,
     /// Do not print the summary table (the bench reads the returned figures).
     #[arg(skip)]
     pub quiet_summary: bool,
@@ -404,6 +408,12 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
             f.relay_spin_us
         );
     }
+    if !(-1..=100_000).contains(&f.relay_cpu_latency_us) {
+        bail!(
+            "--relay-cpu-latency-us must be -1 (none) or in [0, 100000] µs, got {}",
+            f.relay_cpu_latency_us
+        );
+    }
     // Check the relay's link before starting anything.
     let netem_flags = crate::netem::NetemFlags {
         listen: vec![],
@@ -416,6 +426,7 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
         duration: None,
         fifo_priority: f.relay_fifo_priority,
         spin_us: f.relay_spin_us,
+        cpu_latency_us: f.relay_cpu_latency_us,
         log_json: false,
     };
     let link = if f.direct {
@@ -491,6 +502,8 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
         f.relay_fifo_priority.to_string(),
         s("--spin-us"),
         f.relay_spin_us.to_string(),
+        s("--cpu-latency-us"),
+        f.relay_cpu_latency_us.to_string(),
     ];
     if f.set.is_empty() {
         netem_args.extend([s("--profile"), f.profile.clone()]);

@@ -47,6 +47,11 @@ pub struct NetemFlags {
     /// an idle virtual CPU is tens of µs late.
     #[arg(long, default_value_t = RelayConfig::DEFAULT_SPIN_US)]
     pub spin_us: u32,
+    /// CPU latency request held while the relay runs (µs; -1: none), as the
+    /// sites' `[loop] cpu_latency_us`: idle CPUs poll instead of halting, so
+    /// the delivery threads wake on time. Needs root; without, one warning.
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
+    pub cpu_latency_us: i32,
     /// Logs as JSON lines.
     #[arg(long)]
     pub log_json: bool,
@@ -117,6 +122,7 @@ pub fn run(f: NetemFlags) -> anyhow::Result<()> {
         seed: f.seed,
         fifo_priority: f.fifo_priority,
         spin_us: f.spin_us,
+        cpu_latency_us: f.cpu_latency_us,
     })
     .context("cannot start the relay")?;
     tracing::info!(

@@ -1,7 +1,8 @@
 //! No allocation per tick: every scheme's master side (twin pantograph kinematics)
 //! and slave side (CRS kinematics), with the supervisor, run thousands of ticks
 //! through start-up, following, clutching, stale samples and NaN input under a
-//! counting global allocator that must count zero.
+//! counting global allocator that must count zero; and once more with the sides'
+//! `warm` before every tick, which must allocate nothing and change nothing.
 
 use teleop_core::channel::{Channel, DelayLine, Sample};
 use teleop_core::device::{MasterReading, SlaveReading};
@@ -63,49 +64,73 @@ fn scheme_ticks_allocate_nothing() {
         .iter()
         .flat_map(|s| supervisors.iter().map(move |v| (s, v)))
     {
-        let (mut m, mut s) = build(scheme, 1000.0, sup, panto, Crs::default()).unwrap();
-        let (mut fwd, mut back) = (DelayLine::new(30), DelayLine::new(30));
-        let mut from_slave = Sample::default();
-        let mut q = q_slave;
-        let (mut m_followed, mut s_followed) = (false, false);
-        let before = allocations();
-        for (k, r) in readings.iter().enumerate() {
-            let tick = k as u64;
-            let rx_m = back.transmit(tick, &from_slave);
-            let (_, to_slave) = m.step(tick, r, rx_m.as_ref());
-            // Stale stretch: nothing reaches the slave for 200 ticks.
-            let rx_s = fwd
-                .transmit(tick, &to_slave)
-                .filter(|_| !(2200..2400).contains(&k));
-            let sr = SlaveReading {
-                q,
-                wrench: [0.1, 0.0, -0.2, 0.0, 0.0, 0.0],
-                estop: false,
-            };
-            let (c, out) = s.step(tick, &sr, rx_s.as_ref());
-            from_slave = out;
-            for (qj, t) in q.iter_mut().zip(c.tau) {
-                *qj += 1e-5 * t.clamp(-10.0, 10.0);
+        // Twice: plainly, and with both sides' `warm` before every tick as the
+        // sites' loops call it. Warming allocates nothing and changes nothing:
+        // the two runs' commands and samples are the same bits.
+        let mut traces = Vec::new();
+        for warm in [false, true] {
+            let (mut m, mut s) = build(scheme, 1000.0, sup, panto, Crs::default()).unwrap();
+            let (mut fwd, mut back) = (DelayLine::new(30), DelayLine::new(30));
+            let mut from_slave = Sample::default();
+            let mut q = q_slave;
+            let (mut m_followed, mut s_followed) = (false, false);
+            let mut trace: Vec<[u64; 4]> = Vec::with_capacity(n);
+            let bits = |v: &[f64]| v.iter().fold(0u64, |h, x| h.rotate_left(7) ^ x.to_bits());
+            let before = allocations();
+            for (k, r) in readings.iter().enumerate() {
+                let tick = k as u64;
+                if warm {
+                    m.warm();
+                    s.warm();
+                }
+                let rx_m = back.transmit(tick, &from_slave);
+                let (mc, to_slave) = m.step(tick, r, rx_m.as_ref());
+                // Stale stretch: nothing reaches the slave for 200 ticks.
+                let rx_s = fwd
+                    .transmit(tick, &to_slave)
+                    .filter(|_| !(2200..2400).contains(&k));
+                let sr = SlaveReading {
+                    q,
+                    wrench: [0.1, 0.0, -0.2, 0.0, 0.0, 0.0],
+                    estop: false,
+                };
+                let (c, out) = s.step(tick, &sr, rx_s.as_ref());
+                trace.push([
+                    bits(&mc.tau),
+                    bits(&to_slave.value),
+                    bits(&c.tau),
+                    bits(&out.value),
+                ]);
+                from_slave = out;
+                for (qj, t) in q.iter_mut().zip(c.tau) {
+                    *qj += 1e-5 * t.clamp(-10.0, 10.0);
+                }
+                std::hint::black_box((m.port(), s.port()));
+                m_followed |= m.status().mode == Mode::Following;
+                s_followed |= s.status().mode == Mode::Following;
             }
-            std::hint::black_box((m.port(), s.port()));
-            m_followed |= m.status().mode == Mode::Following;
-            s_followed |= s.status().mode == Mode::Following;
+            let after = allocations();
+            // The counter does see this thread's allocations.
+            let probe = std::hint::black_box(vec![0u8; 8]);
+            let probed = allocations();
+            assert!(
+                probe.len() == 8 && probed > after,
+                "the counter missed an allocation"
+            );
+            assert!(m_followed && s_followed, "{} never followed", scheme.name());
+            assert_eq!(
+                after - before,
+                0,
+                "{} allocated {} times in {n} ticks",
+                scheme.name(),
+                after - before
+            );
+            traces.push(trace);
         }
-        let after = allocations();
-        // The counter does see this thread's allocations.
-        let probe = std::hint::black_box(vec![0u8; 8]);
-        let probed = allocations();
         assert!(
-            probe.len() == 8 && probed > after,
-            "the counter missed an allocation"
-        );
-        assert!(m_followed && s_followed, "{} never followed", scheme.name());
-        assert_eq!(
-            after - before,
-            0,
-            "{} allocated {} times in {n} ticks",
-            scheme.name(),
-            after - before
+            traces[0] == traces[1],
+            "{}: warming the sides changed their output",
+            scheme.name()
         );
     }
 }

@@ -164,6 +164,10 @@ impl<D: MasterDriver> SiteController for MasterController<D> {
         self.side.restart(clear_estop);
     }
 
+    fn warm(&mut self) {
+        self.side.warm();
+    }
+
     fn torque_limits(&self) -> Vec<f64> {
         self.limits.to_vec()
     }

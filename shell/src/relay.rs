@@ -46,6 +46,11 @@ pub struct RelayConfig {
     /// instead of sleeping through it, when it has not spun in the last ten
     /// times as long: the wake-up of an idle virtual CPU is tens of µs late.
     pub spin_us: u32,
+    /// CPU latency QoS request held while the relay runs (µs), -1 ..= 100 000,
+    /// or -1 for none: as the sites' `[loop] cpu_latency_us`, so the delivery
+    /// threads wake from idle CPUs on time. Without the privilege (root), one
+    /// warning.
+    pub cpu_latency_us: i32,
 }
 
 impl RelayConfig {
@@ -139,6 +144,8 @@ pub struct Relay {
     errors: Arc<Mutex<ErrorStats>>,
     /// Its metrics.
     pub metrics: RelayMetrics,
+    /// The CPU latency request, held until the relay is dropped.
+    _cpu_latency: Option<crate::rt::CpuLatencyRequest>,
 }
 
 /// Delivery-time errors (ns), all of them, for the final quantiles.
@@ -226,6 +233,26 @@ impl Relay {
                 cfg.spin_us
             )));
         }
+        if !(-1..=100_000).contains(&cfg.cpu_latency_us) {
+            return Err(std::io::Error::other(format!(
+                "the relay's CPU latency request must be -1 (none) or in [0, 100000] µs, got {}",
+                cfg.cpu_latency_us
+            )));
+        }
+        let cpu_latency = if cfg.cpu_latency_us >= 0 {
+            match crate::rt::request_cpu_latency(cfg.cpu_latency_us as u32) {
+                Ok(r) => Some(r),
+                Err(e) => {
+                    tracing::warn!(
+                        "netem: cannot hold a CPU latency request of {} µs on /dev/cpu_dma_latency ({e}); deliveries may be tens of µs late from idle CPUs (run as root, or pass --cpu-latency-us -1)",
+                        cfg.cpu_latency_us
+                    );
+                    None
+                }
+            }
+        } else {
+            None
+        };
         let ctx = Arc::new(Ctx {
             stop: Arc::new(AtomicBool::new(false)),
             threads: Default::default(),
@@ -268,6 +295,7 @@ impl Relay {
             directions: ctx.directions.clone(),
             errors: ctx.errors.clone(),
             metrics: ctx.metrics.clone(),
+            _cpu_latency: cpu_latency,
         })
     }
 
@@ -1028,6 +1056,7 @@ mod tests {
             seed: 3,
             fifo_priority,
             spin_us,
+            cpu_latency_us: -1,
         })
         .unwrap();
         probe
@@ -1073,6 +1102,7 @@ mod tests {
             seed: 1,
             fifo_priority: 0,
             spin_us: 0,
+            cpu_latency_us: -1,
         })
         .unwrap();
         // One at a time, so the first MAX_UDP_CLIENTS sources are the ones kept;
@@ -1103,6 +1133,7 @@ mod tests {
             seed: 1,
             fifo_priority,
             spin_us,
+            cpu_latency_us: -1,
         };
         let e = Relay::start(cfg(100, 0))
             .err()

@@ -76,6 +76,19 @@ pub struct LoopConfig {
     /// loop waits with `sleep-spin`; at most a quarter period each side of the
     /// due time [20].
     pub send_spin_us: u32,
+    /// In the spin before each release (`sleep-spin` only), run the next tick's
+    /// slow-rate work (the 200 Hz Jacobians) once on the last reading and
+    /// discard it, so the tick finds that code and data in the caches
+    /// ([`LoopBody::warm`]) [true].
+    pub warm: bool,
+    /// CPU latency QoS request held while the loop runs (µs), -1 ..= 100 000:
+    /// the longest wake-up from an idle state the kernel may then use on any
+    /// CPU (`/dev/cpu_dma_latency`, as `cyclictest` holds it). 0 keeps idle CPUs
+    /// polling instead of halting, so a sleeping loop wakes without leaving a
+    /// halted (virtual) CPU first; the price is idle CPUs busy-waiting while the
+    /// site runs. -1: no request. Needs root (the device is 0600); without, one
+    /// warning [0].
+    pub cpu_latency_us: i32,
 }
 
 impl Default for LoopConfig {
@@ -89,6 +102,8 @@ impl Default for LoopConfig {
             cpu: None,
             timer_slack_ns: 1,
             send_spin_us: 20,
+            warm: true,
+            cpu_latency_us: 0,
         }
     }
 }
@@ -137,6 +152,15 @@ impl LoopConfig {
                 format!(
                     "loop.fifo_priority must be 0 (off) or 1..=99, got {}",
                     self.fifo_priority
+                ),
+            ));
+        }
+        if !(-1..=100_000).contains(&self.cpu_latency_us) {
+            return Err((
+                "loop.cpu_latency_us".into(),
+                format!(
+                    "loop.cpu_latency_us must be -1 (no request) or in [0, 100000] µs, got {}",
+                    self.cpu_latency_us
                 ),
             ));
         }
@@ -201,10 +225,66 @@ pub enum Flow {
     Stop,
 }
 
+/// What the loop runs: the tick, and an optional warm-up in the spin before it.
+/// Any `FnMut(&TickTiming, &LoopTiming) -> Flow` is a body without a warm-up.
+pub trait LoopBody {
+    /// One tick.
+    fn tick(&mut self, t: &TickTiming, timing: &LoopTiming) -> Flow;
+    /// Called once per period with `sleep-spin`, when the thread wakes for its
+    /// spin, before it spins to the release: work that changes nothing but
+    /// brings the tick's code and data into the caches (the CPU would only
+    /// spin otherwise). Must take a few µs at most, well inside `spin_us`.
+    fn warm(&mut self) {}
+}
+
+impl<F: FnMut(&TickTiming, &LoopTiming) -> Flow> LoopBody for F {
+    fn tick(&mut self, t: &TickTiming, timing: &LoopTiming) -> Flow {
+        self(t, timing)
+    }
+}
+
+/// A CPU latency QoS request, in force while this value lives (the kernel drops
+/// it when the file closes).
+#[derive(Debug)]
+pub struct CpuLatencyRequest {
+    _file: std::fs::File,
+}
+
+/// Asks the kernel to keep every CPU's wake-up latency at or below `us` µs
+/// (`/dev/cpu_dma_latency`, Linux's PM QoS interface) for as long as the result
+/// lives.
+pub fn request_cpu_latency(us: u32) -> std::io::Result<CpuLatencyRequest> {
+    use std::io::Write;
+    let mut file = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/cpu_dma_latency")?;
+    // The device takes the request as one binary 32-bit value.
+    file.write_all(&(us.min(i32::MAX as u32) as i32).to_ne_bytes())?;
+    Ok(CpuLatencyRequest { _file: file })
+}
+
+/// Real-time settings that last as long as this value: the CPU latency request.
+#[derive(Debug, Default)]
+pub struct RealtimeHold {
+    /// The held CPU latency request, if one was configured and granted.
+    pub cpu_latency: Option<CpuLatencyRequest>,
+}
+
 /// Applies the configured real-time settings to the calling thread; returns one
-/// warning per setting that could not be applied.
-pub fn apply_realtime(cfg: &LoopConfig) -> Vec<String> {
+/// warning per setting that could not be applied, and what must be kept alive
+/// for the rest to stay in force (the CPU latency request).
+pub fn apply_realtime(cfg: &LoopConfig) -> (Vec<String>, RealtimeHold) {
     let mut warnings = Vec::new();
+    let mut hold = RealtimeHold::default();
+    if cfg.cpu_latency_us >= 0 {
+        match request_cpu_latency(cfg.cpu_latency_us as u32) {
+            Ok(r) => hold.cpu_latency = Some(r),
+            Err(e) => warnings.push(format!(
+                "cannot hold a CPU latency request of {} µs on /dev/cpu_dma_latency ({e}); idle CPUs may sleep deeply and the loop wake tens of µs late (run as root, or set loop.cpu_latency_us = -1)",
+                cfg.cpu_latency_us
+            )),
+        }
+    }
     if let Err(e) = set_timer_slack(cfg.timer_slack_ns) {
         warnings.push(format!(
             "cannot set the loop thread's timer slack to {} ns ({e}); wake-ups may be up to 50 µs late",
@@ -250,7 +330,7 @@ pub fn apply_realtime(cfg: &LoopConfig) -> Vec<String> {
             ));
         }
     }
-    warnings
+    (warnings, hold)
 }
 
 /// The calling thread runs under SCHED_FIFO.
@@ -269,13 +349,13 @@ pub fn set_timer_slack(ns: u64) -> std::io::Result<()> {
     Ok(())
 }
 
+/// The warm-up runs only if the spin wakes at least this long before the
+/// release (ns): a cold 200 Hz Jacobian step takes a few µs (BENCHMARKS.md).
+const WARM_MARGIN_NS: u64 = 15_000;
+
 /// Runs the loop on the calling thread until `body` returns [`Flow::Stop`] or
 /// `stop` is set. Returns the timing counters.
-pub fn run_loop(
-    cfg: &LoopConfig,
-    stop: &AtomicBool,
-    mut body: impl FnMut(&TickTiming, &LoopTiming) -> Flow,
-) -> LoopTiming {
+pub fn run_loop(cfg: &LoopConfig, stop: &AtomicBool, mut body: impl LoopBody) -> LoopTiming {
     let period = cfg.period_ns();
     let spin = cfg.spin_us as u64 * 1000;
     let mut timing = LoopTiming::default();
@@ -288,6 +368,11 @@ pub fn run_loop(
             WaitStrategy::Auto | WaitStrategy::Sleep => sleep_until_ns(release),
             WaitStrategy::SleepSpin => {
                 sleep_until_ns(release.saturating_sub(spin));
+                // Only with time left before the release: a late wake-up goes
+                // straight to the tick.
+                if cfg.warm && monotonic_ns() + WARM_MARGIN_NS < release {
+                    body.warm();
+                }
                 while monotonic_ns() < release {
                     std::hint::spin_loop();
                 }
@@ -305,7 +390,7 @@ pub fn run_loop(
             period_ns: if tick == 0 { 0 } else { start - last_start },
         };
         last_start = start;
-        let flow = body(&t, &timing);
+        let flow = body.tick(&t, &timing);
         timing.ticks += 1;
         tick += 1;
         release += period;
@@ -328,15 +413,17 @@ pub fn spawn_loop<B>(
     body: B,
 ) -> std::io::Result<(std::thread::JoinHandle<LoopTiming>, Vec<String>)>
 where
-    B: FnMut(&TickTiming, &LoopTiming) -> Flow + Send + 'static,
+    B: LoopBody + Send + 'static,
 {
     let (wtx, wrx) = std::sync::mpsc::channel();
     let handle = std::thread::Builder::new()
         .name(name.to_string())
         .spawn(move || {
-            let warnings = apply_realtime(&cfg);
+            let (warnings, hold) = apply_realtime(&cfg);
             let _ = wtx.send(warnings);
-            run_loop(&cfg, &stop, body)
+            let timing = run_loop(&cfg, &stop, body);
+            drop(hold);
+            timing
         })?;
     let warnings = wrx.recv().unwrap_or_default();
     Ok((handle, warnings))
@@ -355,7 +442,7 @@ mod tests {
         let stop = AtomicBool::new(false);
         let mut releases = Vec::with_capacity(200);
         let t0 = monotonic_ns();
-        let timing = run_loop(&cfg, &stop, |t, _| {
+        let timing = run_loop(&cfg, &stop, |t: &TickTiming, _: &LoopTiming| {
             releases.push(t.release_ns);
             if t.tick + 1 == 200 {
                 Flow::Stop
@@ -374,6 +461,91 @@ mod tests {
         assert_eq!(exact as u64, 199 - timing.overruns);
         // 200 ticks of 1 ms cannot take less than 199 ms.
         assert!(elapsed >= 199_000_000, "elapsed {elapsed} ns");
+    }
+
+    /// A body that counts its ticks and warm-ups.
+    struct Counting<'a> {
+        ticks: &'a std::cell::Cell<u64>,
+        warms: &'a std::cell::Cell<u64>,
+    }
+
+    impl LoopBody for Counting<'_> {
+        fn tick(&mut self, t: &TickTiming, _: &LoopTiming) -> Flow {
+            self.ticks.set(self.ticks.get() + 1);
+            if t.tick + 1 == 100 {
+                Flow::Stop
+            } else {
+                Flow::Continue
+            }
+        }
+        fn warm(&mut self) {
+            self.warms.set(self.warms.get() + 1);
+        }
+    }
+
+    #[test]
+    fn the_warm_up_runs_in_the_spin_and_only_when_configured() {
+        for (wait, warm) in [
+            (WaitStrategy::SleepSpin, true),
+            (WaitStrategy::SleepSpin, false),
+            (WaitStrategy::Sleep, true),
+        ] {
+            let cfg = LoopConfig {
+                wait,
+                warm,
+                // The longest spin, so that even a late wake-up on a loaded
+                // machine leaves the warm-up its margin.
+                spin_us: 500,
+                fifo_priority: 0,
+                ..LoopConfig::default()
+            };
+            let (ticks, warms) = (std::cell::Cell::new(0), std::cell::Cell::new(0));
+            let stop = AtomicBool::new(false);
+            run_loop(
+                &cfg,
+                &stop,
+                Counting {
+                    ticks: &ticks,
+                    warms: &warms,
+                },
+            );
+            assert_eq!(ticks.get(), 100);
+            let w = warms.get();
+            if wait == WaitStrategy::SleepSpin && warm {
+                // One per period at most (the first period has one too).
+                assert!((50..=100).contains(&w), "{w} warm-ups in 100 ticks");
+            } else {
+                assert_eq!(w, 0, "{wait:?}, warm = {warm}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_cpu_latency_request_is_in_force_while_it_is_held() {
+        // /dev/cpu_dma_latency reads back the strictest request in force.
+        let read = || -> Option<i32> {
+            let b = std::fs::read("/dev/cpu_dma_latency").ok()?;
+            Some(i32::from_ne_bytes(b.get(..4)?.try_into().ok()?))
+        };
+        match request_cpu_latency(7) {
+            Ok(held) => {
+                let v = read().expect("the device was opened but cannot be read");
+                // Another process may hold a stricter one (a site under test).
+                assert!(v <= 7, "a request of 7 µs held, the kernel reads {v}");
+                drop(held);
+            }
+            Err(e) if std::env::var_os("CI").is_some() && unsafe { libc::geteuid() } == 0 => {
+                panic!("root cannot open /dev/cpu_dma_latency: {e}")
+            }
+            Err(e) => eprintln!("skipped: cannot open /dev/cpu_dma_latency ({e})"),
+        }
+        let c = LoopConfig {
+            cpu_latency_us: -2,
+            ..LoopConfig::default()
+        };
+        let (key, msg) = c.validate().unwrap_err();
+        assert_eq!(key, "loop.cpu_latency_us");
+        assert!(msg.contains("-2"), "{msg}");
     }
 
     #[test]

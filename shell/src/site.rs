@@ -70,6 +70,11 @@ pub trait SiteController: Send + 'static {
     fn tick(&mut self, tick: u64, rx: Option<&Sample>, estop: bool, snap: &mut Snapshot) -> Sample;
     /// Back to start-up (the scheme side's `restart`).
     fn restart(&mut self, clear_estop: bool);
+    /// Called on the loop thread in the spin before each release (only with
+    /// `sleep-spin`): the scheme side's `warm`, which runs the next tick's
+    /// slow-rate work on the last reading and discards it, so the tick finds its
+    /// code and data in the caches. Changes nothing; the default does nothing.
+    fn warm(&mut self) {}
     /// The device's own e-stop input is pressed.
     fn local_estop(&self) -> bool {
         false
@@ -270,7 +275,11 @@ fn verdict(r: Received) -> Verdict {
     }
 }
 
-impl<C: SiteController> LoopState<C> {
+impl<C: SiteController> crate::rt::LoopBody for LoopState<C> {
+    fn warm(&mut self) {
+        self.ctrl.warm();
+    }
+
     fn tick(&mut self, t: &TickTiming, timing: &LoopTiming) -> Flow {
         let now_us = t.start_ns / 1000;
         let sh = &*self.shared;
@@ -810,6 +819,7 @@ pub async fn run_site<C: SiteController>(
         fifo_priority: (spec.loop_cfg.fifo_priority - 1).max(0),
         lock_memory: false,
         cpu: None,
+        cpu_latency_us: -1, // the loop thread holds the process's request
         ..spec.loop_cfg.clone()
     };
     let period_ns = spec.loop_cfg.period_ns();
@@ -886,10 +896,7 @@ pub async fn run_site<C: SiteController>(
         &format!("teleop-{}-loop", role.as_str()),
         spec.loop_cfg.clone(),
         stop.clone(),
-        {
-            let mut state = state;
-            move |t, timing| state.tick(t, timing)
-        },
+        state,
     )
     .map_err(|e| ShellError::Loop(format!("cannot start the loop thread: {e}")))?;
     for w in &rt_warnings {

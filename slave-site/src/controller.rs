@@ -88,6 +88,10 @@ impl<D: SlaveDriver> SiteController for SlaveController<D> {
         self.side.restart(clear_estop);
     }
 
+    fn warm(&mut self) {
+        self.side.warm();
+    }
+
     fn torque_limits(&self) -> Vec<f64> {
         self.driver.torque_limits().to_vec()
     }

@@ -123,6 +123,12 @@ pub trait MasterSide: Send {
     /// The sites call this when the link is lost and when the operator clears an
     /// e-stop.
     fn restart(&mut self, clear_estop: bool);
+    /// Runs the next tick's slow-rate work (the 200 Hz Jacobian) on the last
+    /// reading and discards it, changing nothing: a real-time loop calls this in
+    /// the spin before a release, so the tick then finds that code and its data in
+    /// the caches instead of fetching them after a millisecond of other threads on
+    /// its CPU. Never needed for correctness; the default does nothing.
+    fn warm(&self) {}
 }
 
 /// The slave side of a scheme.
@@ -145,6 +151,9 @@ pub trait SlaveSide: Send {
     /// site calls this when the link is lost, so a returning master never moves the
     /// arm without going through start-up.
     fn restart(&mut self, clear_estop: bool);
+    /// As [`MasterSide::warm`]: the next tick's slow-rate kinematics on the last
+    /// joint angles, discarded. The default does nothing.
+    fn warm(&self) {}
 }
 
 /// The master manipulator's kinematics as the schemes need them (the twin

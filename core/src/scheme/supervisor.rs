@@ -499,6 +499,8 @@ pub struct MasterRunner<K: MasterKinematics, L: MasterLaw> {
     mass_kg: f64,
     inertia_kg_m2: f64,
     state: Option<MasterState>,
+    /// The last finite joint angles (for [`MasterSide::warm`]).
+    q_last: Option<[f64; 7]>,
     mode: Mode,
     armed: bool,
     estop: bool,
@@ -548,6 +550,7 @@ impl<K: MasterKinematics, L: MasterLaw> MasterRunner<K, L> {
             mass_kg: cfg.master_mass_kg,
             inertia_kg_m2: cfg.master_inertia_kg_m2,
             state: None,
+            q_last: None,
             mode: Mode::WaitingForStart,
             armed: false,
             estop: false,
@@ -631,6 +634,7 @@ impl<K: MasterKinematics, L: MasterLaw> MasterSide for MasterRunner<K, L> {
             Some(o) if self.line_from_position => o.position_rate(),
             _ => qd,
         };
+        self.q_last = Some(reading.q);
         if self.state.is_none() || self.n.is_multiple_of(self.jac_every) {
             match self.kin.state(&reading.q) {
                 Some(s) => self.state = Some(s),
@@ -772,6 +776,14 @@ impl<K: MasterKinematics, L: MasterLaw> MasterSide for MasterRunner<K, L> {
             Mode::WaitingForStart
         };
         self.port = Port::default();
+    }
+
+    fn warm(&self) {
+        if self.n.is_multiple_of(self.jac_every)
+            && let Some(q) = self.q_last
+        {
+            std::hint::black_box(self.kin.state(std::hint::black_box(&q)));
+        }
     }
 }
 
@@ -1119,6 +1131,13 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
             Mode::WaitingForStart
         };
         self.port = Port::default();
+    }
+    fn warm(&self) {
+        if self.n.is_multiple_of(self.jac_every)
+            && let Some(q) = self.q_good
+        {
+            std::hint::black_box(self.crs.fk_jacobian(std::hint::black_box(&q)));
+        }
     }
 }
 
