@@ -17,6 +17,7 @@
 //! Prints a Markdown table and writes it, with every figure as JSON, to the output
 //! folder (`sites.md`, `sites.json`).
 
+use crate::demo::free_port;
 use anyhow::{Context, bail};
 use serde_json::{Value, json};
 use std::net::{SocketAddr, UdpSocket};
@@ -64,8 +65,17 @@ fn r1(x: f64) -> f64 {
     (x * 10.0).round() / 10.0
 }
 
+/// The CPU latency request the sites hold (`[loop] cpu_latency_us`, 0 µs by
+/// default), held by the bench around each baseline so that the baselines and
+/// the sites run on the same machine state (root only; `None` otherwise, and
+/// then the sites cannot hold it either).
+fn baseline_cpu_latency() -> Option<teleop_shell::rt::CpuLatencyRequest> {
+    teleop_shell::rt::request_cpu_latency(0).ok()
+}
+
 /// Raw UDP ping-pong on loopback: one echo thread, pings at 1 kHz; RTTs in µs.
 fn udp_pingpong(n: usize) -> anyhow::Result<Vec<f64>> {
+    let _qos = baseline_cpu_latency();
     let echo = UdpSocket::bind("127.0.0.1:0")?;
     let echo_addr = echo.local_addr()?;
     echo.set_read_timeout(Some(Duration::from_millis(100)))?;
@@ -113,16 +123,6 @@ fn udp_pingpong(n: usize) -> anyhow::Result<Vec<f64>> {
     Ok(rtts)
 }
 
-fn free_port(udp: bool) -> anyhow::Result<u16> {
-    Ok(if udp {
-        UdpSocket::bind("127.0.0.1:0")?.local_addr()?.port()
-    } else {
-        std::net::TcpListener::bind("127.0.0.1:0")?
-            .local_addr()?
-            .port()
-    })
-}
-
 /// How the bare Zenoh ping-pong's two sessions are linked.
 #[derive(Clone, Copy, Debug)]
 enum ZenohLinks {
@@ -144,6 +144,7 @@ enum ZenohLinks {
 /// publishes from a plain thread at 1 kHz (as the sites' send thread does), the
 /// pong side republishes from its subscriber callback; RTTs in µs.
 fn zenoh_pingpong(n: usize, links: ZenohLinks) -> anyhow::Result<Vec<f64>> {
+    let _qos = baseline_cpu_latency();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -162,8 +163,9 @@ fn zenoh_pingpong(n: usize, links: ZenohLinks) -> anyhow::Result<Vec<f64>> {
         _ => None,
     };
     rt.block_on(async move {
-        let (tcp, udp) = (free_port(false)?, free_port(true)?);
-        let udp2 = free_port(true)?;
+        let t = &mut Vec::new();
+        let (tcp, udp) = (free_port(false, t)?, free_port(true, t)?);
+        let udp2 = free_port(true, t)?;
         let (listen, connect, low) = match links {
             ZenohLinks::QuicMtls => (
                 vec![
@@ -322,7 +324,7 @@ fn relay_at(
     sink.set_read_timeout(Some(Duration::from_millis(300)))?;
     set_rcvbuf(&sink, 8 << 20);
     let sink_addr = sink.local_addr()?;
-    let listen: SocketAddr = format!("127.0.0.1:{}", free_port(true)?).parse()?;
+    let listen: SocketAddr = format!("127.0.0.1:{}", free_port(true, &mut Vec::new())?).parse()?;
     let mut link = teleop_net::emulator::LinkConfig::default();
     link.delay.mean_ms = 1.0;
     let relay = Relay::start(RelayConfig {

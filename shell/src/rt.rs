@@ -89,6 +89,15 @@ pub struct LoopConfig {
     /// site runs. -1: no request. Needs root (the device is 0600); without, one
     /// warning [0].
     pub cpu_latency_us: i32,
+    /// Where in the period the releases fall (µs on the monotonic clock, the
+    /// releases at k·T + phase), 0 ..< the period, or -1: by the site's role,
+    /// a quarter period for the operator's site and three quarters for the
+    /// robot's. Two sites on one host then never spin for their releases at the
+    /// same time (on a 2-CPU machine that left one loop waiting for a CPU
+    /// whenever the other CPU was in kernel code), and neither releases on the
+    /// kernel's scheduler tick, which falls on whole milliseconds (BENCHMARKS.md,
+    /// "Two loops out of phase") [-1].
+    pub phase_us: i64,
 }
 
 impl Default for LoopConfig {
@@ -104,6 +113,7 @@ impl Default for LoopConfig {
             send_spin_us: 20,
             warm: true,
             cpu_latency_us: 0,
+            phase_us: -1,
         }
     }
 }
@@ -164,6 +174,16 @@ impl LoopConfig {
                 ),
             ));
         }
+        let period_us = 1e6 / self.rate_hz;
+        if self.phase_us != -1 && !(self.phase_us >= 0 && (self.phase_us as f64) < period_us) {
+            return Err((
+                "loop.phase_us".into(),
+                format!(
+                    "loop.phase_us must be -1 (by role) or in [0, {period_us}) µs (one period), got {}",
+                    self.phase_us
+                ),
+            ));
+        }
         if !(1..=1_000_000).contains(&self.timer_slack_ns) {
             return Err((
                 "loop.timer_slack_ns".into(),
@@ -179,6 +199,17 @@ impl LoopConfig {
     /// The period in nanoseconds.
     pub fn period_ns(&self) -> u64 {
         (1e9 / self.rate_hz).round() as u64
+    }
+
+    /// The releases' phase in the period (ns), `by_role_ns` where `phase_us`
+    /// is -1.
+    pub fn phase_ns(&self, by_role_ns: u64) -> u64 {
+        let p = if self.phase_us < 0 {
+            by_role_ns
+        } else {
+            self.phase_us as u64 * 1000
+        };
+        p % self.period_ns().max(1)
     }
 
     /// The wait strategy the loop thread uses once its real-time settings are
@@ -353,13 +384,27 @@ pub fn set_timer_slack(ns: u64) -> std::io::Result<()> {
 /// release (ns): a cold 200 Hz Jacobian step takes a few µs (BENCHMARKS.md).
 const WARM_MARGIN_NS: u64 = 15_000;
 
+/// The first time ≥ `t` that is `phase` past a multiple of `period` (ns).
+fn aligned_at_or_after(t: u64, period: u64, phase: u64) -> u64 {
+    let r = t.saturating_sub(phase) % period;
+    if r == 0 && t >= phase {
+        t
+    } else if t < phase {
+        phase
+    } else {
+        t - r + period
+    }
+}
+
 /// Runs the loop on the calling thread until `body` returns [`Flow::Stop`] or
 /// `stop` is set. Returns the timing counters.
 pub fn run_loop(cfg: &LoopConfig, stop: &AtomicBool, mut body: impl LoopBody) -> LoopTiming {
     let period = cfg.period_ns();
     let spin = cfg.spin_us as u64 * 1000;
+    let phase = cfg.phase_ns(0);
     let mut timing = LoopTiming::default();
-    let mut release = monotonic_ns() + period;
+    // The first release at the phase, between one and two periods from now.
+    let mut release = aligned_at_or_after(monotonic_ns() + period, period, phase);
     let mut last_start = 0u64;
     let mut tick = 0u64;
     let wait = cfg.effective_wait(on_fifo());
@@ -381,7 +426,9 @@ pub fn run_loop(cfg: &LoopConfig, stop: &AtomicBool, mut body: impl LoopBody) ->
         let start = monotonic_ns();
         if start > release + period {
             timing.overruns += 1;
-            release = start;
+            // Re-anchored at the last release time of the phase, at most a
+            // period ago: the next one keeps the phase.
+            release = aligned_at_or_after(start + 1, period, phase).saturating_sub(period);
         }
         let t = TickTiming {
             tick,
@@ -452,6 +499,8 @@ mod tests {
         });
         let elapsed = monotonic_ns() - t0;
         assert_eq!(timing.ticks, 200);
+        // At the phase (0 here: on whole milliseconds of the monotonic clock).
+        assert!(releases.iter().all(|r| r % 1_000_000 == 0), "{releases:?}");
         // Absolute deadlines: consecutive releases are exactly one period apart
         // unless an overrun re-anchored the schedule.
         let exact = releases
@@ -546,6 +595,56 @@ mod tests {
         let (key, msg) = c.validate().unwrap_err();
         assert_eq!(key, "loop.cpu_latency_us");
         assert!(msg.contains("-2"), "{msg}");
+    }
+
+    #[test]
+    fn releases_fall_at_the_configured_phase_and_a_phase_beyond_the_period_is_refused() {
+        for (t, phase, want) in [
+            (0, 0, 0),
+            (1, 0, 1000),
+            (999, 250, 1250),
+            (1250, 250, 1250),
+            (1251, 250, 2250),
+            (100, 250, 250),
+        ] {
+            assert_eq!(
+                aligned_at_or_after(t, 1000, phase),
+                want,
+                "t {t} phase {phase}"
+            );
+        }
+        let cfg = LoopConfig {
+            phase_us: 300,
+            fifo_priority: 0,
+            ..LoopConfig::default()
+        };
+        let stop = AtomicBool::new(false);
+        let mut releases = Vec::with_capacity(20);
+        run_loop(&cfg, &stop, |t: &TickTiming, _: &LoopTiming| {
+            releases.push(t.release_ns);
+            if t.tick + 1 == 20 {
+                Flow::Stop
+            } else {
+                Flow::Continue
+            }
+        });
+        assert!(
+            releases.iter().all(|r| r % 1_000_000 == 300_000),
+            "{releases:?}"
+        );
+        // By role: the site passes its role's phase.
+        let by_role = LoopConfig::default();
+        assert_eq!(by_role.phase_ns(750_000), 750_000);
+        assert_eq!(cfg.phase_ns(500_000), 300_000);
+        for bad in [1000, -2, 5000] {
+            let c = LoopConfig {
+                phase_us: bad,
+                ..LoopConfig::default()
+            };
+            let (key, msg) = c.validate().unwrap_err();
+            assert_eq!(key, "loop.phase_us");
+            assert!(msg.contains(&bad.to_string()), "{msg}");
+        }
     }
 
     #[test]

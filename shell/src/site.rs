@@ -892,9 +892,22 @@ pub async fn run_site<C: SiteController>(
         rec: rec_prod,
     };
     let stop = shared.stop.clone();
+    // The releases' phase by role unless configured: a quarter period for the
+    // operator's site, three quarters for the robot's. Two sites on one host
+    // then never spin at once, and neither releases on the kernel's scheduler
+    // tick, which falls on whole milliseconds of the monotonic clock (HZ 100,
+    // 250 or 1000).
+    let mut loop_cfg = spec.loop_cfg.clone();
+    if loop_cfg.phase_us < 0 {
+        let by_role = match role {
+            Role::Master => loop_cfg.period_ns() / 4,
+            Role::Slave => loop_cfg.period_ns() * 3 / 4,
+        };
+        loop_cfg.phase_us = (by_role / 1000) as i64;
+    }
     let (handle, rt_warnings) = crate::rt::spawn_loop(
         &format!("teleop-{}-loop", role.as_str()),
-        spec.loop_cfg.clone(),
+        loop_cfg,
         stop.clone(),
         state,
     )
