@@ -12,8 +12,8 @@
 //!
 //! A tick whose body ends after the next release is a **deadline miss**; a tick
 //! released more than one whole period late is an **overrun**, and the schedule is
-//! re-anchored at now (ticks are never run in a burst to catch up: the controllers
-//! assume one period per tick). Both are counted in [`LoopTiming`] and reach the
+//! re-anchored at the last release time of its phase before now (ticks are never
+//! run in a burst to catch up: the controllers assume one period per tick). Both are counted in [`LoopTiming`] and reach the
 //! metrics through the tick snapshots.
 //!
 //! Privileges: SCHED_FIFO, `mlockall` and CPU affinity are applied on the loop
@@ -79,7 +79,8 @@ pub struct LoopConfig {
     /// In the spin before each release (`sleep-spin` only), run the next tick's
     /// slow-rate work (the 200 Hz Jacobians) once on the last reading and
     /// discard it, so the tick finds that code and data in the caches
-    /// ([`LoopBody::warm`]) [true].
+    /// ([`LoopBody::warm`]); only when the thread wakes at least 15 µs before
+    /// the release, so never with `spin_us` below 15 [true].
     pub warm: bool,
     /// CPU latency QoS request held while the loop runs (µs), -1 ..= 100 000:
     /// the longest wake-up from an idle state the kernel may then use on any
@@ -93,10 +94,11 @@ pub struct LoopConfig {
     /// releases at k·T + phase), 0 ..< the period, or -1: by the site's role,
     /// a quarter period for the operator's site and three quarters for the
     /// robot's. Two sites on one host then never spin for their releases at the
-    /// same time (on a 2-CPU machine that left one loop waiting for a CPU
-    /// whenever the other CPU was in kernel code), and neither releases on the
-    /// kernel's scheduler tick, which falls on whole milliseconds (BENCHMARKS.md,
-    /// "Two loops out of phase") [-1].
+    /// same time while `spin_us` is at most half a period (on a 2-CPU machine
+    /// overlapping spins left one loop waiting for a CPU whenever the other CPU
+    /// was in kernel code), and neither releases on the kernel's scheduler
+    /// tick, which falls on whole milliseconds (BENCHMARKS.md, "Two loops out
+    /// of phase") [-1].
     pub phase_us: i64,
 }
 
@@ -179,7 +181,8 @@ impl LoopConfig {
             return Err((
                 "loop.phase_us".into(),
                 format!(
-                    "loop.phase_us must be -1 (by role) or in [0, {period_us}) µs (one period), got {}",
+                    "loop.phase_us must be -1 (by role) or in [0, {}) µs (one period), got {}",
+                    period_us.ceil(),
                     self.phase_us
                 ),
             ));
@@ -207,7 +210,7 @@ impl LoopConfig {
         let p = if self.phase_us < 0 {
             by_role_ns
         } else {
-            self.phase_us as u64 * 1000
+            (self.phase_us as u64).saturating_mul(1000)
         };
         p % self.period_ns().max(1)
     }
@@ -228,7 +231,9 @@ impl LoopConfig {
 pub struct TickTiming {
     /// Tick index (0, 1, …): ticks actually run.
     pub tick: u64,
-    /// Release time of this tick (ns, monotonic).
+    /// Release time of this tick (ns, monotonic); after an overrun, the last
+    /// release time of the phase before the tick started (up to a period
+    /// before `start_ns`).
     pub release_ns: u64,
     /// When the body started (ns, monotonic).
     pub start_ns: u64,
@@ -582,6 +587,10 @@ mod tests {
                 // Another process may hold a stricter one (a site under test).
                 assert!(v <= 7, "a request of 7 µs held, the kernel reads {v}");
                 drop(held);
+            }
+            // A kernel or container without the device: nothing to test.
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                eprintln!("skipped: no /dev/cpu_dma_latency ({e})")
             }
             Err(e) if std::env::var_os("CI").is_some() && unsafe { libc::geteuid() } == 0 => {
                 panic!("root cannot open /dev/cpu_dma_latency: {e}")
