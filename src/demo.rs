@@ -112,59 +112,9 @@ struct Ports {
     relay_metrics: u16,
 }
 
-/// The kernel's ephemeral port range (`ip_local_port_range`), from which it
-/// gives every socket bound to port 0 and every outgoing connection its port.
-fn ephemeral_ports() -> Option<(u16, u16)> {
-    let t = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range").ok()?;
-    let mut it = t.split_whitespace().map(|x| x.parse::<u16>().ok());
-    Some((it.next()??, it.next()??))
-}
-
-/// A port that is free now, for UDP or TCP on loopback, and not in `taken`.
-/// It is drawn below the ephemeral range where there is room: a port the OS
-/// handed out from that range could be given again to a socket one of the
-/// children binds to port 0 before the child meant to listen on it starts (the
-/// relay once failed so: "Address already in use").
+/// A free loopback port not in `taken` ([`teleop_shell::ports::free_loopback_port`]).
 pub(crate) fn free_port(udp: bool, taken: &mut Vec<u16>) -> anyhow::Result<u16> {
-    let bindable = |port: u16| {
-        if udp {
-            std::net::UdpSocket::bind(("127.0.0.1", port)).is_ok()
-        } else {
-            std::net::TcpListener::bind(("127.0.0.1", port)).is_ok()
-        }
-    };
-    const FLOOR: u16 = 10_000;
-    if let Some((lo, _)) = ephemeral_ports()
-        && lo > FLOOR + 1000
-    {
-        let mut x = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(1, |d| d.as_nanos() as u64)
-            ^ ((std::process::id() as u64) << 32)
-            | 1;
-        for _ in 0..200 {
-            // xorshift64
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            let port = FLOOR + (x % (lo - FLOOR) as u64) as u16;
-            if !taken.contains(&port) && bindable(port) {
-                taken.push(port);
-                return Ok(port);
-            }
-        }
-    }
-    let port = if udp {
-        std::net::UdpSocket::bind("127.0.0.1:0")?
-            .local_addr()?
-            .port()
-    } else {
-        std::net::TcpListener::bind("127.0.0.1:0")?
-            .local_addr()?
-            .port()
-    };
-    taken.push(port);
-    Ok(port)
+    Ok(teleop_shell::ports::free_loopback_port(udp, taken)?)
 }
 
 impl Ports {

@@ -26,6 +26,7 @@ pub mod link;
 pub mod logging;
 pub mod metrics;
 pub mod net;
+pub mod ports;
 pub mod queue;
 pub mod record;
 pub mod relay;

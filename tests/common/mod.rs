@@ -63,61 +63,13 @@ impl Drop for Proc {
     }
 }
 
-/// A loopback port free now for UDP or TCP, drawn below the kernel's ephemeral
-/// range where there is room, and never the same twice in this test binary.
-/// A port from the ephemeral range (what binding port 0 gives) can be handed
-/// again to any socket that binds port 0 or connects out, in this test or a
-/// parallel one, before the child process meant to listen on it starts.
+/// A loopback port free now for UDP or TCP, never the same twice in this test
+/// binary ([`teleop_shell::ports::free_loopback_port`]: below the ephemeral range,
+/// which a parallel test's sockets could take it from).
 fn free_port(udp: bool) -> u16 {
-    use std::sync::Mutex;
-    static TAKEN: Mutex<Vec<u16>> = Mutex::new(Vec::new());
-    static SEQ: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let bindable = |port: u16| {
-        if udp {
-            std::net::UdpSocket::bind(("127.0.0.1", port)).is_ok()
-        } else {
-            std::net::TcpListener::bind(("127.0.0.1", port)).is_ok()
-        }
-    };
-    let lo = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
-        .ok()
-        .and_then(|t| t.split_whitespace().next()?.parse::<u16>().ok())
-        .unwrap_or(32768);
-    const FLOOR: u16 = 10_000;
+    static TAKEN: std::sync::Mutex<Vec<u16>> = std::sync::Mutex::new(Vec::new());
     let mut taken = TAKEN.lock().unwrap_or_else(|e| e.into_inner());
-    if lo > FLOOR + 1000 {
-        let mut x = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(1, |d| d.as_nanos() as u64)
-            ^ ((std::process::id() as u64) << 32)
-            ^ SEQ.fetch_add(0x9E37_79B9, std::sync::atomic::Ordering::Relaxed)
-            | 1;
-        for _ in 0..200 {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            let port = FLOOR + (x % (lo - FLOOR) as u64) as u16;
-            if !taken.contains(&port) && bindable(port) {
-                taken.push(port);
-                return port;
-            }
-        }
-    }
-    let port = if udp {
-        std::net::UdpSocket::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port()
-    } else {
-        std::net::TcpListener::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port()
-    };
-    taken.push(port);
-    port
+    teleop_shell::ports::free_loopback_port(udp, &mut taken).expect("a free loopback port")
 }
 
 pub fn free_tcp() -> u16 {

@@ -1132,6 +1132,7 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
         };
         self.port = Port::default();
     }
+
     fn warm(&self) {
         if self.n.is_multiple_of(self.jac_every)
             && let Some(q) = self.q_good
