@@ -140,10 +140,15 @@ enum ZenohLinks {
     QuicStream,
 }
 
-/// Bare Zenoh ping-pong between two sessions of this process: the ping side
-/// publishes from a plain thread at 1 kHz (as the sites' send thread does), the
-/// pong side republishes from its subscriber callback; RTTs in µs.
-fn zenoh_pingpong(n: usize, links: ZenohLinks) -> anyhow::Result<Vec<f64>> {
+/// Bare Zenoh ping-pong between two sessions: the ping side publishes from a
+/// plain thread at 1 kHz (as the sites' send thread does), the pong side
+/// republishes from its subscriber callback; RTTs in µs. The pong session is in
+/// this process, or with `pong_process` (multilink only) in a child process
+/// (`teleop bench pong`), as the two sites are.
+fn zenoh_pingpong(n: usize, links: ZenohLinks, pong_process: bool) -> anyhow::Result<Vec<f64>> {
+    if pong_process && !matches!(links, ZenohLinks::Multilink) {
+        bail!("a pong process is only built for the sites' links ({links:?})");
+    }
     let _qos = baseline_cpu_latency();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -212,25 +217,17 @@ fn zenoh_pingpong(n: usize, links: ZenohLinks) -> anyhow::Result<Vec<f64>> {
             tls: tls.clone(),
             ..Default::default()
         };
-        let pong = zs(listen, vec![]).open().await?;
-        let ping = zs(vec![], connect).open().await?;
-        let publisher = |s: &zenoh::Session, key: &'static str| {
-            s.declare_publisher(key)
-                .congestion_control(CongestionControl::Drop)
-                .priority(Priority::RealTime)
-                .express(true)
-                .reliability(Reliability::BestEffort)
-                .wait()
-        };
         let z = |e: zenoh::Error| anyhow::anyhow!("{e}");
-        let back = publisher(&pong, "teleop/bench/pong").map_err(z)?;
-        let _echo = pong
-            .declare_subscriber("teleop/bench/ping")
-            .callback(move |s| {
-                let _ = back.put(s.payload().to_bytes().into_owned()).wait();
-            })
-            .wait()
-            .map_err(z)?;
+        // The pong side: a child process, or a session of this one.
+        let (child, pong, _echo) = if pong_process {
+            let secs = n as f64 / 1000.0 + 60.0;
+            (Some(PongChild::spawn(tcp, udp, secs)?), None, None)
+        } else {
+            let pong = zs(listen, vec![]).open().await?;
+            let echo = pong_echo(&pong).map_err(z)?;
+            (None, Some(pong), Some(echo))
+        };
+        let ping = zs(vec![], connect).open().await?;
         let (tx, rx) = std::sync::mpsc::sync_channel::<(u64, u64)>(n + 1000);
         let _got = ping
             .declare_subscriber("teleop/bench/pong")
@@ -245,7 +242,7 @@ fn zenoh_pingpong(n: usize, links: ZenohLinks) -> anyhow::Result<Vec<f64>> {
             })
             .wait()
             .map_err(z)?;
-        let out = publisher(&ping, "teleop/bench/ping").map_err(z)?;
+        let out = bench_publisher(&ping, "teleop/bench/ping").map_err(z)?;
         // Wait until the data path (the UDP link, for multilink) carries pongs.
         let t_up = std::time::Instant::now();
         loop {
@@ -283,12 +280,180 @@ fn zenoh_pingpong(n: usize, links: ZenohLinks) -> anyhow::Result<Vec<f64>> {
         })
         .await?;
         let _ = ping.close().await;
-        let _ = pong.close().await;
+        if let Some(p) = pong {
+            let _ = p.close().await;
+        }
+        if let Some(c) = child {
+            c.finish()?;
+        }
         Ok(rtts)
     })
     .inspect(|_| {
         let _ = std::fs::remove_dir_all(&pki);
     })
+}
+
+/// A publisher with the sites' data QoS: real-time priority, express, best
+/// effort, dropped rather than blocked under congestion.
+fn bench_publisher(
+    s: &zenoh::Session,
+    key: &'static str,
+) -> zenoh::Result<zenoh::pubsub::Publisher<'static>> {
+    s.declare_publisher(key)
+        .congestion_control(CongestionControl::Drop)
+        .priority(Priority::RealTime)
+        .express(true)
+        .reliability(Reliability::BestEffort)
+        .wait()
+}
+
+/// The pong side on `s`: every ping republished from the subscriber callback.
+fn pong_echo(s: &zenoh::Session) -> zenoh::Result<zenoh::pubsub::Subscriber<()>> {
+    let back = bench_publisher(s, "teleop/bench/pong")?;
+    s.declare_subscriber("teleop/bench/ping")
+        .callback(move |m| {
+            let _ = back.put(m.payload().to_bytes().into_owned()).wait();
+        })
+        .wait()
+}
+
+/// Flags of `teleop bench pong` (hidden: `bench sites` starts it).
+#[derive(clap::Args, Debug, Clone)]
+pub struct PongFlags {
+    /// TCP port to listen on (127.0.0.1).
+    #[arg(long)]
+    pub tcp: u16,
+    /// UDP port to listen on (127.0.0.1).
+    #[arg(long)]
+    pub udp: u16,
+    /// Seconds after which it exits by itself, whatever happens to its parent.
+    #[arg(long, default_value_t = 60.0)]
+    pub seconds: f64,
+}
+
+/// `teleop bench pong`: the pong side of the bare Zenoh ping-pong in its own
+/// process, so that the baseline crosses a process boundary as the two sites'
+/// round trip does. Listens on the sites' links, prints `ready` once it echoes,
+/// and exits when its standard input closes or after `--seconds`.
+pub fn pong(f: PongFlags) -> anyhow::Result<()> {
+    if !(f.seconds.is_finite() && (1.0..=3600.0).contains(&f.seconds)) {
+        bail!("--seconds must be in [1, 3600], got {}", f.seconds);
+    }
+    let _qos = baseline_cpu_latency();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    rt.block_on(async move {
+        let s = teleop_shell::net::ZenohSection {
+            listen: vec![
+                format!("tcp/127.0.0.1:{}", f.tcp),
+                format!("udp/127.0.0.1:{}", f.udp),
+            ],
+            ..Default::default()
+        }
+        .open()
+        .await?;
+        let _echo = pong_echo(&s).map_err(|e| anyhow::anyhow!("{e}"))?;
+        {
+            use std::io::Write as _;
+            let mut out = std::io::stdout().lock();
+            writeln!(out, "ready")?;
+            out.flush()?;
+        }
+        // Until the parent closes our standard input (or goes away), at most
+        // `--seconds`.
+        let stdin_closed = tokio::task::spawn_blocking(|| {
+            use std::io::Read as _;
+            let mut sink = [0u8; 64];
+            let mut stdin = std::io::stdin();
+            while matches!(stdin.read(&mut sink), Ok(n) if n > 0) {}
+        });
+        let _ = tokio::time::timeout(Duration::from_secs_f64(f.seconds), stdin_closed).await;
+        let _ = s.close().await;
+        anyhow::Ok(())
+    })
+}
+
+/// A `teleop bench pong` child: killed if dropped before [`PongChild::finish`].
+struct PongChild {
+    child: Option<std::process::Child>,
+}
+
+impl PongChild {
+    fn spawn(tcp: u16, udp: u16, seconds: f64) -> anyhow::Result<PongChild> {
+        use std::io::BufRead as _;
+        use std::process::{Command, Stdio};
+        let exe = std::env::current_exe().context("cannot find this executable")?;
+        let mut child = Command::new(exe)
+            .args(["bench", "pong", "--tcp", &tcp.to_string(), "--udp"])
+            .arg(udp.to_string())
+            .arg("--seconds")
+            .arg(format!("{seconds:.0}"))
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .context("cannot start `teleop bench pong`")?;
+        let stdout = child
+            .stdout
+            .take()
+            .context("no stdout of `teleop bench pong`")?;
+        let mut me = PongChild { child: Some(child) };
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut line = String::new();
+            let _ = std::io::BufReader::new(stdout).read_line(&mut line);
+            let _ = tx.send(line);
+        });
+        match rx.recv_timeout(Duration::from_secs(10)) {
+            Ok(l) if l.trim() == "ready" => Ok(me),
+            Ok(l) => {
+                me.kill();
+                bail!("`teleop bench pong` did not start (it said {:?})", l.trim())
+            }
+            Err(_) => {
+                me.kill();
+                bail!("`teleop bench pong` not ready within 10 s")
+            }
+        }
+    }
+
+    fn kill(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+
+    /// Closes the child's input and waits for it to exit (2 s, then kills it).
+    fn finish(mut self) -> anyhow::Result<()> {
+        let Some(mut c) = self.child.take() else {
+            return Ok(());
+        };
+        drop(c.stdin.take());
+        let t0 = std::time::Instant::now();
+        loop {
+            if let Some(st) = c.try_wait()? {
+                if !st.success() {
+                    bail!("`teleop bench pong` exited with {st}");
+                }
+                return Ok(());
+            }
+            if t0.elapsed() > Duration::from_secs(2) {
+                let _ = c.kill();
+                let _ = c.wait();
+                bail!("`teleop bench pong` did not exit within 2 s of its input closing");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for PongChild {
+    fn drop(&mut self) {
+        self.kill();
+    }
 }
 
 /// Wake-up lateness (µs) of an ordinary thread sleeping 1 ms at a time until `stop`.
@@ -597,6 +762,7 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
     let mut direct_rtt: Vec<[f64; 3]> = Vec::new();
     let mut woken_rtt: Vec<[f64; 3]> = Vec::new();
     let mut bare_rtt: Vec<[f64; 3]> = Vec::new();
+    let mut bare2_rtt: Vec<[f64; 3]> = Vec::new();
     for r in 0..f.rounds {
         for (k, v) in VARIANTS.iter().enumerate().filter(|_| part("loop")) {
             eprintln!(
@@ -611,16 +777,26 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
         if !part("rtt") {
             continue;
         }
-        // The baseline in the same round: bare Zenoh over the sites' links, then
-        // the two sites straight to each other, with the send thread spinning
-        // for its datagram (the default) and woken by the tick.
+        // The baselines in the same round: bare Zenoh over the sites' links, its
+        // two sessions in this process and in two processes (as the sites are),
+        // then the two sites straight to each other, with the send thread
+        // spinning for its datagram (the default) and woken by the tick.
         eprintln!(
-            "bench sites: round {}/{}: bare Zenoh ping-pong, then the two sites straight to each other ({} s, twice)",
+            "bench sites: round {}/{}: bare Zenoh ping-pong in one process and across two, then the two sites straight to each other ({} s, twice)",
             r + 1,
             f.rounds,
             f.duration
         );
-        bare_rtt.push(quantiles(zenoh_pingpong(f.pings, ZenohLinks::Multilink)?));
+        bare_rtt.push(quantiles(zenoh_pingpong(
+            f.pings,
+            ZenohLinks::Multilink,
+            false,
+        )?));
+        bare2_rtt.push(quantiles(zenoh_pingpong(
+            f.pings,
+            ZenohLinks::Multilink,
+            true,
+        )?));
         let d = crate::demo::run_summary(demo_flags(&f, &format!("direct-{r}"), &[], true, false))?;
         direct_rtt.push(d.rtt_us);
         let d = crate::demo::run_summary(demo_flags(
@@ -707,45 +883,69 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
             &mut figures,
             &mut md,
         );
-        let zq = [0, 1, 2].map(|i| median(bare_rtt.iter().map(|r| r[i]).collect()));
-        let _ = writeln!(
-            md,
-            "| bare Zenoh ping-pong, the sites' links (TCP + UDP, QoS), in each round | {:.1} µs | {:.1} µs | {:.1} µs | {} × {} |",
-            zq[0], zq[1], zq[2], f.rounds, f.pings
-        );
-        let fig = json!({"name": "rtt bare Zenoh ping-pong, the sites' links (TCP + UDP, QoS)", "p50_us": r1(zq[0]), "p99_us": r1(zq[1]), "p999_us": r1(zq[2]), "p50_us_per_round": bare_rtt.iter().map(|r| r1(r[0])).collect::<Vec<_>>()});
-        println!("{fig}");
-        figures.push(fig);
+        for (name, key, v) in [
+            (
+                "bare Zenoh ping-pong, the sites' links (TCP + UDP, QoS), two sessions of one process, in each round",
+                "rtt bare Zenoh ping-pong, the sites' links (TCP + UDP, QoS)",
+                &bare_rtt,
+            ),
+            (
+                "bare Zenoh ping-pong, the sites' links, the pong in a second process (as the sites), in each round",
+                "rtt bare Zenoh ping-pong, the sites' links, two processes",
+                &bare2_rtt,
+            ),
+        ] {
+            let zq = [0, 1, 2].map(|i| median(v.iter().map(|r| r[i]).collect()));
+            let _ = writeln!(
+                md,
+                "| {name} | {:.1} µs | {:.1} µs | {:.1} µs | {} × {} |",
+                zq[0], zq[1], zq[2], f.rounds, f.pings
+            );
+            let fig = json!({"name": key, "p50_us": r1(zq[0]), "p99_us": r1(zq[1]), "p999_us": r1(zq[2]), "p50_us_per_round": v.iter().map(|r| r1(r[0])).collect::<Vec<_>>()});
+            println!("{fig}");
+            figures.push(fig);
+        }
         rtt_row(
             "bare Zenoh ping-pong, low-latency mode, TCP",
-            zenoh_pingpong(f.pings, ZenohLinks::LowLatencyTcp)?,
+            zenoh_pingpong(f.pings, ZenohLinks::LowLatencyTcp, false)?,
             &mut figures,
             &mut md,
         );
         rtt_row(
             "bare Zenoh ping-pong, low-latency mode, UDP",
-            zenoh_pingpong(f.pings, ZenohLinks::LowLatencyUdp)?,
+            zenoh_pingpong(f.pings, ZenohLinks::LowLatencyUdp, false)?,
             &mut figures,
             &mut md,
         );
         rtt_row(
             "bare Zenoh ping-pong, mutual TLS over QUIC (streams + datagrams, QoS)",
-            zenoh_pingpong(f.pings, ZenohLinks::QuicMtls)?,
+            zenoh_pingpong(f.pings, ZenohLinks::QuicMtls, false)?,
             &mut figures,
             &mut md,
         );
         rtt_row(
             "bare Zenoh ping-pong, mutual TLS over one QUIC stream link (a router's client)",
-            zenoh_pingpong(f.pings, ZenohLinks::QuicStream)?,
+            zenoh_pingpong(f.pings, ZenohLinks::QuicStream, false)?,
             &mut figures,
             &mut md,
         );
-        // Each round's sites against that round's bare Zenoh, then the median.
-        let added = |v: &[[f64; 3]]| -> Vec<f64> {
+        // Each round's sites against that round's bare Zenoh, then the median:
+        // the goal's baseline is the ping-pong across two processes, as the
+        // sites are; the one inside one process is shown beside it.
+        let added = |v: &[[f64; 3]], base: &[[f64; 3]]| -> Vec<f64> {
             v.iter()
-                .zip(&bare_rtt)
+                .zip(base)
                 .map(|(s, b)| 100.0 * (s[0] - b[0]) / b[0])
                 .collect()
+        };
+        let spread = |per_round: &[f64]| {
+            let mid = median(per_round.to_vec());
+            let (lo, hi) = per_round
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                    (a.min(x), b.max(x))
+                });
+            (mid, lo, hi)
         };
         for (name, v) in [
             (
@@ -758,13 +958,10 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
             ),
         ] {
             let q = [0, 1, 2].map(|i| median(v.iter().map(|r| r[i]).collect()));
-            let per_round = added(v);
-            let mid = median(per_round.clone());
-            let (lo, hi) = per_round
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
-                    (a.min(x), b.max(x))
-                });
+            let per_round = added(v, &bare2_rtt);
+            let per_round_one = added(v, &bare_rtt);
+            let (mid, lo, hi) = spread(&per_round);
+            let (mid1, lo1, hi1) = spread(&per_round_one);
             let _ = writeln!(
                 md,
                 "| {name} | {:.1} µs | {:.1} µs | {:.1} µs | {} runs |",
@@ -772,9 +969,9 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
             );
             let _ = writeln!(
                 summary_lines,
-                "- {name}: p50 {mid:+.0} % of the same round's bare Zenoh ping-pong (median over the rounds; {lo:+.0} to {hi:+.0} %; goal: at most +10 %)."
+                "- {name}: p50 {mid:+.0} % of the same round's bare Zenoh ping-pong across two processes (median over the rounds; {lo:+.0} to {hi:+.0} %; goal: at most +10 %); {mid1:+.0} % ({lo1:+.0} to {hi1:+.0} %) of the one with both sessions in one process."
             );
-            let fig = json!({"name": format!("rtt {name}"), "p50_us": r1(q[0]), "p99_us": r1(q[1]), "p999_us": r1(q[2]), "p50_us_per_round": v.iter().map(|r| r1(r[0])).collect::<Vec<_>>(), "added_to_bare_zenoh_p50_percent": r1(mid), "added_percent_per_round": per_round.iter().map(|&x| r1(x)).collect::<Vec<_>>()});
+            let fig = json!({"name": format!("rtt {name}"), "p50_us": r1(q[0]), "p99_us": r1(q[1]), "p999_us": r1(q[2]), "p50_us_per_round": v.iter().map(|r| r1(r[0])).collect::<Vec<_>>(), "added_to_bare_zenoh_p50_percent": r1(mid), "added_percent_per_round": per_round.iter().map(|&x| r1(x)).collect::<Vec<_>>(), "added_to_one_process_bare_zenoh_p50_percent": r1(mid1), "added_percent_per_round_one_process": per_round_one.iter().map(|&x| r1(x)).collect::<Vec<_>>()});
             println!("{fig}");
             figures.push(fig);
         }

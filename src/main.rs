@@ -112,6 +112,9 @@ enum BenchWhat {
     /// One `teleop router` serving N cells at 1 kHz (in-process client sessions):
     /// RTT p50/p99, loss and the router's CPU per N.
     Router(bench_router::RouterBenchFlags),
+    /// The pong side of `bench sites`' bare Zenoh ping-pong, in its own process.
+    #[command(hide = true)]
+    Pong(bench_sites::PongFlags),
 }
 
 fn main() -> ExitCode {
@@ -149,6 +152,7 @@ fn main() -> ExitCode {
             BenchWhat::Sites(f) => bench_sites::run(f),
             BenchWhat::Record { out } => bench::record(&out),
             BenchWhat::Router(f) => bench_router::run(f),
+            BenchWhat::Pong(f) => bench_sites::pong(f),
         },
     };
     match result {
