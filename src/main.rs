@@ -3,6 +3,7 @@
 //! and the site and lab crates).
 
 mod bench;
+mod bench_host;
 mod bench_router;
 mod bench_sites;
 mod certs;
@@ -112,6 +113,10 @@ enum BenchWhat {
     /// One `teleop router` serving N cells at 1 kHz (in-process client sessions):
     /// RTT p50/p99, loss and the router's CPU per N.
     Router(bench_router::RouterBenchFlags),
+    /// What this host takes from a real-time thread, and when: one SCHED_FIFO
+    /// thread per CPU in turn reads the clock; its gaps by phase in the
+    /// millisecond (the floor under the loop's jitter).
+    Host(bench_host::HostBenchFlags),
     /// The pong side of `bench sites`' bare Zenoh ping-pong, in its own process.
     #[command(hide = true)]
     Pong(bench_sites::PongFlags),
@@ -152,6 +157,7 @@ fn main() -> ExitCode {
             BenchWhat::Sites(f) => bench_sites::run(f),
             BenchWhat::Record { out } => bench::record(&out),
             BenchWhat::Router(f) => bench_router::run(f),
+            BenchWhat::Host(f) => bench_host::run(f),
             BenchWhat::Pong(f) => bench_sites::pong(f),
         },
     };
