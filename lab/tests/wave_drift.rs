@@ -2,9 +2,10 @@
 //! (`delay-stiff-wave-drift-200ms-loss10`: the stiff wall of `delay-stiff-wave-200ms`,
 //! wave-integral channel, 10 % bursty loss), judged on issue 11's three goals:
 //! S(k) ≥ 0 at every tick, the FK RMSE against today's waves on the lossless
-//! 200 ms link, and the master–slave offset after the press. The passivity goal
-//! holds; the other two do not yet (README, "does not hold yet"), and the tests
-//! hold the figures measured so that a change that makes them worse fails.
+//! 200 ms link, and the master–slave offset after the press. The passivity and
+//! offset goals hold; the FK RMSE goal does not yet (README, "does not hold
+//! yet"), and the tests hold the figures measured so that a change that makes
+//! them worse fails.
 //! Run in release: `cargo test -p teleop-lab --release --test wave_drift`.
 
 use std::path::Path;
@@ -65,9 +66,10 @@ fn drift_compensated_waves_stay_passive_at_every_tick_over_a_lossy_200ms_link() 
 }
 
 /// Goal 2 (not met yet: 0.5 × 0.834 cm): the FK RMSE over the lossy link stays
-/// within 1 % of today's waves on the lossless 200 ms link (measured with the
-/// master's velocity observer 0.866 cm against 0.859 cm, 0.865 cm with the
-/// compensation off; before the observer 0.837 / 0.834 / 0.838 cm). Most of the error is
+/// within 1 % of today's waves on the lossless 200 ms link (measured 0.860 cm
+/// against 0.859 cm, 0.859 cm with the compensation off; before the slave's
+/// friction compensation and the 0.1 s settle 0.866 / 0.859 / 0.865 cm, before
+/// the master's velocity observer 0.837 / 0.834 / 0.838 cm). Most of the error is
 /// the 3 s hold, where the master sits 1.13 cm into the wall whatever the channel.
 #[test]
 fn drift_compensated_waves_over_loss_track_as_well_as_plain_waves_without_loss() {
@@ -104,23 +106,20 @@ fn offset_from(rec: &Recording, from: f64) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Goal 1 (not met yet: < 1 mm within 2 s of the hold). The press is released by
-/// 8.5 s and the hand then holds still; run 3 s longer than the shipped 10 s. With
-/// the master's velocity observer (the wave masters' default since issue 11 §3)
-/// the offset starts the hold higher (largest over its first 0.25 s: 4.83 mm,
-/// 3.69 mm with the filtered derivative) and decays at about the same pace: from
-/// 2 s into the hold it stays under 2.3 mm (measured 2.28 mm with the
-/// compensation, 2.16 mm without; filtered 1.53 / 1.40 mm), from 4 s under 1 mm
-/// (0.96 / 0.81 mm; filtered 0.84 / 0.79 mm). The compensation does not shrink it:
-/// it costs 5 % from 2 s and 19 % from 4 s, and the test holds it to those.
-/// Why the observer raised it: after the release the master creeps back slower
-/// than a count (1.26 mm along z) in a second; the observer's dead band moves p̂
-/// in count-sized corrections that bypass v̂, and the output pays each back over
-/// `master_observer_settle_s`, so the slave's command trails. Measured from 2 s:
-/// settle 0.1 / 0.3 / 1.0 s gives 1.41 / 2.28 / 3.85 mm, 10 Hz poles 1.92 mm, the
-/// dead band shrunk a hundredfold 1.87 mm (1.86 mm off).
+/// Goal 1 (< 1 mm within 2 s of the hold). The press is released by 8.5 s and the
+/// hand then holds still; run 3 s longer than the shipped 10 s. What held the
+/// offset above the goal was not the channel: with the robot site's Coulomb
+/// friction compensation (as `teleop demo` configures it for the wave schemes)
+/// and the master observer's dead-band corrections paid back over 0.1 s, both in
+/// the shipped scenario since, the largest offset from 2 s into the hold is
+/// 0.76 mm with the drift compensation and 0.85 mm without (before: 2.28 / 2.16
+/// mm; with the friction compensation alone 1.07 mm). The drift compensation's
+/// own share is within the spread of the loss pattern: over seeds 2–4 it gives
+/// 1.08 / 0.90 / 0.61 mm, without it 0.74 / 0.72 / 0.80 mm
+/// (`the_offset_goal_across_loss_patterns`). The floor is the master's 1000-CPR
+/// encoder: a count is about 1.25 mm along z at this pose.
 #[test]
-fn offset_after_the_press_decays_below_a_millimetre_within_4_s_of_the_hold() {
+fn offset_after_the_press_is_below_a_millimetre_from_2_s_into_the_hold() {
     let (file, text) = shipped_text(DRIFT);
     assert!(text.contains("duration_s = 10.0"));
     let longer = |t: &str| t.replace("duration_s = 10.0", "duration_s = 13.0");
@@ -140,10 +139,46 @@ fn offset_after_the_press_decays_below_a_millimetre_within_4_s_of_the_hold() {
         off4 * 10.0
     );
     assert!(s.min_channel_energy_j >= -1e-9);
-    assert!(at2 < 0.23, "from 2 s into the hold: {at2} cm");
-    assert!(at4 < 0.1, "from 4 s into the hold: {at4} cm");
     assert!(
-        at2 <= 1.07 * off2 && at4 <= 1.2 * off4,
-        "the compensation's cost: {at2} / {at4} cm against {off2} / {off4} cm off"
+        at2 < 0.1,
+        "from 2 s into the hold: {at2} cm (goal < 0.1 cm)"
+    );
+    assert!(at4 <= at2 + 1e-12, "the offset from 4 s: {at4} cm");
+    assert!(
+        off2 < 0.1,
+        "without the drift compensation, from 2 s: {off2} cm"
+    );
+}
+
+/// The same figure over three other loss patterns (seeds 2–4), with and without
+/// the drift compensation: measured 1.08 / 0.90 / 0.61 mm with it and 0.74 /
+/// 0.72 / 0.80 mm without. The goal holds on every seed without the
+/// compensation and on two of three with it; the test holds each run to 1.1 mm
+/// and S(k) ≥ 0, so that a change that brings the drift back fails.
+#[test]
+fn the_offset_goal_across_loss_patterns() {
+    let (file, text) = shipped_text(DRIFT);
+    assert!(text.contains("seed = 1"));
+    let mut with = Vec::new();
+    let mut without = Vec::new();
+    for seed in 2..=4 {
+        let t = text
+            .replace("duration_s = 10.0", "duration_s = 13.0")
+            .replace("seed = 1", &format!("seed = {seed}"));
+        let (s, rec) = run_text(file, t.clone());
+        let (s_off, rec_off) = run_text(file, t.replace("drift_gain = 0.5", "drift_gain = 0.0"));
+        assert!(s.min_channel_energy_j >= -1e-9 && s_off.min_channel_energy_j >= -1e-9);
+        with.push(offset_from(&rec, 10.5));
+        without.push(offset_from(&rec_off, 10.5));
+    }
+    eprintln!("offset from 2 s into the hold, seeds 2-4 (cm): with {with:?}, without {without:?}");
+    assert!(
+        with.iter().all(|&x| x < 0.11),
+        "with the compensation: {with:?} cm"
+    );
+    assert!(without.iter().all(|&x| x < 0.1), "without: {without:?} cm");
+    assert!(
+        with.iter().filter(|&&x| x < 0.1).count() >= 2,
+        "with the compensation below 1 mm on at least two seeds: {with:?} cm"
     );
 }
