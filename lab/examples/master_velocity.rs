@@ -1,8 +1,8 @@
 //! The wave masters' velocity estimators compared on every shipped wave run
 //! (issue 11 §3): `cargo run --release -p teleop-lab --example master_velocity --
 //! LABEL:KEY=VALUE,KEY=VALUE … [-- FILTER]`, each variant a set of `[supervisor]`
-//! keys (TOML values: `filtered:master_velocity="filtered"`; a bare label sets
-//! nothing). Prints, per scenario and variant, the displayed force's chatter (the
+//! keys (TOML values: `filtered:master_velocity="filtered"`; separated by `;`
+//! instead where a value holds commas; a bare label sets nothing). Prints, per scenario and variant, the displayed force's chatter (the
 //! largest force axis, N), FK RMSE (cm), force RMSE (N), the peak contact force
 //! (N), min E (J) and stability; runs on two threads. `--lab OUT FILE…` runs
 //! scenario files through the lab with all their output instead.
@@ -50,8 +50,11 @@ fn main() {
         .iter()
         .map(|v| {
             let (label, rest) = v.split_once(':').unwrap_or((v, ""));
+            // Keys split on `;` where the arg has one (so that values may hold
+            // commas: arrays, inline tables), else on `,`.
+            let sep = if rest.contains(';') { ';' } else { ',' };
             let keys = rest
-                .split(',')
+                .split(sep)
                 .filter(|s| !s.is_empty())
                 .map(|kv| {
                     let (k, val) = kv.split_once('=').expect("KEY=VALUE");

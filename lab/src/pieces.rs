@@ -384,7 +384,10 @@ impl Rig for TeleopRig {
         let rx_slave = self.forward.transmit(tick, &m_tx);
         let tool = self.arm.tool_pose();
         let twist = self.arm.tool_twist();
-        let f_env = self.env.wrench(&tool, &twist, self.dt);
+        // With several arm sub-steps the contact is evaluated in each (the first
+        // here, for the sensor), so a stiff one integrates at the sub-step.
+        let substeps = self.arm.params().substeps.max(1);
+        let f_env = self.env.wrench(&tool, &twist, self.dt / substeps as f64);
         let s_reading = SlaveReading {
             q: self.arm.encoders(),
             wrench: self.sensor.read(&f_env),
@@ -397,7 +400,12 @@ impl Rig for TeleopRig {
             .wrench(t, &self.master.pose(), &self.master.twist());
         // The wrench the motors put on the handle, as the step applies it.
         let f_display = self.master.step(self.dt, &m_cmd.tau, &hand);
-        self.arm.step(self.dt, &s_cmd.tau, &f_env);
+        if substeps > 1 {
+            self.arm
+                .step_against(self.dt, &s_cmd.tau, &f_env, &mut self.env);
+        } else {
+            self.arm.step(self.dt, &s_cmd.tau, &f_env);
+        }
         let energy = self
             .energy
             .update(&self.master_side.port(), &self.slave_side.port());

@@ -305,16 +305,41 @@ pub fn effective_mass_z(s: &Scenario) -> Result<f64, LabError> {
     Ok(1.0 / (jz.transpose() * minv * jz)[(0, 0)])
 }
 
-/// The stiffness above which a held penalty spring on m_z diverges under
-/// semi-implicit Euler at the scenario's tick: 4 m_z/T² (N/m).
+/// The stiffness above which a penalty spring on m_z diverges under semi-implicit
+/// Euler at the step the contact integrates at, the scenario's tick T over the
+/// arm's sub-steps n (the rig evaluates the contact in each): 4 m_z n²/T² (N/m).
 pub fn contact_limit_stiffness(s: &Scenario) -> Result<f64, LabError> {
-    Ok(4.0 * effective_mass_z(s)? * s.rate_hz * s.rate_hz)
+    let n = s.devices.arm.params.substeps.max(1) as f64;
+    Ok(4.0 * effective_mass_z(s)? * (n * s.rate_hz).powi(2))
+}
+
+/// An environment pushed on by a constant force along −z (N), for the bare test.
+struct Pushed<'a> {
+    env: &'a mut teleop_core::sim::EnvironmentKind,
+    push_n: f64,
+}
+
+impl Environment for Pushed<'_> {
+    fn wrench(
+        &mut self,
+        pose: &teleop_core::kinematics::Pose,
+        twist: &[f64; 6],
+        dt: f64,
+    ) -> [f64; 6] {
+        let mut w = self.env.wrench(pose, twist, dt);
+        w[2] -= self.push_n;
+        w
+    }
+    fn in_contact(&self) -> bool {
+        self.env.in_contact()
+    }
 }
 
 /// The simulated contact alone at (k, c): the scenario's arm at the contact point
 /// (no scheme, no servo, zero motor torque) pressed along −z with a constant 20 N
-/// for 2 s at the scenario's tick, the environment's wrench held over each step as
-/// in the rig. True if the normal force stayed finite and within 100× the push.
+/// for 2 s at the scenario's tick, the environment's wrench evaluated as in the
+/// rig: held over each step, or at each of the arm's sub-steps when it has several.
+/// True if the normal force stayed finite and within 100× the push.
 pub fn bare_contact_bounded(s: &Scenario, k: f64, c: f64) -> Result<bool, LabError> {
     let mut arm = arm_at_contact(s)?;
     let p = point_scenario(s, 0.0, k, c);
@@ -324,13 +349,22 @@ pub fn bare_contact_bounded(s: &Scenario, k: f64, c: f64) -> Result<bool, LabErr
         message: e.to_string(),
     })?;
     let dt = 1.0 / s.rate_hz;
+    let n = arm.params().substeps.max(1);
+    let mut pushed = Pushed {
+        env: &mut env,
+        push_n: BARE_PUSH_N,
+    };
     for _ in 0..(2.0 * s.rate_hz) as usize {
-        let mut w = env.wrench(&arm.tool_pose(), &arm.tool_twist(), dt);
-        if !w[2].is_finite() || w[2].abs() > 100.0 * BARE_PUSH_N {
+        let w = pushed.wrench(&arm.tool_pose(), &arm.tool_twist(), dt / n as f64);
+        let normal = w[2] + BARE_PUSH_N;
+        if !normal.is_finite() || normal.abs() > 100.0 * BARE_PUSH_N {
             return Ok(false);
         }
-        w[2] -= BARE_PUSH_N;
-        arm.step(dt, &[0.0; 6], &w);
+        if n > 1 {
+            arm.step_against(dt, &[0.0; 6], &w, &mut pushed);
+        } else {
+            arm.step(dt, &[0.0; 6], &w);
+        }
     }
     Ok(true)
 }

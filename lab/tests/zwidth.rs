@@ -2,7 +2,8 @@
 //! contact itself, with no scheme in the loop (`teleop_lab::zwidth`, "What limits
 //! it"). The bare arm (no scheme, no servo, a constant 20 N push) on the 5.2
 //! surface at the 5.2 contact point diverges where a held penalty spring on the
-//! tool's effective mass does under semi-implicit Euler: k ≈ 4 m_z/T².
+//! tool's effective mass does under semi-implicit Euler: k ≈ 4 m_z/T²; with the
+//! contact evaluated in each of n arm sub-steps, k ≈ 4 m_z n²/T².
 
 use std::path::Path;
 use teleop_lab::scenario::LoadedScenario;
@@ -15,7 +16,11 @@ fn wave() -> LoadedScenario {
 
 #[test]
 fn the_bare_simulated_contact_diverges_near_four_m_over_t_squared() {
-    let s = &wave().scenario;
+    // The contact held over each 1 ms step (one arm sub-step; the shipped Z-width
+    // files use four, below).
+    let mut l = wave();
+    l.scenario.devices.arm.params.substeps = 1;
+    let s = &l.scenario;
     let m = zwidth::effective_mass_z(s).unwrap();
     let k_sim = zwidth::contact_limit_stiffness(s).unwrap();
     // The arm's mass matrix at the contact pose: mostly the rotors' n² J through the arm.
@@ -38,6 +43,51 @@ fn the_bare_simulated_contact_diverges_near_four_m_over_t_squared() {
             assert!(!b, "bounded at k = {k:e} > 4 m/T² = {k_sim:e}");
         }
     }
-    // The shipped grid reaches beyond the limit, so the sweep finds it.
+    // The grid reaches beyond this limit: held over the step, the sweep finds it.
     assert!(bounded.contains(&false));
+}
+
+/// With the arm's sub-steps the rig evaluates the contact in each, so the bare
+/// contact's limit moves to 4 m_z n²/T²: with the shipped files' 4 sub-steps 16
+/// times higher, beyond the grid's 10⁸ N/m, so the boundaries the sweep finds
+/// are the schemes' own.
+#[test]
+fn sub_steps_move_the_simulated_contacts_limit_by_their_square() {
+    let l = wave();
+    let s4 = &l.scenario;
+    assert_eq!(
+        s4.devices.arm.params.substeps, 4,
+        "the shipped Z-width files"
+    );
+    let mut s1 = s4.clone();
+    s1.devices.arm.params.substeps = 1;
+    let (k1, k4) = (
+        zwidth::contact_limit_stiffness(&s1).unwrap(),
+        zwidth::contact_limit_stiffness(s4).unwrap(),
+    );
+    assert!((k4 / k1 - 16.0).abs() < 1e-9, "{k1:e} → {k4:e}");
+    // Held over the 1 ms step, 3·10⁷ and 10⁸ N/m diverge; evaluated in 4
+    // sub-steps both hold (< 4 m n²/T² ≈ 4.8·10⁸; the surface takes at most 10⁸).
+    for k in [3e7, 1e8] {
+        assert!(
+            !zwidth::bare_contact_bounded(&s1, k, 0.0).unwrap(),
+            "k = {k:e}"
+        );
+        assert!(
+            zwidth::bare_contact_bounded(s4, k, 0.0).unwrap(),
+            "k = {k:e}"
+        );
+    }
+    let grid_end = s4
+        .zwidth
+        .as_ref()
+        .unwrap()
+        .stiffness_n_per_m
+        .iter()
+        .cloned()
+        .fold(0.0, f64::max);
+    assert!(
+        k4 > 1.5 * grid_end,
+        "4 m n²/T² = {k4:e} against the grid's {grid_end:e}"
+    );
 }

@@ -31,10 +31,14 @@
 //! *linearly implicitly*: its Jacobian D = ∂τ_f/∂q̇ (diagonal) enters the velocity
 //! solve as (M + h D) Δq̇ = h (τ − C q̇ − g − τ_f(q̇)), so the steep tanh near zero
 //! speed and large viscous terms never destabilize the step (passivity notes §1:
-//! explicit damping diverges once h·d/m ≥ 2). The contact wrench is held over the
-//! step (zero-order hold, as the 1 kHz loop delivers it); with the default plant the
-//! tool's effective mass keeps ω·T ≪ 2 up to 10⁵ N/m (test
-//! `arm_on_stiff_surface_settles_to_force_over_stiffness`).
+//! explicit damping diverges once h·d/m ≥ 2). In [`SlaveArm::step`] the contact
+//! wrench is held over the step (zero-order hold, as the 1 kHz loop delivers it);
+//! with the default plant the tool's effective mass keeps ω·T ≪ 2 up to 10⁵ N/m
+//! (test `arm_on_stiff_surface_settles_to_force_over_stiffness`), and a held
+//! penalty spring on the tool's effective mass m diverges beyond 4 m/T².
+//! [`SlaveArm::step_against`] evaluates the environment at every sub-step
+//! instead, so with n sub-steps the contact integrates at h = T/n and that limit
+//! moves to 4 m n²/T².
 //!
 //! # Parameters (defaults) and how they were estimated
 //! Only the CRS A465's published figures are known: 31 kg arm, 2 kg rated payload,
@@ -66,7 +70,7 @@
 //! read as N·m, K_pi = 200 N·m·s/rad on a ≈ 0.1 kg·m² wrist would be at the edge of
 //! explicit stability at 1 kHz).
 
-use super::{SimError, check_range, finite_or_zero};
+use super::{Environment, SimError, check_range, finite_or_zero};
 use crate::kinematics::Pose;
 use crate::kinematics::crs::{Crs, CrsGeometry, JointLimits};
 use crate::kinematics::trig::sin_cos_n;
@@ -759,6 +763,50 @@ impl SlaveArm {
             self.substep(h, &tau_m, &w, g_eff);
         }
         self.update_tool();
+    }
+
+    /// Advance `dt` (s) with joint torques `tau` (as [`SlaveArm::step`]) against
+    /// `env`, whose wrench is evaluated at the start of every sub-step
+    /// ([`ArmParams::substeps`]) at the tool's pose and twist then, advancing its
+    /// state by the sub-step h = dt/n each time. `first` is the wrench already
+    /// evaluated at the start of the step (with `dt` h: the one a sensor read),
+    /// used for the first sub-step. With one sub-step this is [`SlaveArm::step`]
+    /// with `first` held. Returns the mean wrench over the sub-steps.
+    pub fn step_against(
+        &mut self,
+        dt: f64,
+        tau: &[f64; 6],
+        first: &[f64; 6],
+        env: &mut dyn Environment,
+    ) -> [f64; 6] {
+        if !(dt > 0.0 && dt <= 1.0) {
+            return [0.0; 6];
+        }
+        let p = &self.params;
+        let mut tau_m = [0.0; 6];
+        for j in 0..6 {
+            let lim = p.torque_limit_nm[j];
+            tau_m[j] = finite_or_zero(tau[j]).clamp(-lim, lim);
+        }
+        let n = p.substeps.max(1);
+        let h = dt / n as f64;
+        let g_eff = p.gravity_m_s2 * (1.0 - p.gravity_compensation);
+        let mut mean = [0.0; 6];
+        for k in 0..n {
+            let w = if k == 0 {
+                first.map(finite_or_zero)
+            } else {
+                // The chain, the tool pose and the twist of the current state.
+                self.update_tool();
+                env.wrench(&self.tool, &self.twist, h).map(finite_or_zero)
+            };
+            for (m, x) in mean.iter_mut().zip(&w) {
+                *m += x / n as f64;
+            }
+            self.substep(h, &tau_m, &w, g_eff);
+        }
+        self.update_tool();
+        mean
     }
 
     /// One sub-step from the state whose chain is `self.chain`.

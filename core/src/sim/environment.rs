@@ -640,6 +640,19 @@ mod tests {
     use super::*;
     use nalgebra::Translation3;
 
+    #[test]
+    fn an_out_of_range_stiffness_is_refused_with_its_valid_range() {
+        let cfg = StiffSurfaceConfig {
+            stiffness_n_per_m: 1e9,
+            ..StiffSurfaceConfig::default()
+        };
+        let e = cfg.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("stiffness_n_per_m = 1000000000") && e.contains("[0, 100000000]"),
+            "{e}"
+        );
+    }
+
     fn at(x: f64, y: f64, z: f64) -> Pose {
         Pose::from_parts(Translation3::new(x, y, z), nalgebra::Rotation3::identity())
     }

@@ -40,7 +40,7 @@ pub use operator::{HandParams, Operator, OperatorPreset, OperatorScript, Segment
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
     /// A configuration value is out of its valid range (or not finite).
-    #[error("invalid {field} = {value}: {reason}")]
+    #[error("invalid {field} = {value}: {reason} (valid: {})", valid_range(*lo, *hi))]
     InvalidParam {
         /// The field, as it is spelled in the configuration (e.g. `links[2].mass_kg`).
         field: String,
@@ -48,6 +48,10 @@ pub enum SimError {
         value: f64,
         /// What a valid value is.
         reason: &'static str,
+        /// The smallest valid value.
+        lo: f64,
+        /// The largest valid value (∞: no upper bound).
+        hi: f64,
     },
     /// The master device's initial pose cannot be reached by the pantograph.
     #[error("master initial pose is outside the pantograph's workspace: {0}")]
@@ -69,7 +73,18 @@ pub(crate) fn check_range(
             field: field.to_string(),
             value,
             reason,
+            lo,
+            hi,
         })
+    }
+}
+
+/// `[lo, hi]`, or `≥ lo` without an upper bound, for an error message.
+fn valid_range(lo: f64, hi: f64) -> String {
+    if hi == f64::INFINITY || hi == f64::MAX {
+        format!("≥ {lo}")
+    } else {
+        format!("[{lo}, {hi}]")
     }
 }
 
