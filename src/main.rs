@@ -101,7 +101,7 @@ enum BenchWhat {
     Kin,
     /// The sites: round trips against bare Zenoh and raw UDP, the loop's jitter and
     /// compute while the demo runs (per wait strategy and scheduler), the relay's
-    /// throughput and delivery-time error. Takes about 5 minutes.
+    /// throughput and delivery-time error. Takes about 9 minutes with the default three rounds.
     Sites(bench_sites::SitesBenchFlags),
     /// What recording costs at 1 kHz: the loop's pushes, the recorder thread's
     /// work per tick, the file size.
