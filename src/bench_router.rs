@@ -34,7 +34,6 @@ use std::time::{Duration, Instant};
 use teleop_shell::clock::{monotonic_ns, sleep_until_ns};
 use teleop_shell::net::{CellKeys, DataLink, ZenohSection};
 use zenoh::Wait;
-use zenoh::qos::{CongestionControl, Priority, Reliability};
 
 /// Flags of `teleop bench router`.
 #[derive(clap::Args, Debug, Clone)]
@@ -380,14 +379,7 @@ fn run_cells(n: usize, seconds: f64, router_cpu: Option<usize>) -> anyhow::Resul
     let mut subscribers = Vec::with_capacity(2 * n);
     let mut publishers = Vec::with_capacity(n);
     let declared: anyhow::Result<()> = rt.block_on(async {
-        let publisher = |s: &zenoh::Session, key: String| {
-            s.declare_publisher(key)
-                .congestion_control(CongestionControl::Drop)
-                .priority(Priority::RealTime)
-                .express(true)
-                .reliability(Reliability::BestEffort)
-                .wait()
-        };
+        let publisher = crate::bench_sites::bench_publisher::<String>;
         for cell in 0..n {
             let keys = CellKeys::new(&format!("bench-router-{cell}"));
             let slave = client.open().await?;

@@ -295,10 +295,14 @@ fn zenoh_pingpong(n: usize, links: ZenohLinks, pong_process: bool) -> anyhow::Re
 
 /// A publisher with the sites' data QoS: real-time priority, express, best
 /// effort, dropped rather than blocked under congestion.
-fn bench_publisher(
+pub(crate) fn bench_publisher<K>(
     s: &zenoh::Session,
-    key: &'static str,
-) -> zenoh::Result<zenoh::pubsub::Publisher<'static>> {
+    key: K,
+) -> zenoh::Result<zenoh::pubsub::Publisher<'static>>
+where
+    K: TryInto<zenoh::key_expr::KeyExpr<'static>>,
+    <K as TryInto<zenoh::key_expr::KeyExpr<'static>>>::Error: Into<zenoh::Error>,
+{
     s.declare_publisher(key)
         .congestion_control(CongestionControl::Drop)
         .priority(Priority::RealTime)
