@@ -813,11 +813,15 @@ pub fn write_comparison(loaded: &[LoadedScenario], out: &Path) -> Result<(), Lab
     ];
     let root = SVGBackend::new(&path, (380 * delays.len() as u32 + 40, 460)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
+    // The dashed line's legend only where some panel draws one.
+    let any_limit = runs.iter().any(|(_, p)| simulation_limit(p).is_some());
+    let title = if any_limit {
+        "Z-width: largest k rendered passively (solid) and stably (thin), per scheme; dashed: the simulated contact alone diverges from there"
+    } else {
+        "Z-width: largest k rendered passively (solid) and stably (thin), per scheme; the simulated contact alone holds at every k"
+    };
     let root = root
-        .titled(
-            "Z-width: largest k rendered passively (solid) and stably (thin), per scheme; dashed: the simulated contact alone diverges from there",
-            ("sans-serif", 16),
-        )
+        .titled(title, ("sans-serif", 16))
         .map_err(|e| err(&e))?;
     for (area, &d) in root.split_evenly((1, delays.len())).iter().zip(&delays) {
         let mut chart = kc_panel(area, d, &ks, &dampings).map_err(|e| err(&e))?;
