@@ -137,11 +137,13 @@ fn spin(secs: f64, threshold_ns: u64) -> Gaps {
 fn allowed_cpus() -> Vec<usize> {
     // SAFETY: a zeroed cpu_set_t is a valid empty set that sched_getaffinity fills.
     let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: the calling thread, a valid set and its size.
     let r = unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
     if r != 0 {
         return vec![0];
     }
     (0..libc::CPU_SETSIZE as usize)
+        // SAFETY: c < CPU_SETSIZE, within the set.
         .filter(|&c| unsafe { libc::CPU_ISSET(c, &set) })
         .collect()
 }

@@ -2,7 +2,8 @@
 //! (issue 11 §3): `cargo run --release -p teleop-lab --example master_velocity --
 //! LABEL:KEY=VALUE,KEY=VALUE … [-- FILTER]`, each variant a set of `[supervisor]`
 //! keys (TOML values: `filtered:master_velocity="filtered"`; separated by `;`
-//! instead where a value holds commas; a bare label sets nothing). Prints, per scenario and variant, the displayed force's chatter (the
+//! instead where a value holds commas; a bare label sets nothing). Prints, per
+//! scenario and variant, the displayed force's chatter (the
 //! largest force axis, N), FK RMSE (cm), force RMSE (N), the peak contact force
 //! (N), min E (J) and stability; runs on two threads. `--lab OUT FILE…` runs
 //! scenario files through the lab with all their output instead.

@@ -746,16 +746,8 @@ impl SlaveArm {
         if !(dt > 0.0 && dt <= 1.0) {
             return;
         }
-        let p = &self.params;
-        let mut tau_m = [0.0; 6];
-        for j in 0..6 {
-            let lim = p.torque_limit_nm[j];
-            tau_m[j] = finite_or_zero(tau[j]).clamp(-lim, lim);
-        }
+        let (tau_m, g_eff, n, h) = self.step_setup(dt, tau);
         let w = tool_wrench.map(finite_or_zero);
-        let n = p.substeps.max(1);
-        let h = dt / n as f64;
-        let g_eff = p.gravity_m_s2 * (1.0 - p.gravity_compensation);
         for k in 0..n {
             if k > 0 {
                 self.model.chain_into(&self.q, &mut self.chain);
@@ -769,29 +761,20 @@ impl SlaveArm {
     /// `env`, whose wrench is evaluated at the start of every sub-step
     /// ([`ArmParams::substeps`]) at the tool's pose and twist then, advancing its
     /// state by the sub-step h = dt/n each time. `first` is the wrench already
-    /// evaluated at the start of the step (with `dt` h: the one a sensor read),
-    /// used for the first sub-step. With one sub-step this is [`SlaveArm::step`]
-    /// with `first` held. Returns the mean wrench over the sub-steps.
+    /// evaluated at the start of the step, over h (the one a sensor read), and
+    /// drives the first sub-step. With one sub-step this is [`SlaveArm::step`]
+    /// with `first` held.
     pub fn step_against(
         &mut self,
         dt: f64,
         tau: &[f64; 6],
         first: &[f64; 6],
         env: &mut dyn Environment,
-    ) -> [f64; 6] {
+    ) {
         if !(dt > 0.0 && dt <= 1.0) {
-            return [0.0; 6];
+            return;
         }
-        let p = &self.params;
-        let mut tau_m = [0.0; 6];
-        for j in 0..6 {
-            let lim = p.torque_limit_nm[j];
-            tau_m[j] = finite_or_zero(tau[j]).clamp(-lim, lim);
-        }
-        let n = p.substeps.max(1);
-        let h = dt / n as f64;
-        let g_eff = p.gravity_m_s2 * (1.0 - p.gravity_compensation);
-        let mut mean = [0.0; 6];
+        let (tau_m, g_eff, n, h) = self.step_setup(dt, tau);
         for k in 0..n {
             let w = if k == 0 {
                 first.map(finite_or_zero)
@@ -800,13 +783,23 @@ impl SlaveArm {
                 self.update_tool();
                 env.wrench(&self.tool, &self.twist, h).map(finite_or_zero)
             };
-            for (m, x) in mean.iter_mut().zip(&w) {
-                *m += x / n as f64;
-            }
             self.substep(h, &tau_m, &w, g_eff);
         }
         self.update_tool();
-        mean
+    }
+
+    /// What a step of `dt` needs: the motor torques (finite, clamped to the
+    /// limits), the gravity the drive leaves, the sub-step count and length.
+    fn step_setup(&self, dt: f64, tau: &[f64; 6]) -> ([f64; 6], f64, u32, f64) {
+        let p = &self.params;
+        let mut tau_m = [0.0; 6];
+        for j in 0..6 {
+            let lim = p.torque_limit_nm[j];
+            tau_m[j] = finite_or_zero(tau[j]).clamp(-lim, lim);
+        }
+        let n = p.substeps.max(1);
+        let g_eff = p.gravity_m_s2 * (1.0 - p.gravity_compensation);
+        (tau_m, g_eff, n, dt / n as f64)
     }
 
     /// One sub-step from the state whose chain is `self.chain`.
