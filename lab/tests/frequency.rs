@@ -232,6 +232,24 @@ fn zwidth_finds_peb_unstable_with_delay_and_waves_passive_over_a_wider_region() 
 }
 
 #[test]
+fn zwidth_of_tdpa_touches_the_surface_at_every_delay() {
+    // The shipped TDPA configuration (orientation first, the received velocity
+    // low-passed): with TDPA's defaults the delayed rows stopped short of the
+    // surface, so they tested nothing.
+    let mut l = zwidth_scenario("tdpa", 0);
+    let z = l.scenario.zwidth.as_mut().unwrap();
+    z.delays_ms = vec![50.0, 200.0];
+    z.stiffness_n_per_m = vec![3e4];
+    z.damping_ns_per_m = vec![0.0];
+    let points = zwidth::sweep(&l.scenario).unwrap();
+    assert_eq!(points.len(), 2);
+    for p in &points {
+        assert!(p.max_contact_force_n > 2.0, "{p:?}");
+        assert_eq!(p.verdict, Verdict::Passive, "{p:?}");
+    }
+}
+
+#[test]
 fn zwidth_output_is_the_same_on_one_thread_and_on_many() {
     let dir = |n: &str| {
         let d = std::env::temp_dir().join(n);
