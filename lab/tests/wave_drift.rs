@@ -97,6 +97,46 @@ fn drift_compensated_waves_over_loss_track_as_well_as_plain_waves_without_loss()
     );
 }
 
+/// Why goal 2 is out of a drift correction's reach: a perfect slave, one that
+/// puts its tool exactly where the master's was one link delay (200 ms) earlier
+/// and stops at the wall's plane, would leave an FK RMSE of 0.847 cm over the
+/// same master motion (0.823 cm on the lossless link), against the rows'
+/// 0.860 / 0.859 cm. What is left is the master's own motion: 200 ms of travel in
+/// free motion and its 1.1 cm into the wall in the hold. Only a master that stops
+/// nearer the wall, a stiffer felt contact, lowers it.
+#[test]
+fn the_fk_error_is_what_a_perfect_slave_200ms_late_would_leave() {
+    // The stiff surface of the scenario: the plane z = 33.86 cm, normal +z.
+    const WALL_Z_CM: f64 = 33.86;
+    const GOAL_CM: f64 = 0.5 * 0.834;
+    for name in [DRIFT, "delay-stiff-wave-200ms"] {
+        let (s, rec) = run(name);
+        let (_, text) = shipped_text(name);
+        assert!(text.contains("point_cm = [35.0, 0.0, 33.86]"));
+        let dt = rec.rows[1].t - rec.rows[0].t;
+        let lag = (0.2 / dt).round() as usize;
+        let (mut floor, mut actual, mut n) = (0.0, 0.0, 0usize);
+        for (i, r) in rec.rows.iter().enumerate().filter(|(_, r)| r.following) {
+            let m = &rec.rows[i.saturating_sub(lag)].master;
+            let ideal = [m[0], m[1], m[2].max(WALL_Z_CM)];
+            let d: [f64; 3] = std::array::from_fn(|a| r.master[a] - ideal[a]);
+            floor += d.iter().map(|x| x * x).sum::<f64>();
+            actual += norm3(&r.err_fk).powi(2);
+            n += 1;
+        }
+        let (floor, actual) = ((floor / n as f64).sqrt(), (actual / n as f64).sqrt());
+        eprintln!(
+            "{name}: FK RMSE {actual:.3} cm over the rows ({:.3} cm per tick); a perfect slave 200 ms late {floor:.3} cm",
+            s.rmse_fk.position_norm()
+        );
+        assert!(floor > 1.8 * GOAL_CM, "{name}: the floor {floor} cm");
+        assert!(
+            actual < 1.06 * floor,
+            "{name}: {actual} cm against {floor} cm"
+        );
+    }
+}
+
 /// Largest linear FK offset |x_m − x_s| (cm) over the rows from `from` s on.
 fn offset_from(rec: &Recording, from: f64) -> f64 {
     rec.rows
