@@ -556,7 +556,7 @@ fn relay_at(
     Ok((
         n as f64 / sent.max(1) as f64,
         reached as f64 / sent.max(1) as f64,
-        err,
+        err.quantiles_us,
     ))
 }
 

@@ -162,6 +162,7 @@ pub fn run(f: NetemFlags) -> anyhow::Result<()> {
         anyhow::Ok(())
     })?;
     let (reports, err) = relay.stop();
+    let q = err.quantiles_us;
     for r in &reports {
         let s = &r.stats;
         println!(
@@ -182,7 +183,8 @@ pub fn run(f: NetemFlags) -> anyhow::Result<()> {
     println!(
         "{}",
         serde_json::json!({
-            "delivery_error_us": { "p50": err[0], "p99": err[1], "p999": err[2], "max": err[3] }
+            "delivery_error_us": { "p50": q[0], "p99": q[1], "p999": q[2], "max": q[3] },
+            "worst_due_s": err.worst_due_s,
         })
     );
     Ok(())

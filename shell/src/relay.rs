@@ -148,10 +148,13 @@ pub struct Relay {
     _cpu_latency: Option<crate::rt::CpuLatencyRequest>,
 }
 
-/// Delivery-time errors (ns), all of them, for the final quantiles.
+/// Delivery-time errors (ns), all of them, for the final quantiles, and when
+/// the worst one was due.
 #[derive(Default)]
 struct ErrorStats {
     ns: Vec<u64>,
+    worst_ns: u64,
+    worst_due: Duration,
 }
 
 struct Ctx {
@@ -325,8 +328,8 @@ impl Relay {
     }
 
     /// Stops every thread and returns each direction's statistics and the
-    /// delivery-time error quantiles (p50, p99, p99.9, max; µs).
-    pub fn stop(self) -> (Vec<DirectionReport>, [f64; 4]) {
+    /// delivery-time errors.
+    pub fn stop(self) -> (Vec<DirectionReport>, DeliveryErrors) {
         self.refresh_metrics();
         self.stop.store(true, Ordering::Relaxed);
         if let Ok(dirs) = self.directions.lock() {
@@ -358,7 +361,11 @@ impl Relay {
                     .collect()
             })
             .unwrap_or_default();
-        let mut ns = self.errors.lock().map(|e| e.ns.clone()).unwrap_or_default();
+        let (mut ns, worst_due) = self
+            .errors
+            .lock()
+            .map(|e| (e.ns.clone(), e.worst_due))
+            .unwrap_or_default();
         ns.sort_unstable();
         let q = |p: f64| {
             if ns.is_empty() {
@@ -367,8 +374,27 @@ impl Relay {
                 ns[((ns.len() - 1) as f64 * p).round() as usize] as f64 / 1000.0
             }
         };
-        (reports, [q(0.5), q(0.99), q(0.999), q(1.0)])
+        let errors = DeliveryErrors {
+            quantiles_us: [q(0.5), q(0.99), q(0.999), q(1.0)],
+            worst_due_s: if ns.is_empty() {
+                f64::NAN
+            } else {
+                worst_due.as_secs_f64()
+            },
+        };
+        (reports, errors)
     }
+}
+
+/// How late the relay delivered, over the whole run.
+#[derive(Debug, Clone, Copy)]
+pub struct DeliveryErrors {
+    /// p50, p99, p99.9 and max of the delivery-time error (µs): when a
+    /// datagram went out (its batch's send returned) minus when it was due.
+    pub quantiles_us: [f64; 4],
+    /// When the latest datagram was due, in seconds since the relay started
+    /// (NaN when nothing was delivered).
+    pub worst_due_s: f64,
 }
 
 /// Socket buffers of 4 MiB each way (forced past `net.core.*mem_max` when the
@@ -495,10 +521,17 @@ fn deliver(
                     ctx.metrics.delivery_error.observe(late.as_secs_f64());
                     late_ns.push(late.as_nanos() as u64);
                 }
-                if let Ok(mut e) = ctx.errors.lock()
-                    && e.ns.len() < 10_000_000
-                {
-                    e.ns.extend_from_slice(&late_ns);
+                if let Ok(mut e) = ctx.errors.lock() {
+                    if e.ns.len() < 10_000_000 {
+                        e.ns.extend_from_slice(&late_ns);
+                    }
+                    // The batch's first datagram was due first, so it is the latest.
+                    if let (Some(&late), Some(&(_, sched))) = (late_ns.first(), due_at.first())
+                        && late > e.worst_ns
+                    {
+                        e.worst_ns = late;
+                        e.worst_due = sched;
+                    }
                 }
                 g = match d.emu.lock() {
                     Ok(g) => g,
@@ -1084,10 +1117,16 @@ mod tests {
         let sent: u64 = reports.iter().map(|r| r.stats.sent).sum();
         let lost: u64 = reports.iter().map(|r| r.stats.lost.total()).sum();
         assert!(sent >= 100 && lost > 0, "sent {sent} lost {lost}");
+        let q = err.quantiles_us;
         assert!(
-            err[1].is_finite() && err[1] < 5_000.0,
+            q[1].is_finite() && q[1] < 5_000.0,
             "p99 delivery error {} µs",
-            err[1]
+            q[1]
+        );
+        // The worst datagram was due inside the run.
+        assert!(
+            (0.0..30.0).contains(&err.worst_due_s) && q[3] >= q[1],
+            "{err:?}"
         );
     }
 
