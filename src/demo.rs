@@ -941,8 +941,8 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<DemoS
         "| simulated devices per tick p99 | {:.2} µs |",
         sum.device_us_p99
     );
-    for line in netem_log.lines().filter(|l| l.starts_with('{')) {
-        let _ = writeln!(t, "| relay | `{line}` |");
+    for (figure, value) in relay_rows(netem_log) {
+        let _ = writeln!(t, "| {figure} | {value} |");
     }
     std::fs::write(out.join("summary.md"), &t)?;
     if !f.quiet_summary {
@@ -954,10 +954,97 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<DemoS
     Ok(sum)
 }
 
+/// The summary table's rows for the relay's exit report (`teleop netem`'s JSON
+/// lines): one per direction (the operator's site is the relay's client, so
+/// `->` is master to slave) and one for the delivery-time error. A line that
+/// does not parse is shown as it is.
+fn relay_rows(netem_log: &str) -> Vec<(String, String)> {
+    let mut rows = Vec::new();
+    for line in netem_log.lines().filter(|l| l.starts_with('{')) {
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+            rows.push(("relay".to_string(), format!("`{line}`")));
+            continue;
+        };
+        let n = |k: &str| v[k].as_u64().map_or("?".to_string(), |x| x.to_string());
+        if let Some(dir) = v["direction"].as_str() {
+            let way = if dir.ends_with("->") {
+                "m→s"
+            } else if dir.ends_with("<-") {
+                "s→m"
+            } else {
+                "?"
+            };
+            let loss = v["loss_rate"]
+                .as_f64()
+                .map_or("?".to_string(), |l| format!("{:.1} %", 100.0 * l));
+            rows.push((
+                format!("relay {way} ({dir})"),
+                format!(
+                    "sent {}, delivered {}, lost {} ({loss}), duplicated {}, reordered {}, corrupted {}, send failed {}",
+                    n("sent"),
+                    n("delivered"),
+                    n("lost"),
+                    n("duplicated"),
+                    n("reordered"),
+                    n("corrupted"),
+                    n("send_failed"),
+                ),
+            ));
+        } else if let Some(e) = v.get("delivery_error_us") {
+            let q = |k: &str| e[k].as_f64().map_or("?".to_string(), |x| format!("{x:.1}"));
+            let worst = v["worst_due_s"].as_f64().map_or(String::new(), |s| {
+                format!(" (the latest was due {s:.1} s after the relay started)")
+            });
+            rows.push((
+                "relay delivery error p50 / p99 / p99.9 / max".to_string(),
+                format!(
+                    "{} / {} / {} / {} µs{worst}",
+                    q("p50"),
+                    q("p99"),
+                    q("p999"),
+                    q("max")
+                ),
+            ));
+        } else {
+            rows.push(("relay".to_string(), format!("`{line}`")));
+        }
+    }
+    rows
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use std::f64::consts::PI;
+
+    #[test]
+    fn the_relays_exit_report_reads_as_rows() {
+        let log = r#"2026-12-24T18:19:10Z  INFO teleop::netem: netem relay running
+{"corrupted":0,"delivered":20210,"direction":"udp 127.0.0.1:1 127.0.0.1:2 ->","duplicated":0,"loss_rate":0.020216,"lost":417,"reordered":0,"send_failed":0,"sent":20627}
+{"corrupted":0,"delivered":20363,"direction":"udp 127.0.0.1:1 127.0.0.1:2 <-","duplicated":1,"loss_rate":0.018792,"lost":390,"reordered":0,"send_failed":0,"sent":20753}
+{"delivery_error_us":{"max":5242.808,"p50":19.25,"p99":121.152,"p999":281.797},"worst_due_s":21.12}
+{"something":"else"}
+"#;
+        let rows = relay_rows(log);
+        assert_eq!(rows.len(), 4, "{rows:?}");
+        assert_eq!(rows[0].0, "relay m→s (udp 127.0.0.1:1 127.0.0.1:2 ->)");
+        assert_eq!(
+            rows[0].1,
+            "sent 20627, delivered 20210, lost 417 (2.0 %), duplicated 0, reordered 0, corrupted 0, send failed 0"
+        );
+        assert!(rows[1].0.starts_with("relay s→m") && rows[1].1.contains("duplicated 1"));
+        assert_eq!(
+            rows[2].1,
+            "19.2 / 121.2 / 281.8 / 5242.8 µs (the latest was due 21.1 s after the relay started)"
+        );
+        assert_eq!(
+            rows[3],
+            (
+                "relay".to_string(),
+                "`{\"something\":\"else\"}`".to_string()
+            )
+        );
+    }
 
     #[test]
     fn a_roll_across_pi_is_a_small_error_not_a_turn() {
