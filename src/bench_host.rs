@@ -31,6 +31,12 @@ pub struct HostBenchFlags {
     /// between rounds).
     #[arg(long, default_value_t = 2)]
     pub rounds: usize,
+    /// After the rounds, spin on every CPU at once for this long (s; 0: not)
+    /// and report how much of the gaps fall on all CPUs together: a gap that
+    /// takes every CPU at once is one no thread on another CPU can cover. Every
+    /// CPU is then held by a FIFO thread, so the machine stalls meanwhile.
+    #[arg(long, default_value_t = 0.0)]
+    pub together_seconds: f64,
     /// Output folder (`host.md`, `host.json`).
     #[arg(long, default_value = "bench-out")]
     pub out: PathBuf,
@@ -133,6 +139,62 @@ fn spin(secs: f64, threshold_ns: u64) -> Gaps {
     g
 }
 
+/// Spins as [`spin`] from `start_ns` to `end_ns` on the monotonic clock and also
+/// keeps each gap's interval (start, end), up to `keep` of them.
+fn spin_intervals(
+    start_ns: u64,
+    end_ns: u64,
+    threshold_ns: u64,
+    keep: usize,
+) -> (Gaps, Vec<(u64, u64)>) {
+    let mut g = Gaps::default();
+    let mut iv = Vec::with_capacity(keep);
+    while monotonic_ns() < start_ns {
+        std::hint::spin_loop();
+    }
+    let mut prev = monotonic_ns();
+    let first = prev;
+    while prev < end_ns {
+        let t = monotonic_ns();
+        if t - prev > threshold_ns {
+            g.record(prev, t - prev);
+            if iv.len() < keep {
+                iv.push((prev, t));
+            }
+        }
+        prev = t;
+    }
+    g.span_ns = prev - first;
+    (g, iv)
+}
+
+/// How much time every one of the CPUs' gap lists covers at once (ns), and in
+/// how many separate stretches. Each list is sorted and non-overlapping.
+pub fn all_at_once(lists: &[Vec<(u64, u64)>]) -> (u64, u64) {
+    if lists.is_empty() {
+        return (0, 0);
+    }
+    let mut ev: Vec<(u64, i32)> = lists
+        .iter()
+        .flat_map(|l| l.iter().flat_map(|&(a, b)| [(a, 1), (b, -1)]))
+        .collect();
+    // Ends before starts at the same instant: touching gaps do not overlap.
+    ev.sort_unstable();
+    let n = lists.len() as i32;
+    let (mut depth, mut since, mut total, mut stretches) = (0, 0u64, 0u64, 0u64);
+    for (at, d) in ev {
+        if depth == n {
+            total += at - since;
+        }
+        depth += d;
+        if depth == n {
+            since = at;
+            stretches += 1;
+        }
+    }
+    (total, stretches)
+}
+
 /// The CPUs this process may run on.
 fn allowed_cpus() -> Vec<usize> {
     // SAFETY: a zeroed cpu_set_t is a valid empty set that sched_getaffinity fills.
@@ -160,6 +222,12 @@ pub fn run(f: HostBenchFlags) -> anyhow::Result<()> {
     }
     if !(1..=20).contains(&f.rounds) {
         bail!("--rounds must be in [1, 20], got {}", f.rounds);
+    }
+    if !(f.together_seconds.is_finite() && (0.0..=10.0).contains(&f.together_seconds)) {
+        bail!(
+            "--together-seconds must be in [0, 10] (0: not), got {}",
+            f.together_seconds
+        );
     }
     std::fs::create_dir_all(&f.out)
         .with_context(|| format!("cannot create {}", f.out.display()))?;
@@ -244,6 +312,9 @@ pub fn run(f: HostBenchFlags) -> anyhow::Result<()> {
             figures.push(fig);
         }
     }
+    if f.together_seconds > 0.0 {
+        together(&f, &cpus, threshold_ns, &mut md, &mut figures)?;
+    }
     print!("\n{md}");
     std::fs::write(f.out.join("host.md"), &md)
         .with_context(|| format!("cannot write {}", f.out.join("host.md").display()))?;
@@ -256,9 +327,104 @@ pub fn run(f: HostBenchFlags) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Every CPU spun at once for `--together-seconds`, one FIFO thread each.
+fn together(
+    f: &HostBenchFlags,
+    cpus: &[usize],
+    threshold_ns: u64,
+    md: &mut String,
+    figures: &mut Vec<Value>,
+) -> anyhow::Result<()> {
+    use std::fmt::Write as _;
+    eprintln!(
+        "bench host: every CPU at once ({} of them), {} s",
+        cpus.len(),
+        f.together_seconds
+    );
+    // Every thread starts on the same instant, once all are pinned.
+    let start = monotonic_ns() + 100_000_000;
+    let end = start + (f.together_seconds * 1e9) as u64;
+    let keep = (f.together_seconds * 20_000.0) as usize + 1000;
+    let handles = cpus
+        .iter()
+        .map(|&cpu| {
+            std::thread::Builder::new()
+                .name(format!("teleop-bench-host-all-{cpu}"))
+                .spawn(move || {
+                    let cfg = teleop_shell::rt::LoopConfig {
+                        fifo_priority: 50,
+                        cpu: Some(cpu),
+                        ..Default::default()
+                    };
+                    let (_warnings, _hold) = teleop_shell::rt::apply_realtime(&cfg);
+                    spin_intervals(start, end, threshold_ns, keep)
+                })
+                .context("cannot start a spinning thread")
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let mut runs = Vec::new();
+    for h in handles {
+        runs.push(
+            h.join()
+                .map_err(|_| anyhow::anyhow!("a spinning thread panicked"))?,
+        );
+    }
+    let lists: Vec<Vec<(u64, u64)>> = runs.iter().map(|(_, iv)| iv.clone()).collect();
+    let (both_ns, stretches) = all_at_once(&lists);
+    let span = (end - start) as f64;
+    let mean_lost = runs.iter().map(|(g, _)| g.lost_ns as f64).sum::<f64>() / runs.len() as f64;
+    let per_cpu = runs
+        .iter()
+        .zip(cpus)
+        .map(|((g, _), c)| {
+            format!(
+                "CPU {c}: {:.0} gaps/s, {:.2} % lost, longest {:.0} µs",
+                g.rate_hz(),
+                g.lost_percent(),
+                g.max_ns as f64 / 1000.0
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("; ");
+    let _ = writeln!(
+        md,
+        "\nEvery CPU at once for {} s (one FIFO 50 thread each): {per_cpu}. All {} CPUs in a gap together {:.2} % of the time, in {stretches} stretches: {:.0} % of a CPU's lost time is lost on every CPU at once.",
+        f.together_seconds,
+        cpus.len(),
+        100.0 * both_ns as f64 / span,
+        100.0 * both_ns as f64 / mean_lost.max(1.0),
+    );
+    let fig = json!({
+        "name": "host every cpu at once",
+        "seconds": f.together_seconds,
+        "cpus": cpus,
+        "lost_percent": runs.iter().map(|(g, _)| (g.lost_percent() * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+        "longest_us": runs.iter().map(|(g, _)| g.max_ns as f64 / 1000.0).collect::<Vec<_>>(),
+        "all_at_once_percent": (100_000.0 * both_ns as f64 / span).round() / 1000.0,
+        "all_at_once_stretches": stretches,
+        "share_of_lost_time_on_every_cpu_percent": (1000.0 * 100.0 * both_ns as f64 / mean_lost.max(1.0)).round() / 1000.0,
+    });
+    println!("{fig}");
+    figures.push(fig);
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn gaps_on_every_cpu_at_once_are_their_intersection() {
+        let a = vec![(0, 10), (20, 30), (50, 60)];
+        let b = vec![(5, 25), (60, 70)];
+        // 5..10 and 20..25; 60 only touches.
+        assert_eq!(all_at_once(&[a.clone(), b.clone()]), (10, 2));
+        assert_eq!(all_at_once(std::slice::from_ref(&a)), (30, 3));
+        let c = vec![(8, 22)];
+        // 8..10 and 20..22.
+        assert_eq!(all_at_once(&[a, b, c]), (4, 2));
+        assert_eq!(all_at_once(&[]), (0, 0));
+    }
 
     #[test]
     fn gaps_are_binned_by_phase_and_by_the_millisecond_mod_10() {
