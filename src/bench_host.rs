@@ -124,26 +124,15 @@ impl Gaps {
 /// Spins on the calling thread for `secs`, counting the clock's steps longer
 /// than `threshold_ns`.
 fn spin(secs: f64, threshold_ns: u64) -> Gaps {
-    let mut g = Gaps::default();
-    let start = monotonic_ns();
-    let end = start + (secs * 1e9) as u64;
-    let mut prev = start;
-    while prev < end {
-        let t = monotonic_ns();
-        if t - prev > threshold_ns {
-            g.record(prev, t - prev);
-        }
-        prev = t;
-    }
-    g.span_ns = prev - start;
-    g
+    spin_intervals(monotonic_ns(), (secs * 1e9) as u64, threshold_ns, 0).0
 }
 
-/// Spins as [`spin`] from `start_ns` to `end_ns` on the monotonic clock and also
+/// Spins for `span_ns` from `start_ns` on the monotonic clock (from when it
+/// began, if later), counting the clock's steps longer than `threshold_ns`, and
 /// keeps each gap's interval (start, end), up to `keep` of them.
 fn spin_intervals(
     start_ns: u64,
-    end_ns: u64,
+    span_ns: u64,
     threshold_ns: u64,
     keep: usize,
 ) -> (Gaps, Vec<(u64, u64)>) {
@@ -154,6 +143,7 @@ fn spin_intervals(
     }
     let mut prev = monotonic_ns();
     let first = prev;
+    let end_ns = first + span_ns;
     while prev < end_ns {
         let t = monotonic_ns();
         if t - prev > threshold_ns {
@@ -193,6 +183,29 @@ pub fn all_at_once(lists: &[Vec<(u64, u64)>]) -> (u64, u64) {
         }
     }
     (total, stretches)
+}
+
+/// Runs `f` on a new thread pinned to `cpu` under SCHED_FIFO 50 with the
+/// sites' CPU latency request; the thread returns `f`'s result, the warnings
+/// of what it could not get, and whether it ran on FIFO.
+fn on_cpu<T: Send + 'static>(
+    name: String,
+    cpu: usize,
+    f: impl FnOnce() -> T + Send + 'static,
+) -> anyhow::Result<std::thread::JoinHandle<(T, Vec<String>, bool)>> {
+    std::thread::Builder::new()
+        .name(name)
+        .spawn(move || {
+            let cfg = teleop_shell::rt::LoopConfig {
+                fifo_priority: 50,
+                cpu: Some(cpu),
+                ..Default::default()
+            };
+            let (warnings, _hold) = teleop_shell::rt::apply_realtime(&cfg);
+            let fifo = teleop_shell::rt::on_fifo();
+            (f(), warnings, fifo)
+        })
+        .context("cannot start a spinning thread")
 }
 
 /// The CPUs this process may run on.
@@ -249,19 +262,10 @@ pub fn run(f: HostBenchFlags) -> anyhow::Result<()> {
                 f.rounds, f.seconds
             );
             let secs = f.seconds;
-            let (gaps, warnings, fifo) = std::thread::Builder::new()
-                .name(format!("teleop-bench-host-{cpu}"))
-                .spawn(move || {
-                    let cfg = teleop_shell::rt::LoopConfig {
-                        fifo_priority: 50,
-                        cpu: Some(cpu),
-                        ..Default::default()
-                    };
-                    let (warnings, _hold) = teleop_shell::rt::apply_realtime(&cfg);
-                    let fifo = teleop_shell::rt::on_fifo();
-                    (spin(secs, threshold_ns), warnings, fifo)
-                })
-                .context("cannot start the spinning thread")?
+            let (gaps, warnings, fifo) =
+                on_cpu(format!("teleop-bench-host-{cpu}"), cpu, move || {
+                    spin(secs, threshold_ns)
+                })?
                 .join()
                 .map_err(|_| anyhow::anyhow!("the spinning thread panicked"))?;
             if !warned {
@@ -343,35 +347,27 @@ fn together(
     );
     // Every thread starts on the same instant, once all are pinned.
     let start = monotonic_ns() + 100_000_000;
-    let end = start + (f.together_seconds * 1e9) as u64;
+    let span_ns = (f.together_seconds * 1e9) as u64;
     let keep = (f.together_seconds * 20_000.0) as usize + 1000;
     let handles = cpus
         .iter()
         .map(|&cpu| {
-            std::thread::Builder::new()
-                .name(format!("teleop-bench-host-all-{cpu}"))
-                .spawn(move || {
-                    let cfg = teleop_shell::rt::LoopConfig {
-                        fifo_priority: 50,
-                        cpu: Some(cpu),
-                        ..Default::default()
-                    };
-                    let (_warnings, _hold) = teleop_shell::rt::apply_realtime(&cfg);
-                    spin_intervals(start, end, threshold_ns, keep)
-                })
-                .context("cannot start a spinning thread")
+            on_cpu(format!("teleop-bench-host-all-{cpu}"), cpu, move || {
+                spin_intervals(start, span_ns, threshold_ns, keep)
+            })
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
     let mut runs = Vec::new();
     for h in handles {
         runs.push(
             h.join()
-                .map_err(|_| anyhow::anyhow!("a spinning thread panicked"))?,
+                .map_err(|_| anyhow::anyhow!("a spinning thread panicked"))?
+                .0,
         );
     }
     let lists: Vec<Vec<(u64, u64)>> = runs.iter().map(|(_, iv)| iv.clone()).collect();
     let (both_ns, stretches) = all_at_once(&lists);
-    let span = (end - start) as f64;
+    let span = span_ns as f64;
     let mean_lost = runs.iter().map(|(g, _)| g.lost_ns as f64).sum::<f64>() / runs.len() as f64;
     let per_cpu = runs
         .iter()
