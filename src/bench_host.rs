@@ -365,14 +365,14 @@ fn together(
                 .0,
         );
     }
-    let lists: Vec<Vec<(u64, u64)>> = runs.iter().map(|(_, iv)| iv.clone()).collect();
+    let (gaps, lists): (Vec<Gaps>, Vec<Vec<(u64, u64)>>) = runs.into_iter().unzip();
     let (both_ns, stretches) = all_at_once(&lists);
     let span = span_ns as f64;
-    let mean_lost = runs.iter().map(|(g, _)| g.lost_ns as f64).sum::<f64>() / runs.len() as f64;
-    let per_cpu = runs
+    let mean_lost = gaps.iter().map(|g| g.lost_ns as f64).sum::<f64>() / gaps.len() as f64;
+    let per_cpu = gaps
         .iter()
         .zip(cpus)
-        .map(|((g, _), c)| {
+        .map(|(g, c)| {
             format!(
                 "CPU {c}: {:.0} gaps/s, {:.2} % lost, longest {:.0} µs",
                 g.rate_hz(),
@@ -394,8 +394,8 @@ fn together(
         "name": "host every cpu at once",
         "seconds": f.together_seconds,
         "cpus": cpus,
-        "lost_percent": runs.iter().map(|(g, _)| (g.lost_percent() * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
-        "longest_us": runs.iter().map(|(g, _)| g.max_ns as f64 / 1000.0).collect::<Vec<_>>(),
+        "lost_percent": gaps.iter().map(|g| (g.lost_percent() * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+        "longest_us": gaps.iter().map(|g| g.max_ns as f64 / 1000.0).collect::<Vec<_>>(),
         "all_at_once_percent": (100_000.0 * both_ns as f64 / span).round() / 1000.0,
         "all_at_once_stretches": stretches,
         "share_of_lost_time_on_every_cpu_percent": (1000.0 * 100.0 * both_ns as f64 / mean_lost.max(1.0)).round() / 1000.0,
