@@ -480,18 +480,16 @@ fn canary(stop: Arc<AtomicBool>) -> std::thread::JoinHandle<Vec<f64>> {
 /// bursts every 100 µs (one `sendmmsg` each), through a 1 ms fixed-delay UDP
 /// relay whose UDP threads run at SCHED_FIFO `fifo` (0: normal scheduler) to a
 /// sink thread (`recvmmsg`), holding a CPU latency request of `cpu_latency_us`
-/// (-1: none). Returns the delivered fraction and the relay's
-/// delivery-time error quantiles.
-fn relay_at(
-    rate: f64,
-    secs: f64,
-    fifo: i32,
-    cpu_latency_us: i32,
-) -> anyhow::Result<(f64, f64, [f64; 4])> {
+/// (-1: none). Returns what reached the relay and the sink, where the rest was
+/// lost, and the relay's delivery-time error quantiles.
+fn relay_at(rate: f64, secs: f64, fifo: i32, cpu_latency_us: i32) -> anyhow::Result<RelayRun> {
     use teleop_shell::relay::{MultiRecv, MultiSend, Relay, RelayConfig};
     let sink = UdpSocket::bind("127.0.0.1:0")?;
     sink.set_read_timeout(Some(Duration::from_millis(300)))?;
-    set_rcvbuf(&sink, 8 << 20);
+    // 64 MiB: the sink is a normal thread beside the relay's SCHED_FIFO ones, and
+    // what its socket drops while it waits for a core is not the relay's loss
+    // (counted apart, `sink_dropped`).
+    set_rcvbuf(&sink, 64 << 20);
     let sink_addr = sink.local_addr()?;
     let listen: SocketAddr = format!("127.0.0.1:{}", free_port(true, &mut Vec::new())?).parse()?;
     let mut link = teleop_net::emulator::LinkConfig::default();
@@ -525,7 +523,7 @@ fn relay_at(
                 }
             }
         }
-        n
+        (n, sink)
     });
     let s = UdpSocket::bind("127.0.0.1:0")?;
     s.connect(listen)?;
@@ -546,18 +544,62 @@ fn relay_at(
         owed -= k as f64;
         sent += tx.send(&s, None, &burst, &parts[..k]) as u64;
     }
-    let n = recv.join().map_err(|_| anyhow::anyhow!("sink panicked"))?;
+    let (n, sink) = recv.join().map_err(|_| anyhow::anyhow!("sink panicked"))?;
+    // Read while the sink's socket is still open: the kernel's count of the
+    // datagrams its full receive buffer refused.
+    let sink_drops = std::fs::read_to_string("/proc/net/udp")
+        .ok()
+        .and_then(|t| udp_socket_drops(&t, sink_addr.port()));
+    drop(sink);
     let (dirs, err) = relay.stop();
-    let reached: u64 = dirs
-        .iter()
-        .filter(|d| d.name.ends_with("->"))
-        .map(|d| d.stats.sent)
-        .sum();
-    Ok((
-        n as f64 / sent.max(1) as f64,
-        reached as f64 / sent.max(1) as f64,
-        err.quantiles_us,
-    ))
+    let forward = dirs.iter().filter(|d| d.name.ends_with("->"));
+    let (mut reached, mut queue_full, mut send_failed) = (0u64, 0u64, 0u64);
+    for d in forward {
+        reached += d.stats.sent;
+        queue_full += d.stats.lost.total();
+        send_failed += d.send_failed;
+    }
+    let of = |k: u64| k as f64 / sent.max(1) as f64;
+    Ok(RelayRun {
+        reached: of(reached),
+        delivered: of(n),
+        relay_lost: of(queue_full),
+        send_failed: of(send_failed),
+        sink_dropped: sink_drops.map(of),
+        error_us: err.quantiles_us,
+    })
+}
+
+/// One paced run of the relay ([`relay_at`]); fractions of the datagrams sent.
+struct RelayRun {
+    /// Received by the relay.
+    reached: f64,
+    /// Received by the sink.
+    delivered: f64,
+    /// Dropped inside the relay's emulator (its in-flight queue full: the
+    /// fixed-delay link has no other loss).
+    relay_lost: f64,
+    /// Handed to a send the kernel refused.
+    send_failed: f64,
+    /// Refused by the sink socket's full receive buffer (the kernel's per-socket
+    /// count in `/proc/net/udp`; `None` where it cannot be read).
+    sink_dropped: Option<f64>,
+    /// Delivery-time error p50, p99, p99.9, max (µs).
+    error_us: [f64; 4],
+}
+
+/// The `drops` column of the IPv4 UDP socket bound to 127.0.0.1:`port` in the
+/// text of `/proc/net/udp`.
+fn udp_socket_drops(table: &str, port: u16) -> Option<u64> {
+    let want = format!("0100007F:{port:04X}");
+    table.lines().skip(1).find_map(|l| {
+        let mut f = l.split_whitespace();
+        let local = f.nth(1)?;
+        if !local.eq_ignore_ascii_case(&want) {
+            return None;
+        }
+        l.split_whitespace().last()?.parse().ok()
+    })
 }
 
 fn set_rcvbuf(s: &UdpSocket, bytes: i32) {
@@ -986,14 +1028,15 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
         eprintln!("bench sites: the relay at 50k, 100k, 200k and 400k datagrams/s");
         let _ = writeln!(
             md,
-            "\n### The relay alone (UDP, 1 ms fixed delay, {PING_BYTES}-byte datagrams, 2 s at each offered rate)\n\n| offered | relay threads | reached the relay | delivered | delivery-time error p50 | p99 | p99.9 |\n|---|---|---|---|---|---|---|"
+            "\n### The relay alone (UDP, 1 ms fixed delay, {PING_BYTES}-byte datagrams, 2 s at each offered rate)\n\n| offered | relay threads | reached the relay | delivered | lost in the relay (queue full) | send refused | dropped by the sink's full socket | delivery-time error p50 | p99 | p99.9 |\n|---|---|---|---|---|---|---|---|---|---|"
         );
         let fifo5 = teleop_shell::relay::RelayConfig::DEFAULT_FIFO_PRIORITY;
         for (rate, fifo, qos) in [50_000.0, 100_000.0, 200_000.0, 400_000.0]
             .into_iter()
             .flat_map(|r| [(r, 0, -1), (r, fifo5, -1), (r, fifo5, 0)])
         {
-            let (delivered, reached, err) = relay_at(rate, 2.0, fifo, qos)?;
+            let run = relay_at(rate, 2.0, fifo, qos)?;
+            let err = run.error_us;
             let spin = teleop_shell::relay::RelayConfig::DEFAULT_SPIN_US;
             let sched = match (fifo > 0, qos >= 0) {
                 (false, _) => "normal".to_string(),
@@ -1004,15 +1047,19 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
             };
             let _ = writeln!(
                 md,
-                "| {:.0} k/s | {sched} | {:.2} % | {:.2} % | {:.1} µs | {:.1} µs | {:.1} µs |",
+                "| {:.0} k/s | {sched} | {:.2} % | {:.2} % | {:.2} % | {:.2} % | {} | {:.1} µs | {:.1} µs | {:.1} µs |",
                 rate / 1000.0,
-                100.0 * reached,
-                100.0 * delivered,
+                100.0 * run.reached,
+                100.0 * run.delivered,
+                100.0 * run.relay_lost,
+                100.0 * run.send_failed,
+                run.sink_dropped
+                    .map_or("unknown".to_string(), |x| format!("{:.2} %", 100.0 * x)),
                 err[0],
                 err[1],
                 err[2]
             );
-            let fig = json!({"name": format!("relay at {} k/s, {sched}", rate / 1000.0), "fifo_priority": fifo, "cpu_latency_us": qos, "reached_fraction": reached, "delivered_fraction": delivered, "delivery_error_us": [err[0], err[1], err[2]]});
+            let fig = json!({"name": format!("relay at {} k/s, {sched}", rate / 1000.0), "fifo_priority": fifo, "cpu_latency_us": qos, "reached_fraction": run.reached, "delivered_fraction": run.delivered, "lost_in_relay_fraction": run.relay_lost, "send_refused_fraction": run.send_failed, "sink_dropped_fraction": run.sink_dropped, "delivery_error_us": [err[0], err[1], err[2]]});
             println!("{fig}");
             figures.push(fig);
         }
@@ -1041,4 +1088,21 @@ fn machine() -> String {
         .map(|s| s.trim().to_string())
         .unwrap_or_default();
     format!("{cpus} CPUs, {model}, Linux {kernel}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::udp_socket_drops;
+
+    #[test]
+    fn a_sockets_drops_are_read_from_its_row_of_proc_net_udp() {
+        let table = "   sl  local_address rem_address   st tx_queue rx_queue tr tm->when retrnsmt   uid  timeout inode ref pointer drops
+  120: 0100007F:A2C4 00000000:0000 07 00000000:00000000 00:00000000 00000000     0        0 91234 2 0000000000000000 0
+  121: 0100007F:A2C5 00000000:0000 07 00000000:0001E000 00:00000000 00000000     0        0 91235 2 0000000000000000 1733
+  122: 00000000:A2C5 00000000:0000 07 00000000:00000000 00:00000000 00000000     0        0 91236 2 0000000000000000 9
+";
+        assert_eq!(udp_socket_drops(table, 0xA2C5), Some(1733));
+        assert_eq!(udp_socket_drops(table, 0xA2C4), Some(0));
+        assert_eq!(udp_socket_drops(table, 0xA2C6), None);
+    }
 }
