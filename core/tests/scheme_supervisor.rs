@@ -962,3 +962,68 @@ fn observer_damping_displays_the_observers_velocity_and_sends_its_positions_rate
     assert!((d - 1.0).abs() < (o - 1.0).abs(), "{d} vs {o}");
     assert!((d - 1.0).abs() < 0.03, "{d}");
 }
+
+/// The warm-up a real-time loop runs before each tick ([`MasterSide::warm`]) keeps
+/// the next slow-rate tick's kinematic state for a reading that is the same bit
+/// for bit; the tick must then compute exactly what it computes without the
+/// warm-up: every torque, every sent value and every counter, over a motion that
+/// stands on some counts, crosses others, and leaves the pantograph's reach (the
+/// kinematics fail there, and the fault is counted the same).
+#[test]
+fn the_masters_warm_up_changes_no_result() {
+    use teleop_core::kinematics::pantograph::Pantograph;
+    let p = Pantograph::default();
+    let home = p.ik(&p.home_pose()).unwrap();
+    let count = std::f64::consts::TAU / 1000.0;
+    let scheme = SchemeConfig::Wave(WaveConfig::default());
+    let sup = SupervisorConfig::default();
+    let mut plain = build(&scheme, 1000.0, &sup, p.clone(), Crs::default())
+        .unwrap()
+        .0;
+    let mut warmed = build(&scheme, 1000.0, &sup, p.clone(), Crs::default())
+        .unwrap()
+        .0;
+    let (mut reused, mut faults) = (0, 0);
+    let mut last = None;
+    for k in 0..4000u64 {
+        let t = k as f64 * 1e-3;
+        // Slow drift over a few counts, then (2.5-3 s) the top pantograph
+        // turned away from the bottom one: the tips part, no pose.
+        let mut q = home;
+        for (j, v) in q.iter_mut().enumerate() {
+            let wander = 4.0 * count * (t * (0.7 + 0.1 * j as f64)).sin();
+            let out = if (2.5..3.0).contains(&t) && j == 0 {
+                1.5
+            } else {
+                0.0
+            };
+            *v = ((*v + wander + out) / count).round() * count;
+        }
+        if last == Some(q) {
+            reused += 1;
+        }
+        last = Some(q);
+        let reading = MasterReading {
+            q,
+            button: (100..200).contains(&k),
+            estop: false,
+        };
+        let rx = Sample {
+            value: [0.3 * (t * 3.0).sin(), 0.1, -0.2, 0.0, 0.01, 0.0],
+            ..Sample::default()
+        };
+        warmed.warm();
+        let a = plain.step(k, &reading, Some(&rx));
+        let b = warmed.step(k, &reading, Some(&rx));
+        for (x, y) in a.0.tau.iter().zip(&b.0.tau) {
+            assert_eq!(x.to_bits(), y.to_bits(), "tick {k}: torque");
+        }
+        assert_eq!(a.1, b.1, "tick {k}: sample");
+        assert_eq!(plain.status(), warmed.status(), "tick {k}: status");
+        faults = plain.status().events.kinematics_fault;
+    }
+    // The run exercised both paths: readings that repeat, and failing ones.
+    assert!(reused > 1000, "{reused} repeated readings");
+    assert!(faults > 0, "no kinematics fault in the unreachable stretch");
+    assert_eq!(plain.status().mode, Mode::Following);
+}

@@ -124,11 +124,14 @@ pub trait MasterSide: Send {
     /// e-stop.
     fn restart(&mut self, clear_estop: bool);
     /// Runs the next tick's slow-rate work (the 200 Hz Jacobian) on the last
-    /// reading and discards it, changing nothing: a real-time loop calls this in
-    /// the spin before a release, so the tick then finds that code and its data in
-    /// the caches instead of fetching them after a millisecond of other threads on
-    /// its CPU. Never needed for correctness; the default does nothing.
-    fn warm(&self) {}
+    /// reading: a real-time loop calls this in the spin before a release, so the
+    /// tick then finds that code and its data in the caches instead of fetching
+    /// them after a millisecond of other threads on its CPU, and a side may keep
+    /// the result for a tick whose reading is the same bit for bit (the
+    /// kinematics are a function of the angles alone, so the tick computes
+    /// exactly what it would have). Never changes a result and is never needed
+    /// for correctness; the default does nothing.
+    fn warm(&mut self) {}
 }
 
 /// The slave side of a scheme.
@@ -152,8 +155,8 @@ pub trait SlaveSide: Send {
     /// arm without going through start-up.
     fn restart(&mut self, clear_estop: bool);
     /// As [`MasterSide::warm`]: the next tick's slow-rate kinematics on the last
-    /// joint angles, discarded. The default does nothing.
-    fn warm(&self) {}
+    /// joint angles, to warm the caches. The default does nothing.
+    fn warm(&mut self) {}
 }
 
 /// The master manipulator's kinematics as the schemes need them (the twin
@@ -161,7 +164,9 @@ pub trait SlaveSide: Send {
 pub trait MasterKinematics: Send {
     /// Handle pose for the 7 active joints (rad); `None` where undefined.
     fn pose(&self, q: &[f64; 7]) -> Option<Pose>;
-    /// Pose, Jacobians and workspace flag; `None` where undefined.
+    /// Pose, Jacobians and workspace flag; `None` where undefined. A function
+    /// of `q` alone (no state of its own): the master runner keeps a result for
+    /// a later reading that is the same bit for bit.
     fn state(&self, q: &[f64; 7]) -> Option<MasterState>;
 }
 

@@ -471,6 +471,12 @@ pub trait SlaveLaw: Send {
     ) -> SlaveOut;
 }
 
+/// The bit patterns of seven joint angles (for an exact comparison).
+#[inline]
+fn bits7(q: &[f64; 7]) -> [u64; 7] {
+    q.map(f64::to_bits)
+}
+
 fn finite_sample(s: &Sample) -> bool {
     s.value.iter().all(|v| v.is_finite()) && s.energy.is_finite()
 }
@@ -501,6 +507,11 @@ pub struct MasterRunner<K: MasterKinematics, L: MasterLaw> {
     state: Option<MasterState>,
     /// The last finite joint angles (for [`MasterSide::warm`]).
     q_last: Option<[f64; 7]>,
+    /// The joint angles `state` was computed from (bit for bit).
+    state_q: [u64; 7],
+    /// What [`MasterSide::warm`] computed for the next slow-rate tick, and from
+    /// which joint angles: the tick takes it when its reading is the same.
+    warmed: Option<([u64; 7], MasterState)>,
     mode: Mode,
     armed: bool,
     estop: bool,
@@ -551,6 +562,8 @@ impl<K: MasterKinematics, L: MasterLaw> MasterRunner<K, L> {
             inertia_kg_m2: cfg.master_inertia_kg_m2,
             state: None,
             q_last: None,
+            state_q: [0; 7],
+            warmed: None,
             mode: Mode::WaitingForStart,
             armed: false,
             estop: false,
@@ -636,9 +649,26 @@ impl<K: MasterKinematics, L: MasterLaw> MasterSide for MasterRunner<K, L> {
         };
         self.q_last = Some(reading.q);
         if self.state.is_none() || self.n.is_multiple_of(self.jac_every) {
-            match self.kin.state(&reading.q) {
-                Some(s) => self.state = Some(s),
-                None => self.events.kinematics_fault += 1,
+            // The kinematic state is a function of the joint angles alone: a
+            // reading the state (or the warm-up's) was computed from, bit for
+            // bit, gives the same state without computing it again. At 1000
+            // counts per revolution most slow-rate ticks read the same counts.
+            let bits = bits7(&reading.q);
+            let warmed = self.warmed.take();
+            if self.state.is_none() || self.state_q != bits {
+                let fresh = match warmed {
+                    Some((q, w)) if q == bits => Some(w),
+                    _ => self.kin.state(&reading.q),
+                };
+                match fresh {
+                    Some(s) => {
+                        self.state = Some(s);
+                        self.state_q = bits;
+                    }
+                    // The last state stays, as before; `state_q` still names
+                    // its angles, so this reading is tried again next time.
+                    None => self.events.kinematics_fault += 1,
+                }
             }
         }
         self.n += 1;
@@ -778,11 +808,17 @@ impl<K: MasterKinematics, L: MasterLaw> MasterSide for MasterRunner<K, L> {
         self.port = Port::default();
     }
 
-    fn warm(&self) {
+    fn warm(&mut self) {
         if self.n.is_multiple_of(self.jac_every)
             && let Some(q) = self.q_last
         {
-            std::hint::black_box(self.kin.state(std::hint::black_box(&q)));
+            let bits = bits7(&q);
+            if self.state.is_some() && self.state_q == bits {
+                // The tick will keep its state if the reading stays; touch it.
+                std::hint::black_box(&self.state);
+                return;
+            }
+            self.warmed = self.kin.state(&q).map(|s| (bits, s));
         }
     }
 }
@@ -1133,7 +1169,7 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
         self.port = Port::default();
     }
 
-    fn warm(&self) {
+    fn warm(&mut self) {
         if self.n.is_multiple_of(self.jac_every)
             && let Some(q) = self.q_good
         {
