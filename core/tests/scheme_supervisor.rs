@@ -977,12 +977,8 @@ fn the_masters_warm_up_changes_no_result() {
     let count = std::f64::consts::TAU / 1000.0;
     let scheme = SchemeConfig::Wave(WaveConfig::default());
     let sup = SupervisorConfig::default();
-    let mut plain = build(&scheme, 1000.0, &sup, p.clone(), Crs::default())
-        .unwrap()
-        .0;
-    let mut warmed = build(&scheme, 1000.0, &sup, p.clone(), Crs::default())
-        .unwrap()
-        .0;
+    let mut plain = build(&scheme, 1000.0, &sup, p, Crs::default()).unwrap().0;
+    let mut warmed = build(&scheme, 1000.0, &sup, p, Crs::default()).unwrap().0;
     let (mut reused, mut faults) = (0, 0);
     let mut last = None;
     for k in 0..4000u64 {
