@@ -100,6 +100,9 @@ pub fn run(f: NetemFlags) -> anyhow::Result<()> {
             f.forward.len()
         );
     }
+    if let Some(d) = f.duration {
+        teleop_shell::config::check_duration("--duration", d).map_err(anyhow::Error::msg)?;
+    }
     let mut udp = Vec::new();
     let mut tcp = Vec::new();
     for (l, w) in f.listen.iter().zip(&f.forward) {

@@ -160,13 +160,9 @@ impl RouterConfig {
             .into());
         }
         if let Some(d) = self.router.duration_s
-            && !(d.is_finite() && d > 0.0)
+            && let Err(m) = teleop_shell::config::check_duration("router.duration_s", d)
         {
-            return Err(fail((
-                "router.duration_s".into(),
-                format!("router.duration_s must be > 0 s, got {d}"),
-            ))
-            .into());
+            return Err(fail(("router.duration_s".into(), m)).into());
         }
         Ok(())
     }

@@ -14,7 +14,7 @@ use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use teleop_core::scheme::{SchemeConfig, SupervisorConfig};
 use teleop_core::sim::{HandParams, MasterParams, OperatorScript};
-use teleop_shell::config::{ConfigError, invalid};
+use teleop_shell::config::{ConfigError, invalid_or_flag};
 use teleop_shell::net::ZenohSection;
 use teleop_shell::rt::LoopConfig;
 use teleop_shell::sections::{SiteSections, check_device_kind};
@@ -142,7 +142,9 @@ impl MasterConfig {
 
     /// Checks every value; the error names the key and its line.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let fail = |(key, msg): (String, String)| invalid(&self.file, &self.source, &key, msg);
+        let fail = |(key, msg): (String, String)| {
+            invalid_or_flag(&self.file, &self.source, &self.overrides, &key, msg)
+        };
         self.sections().validate().map_err(fail)?;
         check_device_kind(self.device.kind.as_deref()).map_err(fail)?;
         if !(self.device.force_fade_ms.is_finite()
@@ -189,7 +191,9 @@ impl MasterConfig {
 
     /// The site spec and the controller.
     pub fn build(&self) -> Result<(SiteSpec, MasterController<SimMaster>), ConfigError> {
-        let fail = |(key, msg): (String, String)| invalid(&self.file, &self.source, &key, msg);
+        let fail = |(key, msg): (String, String)| {
+            invalid_or_flag(&self.file, &self.source, &self.overrides, &key, msg)
+        };
         let rate = self.loop_cfg.rate_hz;
         let sections = self.sections();
         let (master, _slave) = sections.sides().map_err(fail)?;
@@ -212,7 +216,9 @@ impl MasterConfig {
         &self,
         driver: D,
     ) -> Result<MasterController<D>, ConfigError> {
-        let fail = |(key, msg): (String, String)| invalid(&self.file, &self.source, &key, msg);
+        let fail = |(key, msg): (String, String)| {
+            invalid_or_flag(&self.file, &self.source, &self.overrides, &key, msg)
+        };
         let (master, _slave) = self.sections().sides().map_err(fail)?;
         Ok(
             MasterController::new(driver, master, 1.0 / self.loop_cfg.rate_hz)

@@ -4,6 +4,23 @@
 use serde::de::DeserializeOwned;
 use std::path::{Path, PathBuf};
 
+/// The longest `duration_s` a site, the relay or a router takes (s): 10⁷ s,
+/// about 116 days. Leave the duration out to run until stopped; a larger one
+/// would overflow the clock's deadline arithmetic.
+pub const MAX_DURATION_S: f64 = 1e7;
+
+/// `Ok` for a duration in (0, [`MAX_DURATION_S`]] s, else the message naming
+/// `what` and the value.
+pub fn check_duration(what: &str, d: f64) -> Result<(), String> {
+    if d.is_finite() && d > 0.0 && d <= MAX_DURATION_S {
+        Ok(())
+    } else {
+        Err(format!(
+            "{what} must be in (0, {MAX_DURATION_S:e}] s (leave it out to run until stopped), got {d}"
+        ))
+    }
+}
+
 /// A configuration error, located.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -36,6 +53,18 @@ pub enum ConfigError {
         file: PathBuf,
         /// 1-based line where the key is written (0 if the key is a default).
         line: usize,
+        /// Dotted key path.
+        key: String,
+        /// Why.
+        message: String,
+    },
+    /// A value a command-line flag set (over the file's), out of range.
+    #[error("command line: `{set}` (over {file}): key `{key}`: invalid value: {message}")]
+    Flag {
+        /// The file the flag overrides.
+        file: PathBuf,
+        /// The override as `KEY = value`.
+        set: String,
         /// Dotted key path.
         key: String,
         /// Why.
@@ -78,6 +107,29 @@ pub fn parse<T: DeserializeOwned>(file: &Path, source: &str) -> Result<T, Config
             message,
         }
     })
+}
+
+/// As [`invalid`], but a key that a command-line flag set (a `KEY = value` line
+/// of `overrides`) is named as the flag's, not as the file's.
+pub fn invalid_or_flag(
+    file: &Path,
+    source: &str,
+    overrides: &str,
+    key: &str,
+    message: String,
+) -> ConfigError {
+    let set = overrides
+        .lines()
+        .find(|l| l.split_once('=').is_some_and(|(k, _)| k.trim() == key));
+    match set {
+        Some(set) => ConfigError::Flag {
+            file: file.to_path_buf(),
+            set: set.trim().to_string(),
+            key: key.to_string(),
+            message,
+        },
+        None => invalid(file, source, key, message),
+    }
 }
 
 /// An error for the dotted `key`, located at the line of `source` where it is set
@@ -194,5 +246,50 @@ mod tests {
         );
         let e = invalid(Path::new("x.toml"), src, "loop.rate_hz", "m".into());
         assert!(e.to_string().starts_with("x.toml:0:"));
+    }
+
+    #[test]
+    fn a_value_a_flag_set_is_named_as_the_flags() {
+        let src = "[site]\ncell = \"a\"\nduration_s = 5\n";
+        let over = "site.cell = \"b\"\nsite.duration_s = 1e30\n";
+        let e = invalid_or_flag(
+            Path::new("x.toml"),
+            src,
+            over,
+            "site.duration_s",
+            "m".into(),
+        );
+        assert_eq!(
+            e.to_string(),
+            "command line: `site.duration_s = 1e30` (over x.toml): key `site.duration_s`: invalid value: m"
+        );
+        // A key no flag set stays the file's.
+        let e = invalid_or_flag(
+            Path::new("x.toml"),
+            src,
+            "site.cell = \"b\"\n",
+            "site.duration_s",
+            "m".into(),
+        );
+        assert_eq!(
+            e.to_string(),
+            "x.toml:3: key `site.duration_s`: invalid value: m"
+        );
+    }
+
+    #[test]
+    fn durations_are_bounded_so_no_deadline_overflows() {
+        for ok in [1e-3, 20.0, MAX_DURATION_S] {
+            assert!(check_duration("d", ok).is_ok(), "{ok}");
+        }
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e19, 1e30] {
+            let m = check_duration("site.duration_s", bad).unwrap_err();
+            assert!(
+                m.starts_with("site.duration_s must be in (0, 1e7] s"),
+                "{m}"
+            );
+        }
+        // The bound itself makes a deadline the clocks can hold.
+        let _ = std::time::Instant::now() + std::time::Duration::from_secs_f64(MAX_DURATION_S);
     }
 }

@@ -559,13 +559,9 @@ impl SiteSection {
                 ),
             ));
         }
-        if let Some(d) = self.duration_s
-            && !(d.is_finite() && d > 0.0)
-        {
-            return Err((
-                "site.duration_s".into(),
-                format!("site.duration_s must be > 0 s, got {d}"),
-            ));
+        if let Some(d) = self.duration_s {
+            crate::config::check_duration("site.duration_s", d)
+                .map_err(|m| ("site.duration_s".to_string(), m))?;
         }
         if !(self.state_hz.is_finite() && (1.0..=1000.0).contains(&self.state_hz)) {
             return Err((

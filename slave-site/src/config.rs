@@ -13,7 +13,7 @@ use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use teleop_core::scheme::{SchemeConfig, SupervisorConfig};
 use teleop_core::sim::{ArmParams, EnvironmentConfig, FtSensorConfig};
-use teleop_shell::config::{ConfigError, invalid};
+use teleop_shell::config::{ConfigError, invalid_or_flag};
 use teleop_shell::net::ZenohSection;
 use teleop_shell::rt::LoopConfig;
 use teleop_shell::sections::{SiteSections, check_device_kind};
@@ -92,7 +92,9 @@ impl SlaveConfig {
 
     /// Checks every value; the error names the key and its line.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let fail = |(key, msg): (String, String)| invalid(&self.file, &self.source, &key, msg);
+        let fail = |(key, msg): (String, String)| {
+            invalid_or_flag(&self.file, &self.source, &self.overrides, &key, msg)
+        };
         self.sections().validate().map_err(fail)?;
         check_device_kind(self.device.kind.as_deref()).map_err(fail)?;
         self.device
@@ -137,7 +139,9 @@ impl SlaveConfig {
 
     /// The site spec and the controller.
     pub fn build(&self) -> Result<(SiteSpec, SlaveController<SimSlave>), ConfigError> {
-        let fail = |(key, msg): (String, String)| invalid(&self.file, &self.source, &key, msg);
+        let fail = |(key, msg): (String, String)| {
+            invalid_or_flag(&self.file, &self.source, &self.overrides, &key, msg)
+        };
         let rate = self.loop_cfg.rate_hz;
         let sections = self.sections();
         let (_master, slave) = sections.sides().map_err(fail)?;
@@ -165,7 +169,9 @@ impl SlaveConfig {
         &self,
         driver: D,
     ) -> Result<SlaveController<D>, ConfigError> {
-        let fail = |(key, msg): (String, String)| invalid(&self.file, &self.source, &key, msg);
+        let fail = |(key, msg): (String, String)| {
+            invalid_or_flag(&self.file, &self.source, &self.overrides, &key, msg)
+        };
         let (_master, slave) = self.sections().sides().map_err(fail)?;
         Ok(SlaveController::new(
             driver,
