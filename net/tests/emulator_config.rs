@@ -158,6 +158,16 @@ fn out_of_range_settings_are_refused_with_field_and_value() {
             "0",
         ),
         (
+            // Each bound alone holds; the in-flight store they make does not.
+            LinkConfig {
+                queue_capacity: 1 << 20,
+                max_datagram: 65_507,
+                ..d()
+            },
+            "queue_capacity × max_datagram",
+            "1048576 × 65507 bytes",
+        ),
+        (
             LinkConfig {
                 blackouts: vec![
                     Blackout {

@@ -222,8 +222,11 @@ impl Relay {
         let mut link = cfg.link.clone();
         link.max_datagram = link.max_datagram.max(65_507);
         // Check the model once, so a bad config fails here and not per client.
-        LinkEmulator::new(link.clone(), cfg.seed)
-            .map_err(|e| std::io::Error::other(e.to_string()))?;
+        LinkEmulator::new(link.clone(), cfg.seed).map_err(|e| {
+            std::io::Error::other(format!(
+                "{e} (the relay carries any UDP datagram, so its max_datagram is 65507 bytes)"
+            ))
+        })?;
         if !(0..=99).contains(&cfg.fifo_priority) {
             return Err(std::io::Error::other(format!(
                 "the relay's SCHED_FIFO priority must be 0 (off) or 1..=99, got {}",

@@ -34,6 +34,9 @@ use super::trace::TraceConfig;
 pub const MAX_DATAGRAM_LIMIT: usize = 65_507;
 /// Largest `queue_capacity` accepted (datagrams in flight).
 pub const QUEUE_CAPACITY_LIMIT: usize = 1 << 20;
+/// Largest in-flight store accepted, `queue_capacity × max_datagram` (bytes):
+/// 1 GiB, allocated (lazily touched) per direction when the link is made.
+pub const QUEUE_BYTES_LIMIT: usize = 1 << 30;
 
 /// Everything the link does to datagrams. See the module docs for the format.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -173,6 +176,13 @@ impl LinkConfig {
                 "queue_capacity",
                 self.queue_capacity,
                 "must be in 1 ..= 1048576 datagrams",
+            ));
+        }
+        if self.queue_capacity.saturating_mul(self.max_datagram) > QUEUE_BYTES_LIMIT {
+            return Err(invalid(
+                "queue_capacity × max_datagram",
+                format!("{} × {} bytes", self.queue_capacity, self.max_datagram),
+                "must be at most 1 GiB (the in-flight store, allocated per direction)",
             ));
         }
         if let Some(rate) = &self.rate {
