@@ -1447,13 +1447,14 @@ pub fn read_into(
         }
         Ok(())
     })?;
+    if rec.sessions.is_empty() {
+        return Err(RecordError::Format(match truncated {
+            Some(why) => format!("{why}; no {TOPIC_SESSION} message before that"),
+            None => format!("{p} is not a teleop recording (no {TOPIC_SESSION} message)"),
+        }));
+    }
     if truncated.is_some() {
         rec.truncated = truncated;
-    }
-    if rec.sessions.is_empty() {
-        return Err(RecordError::Format(format!(
-            "{p} is not a teleop recording (no {TOPIC_SESSION} message)"
-        )));
     }
     Ok(())
 }
@@ -1484,13 +1485,12 @@ fn each_record(
         };
         match r {
             Record::Chunk { header, data } => {
-                let inner =
-                    mcap::read::ChunkReader::new(header, &data).map_err(|e| RecordError::Mcap {
-                        what: "cannot open a chunk of",
-                        path: p.clone(),
-                        cause: e,
-                    })?;
-                for r in inner {
+                let plain = match chunk_bytes(&header, &data) {
+                    Ok(b) => b,
+                    Err(why) => return Ok(Some(format!("{p}: a damaged chunk: {why}"))),
+                };
+                // Within the chunk's own bytes, so no record can claim more.
+                for r in mcap::read::LinearReader::sans_magic(&plain) {
                     match r {
                         Ok(r) => f(r)?,
                         Err(e) => return Ok(Some(format!("{p}: a damaged chunk: {e}"))),
@@ -1504,7 +1504,48 @@ fn each_record(
     Ok(None)
 }
 
-/// What [`repair`] did.
+/// The largest chunk, uncompressed, that a recording is read with (bytes):
+/// 256 MiB, four times the largest `record.chunk_kb` a site writes.
+const CHUNK_BYTES_LIMIT: u64 = 256 << 20;
+
+/// A chunk's records, uncompressed, checked against the size its header
+/// declares (and [`CHUNK_BYTES_LIMIT`]) before anything is allocated: a damaged
+/// or hostile header cannot make the reader allocate more.
+fn chunk_bytes<'a>(
+    header: &mcap::records::ChunkHeader,
+    data: &'a [u8],
+) -> Result<std::borrow::Cow<'a, [u8]>, String> {
+    let size = header.uncompressed_size;
+    if size > CHUNK_BYTES_LIMIT {
+        return Err(format!(
+            "it declares {size} bytes uncompressed, more than the {CHUNK_BYTES_LIMIT} read"
+        ));
+    }
+    let out = match header.compression.as_str() {
+        "" => std::borrow::Cow::Borrowed(data),
+        "zstd" => std::borrow::Cow::Owned(
+            zstd::bulk::decompress(data, size as usize).map_err(|e| format!("zstd: {e}"))?,
+        ),
+        other => return Err(format!("compression {other:?} is not read here")),
+    };
+    if out.len() as u64 != size {
+        return Err(format!(
+            "{} bytes uncompressed, its header says {size}",
+            out.len()
+        ));
+    }
+    // 0: the writer computed no CRC.
+    let crc = crc32fast::hash(&out);
+    if header.uncompressed_crc != 0 && crc != header.uncompressed_crc {
+        return Err(format!(
+            "its CRC is {crc:#010x}, its header says {:#010x}",
+            header.uncompressed_crc
+        ));
+    }
+    Ok(out)
+}
+
+/// What [`repair`] did./// What [`repair`] did.
 #[derive(Debug, Clone)]
 pub struct RepairReport {
     /// Messages copied.
@@ -1788,6 +1829,39 @@ mod tests {
         // Cut the file in the middle: what is read is whole chunks only, and
         // repair writes exactly those with a summary.
         let bytes = std::fs::read(&path).unwrap();
+
+        // A chunk header that lies is a damaged chunk, not an allocation: its
+        // uncompressed size (body offset 16) beyond what is read, or its CRC
+        // (offset 24) wrong. In the last chunk: read up to it; in the first
+        // (before the session message): an error saying both.
+        let chunks = chunk_bodies(&bytes);
+        assert!(chunks.len() > 2, "{} chunks", chunks.len());
+        let bad = dir.join("bad.mcap");
+        for (at, patch, why) in [
+            (
+                16,
+                (1u64 << 45).to_le_bytes().to_vec(),
+                "declares 35184372088832 bytes",
+            ),
+            (24, vec![0x5a, 0x5a, 0x5a, 0x5a], "its CRC is"),
+        ] {
+            let mut b = bytes.clone();
+            let last = chunks[chunks.len() - 1];
+            b[last + at..last + at + patch.len()].copy_from_slice(&patch);
+            std::fs::write(&bad, &b).unwrap();
+            let r = read(&bad, Select::default()).unwrap();
+            let t = r.truncated.clone().unwrap_or_default();
+            assert!(t.contains("a damaged chunk") && t.contains(why), "{t}");
+            assert!(!r.io.is_empty() && (r.io.len() as u64) < n);
+            let mut b = bytes.clone();
+            b[chunks[0] + at..chunks[0] + at + patch.len()].copy_from_slice(&patch);
+            std::fs::write(&bad, &b).unwrap();
+            let e = read(&bad, Select::default()).unwrap_err().to_string();
+            assert!(
+                e.contains(why) && e.contains("no /teleop/session message before that"),
+                "{e}"
+            );
+        }
         let cut = dir.join("cut.mcap");
         std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
         let c = read(&cut, Select::default()).unwrap();
@@ -1826,6 +1900,21 @@ mod tests {
         let e = read(&cut, Select::default()).unwrap_err().to_string();
         assert!(e.contains("not an MCAP file"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// Where the body of each chunk record of an MCAP file starts (after its
+    /// opcode 0x06 and 8-byte length), walking the records from the magic on.
+    fn chunk_bodies(bytes: &[u8]) -> Vec<usize> {
+        let mut at = mcap::MAGIC.len();
+        let mut out = Vec::new();
+        while at + 9 <= bytes.len() {
+            let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+            if bytes[at] == 0x06 {
+                out.push(at + 9);
+            }
+            at += 9 + len;
+        }
+        out
     }
 
     /// `n` ticks from `first` on, a datagram sent each, and one event of the async
