@@ -118,6 +118,9 @@ pub struct Endpoints {
 }
 
 const SENT_RING: usize = 8192;
+/// Refused hello sessions remembered (each logged once) before the set starts
+/// over.
+const MAX_REFUSED_SESSIONS: usize = 256;
 
 impl Endpoints {
     /// Endpoints for `session`: `ours` for what we send, `theirs` for what we receive.
@@ -950,7 +953,12 @@ pub async fn run_site<C: SiteController>(
     let mut snapshots = 0u64;
     let mut ctrl_index = 0u64;
     let mut peer_session: u64 = 0; // slave: the session it engaged
+    // Sessions whose hello was refused and logged, each once. Bounded, as is
+    // the logging: anyone who may publish on the control key can send hellos
+    // with ever new session ids.
     let mut refused_sessions: std::collections::HashSet<u64> = Default::default();
+    let mut refusals_unlogged = 0u64;
+    let mut refusal_logged_at: Option<std::time::Instant> = None;
     let mut first_hello_logged = false;
     let mut logged_link = LinkState::Connecting;
     let mut logged_losses = 0u64;
@@ -1058,9 +1066,19 @@ pub async fn run_site<C: SiteController>(
                                     },
                                     Err(m) => {
                                         metrics.hello_refused.with_label_values(&["mismatch"]).inc();
+                                        if refused_sessions.len() >= MAX_REFUSED_SESSIONS {
+                                            refused_sessions.clear();
+                                        }
                                         if refused_sessions.insert(p.header.session) {
-                                            tracing::error!(site = role.as_str(), session = format!("{:016x}", p.header.session), "refusing the {}'s hello: {m}", role.peer().as_str());
-                                            rec_events.push((monotonic_ns(), "hello_refused", format!("{:016x}: {m}", p.header.session)));
+                                            let quiet = refusal_logged_at.is_some_and(|t| t.elapsed() < Duration::from_secs(1));
+                                            if quiet {
+                                                refusals_unlogged += 1;
+                                            } else {
+                                                let more = std::mem::take(&mut refusals_unlogged);
+                                                refusal_logged_at = Some(std::time::Instant::now());
+                                                tracing::error!(site = role.as_str(), session = format!("{:016x}", p.header.session), unlogged_since = more, "refusing the {}'s hello: {m}", role.peer().as_str());
+                                                rec_events.push((monotonic_ns(), "hello_refused", format!("{:016x}: {m} ({more} more sessions refused before, not logged)", p.header.session)));
+                                            }
                                         }
                                         if role == Role::Slave {
                                             ctrl_index += 2;
@@ -1129,6 +1147,10 @@ pub async fn run_site<C: SiteController>(
                     }
                     last = s;
                     snapshots += 1;
+                }
+                if recorder.is_none() {
+                    // Kept only for a recording.
+                    rec_events.clear();
                 }
                 if let Some(r) = recorder.as_ref() {
                     if let Some(c) = rec_cons.as_mut() {
