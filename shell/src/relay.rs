@@ -926,11 +926,31 @@ fn socket_addr(ss: &libc::sockaddr_storage) -> Option<SocketAddr> {
     }
 }
 
+/// TCP connections one listener relays at once; further ones are closed (one
+/// warning), as UDP sources beyond [`MAX_UDP_CLIENTS`] are dropped: each holds
+/// four threads.
+pub const MAX_TCP_CONNECTIONS: usize = 64;
+
+/// Bytes a TCP direction holds for their due time before its reader stops
+/// reading (so the sender's own TCP window fills, as behind a slow link):
+/// 16 MiB, 0.67 s of 200 Mbit/s.
+const TCP_QUEUE_BYTES: usize = 16 << 20;
+
 fn tcp_listener(ctx: Arc<Ctx>, lst: TcpListener, forward: SocketAddr, delay: Duration) {
     let mut k = 0u64;
+    let live = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let mut warned = false;
     while !ctx.stop.load(Ordering::Relaxed) {
         match lst.accept() {
             Ok((a, from)) => {
+                if live.load(Ordering::Relaxed) >= MAX_TCP_CONNECTIONS {
+                    if !std::mem::replace(&mut warned, true) {
+                        tracing::warn!(
+                            "netem: TCP {forward} already relays {MAX_TCP_CONNECTIONS} connections; closing new ones ({from} first)"
+                        );
+                    }
+                    continue;
+                }
                 let Ok(b) = TcpStream::connect_timeout(&forward, Duration::from_secs(2)) else {
                     tracing::warn!("netem: TCP {forward} refused; closing {from}");
                     continue;
@@ -939,12 +959,24 @@ fn tcp_listener(ctx: Arc<Ctx>, lst: TcpListener, forward: SocketAddr, delay: Dur
                 let _ = b.set_nodelay(true);
                 let _ = a.set_nonblocking(false);
                 k += 1;
+                // Both directions hold the connection; it ends with the last.
+                live.fetch_add(1, Ordering::Relaxed);
+                let ends = Arc::new(std::sync::atomic::AtomicUsize::new(2));
                 for (dir, r, w) in [
                     ("->", a.try_clone(), b.try_clone()),
                     ("<-", b.try_clone(), a.try_clone()),
                 ] {
-                    if let (Ok(r), Ok(w)) = (r, w) {
-                        splice(&ctx, format!("tcp {from} {dir}"), r, w, delay, k);
+                    let (live, ends) = (live.clone(), ends.clone());
+                    let end = move || {
+                        if ends.fetch_sub(1, Ordering::Relaxed) == 1 {
+                            live.fetch_sub(1, Ordering::Relaxed);
+                        }
+                    };
+                    match (r, w) {
+                        (Ok(r), Ok(w)) => {
+                            splice(&ctx, format!("tcp {from} {dir}"), r, w, delay, k, end)
+                        }
+                        _ => end(),
                     }
                 }
             }
@@ -953,10 +985,12 @@ fn tcp_listener(ctx: Arc<Ctx>, lst: TcpListener, forward: SocketAddr, delay: Dur
     }
 }
 
-/// Chunks waiting for their due time, and the writer's wake-up.
-type DelayQueue = (Mutex<VecDeque<(Instant, Vec<u8>)>>, Condvar);
+/// Chunks waiting for their due time with their total size, and the writer's
+/// wake-up.
+type DelayQueue = (Mutex<(VecDeque<(Instant, Vec<u8>)>, usize)>, Condvar);
 
-/// One TCP direction: a reader stamps chunks, a writer sends each `delay` later.
+/// One TCP direction: a reader stamps chunks, a writer sends each `delay` later;
+/// `end` runs once both threads are done.
 fn splice(
     ctx: &Arc<Ctx>,
     name: String,
@@ -964,20 +998,44 @@ fn splice(
     mut w: TcpStream,
     delay: Duration,
     k: u64,
+    end: impl FnOnce() + Send + 'static,
 ) {
     let q: Arc<DelayQueue> = Default::default();
     let done = Arc::new(AtomicBool::new(false));
+    let written = Arc::new(AtomicBool::new(false));
     let _ = r.set_read_timeout(Some(Duration::from_millis(100)));
+    let threads = Arc::new(std::sync::atomic::AtomicUsize::new(2));
+    let end = Arc::new(Mutex::new(Some(end)));
+    let finish = move |threads: &std::sync::atomic::AtomicUsize| {
+        if threads.fetch_sub(1, Ordering::AcqRel) == 1
+            && let Some(f) = end.lock().ok().and_then(|mut e| e.take())
+        {
+            f();
+        }
+    };
     {
-        let (c, q, done) = (ctx.clone(), q.clone(), done.clone());
+        let (c, q, done, written) = (ctx.clone(), q.clone(), done.clone(), written.clone());
+        let (threads, finish) = (threads.clone(), finish.clone());
         ctx.spawn_normal(format!("netem-tcp-r{k}"), move || {
             let mut buf = vec![0u8; 65_536];
-            while !c.stop.load(Ordering::Relaxed) {
+            'read: while !c.stop.load(Ordering::Relaxed) && !written.load(Ordering::Relaxed) {
                 match r.read(&mut buf) {
                     Ok(0) => break,
                     Ok(n) => {
-                        if let Ok(mut g) = q.0.lock() {
-                            g.push_back((Instant::now() + delay, buf[..n].to_vec()));
+                        // Full: wait for the writer (bounded memory; the
+                        // sender's window fills behind us).
+                        loop {
+                            let Ok(mut g) = q.0.lock() else { break 'read };
+                            if g.1 + n <= TCP_QUEUE_BYTES || g.0.is_empty() {
+                                g.0.push_back((Instant::now() + delay, buf[..n].to_vec()));
+                                g.1 += n;
+                                break;
+                            }
+                            drop(g);
+                            if c.stop.load(Ordering::Relaxed) || written.load(Ordering::Relaxed) {
+                                break 'read;
+                            }
+                            std::thread::sleep(Duration::from_millis(1));
                         }
                         q.1.notify_one();
                     }
@@ -991,20 +1049,28 @@ fn splice(
             }
             done.store(true, Ordering::Relaxed);
             q.1.notify_one();
+            finish(&threads);
         });
     }
     let (c, metrics) = (ctx.clone(), ctx.metrics.clone());
     ctx.spawn_normal(format!("netem-tcp-w{k}"), move || {
         let gauge = metrics.tcp_bytes.with_label_values(&[name.as_str()]);
-        let Ok(mut g) = q.0.lock() else { return };
+        let Ok(mut g) = q.0.lock() else {
+            written.store(true, Ordering::Relaxed);
+            finish(&threads);
+            return;
+        };
         loop {
             if c.stop.load(Ordering::Relaxed) {
                 break;
             }
             let now = Instant::now();
-            match g.front() {
+            match g.0.front() {
                 Some((due, _)) if *due <= now => {
-                    let (_, bytes) = g.pop_front().unwrap();
+                    let Some((_, bytes)) = g.0.pop_front() else {
+                        break;
+                    };
+                    g.1 -= bytes.len();
                     drop(g);
                     if w.write_all(&bytes).is_err() {
                         break;
@@ -1031,7 +1097,10 @@ fn splice(
                 }
             }
         }
+        // The reader stops too: nothing would send what it reads.
+        written.store(true, Ordering::Relaxed);
         let _ = w.shutdown(std::net::Shutdown::Both);
+        finish(&threads);
     });
 }
 
@@ -1164,6 +1233,127 @@ mod tests {
         assert!(echoed[..MAX_UDP_CLIENTS].iter().all(|&e| e), "{echoed:?}");
         assert!(echoed[MAX_UDP_CLIENTS..].iter().all(|&e| !e), "{echoed:?}");
         assert_eq!(reports.len(), 2 * MAX_UDP_CLIENTS);
+    }
+
+    /// A TCP direction whose receiver stops reading holds at most
+    /// `TCP_QUEUE_BYTES` besides the sockets' buffers (its reader stops, so the
+    /// sender's window fills), and then delivers every byte in order.
+    #[test]
+    fn a_tcp_direction_holds_a_bounded_amount_and_loses_no_byte() {
+        use std::io::{Read, Write};
+        let server = TcpListener::bind("127.0.0.1:0").unwrap();
+        let listen = TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap();
+        let mut link = LinkConfig::default();
+        link.delay.mean_ms = 20.0;
+        let relay = Relay::start(RelayConfig {
+            udp: vec![],
+            tcp: vec![(listen, server.local_addr().unwrap())],
+            link,
+            seed: 1,
+            fifo_priority: 0,
+            spin_us: 0,
+            cpu_latency_us: -1,
+        })
+        .unwrap();
+        let mut c = TcpStream::connect(listen).unwrap();
+        let (mut srv, _) = server.accept().unwrap();
+        // Small buffers at both ends, so what is held is mostly the relay's.
+        for (s, opt) in [(&c, libc::SO_SNDBUF), (&srv, libc::SO_RCVBUF)] {
+            use std::os::fd::AsRawFd;
+            let v: libc::c_int = 64 << 10;
+            // SAFETY: setsockopt on an open socket with a pointer to a c_int.
+            unsafe {
+                libc::setsockopt(
+                    s.as_raw_fd(),
+                    libc::SOL_SOCKET,
+                    opt,
+                    &v as *const libc::c_int as *const libc::c_void,
+                    std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+                );
+            }
+        }
+        const TOTAL: usize = 256 << 20;
+        let sent = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let writer = {
+            let sent = sent.clone();
+            std::thread::spawn(move || {
+                let chunk: Vec<u8> = (0..65_536).map(|i| (i * 7 % 251) as u8).collect();
+                for _ in 0..TOTAL / chunk.len() {
+                    c.write_all(&chunk).unwrap();
+                    sent.fetch_add(chunk.len(), Ordering::Relaxed);
+                }
+            })
+        };
+        std::thread::sleep(Duration::from_millis(1500));
+        let held = sent.load(Ordering::Relaxed);
+        // The relay's 16 MiB, its socket buffers (autotuned, up to 32 MiB in),
+        // and the ends' 64 KiB: well under the 256 MiB an unbounded one takes.
+        assert!(
+            held > TCP_QUEUE_BYTES && held < 96 << 20,
+            "{} MiB accepted while nothing was read",
+            held >> 20
+        );
+        let mut got = 0usize;
+        let mut buf = vec![0u8; 1 << 20];
+        while got < TOTAL {
+            let n = srv.read(&mut buf).unwrap();
+            assert!(n > 0, "closed after {got} bytes");
+            for (i, &b) in buf[..n].iter().enumerate() {
+                let at = (got + i) % 65_536;
+                assert_eq!(b, (at * 7 % 251) as u8, "byte {}", got + i);
+            }
+            got += n;
+        }
+        writer.join().unwrap();
+        relay.stop();
+    }
+
+    #[test]
+    fn tcp_connections_beyond_the_limit_are_closed_not_given_threads() {
+        use std::io::Read;
+        let server = TcpListener::bind("127.0.0.1:0").unwrap();
+        let listen = TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap();
+        let relay = Relay::start(RelayConfig {
+            udp: vec![],
+            tcp: vec![(listen, server.local_addr().unwrap())],
+            link: LinkConfig::default(),
+            seed: 1,
+            fifo_priority: 0,
+            spin_us: 0,
+            cpu_latency_us: -1,
+        })
+        .unwrap();
+        // The server side stays in the listener's backlog: enough for the relay.
+        let mut open = Vec::new();
+        let mut closed = Vec::new();
+        for i in 0..MAX_TCP_CONNECTIONS + 2 {
+            let mut c = TcpStream::connect(listen).unwrap();
+            // Long enough for the relay to close one beyond the limit; a
+            // relayed one only times out (short, or the test takes 20 s).
+            let wait = if i < MAX_TCP_CONNECTIONS { 20 } else { 2000 };
+            c.set_read_timeout(Some(Duration::from_millis(wait)))
+                .unwrap();
+            let mut b = [0u8; 1];
+            // Closed by the relay: end of stream; relayed: nothing to read yet.
+            closed.push(matches!(c.read(&mut b), Ok(0)));
+            open.push(c);
+        }
+        assert!(
+            closed[..MAX_TCP_CONNECTIONS].iter().all(|&c| !c),
+            "{closed:?}"
+        );
+        assert!(
+            closed[MAX_TCP_CONNECTIONS..].iter().all(|&c| c),
+            "{closed:?}"
+        );
+        drop(open);
+        relay.stop();
     }
 
     #[test]
