@@ -98,7 +98,7 @@ fn info(file: &Path, rec: &Recording) -> String {
             "ticks {}..={} ({:.1} s)",
             a.tick,
             b.tick,
-            (b.t_ns - a.t_ns) as f64 * 1e-9
+            b.t_ns.saturating_sub(a.t_ns) as f64 * 1e-9
         );
     }
     for (topic, n) in &rec.counts {

@@ -412,7 +412,7 @@ fn recorded_figures(master: &Recording, slave: &Recording) -> Recorded {
         while j + 1 < ms.len() && ms[j + 1].t_ns <= s.t_ns {
             j += 1;
         }
-        let dt = prev_t.map_or(0, |p| s.t_ns - p);
+        let dt = prev_t.map_or(0, |p| s.t_ns.saturating_sub(p));
         prev_t = Some(s.t_ns);
         if s.contact {
             contact_ns += dt;

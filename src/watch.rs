@@ -693,7 +693,9 @@ impl View {
         }
         let null = Value::Null;
         let d = v.doc.as_ref().unwrap_or(&null);
-        let text = |k: &str| d[k].as_str().unwrap_or("-").to_string();
+        // Received text, printed: control characters (a terminal's escape
+        // sequences among them) shown escaped, and at most 64 characters.
+        let text = |k: &str| printable(d[k].as_str().unwrap_or("-"));
         let num = |x: &Value, unit: &str, digits: usize| match x.as_f64() {
             Some(x) => format!("{x:.digits$}{unit}"),
             None => "-".into(),
@@ -759,9 +761,38 @@ impl View {
     }
 }
 
+/// `s` safe to print on a terminal: control characters escaped (`\u{1b}`), cut
+/// to 64 characters with `…`.
+fn printable(s: &str) -> String {
+    let mut out = String::new();
+    for (i, c) in s.chars().enumerate() {
+        if i == 64 {
+            out.push('…');
+            break;
+        }
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn received_text_is_printed_without_control_characters() {
+        assert_eq!(printable("engaged"), "engaged");
+        assert_eq!(
+            printable("\u{1b}[2J\u{1b}]0;owned\u{7}x"),
+            "\\u{1b}[2J\\u{1b}]0;owned\\u{7}x"
+        );
+        let long = "a".repeat(100);
+        assert_eq!(printable(&long), format!("{}…", "a".repeat(64)));
+    }
 
     #[test]
     fn a_sites_endpoints_become_a_watchers_connect_list() {

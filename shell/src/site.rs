@@ -372,7 +372,11 @@ impl<C: SiteController> crate::rt::LoopBody for LoopState<C> {
                 sample = ep.rx.tick(t.tick);
                 let st = ep.rx.stats();
                 snap.rx = *st;
-                let span = (ep.rx.last_index() + 1).saturating_sub(self.first_index.max(1));
+                let span = ep
+                    .rx
+                    .last_index()
+                    .saturating_add(1)
+                    .saturating_sub(self.first_index.max(1));
                 snap.lost = span.saturating_sub(st.accepted + st.stale);
                 snap.session = ep.session;
                 if let Some(csm) = ep.rx.csm() {
