@@ -139,6 +139,39 @@ impl ZenohSection {
     }
 }
 
+/// For the IP transports (`tcp/`, `udp/`, `quic/`, `tls/`): the address is
+/// `HOST:PORT` with a port in 0..=65535 (Zenoh would only time out connecting
+/// to one it cannot parse). Other transports are left to Zenoh.
+fn check_host_port(endpoint: &str) -> Result<(), String> {
+    let Some((proto, rest)) = endpoint.split_once('/') else {
+        return Ok(());
+    };
+    if !matches!(proto, "tcp" | "udp" | "quic" | "tls") {
+        return Ok(());
+    }
+    let addr = rest.split(['?', '#']).next().unwrap_or("");
+    let Some((host, port)) = addr.rsplit_once(':') else {
+        return Err(format!(
+            "{addr:?} has no port: expected HOST:PORT (like 127.0.0.1:7447)"
+        ));
+    };
+    let host_ok = match host.strip_prefix('[') {
+        Some(h) => h
+            .strip_suffix(']')
+            .is_some_and(|h| h.parse::<std::net::Ipv6Addr>().is_ok()),
+        None => !host.is_empty() && !host.contains(':'),
+    };
+    if !host_ok {
+        return Err(format!(
+            "{host:?} is not a host name or address (an IPv6 address goes in brackets, [::1]:7447)"
+        ));
+    }
+    if port.parse::<u16>().is_err() {
+        return Err(format!("port {port:?} is not a number in 0..=65535"));
+    }
+    Ok(())
+}
+
 impl ZenohSection {
     /// Checks values; `Err((key, message))` names the key under `[zenoh]`.
     pub fn validate(&self) -> Result<(), (String, String)> {
@@ -163,6 +196,9 @@ impl ZenohSection {
                             "{key}: {e:?} is not a Zenoh endpoint (like \"tcp/127.0.0.1:7447\")"
                         ),
                     ));
+                }
+                if let Err(why) = check_host_port(e) {
+                    return Err((key.into(), format!("{key}: {e:?}: {why}")));
                 }
             }
         }
@@ -445,6 +481,35 @@ pub fn valid_cell(cell: &str) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_ip_endpoint_needs_a_host_and_a_port_zenoh_can_use() {
+        for ok in [
+            "tcp/127.0.0.1:7447",
+            "udp/127.0.0.1:7448?prio=1-1;rel=0#exit_on_failure=false",
+            "quic/robot.example:7447",
+            "tcp/[::1]:0",
+        ] {
+            assert_eq!(check_host_port(ok), Ok(()), "{ok}");
+        }
+        for (bad, says) in [
+            ("tcp/127.0.0.1:99999", "port \"99999\""),
+            ("tcp/127.0.0.1", "has no port"),
+            ("tcp/nonsense", "has no port"),
+            ("udp/:7447", "not a host"),
+            ("tcp/::1:7447", "brackets"),
+        ] {
+            let m = check_host_port(bad).unwrap_err();
+            assert!(m.contains(says), "{bad}: {m}");
+        }
+        let e = ZenohSection {
+            connect: vec!["tcp/127.0.0.1:99999".into()],
+            ..Default::default()
+        };
+        let (k, m) = e.validate().unwrap_err();
+        assert_eq!(k, "zenoh.connect");
+        assert!(m.contains("99999") && m.contains("0..=65535"), "{m}");
+    }
 
     #[test]
     fn zenoh_section_refuses_bad_mode_endpoint_and_lease_by_key() {
