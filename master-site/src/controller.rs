@@ -128,10 +128,13 @@ impl<D: MasterDriver> SiteController for MasterController<D> {
         let (mut cmd, out) = self.side.step(tick, &reading, rx);
         let status = self.side.status();
         let up = matches!(snap.link, LinkState::Engaged | LinkState::Degraded);
+        // Encoders that read no number end a fade at once: the supervisor
+        // commands no torque then, and neither does the fade.
+        let read = reading.q.iter().all(|v| v.is_finite());
         self.fade.apply(
             &mut cmd.tau,
             up,
-            status.mode == Mode::WaitingForStart,
+            status.mode == Mode::WaitingForStart && read,
             &self.limits,
         );
         snap.io.tau = cmd.tau;
@@ -198,6 +201,87 @@ mod tests {
         assert_eq!(felt[100], 0.0);
         assert!(felt[100..].iter().all(|&x| x == 0.0));
         assert!(!f.active());
+    }
+
+    /// A driver the test reads out: its readings set by the test, the last
+    /// command kept.
+    struct Scripted {
+        q: [f64; 7],
+        button: bool,
+        last: [f64; 7],
+    }
+
+    impl MasterDriver for Scripted {
+        fn read(&mut self) -> teleop_core::device::MasterReading {
+            teleop_core::device::MasterReading {
+                q: self.q,
+                button: self.button,
+                estop: false,
+            }
+        }
+        fn write(&mut self, cmd: &teleop_core::device::MasterCommand, _: Mode, _: LinkState) {
+            self.last = cmd.tau;
+        }
+        fn torque_limits(&self) -> [f64; 7] {
+            [1.0; 7]
+        }
+    }
+
+    /// Encoders that read NaN while the force fades: the motors get no torque
+    /// at once, and the fade does not come back with the next good reading.
+    #[test]
+    fn encoders_that_read_no_number_end_a_fade_at_once() {
+        use teleop_core::kinematics::crs::Crs;
+        use teleop_core::scheme::{SchemeConfig, SupervisorConfig, build, wave::WaveConfig};
+        let panto = Pantograph::default();
+        let home = panto.ik(&panto.home_pose()).unwrap();
+        let (side, _) = build(
+            &SchemeConfig::Wave(WaveConfig::default()),
+            1000.0,
+            &SupervisorConfig::default(),
+            panto,
+            Crs::default(),
+        )
+        .unwrap();
+        let driver = Scripted {
+            q: home,
+            button: true,
+            last: [0.0; 7],
+        };
+        let mut c = MasterController::new(driver, side, 1e-3).with_force_fade(0.5);
+        let rx = Sample {
+            value: [2.0, 0.0, -2.0, 0.0, 0.0, 0.0],
+            ..Sample::default()
+        };
+        let mut snap = Snapshot {
+            link: LinkState::Engaged,
+            ..Snapshot::default()
+        };
+        // Start-up (button pressed, then released at home), then following
+        // against the received wave: a torque on the motors.
+        for k in 0..300 {
+            c.driver.button = k < 10;
+            c.tick(k, Some(&rx), false, &mut snap);
+        }
+        assert_eq!(snap.mode, Mode::Following);
+        let held = c.driver.last;
+        assert!(held.iter().any(|t| t.abs() > 1e-3), "{held:?}");
+        // The link goes: start-up, and the held torque fades.
+        snap.link = LinkState::Lost;
+        c.restart(false);
+        for k in 300..310 {
+            c.tick(k, None, false, &mut snap);
+        }
+        assert!(c.fade.active());
+        assert!(c.driver.last.iter().any(|t| t.abs() > 1e-3));
+        // The encoders read NaN: nothing on the motors, this tick and after.
+        c.driver.q[2] = f64::NAN;
+        c.tick(310, None, false, &mut snap);
+        assert_eq!(c.driver.last, [0.0; 7]);
+        c.driver.q = home;
+        c.tick(311, None, false, &mut snap);
+        assert_eq!(c.driver.last, [0.0; 7]);
+        assert!(!c.fade.active());
     }
 
     #[test]
