@@ -294,10 +294,14 @@ impl<C: SiteController> crate::rt::LoopBody for LoopState<C> {
                 nr += 1;
             }
         };
-        if let Ok(new) = self.ep_in.pop() {
+        // A new session's endpoints are taken only when the old ones can go
+        // back to the async side to be freed there (never on this thread).
+        let room = self.ep.is_none() || self.ep_out.slots() > 0;
+        if room && let Ok(new) = self.ep_in.pop() {
             sh.session.store(new.session, Ordering::Relaxed);
             if let Some(old) = self.ep.replace(new) {
-                let _ = self.ep_out.push(old); // dropped on the async side
+                // Cannot fail: only this thread pushes, and there was room.
+                let _ = self.ep_out.push(old);
             }
             let losses = self.link.losses;
             self.link = LinkSupervisor::new(self.watchdog_us, self.degraded_us);
