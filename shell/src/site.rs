@@ -506,7 +506,7 @@ pub struct SiteSection {
     pub watchdog_ms: f64,
     /// The link is degraded past this packet age (ms) [10].
     pub degraded_ms: f64,
-    /// Stop after this long (s) [run until SIGINT/SIGTERM].
+    /// Stop after this long (s), at most 10⁷ [run until SIGINT/SIGTERM].
     pub duration_s: Option<f64>,
     /// State JSON rate (Hz) [100].
     pub state_hz: f64,
