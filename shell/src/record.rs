@@ -1545,7 +1545,7 @@ fn chunk_bytes<'a>(
     Ok(out)
 }
 
-/// What [`repair`] did./// What [`repair`] did.
+/// What [`repair`] did.
 #[derive(Debug, Clone)]
 pub struct RepairReport {
     /// Messages copied.
@@ -1634,8 +1634,11 @@ pub fn repair(input: &Path, out: &Path) -> Result<RepairReport, RecordError> {
         Ok(())
     });
     let truncated = match copied {
-        Ok(_) if sessions == 0 => Err(RecordError::Format(format!(
+        Ok(None) if sessions == 0 => Err(RecordError::Format(format!(
             "{p} is not a teleop recording, or was cut off before its first chunk (no {TOPIC_SESSION} message): nothing to repair"
+        ))),
+        Ok(Some(why)) if sessions == 0 => Err(RecordError::Format(format!(
+            "{why}; no {TOPIC_SESSION} message before that: nothing to repair"
         ))),
         other => other,
     }
@@ -1861,6 +1864,11 @@ mod tests {
                 e.contains(why) && e.contains("no /teleop/session message before that"),
                 "{e}"
             );
+            let e = repair(&bad, &dir.join("bad-fixed.mcap"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(why) && e.contains("nothing to repair"), "{e}");
+            assert!(!dir.join("bad-fixed.mcap").exists());
         }
         let cut = dir.join("cut.mcap");
         std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
