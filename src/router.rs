@@ -92,6 +92,9 @@ pub struct RouterConfig {
     file: PathBuf,
     #[serde(skip)]
     source: String,
+    /// The flags that set keys over the file, as `KEY = value` lines.
+    #[serde(skip)]
+    overrides: String,
 }
 
 impl RouterConfig {
@@ -106,7 +109,13 @@ impl RouterConfig {
     /// Checks every value.
     pub fn validate(&self) -> anyhow::Result<()> {
         let fail = |(key, msg): (String, String)| {
-            teleop_shell::config::invalid(&self.file, &self.source, &key, msg)
+            teleop_shell::config::invalid_or_flag(
+                &self.file,
+                &self.source,
+                &self.overrides,
+                &key,
+                msg,
+            )
         };
         let mut z = self.zenoh.clone();
         z.mode = "peer".into();
@@ -172,6 +181,19 @@ impl RouterConfig {
 pub fn run(f: RouterFlags) -> anyhow::Result<()> {
     teleop_shell::logging::init(f.log_json);
     let mut cfg = RouterConfig::load(&f.config)?;
+    let mut set = |k: &str, v: String| cfg.overrides.push_str(&format!("{k} = {v}\n"));
+    if !f.listen.is_empty() {
+        set("zenoh.listen", format!("{:?}", f.listen));
+    }
+    if !f.connect.is_empty() {
+        set("zenoh.connect", format!("{:?}", f.connect));
+    }
+    if let Some(m) = &f.metrics {
+        set("router.metrics", format!("{m:?}"));
+    }
+    if let Some(d) = f.duration {
+        set("router.duration_s", format!("{d:?}"));
+    }
     if !f.listen.is_empty() {
         cfg.zenoh.listen = f.listen.clone();
     }

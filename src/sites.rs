@@ -54,7 +54,7 @@ impl SiteFlags {
             line("site.series", format!("{v:?}"));
         }
         if let Some(v) = self.duration {
-            line("site.duration_s", v.to_string());
+            line("site.duration_s", format!("{v:?}"));
         }
         if !self.listen.is_empty() {
             line("zenoh.listen", format!("{:?}", self.listen));

@@ -189,4 +189,29 @@ fn a_bad_router_configuration_is_a_clear_error() {
             "the error does not name the file: {err}"
         );
     }
+    // A value a flag set is named as the flag's, not as a line of the file
+    // (which sets the same key).
+    let f = dir.join("r.toml");
+    std::fs::write(
+        &f,
+        "[router]\nduration_s = 5.0\n[zenoh]\nlisten = [\"tcp/127.0.0.1:1\"]\n",
+    )
+    .unwrap();
+    let out = Command::new(TELEOP)
+        .args([
+            "router",
+            "--config",
+            f.to_str().unwrap(),
+            "--duration",
+            "1e30",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("`--duration` sets `router.duration_s = 1e30` (over ")
+            && err.contains("r.toml"),
+        "{err}"
+    );
 }

@@ -361,6 +361,27 @@ fn bad_configs_fail_fast_with_an_error_naming_file_line_and_key() {
         "{err}"
     );
 
+    // A value a flag set is the flag's, not the line of the file setting the key.
+    let dur = dir.join("dur.toml");
+    std::fs::write(
+        &dur,
+        "[site]\nduration_s = 5.0\n\n[scheme]\nkind = \"wave\"\n",
+    )
+    .unwrap();
+    let (code, err, _) = run_bad(&[
+        "slave",
+        "--config",
+        dur.to_str().unwrap(),
+        "--duration",
+        "1e30",
+    ]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("`--duration` sets `site.duration_s = 1e30` (over ")
+            && err.contains("dur.toml"),
+        "{err}"
+    );
+
     let unreachable = dir.join("unreachable.toml");
     let port = free_tcp();
     std::fs::write(

@@ -59,8 +59,12 @@ pub enum ConfigError {
         message: String,
     },
     /// A value a command-line flag set (over the file's), out of range.
-    #[error("command line: `{set}` (over {file}): key `{key}`: invalid value: {message}")]
+    #[error(
+        "command line: {flag} sets `{set}` (over {file}): key `{key}`: invalid value: {message}"
+    )]
     Flag {
+        /// The flag, `--duration`, or "a flag" for a key no flag is known for.
+        flag: String,
         /// The file the flag overrides.
         file: PathBuf,
         /// The override as `KEY = value`.
@@ -123,6 +127,7 @@ pub fn invalid_or_flag(
         .find(|l| l.split_once('=').is_some_and(|(k, _)| k.trim() == key));
     match set {
         Some(set) => ConfigError::Flag {
+            flag: flag_of(key).map_or("a flag".into(), |f| format!("`{f}`")),
             file: file.to_path_buf(),
             set: set.trim().to_string(),
             key: key.to_string(),
@@ -130,6 +135,22 @@ pub fn invalid_or_flag(
         },
         None => invalid(file, source, key, message),
     }
+}
+
+/// The command-line flag of `teleop master`, `slave` or `router` that sets the
+/// dotted `key` over the file.
+pub fn flag_of(key: &str) -> Option<&'static str> {
+    Some(match key {
+        "site.cell" => "--cell",
+        "site.metrics" | "router.metrics" => "--metrics",
+        "site.series" => "--series",
+        "site.duration_s" | "router.duration_s" => "--duration",
+        "site.progress" => "--progress",
+        "zenoh.listen" => "--listen",
+        "zenoh.connect" => "--connect",
+        "record.path" => "--record",
+        _ => return None,
+    })
 }
 
 /// An error for the dotted `key`, located at the line of `source` where it is set
@@ -261,7 +282,7 @@ mod tests {
         );
         assert_eq!(
             e.to_string(),
-            "command line: `site.duration_s = 1e30` (over x.toml): key `site.duration_s`: invalid value: m"
+            "command line: `--duration` sets `site.duration_s = 1e30` (over x.toml): key `site.duration_s`: invalid value: m"
         );
         // A key no flag set stays the file's.
         let e = invalid_or_flag(
