@@ -506,6 +506,7 @@ fn relay_at(rate: f64, secs: f64, fifo: i32, cpu_latency_us: i32) -> anyhow::Res
             0
         },
         cpu_latency_us,
+        udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
     })?;
     let recv = std::thread::spawn(move || {
         let mut rx = MultiRecv::new();

@@ -423,6 +423,7 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
         fifo_priority: f.relay_fifo_priority,
         spin_us: f.relay_spin_us,
         cpu_latency_us: f.relay_cpu_latency_us,
+        udp_idle_s: teleop_shell::relay::RelayConfig::DEFAULT_UDP_IDLE_S,
         log_json: false,
     };
     let link = if f.direct {

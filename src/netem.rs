@@ -52,6 +52,11 @@ pub struct NetemFlags {
     /// the delivery threads wake on time. Needs root; without, one warning.
     #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     pub cpu_latency_us: i32,
+    /// A UDP client from which nothing came and to which nothing went for this
+    /// long (s), with nothing in flight, is forgotten (its counters join the
+    /// listener's `expired` totals); in (0, 1e7].
+    #[arg(long, default_value_t = RelayConfig::DEFAULT_UDP_IDLE_S)]
+    pub udp_idle_s: f64,
     /// Logs as JSON lines.
     #[arg(long)]
     pub log_json: bool,
@@ -103,6 +108,9 @@ pub fn run(f: NetemFlags) -> anyhow::Result<()> {
     if let Some(d) = f.duration {
         teleop_shell::config::check_duration("--duration", d).map_err(anyhow::Error::msg)?;
     }
+    if !(f.udp_idle_s > 0.0 && f.udp_idle_s <= 1e7) {
+        bail!("--udp-idle-s must be in (0, 1e7] s, got {}", f.udp_idle_s);
+    }
     let mut udp = Vec::new();
     let mut tcp = Vec::new();
     for (l, w) in f.listen.iter().zip(&f.forward) {
@@ -126,6 +134,7 @@ pub fn run(f: NetemFlags) -> anyhow::Result<()> {
         fifo_priority: f.fifo_priority,
         spin_us: f.spin_us,
         cpu_latency_us: f.cpu_latency_us,
+        udp_idle_s: f.udp_idle_s,
     })
     .context("cannot start the relay")?;
     tracing::info!(

@@ -381,6 +381,35 @@ fn bad_configs_fail_fast_with_an_error_naming_file_line_and_key() {
             && err.contains("dur.toml"),
         "{err}"
     );
+    // The relay's flags likewise, before it binds anything.
+    let relay = |flag: &str, v: &str| {
+        run_bad(&[
+            "netem",
+            "--listen",
+            "udp/127.0.0.1:0",
+            "--forward",
+            "udp/127.0.0.1:9",
+            flag,
+            v,
+        ])
+    };
+    for (flag, v, says) in [
+        ("--duration", "1e30", "--duration must be in (0, 1e7] s"),
+        (
+            "--udp-idle-s",
+            "0",
+            "--udp-idle-s must be in (0, 1e7] s, got 0",
+        ),
+        (
+            "--udp-idle-s",
+            "NaN",
+            "--udp-idle-s must be in (0, 1e7] s, got NaN",
+        ),
+    ] {
+        let (code, err, _) = relay(flag, v);
+        assert_ne!(code, 0, "{flag} {v}");
+        assert!(err.contains(says), "{flag} {v}: {err}");
+    }
 
     let unreachable = dir.join("unreachable.toml");
     let port = free_tcp();

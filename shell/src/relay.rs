@@ -51,9 +51,19 @@ pub struct RelayConfig {
     /// threads wake from idle CPUs on time. Without the privilege (root), one
     /// warning.
     pub cpu_latency_us: i32,
+    /// A UDP client from which nothing came and to which nothing went for this
+    /// long (s), with nothing in flight, is forgotten: its threads and upstream
+    /// socket end, and its counters join its listener's `expired` totals. A
+    /// restarted site comes from a new port; without this, dead clients would
+    /// fill [`MAX_UDP_CLIENTS`] and the relay would refuse the next. In (0, 1e7].
+    pub udp_idle_s: f64,
 }
 
 impl RelayConfig {
+    /// The default idle time after which a UDP client is forgotten (s): Zenoh's
+    /// keep-alives come several times a lease, so a live link is never idle
+    /// this long.
+    pub const DEFAULT_UDP_IDLE_S: f64 = 60.0;
     /// The default SCHED_FIFO priority of the relay's UDP threads.
     pub const DEFAULT_FIFO_PRIORITY: i32 = 5;
     /// The default spin before a due time (µs).
@@ -72,7 +82,16 @@ struct Direction {
     /// Datagrams the emulator delivered whose send failed (counted as delivered
     /// by the emulator, which cannot know).
     send_failed: AtomicU64,
+    /// When a datagram last came in (ns since the relay's epoch).
+    last_ns: AtomicU64,
+    /// Its client expired: its threads end and it takes no more datagrams
+    /// (set under `emu`'s lock).
+    closed: AtomicBool,
 }
+
+/// The totals of a listener's expired UDP clients, one entry per direction
+/// (`udp <listen> expired ->`, `<-`).
+type Retired = Mutex<Vec<(String, LinkStats, u64)>>;
 
 /// Statistics of a direction at the end.
 #[derive(Debug, Clone)]
@@ -95,7 +114,43 @@ pub struct RelayMetrics {
     tcp_bytes: IntGaugeVec,
 }
 
+/// The outcomes of `teleop_netem_datagrams_total`.
+const OUTCOMES: [&str; 7] = [
+    "sent",
+    "delivered",
+    "lost",
+    "duplicated",
+    "reordered",
+    "corrupted",
+    "send_failed",
+];
+
 impl RelayMetrics {
+    /// Sets a direction's datagram gauges.
+    fn set_datagrams(&self, name: &str, s: &LinkStats, send_failed: u64) {
+        let values = [
+            s.sent,
+            s.delivered,
+            s.lost.total(),
+            s.duplicated,
+            s.reordered,
+            s.corrupted,
+            send_failed,
+        ];
+        for (outcome, v) in OUTCOMES.iter().zip(values) {
+            self.datagrams
+                .with_label_values(&[name, outcome])
+                .set(v as i64);
+        }
+    }
+
+    /// Drops a direction's datagram gauges (an expired client's).
+    fn forget_datagrams(&self, name: &str) {
+        for outcome in OUTCOMES {
+            let _ = self.datagrams.remove_label_values(&[name, outcome]);
+        }
+    }
+
     fn new() -> Self {
         let registry = Registry::new();
         let datagrams = IntGaugeVec::new(
@@ -141,6 +196,7 @@ pub struct Relay {
     stop: Arc<AtomicBool>,
     threads: Arc<Mutex<Vec<JoinHandle<()>>>>,
     directions: Arc<Mutex<Vec<Arc<Direction>>>>,
+    retired: Arc<Retired>,
     errors: Arc<Mutex<ErrorStats>>,
     /// Its metrics.
     pub metrics: RelayMetrics,
@@ -161,9 +217,11 @@ struct Ctx {
     stop: Arc<AtomicBool>,
     threads: Arc<Mutex<Vec<JoinHandle<()>>>>,
     directions: Arc<Mutex<Vec<Arc<Direction>>>>,
+    retired: Arc<Retired>,
     errors: Arc<Mutex<ErrorStats>>,
     metrics: RelayMetrics,
     epoch: Instant,
+    udp_idle: Duration,
     link: LinkConfig,
     seed: u64,
     fifo_priority: i32,
@@ -174,7 +232,14 @@ struct Ctx {
 impl Ctx {
     /// A relay thread; `realtime`: a UDP receive or delivery thread, run under
     /// SCHED_FIFO when the configuration asks for it and the process may.
-    fn spawn_thread(&self, name: String, realtime: bool, f: impl FnOnce() + Send + 'static) {
+    /// Whether it started; a thread that cannot start is logged, and its
+    /// closure dropped unrun (so guards it holds run).
+    fn spawn_thread(
+        &self,
+        name: String,
+        realtime: bool,
+        f: impl FnOnce() + Send + 'static,
+    ) -> bool {
         let prio = if realtime { self.fifo_priority } else { 0 };
         let warned = self.fifo_warned.clone();
         // Delivery on time needs wake-ups on time: no 50 µs timer slack.
@@ -197,20 +262,30 @@ impl Ctx {
             }
             f()
         };
-        if let Ok(h) = std::thread::Builder::new().name(name).spawn(f)
-            && let Ok(mut t) = self.threads.lock()
-        {
-            t.push(h);
+        match std::thread::Builder::new().name(name.clone()).spawn(f) {
+            Ok(h) => {
+                if let Ok(mut t) = self.threads.lock() {
+                    // Those of ended connections and clients go (detached,
+                    // they are done), so churn does not grow the list.
+                    t.retain(|h| !h.is_finished());
+                    t.push(h);
+                }
+                true
+            }
+            Err(e) => {
+                tracing::error!("netem: cannot start thread {name}: {e}");
+                false
+            }
         }
     }
 
     /// A UDP receive or delivery thread (real-time when configured).
-    fn spawn(&self, name: String, f: impl FnOnce() + Send + 'static) {
+    fn spawn(&self, name: String, f: impl FnOnce() + Send + 'static) -> bool {
         self.spawn_thread(name, true, f)
     }
 
     /// A TCP splice thread (normal scheduler: delay only, Zenoh's session traffic).
-    fn spawn_normal(&self, name: String, f: impl FnOnce() + Send + 'static) {
+    fn spawn_normal(&self, name: String, f: impl FnOnce() + Send + 'static) -> bool {
         self.spawn_thread(name, false, f)
     }
 }
@@ -239,6 +314,12 @@ impl Relay {
                 cfg.spin_us
             )));
         }
+        if !(cfg.udp_idle_s > 0.0 && cfg.udp_idle_s <= 1e7) {
+            return Err(std::io::Error::other(format!(
+                "the relay's UDP client idle time must be in (0, 1e7] s, got {}",
+                cfg.udp_idle_s
+            )));
+        }
         if !(-1..=100_000).contains(&cfg.cpu_latency_us) {
             return Err(std::io::Error::other(format!(
                 "the relay's CPU latency request must be -1 (none) or in [0, 100000] µs, got {}",
@@ -263,9 +344,11 @@ impl Relay {
             stop: Arc::new(AtomicBool::new(false)),
             threads: Default::default(),
             directions: Default::default(),
+            retired: Default::default(),
             errors: Default::default(),
             metrics: RelayMetrics::new(),
             epoch: Instant::now(),
+            udp_idle: Duration::from_secs_f64(cfg.udp_idle_s),
             link,
             seed: cfg.seed,
             fifo_priority: cfg.fifo_priority,
@@ -299,6 +382,7 @@ impl Relay {
             stop: ctx.stop.clone(),
             threads: ctx.threads.clone(),
             directions: ctx.directions.clone(),
+            retired: ctx.retired.clone(),
             errors: ctx.errors.clone(),
             metrics: ctx.metrics.clone(),
             _cpu_latency: cpu_latency,
@@ -310,22 +394,14 @@ impl Relay {
         if let Ok(dirs) = self.directions.lock() {
             for d in dirs.iter() {
                 if let Ok(e) = d.emu.lock() {
-                    let s = e.stats();
-                    for (outcome, v) in [
-                        ("sent", s.sent),
-                        ("delivered", s.delivered),
-                        ("lost", s.lost.total()),
-                        ("duplicated", s.duplicated),
-                        ("reordered", s.reordered),
-                        ("corrupted", s.corrupted),
-                        ("send_failed", d.send_failed.load(Ordering::Relaxed)),
-                    ] {
-                        self.metrics
-                            .datagrams
-                            .with_label_values(&[d.name.as_str(), outcome])
-                            .set(v as i64);
-                    }
+                    let failed = d.send_failed.load(Ordering::Relaxed);
+                    self.metrics.set_datagrams(&d.name, e.stats(), failed);
                 }
+            }
+        }
+        if let Ok(r) = self.retired.lock() {
+            for (name, stats, failed) in r.iter() {
+                self.metrics.set_datagrams(name, stats, *failed);
             }
         }
     }
@@ -349,7 +425,7 @@ impl Relay {
                 None => break,
             }
         }
-        let reports = self
+        let mut reports: Vec<DirectionReport> = self
             .directions
             .lock()
             .map(|dirs| {
@@ -364,6 +440,13 @@ impl Relay {
                     .collect()
             })
             .unwrap_or_default();
+        if let Ok(r) = self.retired.lock() {
+            reports.extend(r.iter().map(|(name, stats, failed)| DirectionReport {
+                name: name.clone(),
+                stats: stats.clone(),
+                send_failed: *failed,
+            }));
+        }
         let (mut ns, worst_due) = self
             .errors
             .lock()
@@ -440,6 +523,8 @@ fn new_direction(ctx: &Ctx, name: String, seed: u64) -> Arc<Direction> {
         wake: Condvar::new(),
         sleeping_until_ns: AtomicU64::new(0),
         send_failed: AtomicU64::new(0),
+        last_ns: AtomicU64::new(ctx.epoch.elapsed().as_nanos() as u64),
+        closed: AtomicBool::new(false),
     });
     if let Ok(mut dirs) = ctx.directions.lock() {
         dirs.push(d.clone());
@@ -452,11 +537,18 @@ fn new_direction(ctx: &Ctx, name: String, seed: u64) -> Arc<Direction> {
 fn offer_all<'a>(ctx: &Ctx, d: &Direction, datagrams: impl Iterator<Item = &'a [u8]>) {
     let wake = match d.emu.lock() {
         Ok(mut e) => {
+            if d.closed.load(Ordering::Relaxed) {
+                return;
+            }
             let now = ctx.epoch.elapsed();
             let mut any = false;
             for b in datagrams {
                 e.send(now, b);
                 any = true;
+            }
+            if any {
+                // Only datagrams keep a client alive (a receive timeout offers none).
+                d.last_ns.store(now.as_nanos() as u64, Ordering::Relaxed);
             }
             let sleeping = d.sleeping_until_ns.load(Ordering::Relaxed);
             any && sleeping != 0
@@ -486,7 +578,7 @@ fn deliver(
     let mut slices: Vec<(usize, usize)> = Vec::with_capacity(256);
     let mut spun_until = Duration::ZERO;
     let Ok(mut g) = d.emu.lock() else { return };
-    while !ctx.stop.load(Ordering::Relaxed) {
+    while !ctx.stop.load(Ordering::Relaxed) && !d.closed.load(Ordering::Relaxed) {
         let now = ctx.epoch.elapsed();
         let due = g.next_event(now);
         match due {
@@ -716,12 +808,17 @@ fn udp_listener(
     base: u64,
 ) {
     let down = Arc::new(down);
-    let mut clients: HashMap<SocketAddr, (Arc<Direction>, Arc<UdpSocket>)> = HashMap::new();
+    let mut clients: HashMap<SocketAddr, Client> = HashMap::new();
     let mut rx = MultiRecv::new();
     let mut count = 0u64;
     let mut refused = 0u64;
+    let mut scanned = Instant::now();
     while !ctx.stop.load(Ordering::Relaxed) {
         let n = rx.recv(&down); // 0: timeout, check stop
+        if scanned.elapsed() >= Duration::from_secs(1).min(ctx.udp_idle / 2) {
+            scanned = Instant::now();
+            expire_idle(&ctx, listen, &mut clients);
+        }
         let mut i = 0;
         while i < n {
             let Some(from) = rx.from(i) else {
@@ -779,9 +876,11 @@ fn udp_listener(
                     let (c, d, u) = (ctx.clone(), back.clone(), up.clone());
                     ctx.spawn(format!("netem-up-{from}"), move || {
                         let mut rx = MultiRecv::new();
-                        while !c.stop.load(Ordering::Relaxed) {
+                        while !c.stop.load(Ordering::Relaxed) && !d.closed.load(Ordering::Relaxed) {
                             let n = rx.recv(&u);
-                            offer_all(&c, &d, (0..n).map(|i| rx.bytes(i)));
+                            if n > 0 {
+                                offer_all(&c, &d, (0..n).map(|i| rx.bytes(i)));
+                            }
                         }
                     });
                     let (c, d, s) = (ctx.clone(), back.clone(), down.clone());
@@ -791,19 +890,85 @@ fn udp_listener(
                         })
                     });
                 }
-                clients.insert(from, (fwd, up));
+                clients.insert(from, Client { fwd, back });
             }
             // This client's run of datagrams in the batch, offered under one lock.
             let mut j = i + 1;
             while j < n && rx.from(j) == Some(from) {
                 j += 1;
             }
-            if let Some((fwd, _)) = clients.get(&from) {
-                offer_all(&ctx, fwd, (i..j).map(|k| rx.bytes(k)));
+            if let Some(c) = clients.get(&from) {
+                offer_all(&ctx, &c.fwd, (i..j).map(|k| rx.bytes(k)));
             }
             i = j;
         }
     }
+}
+
+/// A UDP client's two directions (its threads hold its upstream socket).
+struct Client {
+    /// Client → forward.
+    fwd: Arc<Direction>,
+    /// Forward → client.
+    back: Arc<Direction>,
+}
+
+/// Forgets the clients of `listen` that have been idle both ways for the
+/// relay's `udp_idle` with nothing in flight: their directions close (their
+/// threads end within 100 ms, and with them the upstream socket), their
+/// counters join the listener's `expired` totals and their gauges go.
+fn expire_idle(ctx: &Ctx, listen: SocketAddr, clients: &mut HashMap<SocketAddr, Client>) {
+    let now = ctx.epoch.elapsed();
+    let idle = ctx.udp_idle.as_nanos() as u64;
+    clients.retain(|from, c| {
+        let last = c
+            .fwd
+            .last_ns
+            .load(Ordering::Relaxed)
+            .max(c.back.last_ns.load(Ordering::Relaxed));
+        if (now.as_nanos() as u64).saturating_sub(last) < idle {
+            return true;
+        }
+        let mut finals = Vec::with_capacity(2);
+        {
+            let (Ok(a), Ok(b)) = (c.fwd.emu.lock(), c.back.emu.lock()) else {
+                return true;
+            };
+            if a.in_flight() > 0 || b.in_flight() > 0 {
+                return true;
+            }
+            // Under the locks: offer_all takes nothing more from here on.
+            for (d, e) in [(&c.fwd, &a), (&c.back, &b)] {
+                d.closed.store(true, Ordering::Relaxed);
+                finals.push((e.stats().clone(), d.send_failed.load(Ordering::Relaxed)));
+            }
+        }
+        c.fwd.wake.notify_all();
+        c.back.wake.notify_all();
+        if let Ok(mut dirs) = ctx.directions.lock() {
+            dirs.retain(|d| !Arc::ptr_eq(d, &c.fwd) && !Arc::ptr_eq(d, &c.back));
+            // Under the directions' lock, so a refresh cannot set them again.
+            ctx.metrics.forget_datagrams(&c.fwd.name);
+            ctx.metrics.forget_datagrams(&c.back.name);
+        }
+        if let Ok(mut r) = ctx.retired.lock() {
+            for (arrow, (stats, failed)) in ["->", "<-"].into_iter().zip(finals) {
+                let name = format!("udp {listen} expired {arrow}");
+                match r.iter_mut().find(|(n, ..)| *n == name) {
+                    Some((_, total, f)) => {
+                        total.absorb(&stats);
+                        *f += failed;
+                    }
+                    None => r.push((name, stats, failed)),
+                }
+            }
+        }
+        tracing::info!(
+            "netem: UDP client {from} on {listen} idle for {:.0} s, forgotten",
+            ctx.udp_idle.as_secs_f64()
+        );
+        false
+    });
 }
 
 /// UDP clients (source addresses) one listen address relays at most; datagrams
@@ -937,6 +1102,11 @@ pub const MAX_TCP_CONNECTIONS: usize = 64;
 const TCP_QUEUE_BYTES: usize = 16 << 20;
 
 fn tcp_listener(ctx: Arc<Ctx>, lst: TcpListener, forward: SocketAddr, delay: Duration) {
+    // The byte gauges are the listener's, summed over its connections (one
+    // per peer address would grow with every reconnection).
+    let here = lst
+        .local_addr()
+        .map_or(forward.to_string(), |a| a.to_string());
     let mut k = 0u64;
     let live = Arc::new(std::sync::atomic::AtomicUsize::new(0));
     let mut warned = false;
@@ -974,7 +1144,7 @@ fn tcp_listener(ctx: Arc<Ctx>, lst: TcpListener, forward: SocketAddr, delay: Dur
                     };
                     match (r, w) {
                         (Ok(r), Ok(w)) => {
-                            splice(&ctx, format!("tcp {from} {dir}"), r, w, delay, k, end)
+                            splice(&ctx, format!("tcp {here} {dir}"), r, w, delay, k, end)
                         }
                         _ => end(),
                     }
@@ -989,8 +1159,20 @@ fn tcp_listener(ctx: Arc<Ctx>, lst: TcpListener, forward: SocketAddr, delay: Dur
 /// wake-up.
 type DelayQueue = (Mutex<(VecDeque<(Instant, Vec<u8>)>, usize)>, Condvar);
 
+/// Runs its closure when dropped: when the thread holding it ends, or when a
+/// thread that could not start drops its closure unrun.
+struct Defer<F: FnOnce()>(Option<F>);
+
+impl<F: FnOnce()> Drop for Defer<F> {
+    fn drop(&mut self) {
+        if let Some(f) = self.0.take() {
+            f();
+        }
+    }
+}
+
 /// One TCP direction: a reader stamps chunks, a writer sends each `delay` later;
-/// `end` runs once both threads are done.
+/// `end` runs once both threads are done (or could not start).
 fn splice(
     ctx: &Arc<Ctx>,
     name: String,
@@ -1004,6 +1186,8 @@ fn splice(
     let done = Arc::new(AtomicBool::new(false));
     let written = Arc::new(AtomicBool::new(false));
     let _ = r.set_read_timeout(Some(Duration::from_millis(100)));
+    // A receiver that stops reading must not hold the writer past the relay's stop.
+    let _ = w.set_write_timeout(Some(Duration::from_millis(100)));
     let threads = Arc::new(std::sync::atomic::AtomicUsize::new(2));
     let end = Arc::new(Mutex::new(Some(end)));
     let finish = move |threads: &std::sync::atomic::AtomicUsize| {
@@ -1015,8 +1199,17 @@ fn splice(
     };
     {
         let (c, q, done, written) = (ctx.clone(), q.clone(), done.clone(), written.clone());
-        let (threads, finish) = (threads.clone(), finish.clone());
+        // The reader's end: the writer sends what is queued, then stops.
+        let guard = {
+            let (q, threads, finish) = (q.clone(), threads.clone(), finish.clone());
+            Defer(Some(move || {
+                done.store(true, Ordering::Relaxed);
+                q.1.notify_one();
+                finish(&threads);
+            }))
+        };
         ctx.spawn_normal(format!("netem-tcp-r{k}"), move || {
+            let _guard = guard;
             let mut buf = vec![0u8; 65_536];
             'read: while !c.stop.load(Ordering::Relaxed) && !written.load(Ordering::Relaxed) {
                 match r.read(&mut buf) {
@@ -1047,20 +1240,21 @@ fn splice(
                     Err(_) => break,
                 }
             }
-            done.store(true, Ordering::Relaxed);
-            q.1.notify_one();
-            finish(&threads);
         });
     }
     let (c, metrics) = (ctx.clone(), ctx.metrics.clone());
+    // The writer's end: the reader stops too, nothing would send what it reads.
+    let guard = Defer(Some(move || {
+        written.store(true, Ordering::Relaxed);
+        finish(&threads);
+    }));
     ctx.spawn_normal(format!("netem-tcp-w{k}"), move || {
+        let _guard = guard;
         let gauge = metrics.tcp_bytes.with_label_values(&[name.as_str()]);
         let Ok(mut g) = q.0.lock() else {
-            written.store(true, Ordering::Relaxed);
-            finish(&threads);
             return;
         };
-        loop {
+        'write: loop {
             if c.stop.load(Ordering::Relaxed) {
                 break;
             }
@@ -1072,8 +1266,25 @@ fn splice(
                     };
                     g.1 -= bytes.len();
                     drop(g);
-                    if w.write_all(&bytes).is_err() {
-                        break;
+                    let mut off = 0;
+                    while off < bytes.len() {
+                        match w.write(&bytes[off..]) {
+                            Ok(0) => break 'write,
+                            Ok(n) => off += n,
+                            Err(e)
+                                if matches!(
+                                    e.kind(),
+                                    std::io::ErrorKind::WouldBlock
+                                        | std::io::ErrorKind::TimedOut
+                                        | std::io::ErrorKind::Interrupted
+                                ) =>
+                            {
+                                if c.stop.load(Ordering::Relaxed) {
+                                    break 'write;
+                                }
+                            }
+                            Err(_) => break 'write,
+                        }
                     }
                     gauge.add(bytes.len() as i64);
                     g = match q.0.lock() {
@@ -1097,10 +1308,7 @@ fn splice(
                 }
             }
         }
-        // The reader stops too: nothing would send what it reads.
-        written.store(true, Ordering::Relaxed);
         let _ = w.shutdown(std::net::Shutdown::Both);
-        finish(&threads);
     });
 }
 
@@ -1162,6 +1370,7 @@ mod tests {
             fifo_priority,
             spin_us,
             cpu_latency_us: -1,
+            udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
         })
         .unwrap();
         probe
@@ -1214,6 +1423,7 @@ mod tests {
             fifo_priority: 0,
             spin_us: 0,
             cpu_latency_us: -1,
+            udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
         })
         .unwrap();
         // One at a time, so the first MAX_UDP_CLIENTS sources are the ones kept;
@@ -1233,6 +1443,80 @@ mod tests {
         assert!(echoed[..MAX_UDP_CLIENTS].iter().all(|&e| e), "{echoed:?}");
         assert!(echoed[MAX_UDP_CLIENTS..].iter().all(|&e| !e), "{echoed:?}");
         assert_eq!(reports.len(), 2 * MAX_UDP_CLIENTS);
+    }
+
+    /// A client idle both ways for the relay's `udp_idle` is forgotten: its
+    /// datagrams join the listener's expired totals, and the relay takes a full
+    /// set of new clients after it (without expiry, restarted sites' new ports
+    /// filled `MAX_UDP_CLIENTS` for good); one that comes back is a new client.
+    #[test]
+    fn idle_udp_clients_are_forgotten_so_new_ones_are_taken() {
+        let echo_addr = echo_server();
+        let listen = free_udp_addr();
+        let relay = Relay::start(RelayConfig {
+            udp: vec![(listen, echo_addr)],
+            tcp: vec![],
+            link: LinkConfig::default(),
+            seed: 1,
+            fifo_priority: 0,
+            spin_us: 0,
+            cpu_latency_us: -1,
+            udp_idle_s: 1.0,
+        })
+        .unwrap();
+        let echoes = |s: &UdpSocket, b: u8| {
+            s.set_read_timeout(Some(Duration::from_millis(500)))
+                .unwrap();
+            s.send_to(&[b], listen).unwrap();
+            let mut r = [0u8; 4];
+            matches!(s.recv_from(&mut r), Ok((1, _)) if r[0] == b)
+        };
+        let first: Vec<UdpSocket> = (0..MAX_UDP_CLIENTS)
+            .map(|_| UdpSocket::bind("127.0.0.1:0").unwrap())
+            .collect();
+        let echoed: Vec<bool> = first
+            .iter()
+            .enumerate()
+            .map(|(i, s)| echoes(s, i as u8))
+            .collect();
+        assert!(echoed.iter().all(|&e| e), "{echoed:?}");
+        // Idle past 1 s (scanned every 0.5 s): all of them go.
+        std::thread::sleep(Duration::from_millis(2500));
+        // The first socket again, and new sockets (the first ones stay open, so
+        // none reuses a port): a full set again.
+        let mut second = vec![first[0].try_clone().unwrap()];
+        second.extend((1..MAX_UDP_CLIENTS).map(|_| UdpSocket::bind("127.0.0.1:0").unwrap()));
+        let echoed: Vec<bool> = second
+            .iter()
+            .enumerate()
+            .map(|(i, s)| echoes(s, 100 + i as u8))
+            .collect();
+        assert!(echoed.iter().all(|&e| e), "{echoed:?}");
+        let (reports, _) = relay.stop();
+        let n = MAX_UDP_CLIENTS as u64;
+        for arrow in ["->", "<-"] {
+            let name = format!("udp {listen} expired {arrow}");
+            let expired = reports.iter().find(|r| r.name == name).unwrap_or_else(|| {
+                panic!(
+                    "no {name} in {:?}",
+                    reports.iter().map(|r| &r.name).collect::<Vec<_>>()
+                )
+            });
+            // The first set at least (some of the second may have expired too).
+            assert!(expired.stats.sent >= n, "{name}: {}", expired.stats.sent);
+            assert_eq!(expired.stats.sent, expired.stats.delivered, "{name}");
+            // Every datagram each way is counted once, live or expired.
+            let each: Vec<_> = reports.iter().filter(|r| r.name.ends_with(arrow)).collect();
+            assert_eq!(
+                each.iter().map(|r| r.stats.sent).sum::<u64>(),
+                2 * n,
+                "{arrow}"
+            );
+            assert_eq!(
+                each.iter().filter(|r| r.name.contains("expired")).count(),
+                1
+            );
+        }
     }
 
     /// A TCP direction whose receiver stops reading holds at most
@@ -1256,6 +1540,7 @@ mod tests {
             fifo_priority: 0,
             spin_us: 0,
             cpu_latency_us: -1,
+            udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
         })
         .unwrap();
         let mut c = TcpStream::connect(listen).unwrap();
@@ -1327,6 +1612,7 @@ mod tests {
             fifo_priority: 0,
             spin_us: 0,
             cpu_latency_us: -1,
+            udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
         })
         .unwrap();
         // The server side stays in the listener's backlog: enough for the relay.
@@ -1366,6 +1652,7 @@ mod tests {
             fifo_priority,
             spin_us,
             cpu_latency_us: -1,
+            udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
         };
         let e = Relay::start(cfg(100, 0))
             .err()

@@ -23,6 +23,16 @@ pub struct LossCounts {
 }
 
 impl LossCounts {
+    /// Adds `o`'s counts.
+    pub fn absorb(&mut self, o: &LossCounts) {
+        self.random += o.random;
+        self.burst += o.burst;
+        self.blackout += o.blackout;
+        self.trace += o.trace;
+        self.queue_overflow += o.queue_overflow;
+        self.oversize += o.oversize;
+    }
+
     /// All losses.
     pub fn total(&self) -> u64 {
         self.random + self.burst + self.blackout + self.trace + self.queue_overflow + self.oversize
@@ -63,6 +73,19 @@ impl LinkStats {
             truncated: 0,
             delay: DelayHistogram::new(),
         }
+    }
+
+    /// Adds `o`'s counters and delays (two links' totals, or a link's over
+    /// several emulators: the relay's expired clients).
+    pub fn absorb(&mut self, o: &LinkStats) {
+        self.sent += o.sent;
+        self.delivered += o.delivered;
+        self.lost.absorb(&o.lost);
+        self.duplicated += o.duplicated;
+        self.reordered += o.reordered;
+        self.corrupted += o.corrupted;
+        self.truncated += o.truncated;
+        self.delay.absorb(&o.delay);
     }
 
     /// Fraction of sent datagrams lost (0 when nothing was sent).
@@ -135,6 +158,17 @@ impl DelayHistogram {
         self.sum_ns += u128::from(ns);
         self.min_ns = self.min_ns.min(ns);
         self.max_ns = self.max_ns.max(ns);
+    }
+
+    /// Adds `o`'s samples: the histogram of both sets.
+    pub fn absorb(&mut self, o: &DelayHistogram) {
+        for (c, oc) in self.counts.iter_mut().zip(o.counts.iter()) {
+            *c += oc;
+        }
+        self.count += o.count;
+        self.sum_ns += o.sum_ns;
+        self.min_ns = self.min_ns.min(o.min_ns);
+        self.max_ns = self.max_ns.max(o.max_ns);
     }
 
     /// Number of samples.
@@ -215,6 +249,36 @@ mod tests {
             );
             assert!(w as f64 / lo.max(1) as f64 <= 1.0 / 64.0 || lo < LINEAR);
         }
+    }
+
+    #[test]
+    fn absorbed_statistics_are_those_of_both_sets() {
+        let (mut a, mut b, mut both) = (LinkStats::new(), LinkStats::new(), DelayHistogram::new());
+        for v in 1..=1000u64 {
+            let h = if v % 3 == 0 {
+                &mut a.delay
+            } else {
+                &mut b.delay
+            };
+            h.record(v * 997);
+            both.record(v * 997);
+        }
+        a.sent = 5;
+        a.lost.burst = 2;
+        b.sent = 7;
+        b.lost.burst = 1;
+        b.lost.oversize = 4;
+        b.delivered = 3;
+        a.absorb(&b);
+        assert_eq!(
+            (a.sent, a.delivered, a.lost.burst, a.lost.total()),
+            (12, 3, 3, 7)
+        );
+        assert_eq!(a.delay, both);
+        // An empty one changes nothing.
+        let before = a.clone();
+        a.absorb(&LinkStats::new());
+        assert_eq!(a, before);
     }
 
     #[test]
