@@ -54,7 +54,7 @@ pub struct NetemFlags {
     pub cpu_latency_us: i32,
     /// A UDP client from which nothing came and to which nothing went for this
     /// long (s), with nothing in flight, is forgotten (its counters join the
-    /// listener's `expired` totals); in (0, 1e7].
+    /// listener's `expired` totals); in [1, 1e7].
     #[arg(long, default_value_t = RelayConfig::DEFAULT_UDP_IDLE_S)]
     pub udp_idle_s: f64,
     /// Logs as JSON lines.
@@ -108,8 +108,8 @@ pub fn run(f: NetemFlags) -> anyhow::Result<()> {
     if let Some(d) = f.duration {
         teleop_shell::config::check_duration("--duration", d).map_err(anyhow::Error::msg)?;
     }
-    if !(f.udp_idle_s > 0.0 && f.udp_idle_s <= 1e7) {
-        bail!("--udp-idle-s must be in (0, 1e7] s, got {}", f.udp_idle_s);
+    if !(f.udp_idle_s >= 1.0 && f.udp_idle_s <= 1e7) {
+        bail!("--udp-idle-s must be in [1, 1e7] s, got {}", f.udp_idle_s);
     }
     let mut udp = Vec::new();
     let mut tcp = Vec::new();
@@ -188,6 +188,7 @@ pub fn run(f: NetemFlags) -> anyhow::Result<()> {
                 "reordered": s.reordered,
                 "corrupted": s.corrupted,
                 "send_failed": r.send_failed,
+                "after_expiry": r.after_expiry,
                 "loss_rate": s.loss_rate(),
             })
         );

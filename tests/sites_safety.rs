@@ -397,13 +397,13 @@ fn bad_configs_fail_fast_with_an_error_naming_file_line_and_key() {
         ("--duration", "1e30", "--duration must be in (0, 1e7] s"),
         (
             "--udp-idle-s",
-            "0",
-            "--udp-idle-s must be in (0, 1e7] s, got 0",
+            "0.5",
+            "--udp-idle-s must be in [1, 1e7] s, got 0.5",
         ),
         (
             "--udp-idle-s",
             "NaN",
-            "--udp-idle-s must be in (0, 1e7] s, got NaN",
+            "--udp-idle-s must be in [1, 1e7] s, got NaN",
         ),
     ] {
         let (code, err, _) = relay(flag, v);

@@ -55,7 +55,8 @@ pub struct RelayConfig {
     /// long (s), with nothing in flight, is forgotten: its threads and upstream
     /// socket end, and its counters join its listener's `expired` totals. A
     /// restarted site comes from a new port; without this, dead clients would
-    /// fill [`MAX_UDP_CLIENTS`] and the relay would refuse the next. In (0, 1e7].
+    /// fill [`MAX_UDP_CLIENTS`] and the relay would refuse the next. In [1, 1e7]
+    /// (a shorter time would forget live clients between their datagrams).
     pub udp_idle_s: f64,
 }
 
@@ -82,16 +83,43 @@ struct Direction {
     /// Datagrams the emulator delivered whose send failed (counted as delivered
     /// by the emulator, which cannot know).
     send_failed: AtomicU64,
-    /// When a datagram last came in (ns since the relay's epoch).
+    /// When a datagram last came in or was taken out to be sent (ns since the
+    /// relay's epoch; written under `emu`'s lock).
     last_ns: AtomicU64,
     /// Its client expired: its threads end and it takes no more datagrams
     /// (set under `emu`'s lock).
     closed: AtomicBool,
 }
 
-/// The totals of a listener's expired UDP clients, one entry per direction
-/// (`udp <listen> expired ->`, `<-`).
-type Retired = Mutex<Vec<(String, LinkStats, u64)>>;
+/// The totals of a listener's expired UDP clients, one per direction.
+struct RetiredDirection {
+    /// `udp <listen> expired ->` or `<-`.
+    name: String,
+    stats: LinkStats,
+    send_failed: u64,
+    after_expiry: u64,
+}
+
+/// Every listener's expired totals.
+type Retired = Mutex<Vec<RetiredDirection>>;
+
+/// Adds an expired client's direction to its listener's totals.
+fn retire(r: &Retired, name: String, stats: &LinkStats, send_failed: u64, after_expiry: u64) {
+    let Ok(mut r) = r.lock() else { return };
+    match r.iter_mut().find(|t| t.name == name) {
+        Some(t) => {
+            t.stats.absorb(stats);
+            t.send_failed += send_failed;
+            t.after_expiry += after_expiry;
+        }
+        None => r.push(RetiredDirection {
+            name,
+            stats: stats.clone(),
+            send_failed,
+            after_expiry,
+        }),
+    }
+}
 
 /// Statistics of a direction at the end.
 #[derive(Debug, Clone)]
@@ -102,6 +130,10 @@ pub struct DirectionReport {
     pub stats: LinkStats,
     /// Of `stats.delivered`, the datagrams whose send failed.
     pub send_failed: u64,
+    /// Datagrams from the forward side that came for a client just forgotten,
+    /// while its upstream socket closed (an expired total's only; not in
+    /// `stats`).
+    pub after_expiry: u64,
 }
 
 /// Relay metrics.
@@ -115,7 +147,7 @@ pub struct RelayMetrics {
 }
 
 /// The outcomes of `teleop_netem_datagrams_total`.
-const OUTCOMES: [&str; 7] = [
+const OUTCOMES: [&str; 8] = [
     "sent",
     "delivered",
     "lost",
@@ -123,11 +155,12 @@ const OUTCOMES: [&str; 7] = [
     "reordered",
     "corrupted",
     "send_failed",
+    "after_expiry",
 ];
 
 impl RelayMetrics {
     /// Sets a direction's datagram gauges.
-    fn set_datagrams(&self, name: &str, s: &LinkStats, send_failed: u64) {
+    fn set_datagrams(&self, name: &str, s: &LinkStats, send_failed: u64, after_expiry: u64) {
         let values = [
             s.sent,
             s.delivered,
@@ -136,6 +169,7 @@ impl RelayMetrics {
             s.reordered,
             s.corrupted,
             send_failed,
+            after_expiry,
         ];
         for (outcome, v) in OUTCOMES.iter().zip(values) {
             self.datagrams
@@ -314,9 +348,9 @@ impl Relay {
                 cfg.spin_us
             )));
         }
-        if !(cfg.udp_idle_s > 0.0 && cfg.udp_idle_s <= 1e7) {
+        if !(cfg.udp_idle_s >= 1.0 && cfg.udp_idle_s <= 1e7) {
             return Err(std::io::Error::other(format!(
-                "the relay's UDP client idle time must be in (0, 1e7] s, got {}",
+                "the relay's UDP client idle time must be in [1, 1e7] s, got {}",
                 cfg.udp_idle_s
             )));
         }
@@ -395,13 +429,14 @@ impl Relay {
             for d in dirs.iter() {
                 if let Ok(e) = d.emu.lock() {
                     let failed = d.send_failed.load(Ordering::Relaxed);
-                    self.metrics.set_datagrams(&d.name, e.stats(), failed);
+                    self.metrics.set_datagrams(&d.name, e.stats(), failed, 0);
                 }
             }
         }
         if let Ok(r) = self.retired.lock() {
-            for (name, stats, failed) in r.iter() {
-                self.metrics.set_datagrams(name, stats, *failed);
+            for t in r.iter() {
+                self.metrics
+                    .set_datagrams(&t.name, &t.stats, t.send_failed, t.after_expiry);
             }
         }
     }
@@ -435,16 +470,18 @@ impl Relay {
                             name: d.name.clone(),
                             stats: e.stats().clone(),
                             send_failed: d.send_failed.load(Ordering::Relaxed),
+                            after_expiry: 0,
                         })
                     })
                     .collect()
             })
             .unwrap_or_default();
         if let Ok(r) = self.retired.lock() {
-            reports.extend(r.iter().map(|(name, stats, failed)| DirectionReport {
-                name: name.clone(),
-                stats: stats.clone(),
-                send_failed: *failed,
+            reports.extend(r.iter().map(|t| DirectionReport {
+                name: t.name.clone(),
+                stats: t.stats.clone(),
+                send_failed: t.send_failed,
+                after_expiry: t.after_expiry,
             }));
         }
         let (mut ns, worst_due) = self
@@ -534,11 +571,12 @@ fn new_direction(ctx: &Ctx, name: String, seed: u64) -> Arc<Direction> {
 
 /// Hands `datagrams`, just received, to the direction's emulator under one lock,
 /// and wakes its delivery thread if one of them is due before it would wake.
-fn offer_all<'a>(ctx: &Ctx, d: &Direction, datagrams: impl Iterator<Item = &'a [u8]>) {
+/// Returns how many it dropped because the direction's client had expired.
+fn offer_all<'a>(ctx: &Ctx, d: &Direction, datagrams: impl Iterator<Item = &'a [u8]>) -> u64 {
     let wake = match d.emu.lock() {
         Ok(mut e) => {
             if d.closed.load(Ordering::Relaxed) {
-                return;
+                return datagrams.count() as u64;
             }
             let now = ctx.epoch.elapsed();
             let mut any = false;
@@ -560,6 +598,7 @@ fn offer_all<'a>(ctx: &Ctx, d: &Direction, datagrams: impl Iterator<Item = &'a [
     if wake {
         d.wake.notify_one();
     }
+    0
 }
 
 /// Delivers what is due on `d` through `send` until the relay stops.
@@ -594,6 +633,10 @@ fn deliver(
                     };
                     batch.extend_from_slice(&buf[..n]);
                     due_at.push((n, sched));
+                }
+                if !due_at.is_empty() {
+                    // Under the lock: a client is not forgotten with a send under way.
+                    d.last_ns.store(now.as_nanos() as u64, Ordering::Relaxed);
                 }
                 drop(g);
                 // Each datagram's lateness: when it has gone out minus when it was due.
@@ -814,11 +857,12 @@ fn udp_listener(
     let mut refused = 0u64;
     let mut scanned = Instant::now();
     while !ctx.stop.load(Ordering::Relaxed) {
-        let n = rx.recv(&down); // 0: timeout, check stop
+        // After the batch, so its datagrams count as its clients' activity.
         if scanned.elapsed() >= Duration::from_secs(1).min(ctx.udp_idle / 2) {
             scanned = Instant::now();
             expire_idle(&ctx, listen, &mut clients);
         }
+        let n = rx.recv(&down); // 0: timeout, check stop
         let mut i = 0;
         while i < n {
             let Some(from) = rx.from(i) else {
@@ -863,34 +907,49 @@ fn udp_listener(
                 );
                 tracing::info!("netem: new UDP client {from} on {listen}, upstream {forward}");
                 // client → forward delivery
-                {
+                let fwd_started = {
                     let (c, d, u) = (ctx.clone(), fwd.clone(), up.clone());
                     ctx.spawn(format!("netem-fwd-{from}"), move || {
                         deliver(c, d, move |tx, batch, parts| {
                             tx.send(&u, None, batch, parts)
                         })
-                    });
-                }
+                    })
+                };
                 // forward → client: receive upstream, deliver downstream
-                {
+                let up_started = {
                     let (c, d, u) = (ctx.clone(), back.clone(), up.clone());
                     ctx.spawn(format!("netem-up-{from}"), move || {
                         let mut rx = MultiRecv::new();
+                        let mut after_expiry = 0;
                         while !c.stop.load(Ordering::Relaxed) && !d.closed.load(Ordering::Relaxed) {
                             let n = rx.recv(&u);
                             if n > 0 {
-                                offer_all(&c, &d, (0..n).map(|i| rx.bytes(i)));
+                                after_expiry += offer_all(&c, &d, (0..n).map(|i| rx.bytes(i)));
                             }
                         }
-                    });
+                        if after_expiry > 0 {
+                            let name = format!("udp {listen} expired <-");
+                            retire(&c.retired, name, &LinkStats::new(), 0, after_expiry);
+                        }
+                    })
+                };
+                let back_started = {
                     let (c, d, s) = (ctx.clone(), back.clone(), down.clone());
                     ctx.spawn(format!("netem-back-{from}"), move || {
                         deliver(c, d, move |tx, batch, parts| {
                             tx.send(&s, Some(&from), batch, parts)
                         })
-                    });
+                    })
+                };
+                let client = Client { fwd, back };
+                if !(fwd_started && up_started && back_started) {
+                    // Without all three, datagrams would wait in flight for good
+                    // and the client could never expire: refused (logged).
+                    close(&ctx, &client);
+                    i += 1;
+                    continue;
                 }
-                clients.insert(from, Client { fwd, back });
+                clients.insert(from, client);
             }
             // This client's run of datagrams in the batch, offered under one lock.
             let mut j = i + 1;
@@ -898,6 +957,7 @@ fn udp_listener(
                 j += 1;
             }
             if let Some(c) = clients.get(&from) {
+                // Never closed: an expired client leaves the map first.
                 offer_all(&ctx, &c.fwd, (i..j).map(|k| rx.bytes(k)));
             }
             i = j;
@@ -918,15 +978,17 @@ struct Client {
 /// threads end within 100 ms, and with them the upstream socket), their
 /// counters join the listener's `expired` totals and their gauges go.
 fn expire_idle(ctx: &Ctx, listen: SocketAddr, clients: &mut HashMap<SocketAddr, Client>) {
-    let now = ctx.epoch.elapsed();
     let idle = ctx.udp_idle.as_nanos() as u64;
-    clients.retain(|from, c| {
+    let idle_since = |c: &Client| {
         let last = c
             .fwd
             .last_ns
             .load(Ordering::Relaxed)
             .max(c.back.last_ns.load(Ordering::Relaxed));
-        if (now.as_nanos() as u64).saturating_sub(last) < idle {
+        (ctx.epoch.elapsed().as_nanos() as u64).saturating_sub(last) >= idle
+    };
+    clients.retain(|from, c| {
+        if !idle_since(c) {
             return true;
         }
         let mut finals = Vec::with_capacity(2);
@@ -934,7 +996,9 @@ fn expire_idle(ctx: &Ctx, listen: SocketAddr, clients: &mut HashMap<SocketAddr, 
             let (Ok(a), Ok(b)) = (c.fwd.emu.lock(), c.back.emu.lock()) else {
                 return true;
             };
-            if a.in_flight() > 0 || b.in_flight() > 0 {
+            // Again under the locks: a datagram offered, or taken out to be
+            // sent, since the first look keeps it.
+            if !idle_since(c) || a.in_flight() > 0 || b.in_flight() > 0 {
                 return true;
             }
             // Under the locks: offer_all takes nothing more from here on.
@@ -947,20 +1011,13 @@ fn expire_idle(ctx: &Ctx, listen: SocketAddr, clients: &mut HashMap<SocketAddr, 
         c.back.wake.notify_all();
         if let Ok(mut dirs) = ctx.directions.lock() {
             dirs.retain(|d| !Arc::ptr_eq(d, &c.fwd) && !Arc::ptr_eq(d, &c.back));
-            // Under the directions' lock, so a refresh cannot set them again.
+            // Under the directions' lock, so a refresh cannot set them again,
+            // nor see the client in neither place.
             ctx.metrics.forget_datagrams(&c.fwd.name);
             ctx.metrics.forget_datagrams(&c.back.name);
-        }
-        if let Ok(mut r) = ctx.retired.lock() {
             for (arrow, (stats, failed)) in ["->", "<-"].into_iter().zip(finals) {
                 let name = format!("udp {listen} expired {arrow}");
-                match r.iter_mut().find(|(n, ..)| *n == name) {
-                    Some((_, total, f)) => {
-                        total.absorb(&stats);
-                        *f += failed;
-                    }
-                    None => r.push((name, stats, failed)),
-                }
+                retire(&ctx.retired, name, &stats, failed, 0);
             }
         }
         tracing::info!(
@@ -969,6 +1026,22 @@ fn expire_idle(ctx: &Ctx, listen: SocketAddr, clients: &mut HashMap<SocketAddr, 
         );
         false
     });
+}
+
+/// Closes a client that was never taken (one of its threads did not start):
+/// the threads that did start end, and its directions go.
+fn close(ctx: &Ctx, c: &Client) {
+    for d in [&c.fwd, &c.back] {
+        if let Ok(_g) = d.emu.lock() {
+            d.closed.store(true, Ordering::Relaxed);
+        }
+        d.wake.notify_all();
+    }
+    if let Ok(mut dirs) = ctx.directions.lock() {
+        dirs.retain(|d| !Arc::ptr_eq(d, &c.fwd) && !Arc::ptr_eq(d, &c.back));
+        ctx.metrics.forget_datagrams(&c.fwd.name);
+        ctx.metrics.forget_datagrams(&c.back.name);
+    }
 }
 
 /// UDP clients (source addresses) one listen address relays at most; datagrams
@@ -1270,7 +1343,11 @@ fn splice(
                     while off < bytes.len() {
                         match w.write(&bytes[off..]) {
                             Ok(0) => break 'write,
-                            Ok(n) => off += n,
+                            Ok(n) => {
+                                off += n;
+                                // What went out, also of a write cut short later.
+                                gauge.add(n as i64);
+                            }
                             Err(e)
                                 if matches!(
                                     e.kind(),
@@ -1286,7 +1363,6 @@ fn splice(
                             Err(_) => break 'write,
                         }
                     }
-                    gauge.add(bytes.len() as i64);
                     g = match q.0.lock() {
                         Ok(g) => g,
                         Err(_) => break,
@@ -1465,7 +1541,7 @@ mod tests {
         })
         .unwrap();
         let echoes = |s: &UdpSocket, b: u8| {
-            s.set_read_timeout(Some(Duration::from_millis(500)))
+            s.set_read_timeout(Some(Duration::from_millis(2000)))
                 .unwrap();
             s.send_to(&[b], listen).unwrap();
             let mut r = [0u8; 4];
@@ -1480,8 +1556,21 @@ mod tests {
             .map(|(i, s)| echoes(s, i as u8))
             .collect();
         assert!(echoed.iter().all(|&e| e), "{echoed:?}");
-        // Idle past 1 s (scanned every 0.5 s): all of them go.
+        let live = || {
+            relay
+                .threads
+                .lock()
+                .unwrap()
+                .iter()
+                .filter(|h| !h.is_finished())
+                .count()
+        };
+        // The listener, and three threads per client.
+        assert_eq!(live(), 1 + 3 * MAX_UDP_CLIENTS);
+        // Idle past 1 s (scanned every 0.5 s): all of them go, threads and all
+        // (each ends within 100 ms of its client's expiry).
         std::thread::sleep(Duration::from_millis(2500));
+        assert_eq!(live(), 1, "threads of expired clients still running");
         // The first socket again, and new sockets (the first ones stay open, so
         // none reuses a port): a full set again.
         let mut second = vec![first[0].try_clone().unwrap()];
@@ -1643,7 +1732,7 @@ mod tests {
     }
 
     #[test]
-    fn bad_priorities_and_spins_are_refused_by_name() {
+    fn bad_priorities_spins_and_idle_times_are_refused_by_name() {
         let cfg = |fifo_priority, spin_us| RelayConfig {
             udp: vec![],
             tcp: vec![],
@@ -1661,6 +1750,19 @@ mod tests {
         let e = Relay::start(cfg(0, 501)).err().expect("spin 501 refused");
         assert!(e.to_string().contains("spin"), "{e}");
         assert!(Relay::start(cfg(0, 500)).is_ok());
+        for idle in [0.5, f64::NAN, 1e8] {
+            let e = Relay::start(RelayConfig {
+                udp_idle_s: idle,
+                ..cfg(0, 0)
+            })
+            .err()
+            .expect("idle time refused");
+            assert!(
+                e.to_string()
+                    .contains("UDP client idle time must be in [1, 1e7] s"),
+                "{e}"
+            );
+        }
     }
 
     #[test]

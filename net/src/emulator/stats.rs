@@ -61,8 +61,15 @@ pub struct LinkStats {
     pub delay: DelayHistogram,
 }
 
+impl Default for LinkStats {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 impl LinkStats {
-    pub(crate) fn new() -> Self {
+    /// All zero: a link that has carried nothing.
+    pub fn new() -> Self {
         LinkStats {
             sent: 0,
             delivered: 0,
