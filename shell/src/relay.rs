@@ -1428,6 +1428,34 @@ mod tests {
             .unwrap()
     }
 
+    /// A relay on an ideal link from a free address to an echo server, with
+    /// UDP clients forgotten after `udp_idle_s`.
+    fn echo_relay(udp_idle_s: f64) -> (Relay, SocketAddr) {
+        let listen = free_udp_addr();
+        let relay = Relay::start(RelayConfig {
+            udp: vec![(listen, echo_server())],
+            tcp: vec![],
+            link: LinkConfig::default(),
+            seed: 1,
+            fifo_priority: 0,
+            spin_us: 0,
+            cpu_latency_us: -1,
+            udp_idle_s,
+        })
+        .unwrap();
+        (relay, listen)
+    }
+
+    /// Whether the one-byte datagram `b` sent from `s` through the relay at
+    /// `listen` comes back within `wait_ms`.
+    fn echoes(s: &UdpSocket, listen: SocketAddr, b: u8, wait_ms: u64) -> bool {
+        s.set_read_timeout(Some(Duration::from_millis(wait_ms)))
+            .unwrap();
+        s.send_to(&[b], listen).unwrap();
+        let mut r = [0u8; 4];
+        matches!(s.recv_from(&mut r), Ok((1, _)) if r[0] == b)
+    }
+
     fn relay_delays_each_way(fifo_priority: i32, spin_us: u32) {
         let echo_addr = echo_server();
         let probe = UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -1489,30 +1517,14 @@ mod tests {
 
     #[test]
     fn new_udp_sources_beyond_the_limit_are_dropped_not_given_threads() {
-        let echo_addr = echo_server();
-        let listen = free_udp_addr();
-        let relay = Relay::start(RelayConfig {
-            udp: vec![(listen, echo_addr)],
-            tcp: vec![],
-            link: LinkConfig::default(),
-            seed: 1,
-            fifo_priority: 0,
-            spin_us: 0,
-            cpu_latency_us: -1,
-            udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
-        })
-        .unwrap();
+        let (relay, listen) = echo_relay(RelayConfig::DEFAULT_UDP_IDLE_S);
         // One at a time, so the first MAX_UDP_CLIENTS sources are the ones kept;
         // every socket stays open, so no later one gets an earlier one's port.
         let mut echoed = Vec::new();
         let mut sockets = Vec::new();
         for i in 0..MAX_UDP_CLIENTS + 3 {
             let s = UdpSocket::bind("127.0.0.1:0").unwrap();
-            s.set_read_timeout(Some(Duration::from_millis(500)))
-                .unwrap();
-            s.send_to(&[i as u8], listen).unwrap();
-            let mut b = [0u8; 4];
-            echoed.push(matches!(s.recv_from(&mut b), Ok((1, _)) if b[0] == i as u8));
+            echoed.push(echoes(&s, listen, i as u8, 500));
             sockets.push(s);
         }
         let (reports, _) = relay.stop();
@@ -1527,33 +1539,14 @@ mod tests {
     /// filled `MAX_UDP_CLIENTS` for good); one that comes back is a new client.
     #[test]
     fn idle_udp_clients_are_forgotten_so_new_ones_are_taken() {
-        let echo_addr = echo_server();
-        let listen = free_udp_addr();
-        let relay = Relay::start(RelayConfig {
-            udp: vec![(listen, echo_addr)],
-            tcp: vec![],
-            link: LinkConfig::default(),
-            seed: 1,
-            fifo_priority: 0,
-            spin_us: 0,
-            cpu_latency_us: -1,
-            udp_idle_s: 1.0,
-        })
-        .unwrap();
-        let echoes = |s: &UdpSocket, b: u8| {
-            s.set_read_timeout(Some(Duration::from_millis(2000)))
-                .unwrap();
-            s.send_to(&[b], listen).unwrap();
-            let mut r = [0u8; 4];
-            matches!(s.recv_from(&mut r), Ok((1, _)) if r[0] == b)
-        };
+        let (relay, listen) = echo_relay(1.0);
         let first: Vec<UdpSocket> = (0..MAX_UDP_CLIENTS)
             .map(|_| UdpSocket::bind("127.0.0.1:0").unwrap())
             .collect();
         let echoed: Vec<bool> = first
             .iter()
             .enumerate()
-            .map(|(i, s)| echoes(s, i as u8))
+            .map(|(i, s)| echoes(s, listen, i as u8, 2000))
             .collect();
         assert!(echoed.iter().all(|&e| e), "{echoed:?}");
         let live = || {
@@ -1578,7 +1571,7 @@ mod tests {
         let echoed: Vec<bool> = second
             .iter()
             .enumerate()
-            .map(|(i, s)| echoes(s, 100 + i as u8))
+            .map(|(i, s)| echoes(s, listen, 100 + i as u8, 2000))
             .collect();
         assert!(echoed.iter().all(|&e| e), "{echoed:?}");
         let (reports, _) = relay.stop();
