@@ -156,14 +156,16 @@ fn check_host_port(endpoint: &str) -> Result<(), String> {
         ));
     };
     let host_ok = match host.strip_prefix('[') {
+        // What Zenoh's address lookup takes: an IPv6 address, with a link-local
+        // one's interface by number (`[fe80::1%2]`; a name is not resolved).
         Some(h) => h
             .strip_suffix(']')
-            .is_some_and(|h| h.parse::<std::net::Ipv6Addr>().is_ok()),
+            .is_some_and(|h| format!("[{h}]:0").parse::<std::net::SocketAddrV6>().is_ok()),
         None => !host.is_empty() && !host.contains(':'),
     };
     if !host_ok {
         return Err(format!(
-            "{host:?} is not a host name or address (an IPv6 address goes in brackets, [::1]:7447)"
+            "{host:?} is not a host name or address (an IPv6 address goes in brackets, [::1]:7447; a link-local one's interface by number, [fe80::1%2]:7447, as `ip link` lists it)"
         ));
     }
     if port.parse::<u16>().is_err() {
@@ -489,6 +491,7 @@ mod tests {
             "udp/127.0.0.1:7448?prio=1-1;rel=0#exit_on_failure=false",
             "quic/robot.example:7447",
             "tcp/[::1]:0",
+            "udp/[fe80::1%2]:7447",
         ] {
             assert_eq!(check_host_port(ok), Ok(()), "{ok}");
         }
@@ -498,6 +501,7 @@ mod tests {
             ("tcp/nonsense", "has no port"),
             ("udp/:7447", "not a host"),
             ("tcp/::1:7447", "brackets"),
+            ("tcp/[fe80::1%eth0]:7447", "interface by number"),
         ] {
             let m = check_host_port(bad).unwrap_err();
             assert!(m.contains(says), "{bad}: {m}");
