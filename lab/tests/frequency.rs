@@ -9,18 +9,51 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
+/// An empty folder `<name>-<pid>` under the system's temp folder, removed at
+/// the end of the test (kept, and named, when the test fails).
+struct Scratch(PathBuf);
+
+impl Scratch {
+    fn new(name: &str) -> Self {
+        let d = std::env::temp_dir().join(format!("{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        Scratch(d)
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("kept: {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
 fn run_frequency(names: &[&str], out: &str) -> Vec<serde_json::Value> {
     run_frequency_edited(names, out, |t| t)
 }
 
-/// Runs the shipped `names` with their TOML text passed through `edit` first.
+/// Runs the shipped `names` with their TOML text passed through `edit` first,
+/// in a scratch folder named after `out`.
 fn run_frequency_edited(
     names: &[&str],
     out: &str,
     edit: impl Fn(String) -> String,
 ) -> Vec<serde_json::Value> {
-    let out = std::env::temp_dir().join(out);
-    let _ = std::fs::remove_dir_all(&out);
+    let scratch = Scratch::new(out);
+    run_frequency_in(&scratch.0, names, edit)
+}
+
+/// Runs the shipped `names`, edited, with its output in `out`.
+fn run_frequency_in(
+    out: &Path,
+    names: &[&str],
+    edit: impl Fn(String) -> String,
+) -> Vec<serde_json::Value> {
+    let out = out.to_path_buf();
     let src = out.join("scenarios");
     std::fs::create_dir_all(&src).unwrap();
     let scenarios = names
@@ -251,26 +284,24 @@ fn zwidth_of_tdpa_touches_the_surface_at_every_delay() {
 
 #[test]
 fn zwidth_output_is_the_same_on_one_thread_and_on_many() {
-    let dir = |n: &str| {
-        let d = std::env::temp_dir().join(n);
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
-        d
-    };
-    let (a, b) = (dir("teleop-zwidth-1"), dir("teleop-zwidth-3"));
-    zwidth::run_and_write(&zwidth_scenario("peb", 1), &a).unwrap();
-    zwidth::run_and_write(&zwidth_scenario("peb", 3), &b).unwrap();
+    let (a, b) = (
+        Scratch::new("teleop-zwidth-1"),
+        Scratch::new("teleop-zwidth-3"),
+    );
+    zwidth::run_and_write(&zwidth_scenario("peb", 1), &a.0).unwrap();
+    zwidth::run_and_write(&zwidth_scenario("peb", 3), &b.0).unwrap();
     for f in ["zwidth.csv", "zwidth.md", "zwidth.svg"] {
         let read = |d: &Path| std::fs::read(d.join(f)).unwrap();
-        assert_eq!(read(&a), read(&b), "{f} differs");
+        assert_eq!(read(&a.0), read(&b.0), "{f} differs");
     }
 }
 
 #[test]
 fn frequency_output_is_byte_identical_run_to_run() {
     let read = |out: &str| {
-        run_frequency(&["freq-wave-50ms"], out);
-        let d = std::env::temp_dir().join(out).join("freq-wave-50ms");
+        let s = Scratch::new(out);
+        run_frequency_in(&s.0, &["freq-wave-50ms"], |t| t);
+        let d = s.0.join("freq-wave-50ms");
         ["frequency.csv", "frequency.json", "frequency.svg"]
             .map(|f| std::fs::read(d.join(f)).unwrap())
     };
@@ -322,9 +353,8 @@ fn frequency_and_zwidth_sections_refuse_what_they_cannot_run_naming_the_key() {
 
 #[test]
 fn a_request_with_several_zwidth_scenarios_writes_the_comparison_from_their_csv() {
-    let dir = std::env::temp_dir().join("teleop-zwidth-compare");
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let scratch = Scratch::new("teleop-zwidth-compare");
+    let dir = &scratch.0;
     let mut files = Vec::new();
     for s in ["peb", "wave"] {
         let text =
