@@ -590,9 +590,11 @@ struct RelayRun {
 }
 
 /// The `drops` column of the IPv4 UDP socket bound to 127.0.0.1:`port` in the
-/// text of `/proc/net/udp`.
+/// text of `/proc/net/udp`, which prints the address's bytes as one integer in
+/// the host's byte order (`0100007F` on little-endian hosts).
 fn udp_socket_drops(table: &str, port: u16) -> Option<u64> {
-    let want = format!("0100007F:{port:04X}");
+    let loopback = u32::from_ne_bytes([127, 0, 0, 1]);
+    let want = format!("{loopback:08X}:{port:04X}");
     table.lines().skip(1).find_map(|l| {
         let mut f = l.split_whitespace();
         let local = f.nth(1)?;
@@ -1102,8 +1104,16 @@ mod tests {
   121: 0100007F:A2C5 00000000:0000 07 00000000:0001E000 00:00000000 00000000     0        0 91235 2 0000000000000000 1733
   122: 00000000:A2C5 00000000:0000 07 00000000:00000000 00:00000000 00000000     0        0 91236 2 0000000000000000 9
 ";
-        assert_eq!(udp_socket_drops(table, 0xA2C5), Some(1733));
-        assert_eq!(udp_socket_drops(table, 0xA2C4), Some(0));
-        assert_eq!(udp_socket_drops(table, 0xA2C6), None);
+        // A little-endian host's table.
+        if cfg!(target_endian = "little") {
+            assert_eq!(udp_socket_drops(table, 0xA2C5), Some(1733));
+            assert_eq!(udp_socket_drops(table, 0xA2C4), Some(0));
+            assert_eq!(udp_socket_drops(table, 0xA2C6), None);
+        }
+        // This host's own table: a socket bound here has its row.
+        let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let port = s.local_addr().unwrap().port();
+        let own = std::fs::read_to_string("/proc/net/udp").unwrap();
+        assert_eq!(udp_socket_drops(&own, port), Some(0), "{own}");
     }
 }
