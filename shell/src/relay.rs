@@ -1432,18 +1432,29 @@ mod tests {
     /// UDP clients forgotten after `udp_idle_s`.
     fn echo_relay(udp_idle_s: f64) -> (Relay, SocketAddr) {
         let listen = free_udp_addr();
-        let relay = Relay::start(RelayConfig {
-            udp: vec![(listen, echo_server())],
-            tcp: vec![],
-            link: LinkConfig::default(),
+        let udp = vec![(listen, echo_server())];
+        let relay = plain_relay(udp, vec![], LinkConfig::default(), udp_idle_s);
+        (relay, listen)
+    }
+
+    /// A relay on the normal scheduler, without spin or CPU latency request.
+    fn plain_relay(
+        udp: Vec<(SocketAddr, SocketAddr)>,
+        tcp: Vec<(SocketAddr, SocketAddr)>,
+        link: LinkConfig,
+        udp_idle_s: f64,
+    ) -> Relay {
+        Relay::start(RelayConfig {
+            udp,
+            tcp,
+            link,
             seed: 1,
             fifo_priority: 0,
             spin_us: 0,
             cpu_latency_us: -1,
             udp_idle_s,
         })
-        .unwrap();
-        (relay, listen)
+        .unwrap()
     }
 
     /// Whether the one-byte datagram `b` sent from `s` through the relay at
@@ -1614,17 +1625,8 @@ mod tests {
             .unwrap();
         let mut link = LinkConfig::default();
         link.delay.mean_ms = 20.0;
-        let relay = Relay::start(RelayConfig {
-            udp: vec![],
-            tcp: vec![(listen, server.local_addr().unwrap())],
-            link,
-            seed: 1,
-            fifo_priority: 0,
-            spin_us: 0,
-            cpu_latency_us: -1,
-            udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
-        })
-        .unwrap();
+        let tcp = vec![(listen, server.local_addr().unwrap())];
+        let relay = plain_relay(vec![], tcp, link, RelayConfig::DEFAULT_UDP_IDLE_S);
         let mut c = TcpStream::connect(listen).unwrap();
         let (mut srv, _) = server.accept().unwrap();
         // Small buffers at both ends, so what is held is mostly the relay's.
@@ -1686,17 +1688,13 @@ mod tests {
             .unwrap()
             .local_addr()
             .unwrap();
-        let relay = Relay::start(RelayConfig {
-            udp: vec![],
-            tcp: vec![(listen, server.local_addr().unwrap())],
-            link: LinkConfig::default(),
-            seed: 1,
-            fifo_priority: 0,
-            spin_us: 0,
-            cpu_latency_us: -1,
-            udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
-        })
-        .unwrap();
+        let tcp = vec![(listen, server.local_addr().unwrap())];
+        let relay = plain_relay(
+            vec![],
+            tcp,
+            LinkConfig::default(),
+            RelayConfig::DEFAULT_UDP_IDLE_S,
+        );
         // The server side stays in the listener's backlog: enough for the relay.
         let mut open = Vec::new();
         let mut closed = Vec::new();
