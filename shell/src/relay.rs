@@ -1194,36 +1194,69 @@ fn tcp_listener(ctx: Arc<Ctx>, lst: TcpListener, forward: SocketAddr, delay: Dur
                     }
                     continue;
                 }
-                let Ok(b) = TcpStream::connect_timeout(&forward, Duration::from_secs(2)) else {
-                    tracing::warn!("netem: TCP {forward} refused; closing {from}");
-                    continue;
-                };
-                let _ = a.set_nodelay(true);
-                let _ = b.set_nodelay(true);
-                let _ = a.set_nonblocking(false);
                 k += 1;
-                // Both directions hold the connection; it ends with the last.
+                // The slot is taken now, so the limit counts connections
+                // still connecting; it is given back when both directions end
+                // or the upstream connection fails.
                 live.fetch_add(1, Ordering::Relaxed);
-                let ends = Arc::new(std::sync::atomic::AtomicUsize::new(2));
-                for (dir, r, w) in [
-                    ("->", a.try_clone(), b.try_clone()),
-                    ("<-", b.try_clone(), a.try_clone()),
-                ] {
-                    let (live, ends) = (live.clone(), ends.clone());
-                    let end = move || {
-                        if ends.fetch_sub(1, Ordering::Relaxed) == 1 {
-                            live.fetch_sub(1, Ordering::Relaxed);
-                        }
+                let release = {
+                    let live = live.clone();
+                    Defer(Some(move || {
+                        live.fetch_sub(1, Ordering::Relaxed);
+                    }))
+                };
+                // The upstream connection is made on its own thread: one that
+                // takes its whole timeout must not hold up the connections
+                // accepted after it.
+                let (c, here) = (ctx.clone(), here.clone());
+                ctx.spawn_normal(format!("netem-tcp-c{k}"), move || {
+                    let Ok(b) = TcpStream::connect_timeout(&forward, TCP_CONNECT_TIMEOUT) else {
+                        tracing::warn!("netem: TCP {forward} refused; closing {from}");
+                        return;
                     };
-                    match (r, w) {
-                        (Ok(r), Ok(w)) => {
-                            splice(&ctx, format!("tcp {here} {dir}"), r, w, delay, k, end)
-                        }
-                        _ => end(),
-                    }
-                }
+                    connect_pair(&c, &here, a, b, delay, k, release);
+                });
             }
             Err(_) => std::thread::sleep(Duration::from_millis(20)),
+        }
+    }
+}
+
+/// How long the relay waits for its upstream TCP connection before it closes
+/// the client's.
+const TCP_CONNECT_TIMEOUT: Duration = Duration::from_secs(2);
+
+/// Splices an accepted connection `a` to its upstream `b`, both ways; `release`
+/// runs when the last direction ends (or none could start).
+fn connect_pair(
+    ctx: &Arc<Ctx>,
+    here: &str,
+    a: TcpStream,
+    b: TcpStream,
+    delay: Duration,
+    k: u64,
+    release: Defer<impl FnOnce() + Send + 'static>,
+) {
+    let _ = a.set_nodelay(true);
+    let _ = b.set_nodelay(true);
+    let _ = a.set_nonblocking(false);
+    // Both directions hold the connection; it ends with the last.
+    let ends = Arc::new(std::sync::atomic::AtomicUsize::new(2));
+    let release = Arc::new(Mutex::new(Some(release)));
+    for (dir, r, w) in [
+        ("->", a.try_clone(), b.try_clone()),
+        ("<-", b.try_clone(), a.try_clone()),
+    ] {
+        let (ends, release) = (ends.clone(), release.clone());
+        let end = move || {
+            if ends.fetch_sub(1, Ordering::Relaxed) == 1 {
+                // Dropping the guard gives the slot back.
+                drop(release.lock().ok().and_then(|mut g| g.take()));
+            }
+        };
+        match (r, w) {
+            (Ok(r), Ok(w)) => splice(ctx, format!("tcp {here} {dir}"), r, w, delay, k, end),
+            _ => end(),
         }
     }
 }
@@ -1719,6 +1752,90 @@ mod tests {
             "{closed:?}"
         );
         drop(open);
+        relay.stop();
+    }
+
+    /// A listening socket on loopback that never accepts, its accept queue full:
+    /// the kernel drops further SYNs, so a connection to it hangs until the
+    /// connecting side's timeout. Returns the socket and what fills its queue.
+    fn stalled_upstream() -> (std::os::fd::OwnedFd, SocketAddr, Vec<TcpStream>) {
+        use std::os::fd::{AsRawFd, FromRawFd};
+        // SAFETY: plain socket calls on a descriptor this function owns; the
+        // address is a valid sockaddr_in for the calls' length.
+        let (fd, addr) = unsafe {
+            let fd = libc::socket(libc::AF_INET, libc::SOCK_STREAM, 0);
+            assert!(fd >= 0);
+            let fd = std::os::fd::OwnedFd::from_raw_fd(fd);
+            let mut sa: libc::sockaddr_in = std::mem::zeroed();
+            sa.sin_family = libc::AF_INET as libc::sa_family_t;
+            sa.sin_addr.s_addr = u32::from_ne_bytes([127, 0, 0, 1]);
+            let len = std::mem::size_of::<libc::sockaddr_in>() as libc::socklen_t;
+            assert_eq!(
+                libc::bind(
+                    fd.as_raw_fd(),
+                    &sa as *const _ as *const libc::sockaddr,
+                    len
+                ),
+                0
+            );
+            assert_eq!(libc::listen(fd.as_raw_fd(), 0), 0);
+            let mut got: libc::sockaddr_in = std::mem::zeroed();
+            let mut l = len;
+            libc::getsockname(
+                fd.as_raw_fd(),
+                &mut got as *mut _ as *mut libc::sockaddr,
+                &mut l,
+            );
+            let port = u16::from_be(got.sin_port);
+            (fd, SocketAddr::from(([127, 0, 0, 1], port)))
+        };
+        // A backlog of 0 holds one connection; the ones after it hang.
+        let mut fill = Vec::new();
+        while let Ok(c) = TcpStream::connect_timeout(&addr, Duration::from_millis(300)) {
+            fill.push(c);
+            assert!(fill.len() < 16, "the upstream's queue does not fill");
+        }
+        (fd, addr, fill)
+    }
+
+    /// A connection whose upstream takes the whole connect timeout holds up
+    /// only itself: the ones accepted after it are connected (here: given up)
+    /// at the same time, not one timeout after another.
+    #[test]
+    fn a_slow_upstream_connection_does_not_hold_up_the_next() {
+        use std::io::Read;
+        let (_up, upstream, _fill) = stalled_upstream();
+        let listen = TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap();
+        let relay = plain_relay(
+            vec![],
+            vec![(listen, upstream)],
+            LinkConfig::default(),
+            RelayConfig::DEFAULT_UDP_IDLE_S,
+        );
+        const N: usize = 6;
+        let t0 = Instant::now();
+        let clients: Vec<TcpStream> = (0..N)
+            .map(|_| TcpStream::connect(listen).unwrap())
+            .collect();
+        // One after another, the last would be closed N timeouts (12 s) in.
+        let bound = TCP_CONNECT_TIMEOUT * 3;
+        for (i, mut c) in clients.into_iter().enumerate() {
+            let left = bound
+                .saturating_sub(t0.elapsed())
+                .max(Duration::from_millis(1));
+            c.set_read_timeout(Some(left)).unwrap();
+            let mut b = [0u8; 1];
+            let r = c.read(&mut b);
+            assert!(
+                matches!(r, Ok(0))
+                    || matches!(&r, Err(e) if e.kind() == std::io::ErrorKind::ConnectionReset),
+                "connection {i} not closed {:?} after its upstream timed out: {r:?}",
+                t0.elapsed()
+            );
+        }
         relay.stop();
     }
 
