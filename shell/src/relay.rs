@@ -24,6 +24,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
+use teleop_net::emulator::config::MAX_DATAGRAM_LIMIT;
 use teleop_net::emulator::{LinkConfig, LinkEmulator, LinkStats};
 
 /// A relay's configuration.
@@ -324,16 +325,36 @@ impl Ctx {
     }
 }
 
+/// The relay's own copy of the link: it carries any UDP datagram (65 507
+/// bytes, whatever the lab's `max_datagram` says), except that one larger than
+/// a bottleneck's whole queue (`rate.queue_bytes`: 32 kB on `mobile-bad`,
+/// 64 kB on `wifi`) could never pass it, so there the largest datagram is the
+/// queue's size and a larger one is lost as oversize, as the bottleneck would
+/// drop it.
+fn relay_link(link: &LinkConfig) -> LinkConfig {
+    let mut link = link.clone();
+    let mut max = MAX_DATAGRAM_LIMIT;
+    if let Some(rate) = &link.rate {
+        max = max.min(
+            usize::try_from(rate.queue_bytes)
+                .unwrap_or(usize::MAX)
+                .max(1),
+        );
+    }
+    link.max_datagram = link.max_datagram.max(max);
+    link
+}
+
 impl Relay {
     /// Binds every listen address and starts the threads. A bad address or a port
     /// in use is an error naming it.
     pub fn start(cfg: RelayConfig) -> std::io::Result<Relay> {
-        let mut link = cfg.link.clone();
-        link.max_datagram = link.max_datagram.max(65_507);
+        let link = relay_link(&cfg.link);
         // Check the model once, so a bad config fails here and not per client.
         LinkEmulator::new(link.clone(), cfg.seed).map_err(|e| {
             std::io::Error::other(format!(
-                "{e} (the relay carries any UDP datagram, so its max_datagram is 65507 bytes)"
+                "{e} (the relay carries any UDP datagram, so its max_datagram is {} bytes)",
+                link.max_datagram
             ))
         })?;
         if !(0..=99).contains(&cfg.fifo_priority) {
@@ -1445,7 +1466,7 @@ mod tests {
         let echo = UdpSocket::bind("127.0.0.1:0").unwrap();
         let addr = echo.local_addr().unwrap();
         std::thread::spawn(move || {
-            let mut b = [0u8; 2048];
+            let mut b = vec![0u8; 65_536];
             while let Ok((n, from)) = echo.recv_from(&mut b) {
                 let _ = echo.send_to(&b[..n], from);
             }
@@ -1753,6 +1774,58 @@ mod tests {
         );
         drop(open);
         relay.stop();
+    }
+
+    /// Every named profile makes a relay that carries datagrams both ways; on
+    /// those with a bottleneck, a datagram larger than its whole queue is lost
+    /// as oversize (`wifi` and `mobile-bad` refused to start: their queues are
+    /// smaller than the 65 507 bytes the relay otherwise carries).
+    #[test]
+    fn every_profile_makes_a_relay_that_carries_datagrams() {
+        use teleop_net::emulator::profile::PROFILE_NAMES;
+        for name in PROFILE_NAMES {
+            let link = LinkConfig::profile(name).unwrap();
+            let listen = free_udp_addr();
+            let relay = Relay::start(RelayConfig {
+                udp: vec![(listen, echo_server())],
+                tcp: vec![],
+                link: link.clone(),
+                seed: 1,
+                fifo_priority: 0,
+                spin_us: 0,
+                cpu_latency_us: -1,
+                udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
+            })
+            .unwrap_or_else(|e| panic!("profile {name}: {e}"));
+            let s = UdpSocket::bind("127.0.0.1:0").unwrap();
+            // Lossy profiles may lose a few: ten tries.
+            assert!(
+                (0..10).any(|i| echoes(&s, listen, i, 1500)),
+                "profile {name}: nothing came back"
+            );
+            // A queue smaller than the largest UDP datagram: one byte more.
+            let oversize = link
+                .rate
+                .as_ref()
+                .map(|r| r.queue_bytes as usize + 1)
+                .filter(|&n| n <= MAX_DATAGRAM_LIMIT);
+            if let Some(n) = oversize {
+                s.send_to(&vec![7u8; n], listen).unwrap();
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            let (reports, _) = relay.stop();
+            let out = reports
+                .iter()
+                .find(|r| r.name.ends_with("->"))
+                .unwrap_or_else(|| panic!("profile {name}: no -> report"));
+            assert!(out.stats.delivered >= 1, "profile {name}: {:?}", out.stats);
+            assert_eq!(
+                out.stats.lost.oversize,
+                u64::from(oversize.is_some()),
+                "profile {name}: {:?}",
+                out.stats
+            );
+        }
     }
 
     /// A listening socket on loopback that never accepts, its accept queue full:
