@@ -507,6 +507,7 @@ fn relay_at(rate: f64, secs: f64, fifo: i32, cpu_latency_us: i32) -> anyhow::Res
         },
         cpu_latency_us,
         udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
+        deliver_corrupt: false,
     })?;
     let recv = std::thread::spawn(move || {
         let mut rx = MultiRecv::new();
@@ -558,7 +559,7 @@ fn relay_at(rate: f64, secs: f64, fifo: i32, cpu_latency_us: i32) -> anyhow::Res
     for d in forward {
         reached += d.stats.sent;
         queue_full += d.stats.lost.total();
-        send_failed += d.send_failed;
+        send_failed += d.undelivered.send_failed;
     }
     let of = |k: u64| k as f64 / sent.max(1) as f64;
     Ok(RelayRun {

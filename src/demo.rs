@@ -424,6 +424,7 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
         spin_us: f.relay_spin_us,
         cpu_latency_us: f.relay_cpu_latency_us,
         udp_idle_s: teleop_shell::relay::RelayConfig::DEFAULT_UDP_IDLE_S,
+        deliver_corrupt: false,
         log_json: false,
     };
     let link = if f.direct {
@@ -981,13 +982,14 @@ fn relay_rows(netem_log: &str) -> Vec<(String, String)> {
             rows.push((
                 format!("relay {way} ({dir})"),
                 format!(
-                    "sent {}, delivered {}, lost {} ({loss}), duplicated {}, reordered {}, corrupted {}, send failed {}",
+                    "sent {}, delivered {}, lost {} ({loss}), duplicated {}, reordered {}, corrupted {} (dropped {}, as the receiver's UDP checksum would), send failed {}",
                     n("sent"),
                     n("delivered"),
                     n("lost"),
                     n("duplicated"),
                     n("reordered"),
                     n("corrupted"),
+                    n("checksum_dropped"),
                     n("send_failed"),
                 ),
             ));
@@ -1021,7 +1023,7 @@ mod tests {
     #[test]
     fn the_relays_exit_report_reads_as_rows() {
         let log = r#"2026-12-24T18:19:10Z  INFO teleop::netem: netem relay running
-{"corrupted":0,"delivered":20210,"direction":"udp 127.0.0.1:1 127.0.0.1:2 ->","duplicated":0,"loss_rate":0.020216,"lost":417,"reordered":0,"send_failed":0,"sent":20627}
+{"checksum_dropped":3,"corrupted":3,"delivered":20210,"direction":"udp 127.0.0.1:1 127.0.0.1:2 ->","duplicated":0,"loss_rate":0.020216,"lost":417,"reordered":0,"send_failed":0,"sent":20627}
 {"corrupted":0,"delivered":20363,"direction":"udp 127.0.0.1:1 127.0.0.1:2 <-","duplicated":1,"loss_rate":0.018792,"lost":390,"reordered":0,"send_failed":0,"sent":20753}
 {"delivery_error_us":{"max":5242.808,"p50":19.25,"p99":121.152,"p999":281.797},"worst_due_s":21.12}
 {"something":"else"}
@@ -1031,7 +1033,7 @@ mod tests {
         assert_eq!(rows[0].0, "relay m→s (udp 127.0.0.1:1 127.0.0.1:2 ->)");
         assert_eq!(
             rows[0].1,
-            "sent 20627, delivered 20210, lost 417 (2.0 %), duplicated 0, reordered 0, corrupted 0, send failed 0"
+            "sent 20627, delivered 20210, lost 417 (2.0 %), duplicated 0, reordered 0, corrupted 3 (dropped 3, as the receiver's UDP checksum would), send failed 0"
         );
         assert!(rows[1].0.starts_with("relay s→m") && rows[1].1.contains("duplicated 1"));
         assert_eq!(

@@ -57,6 +57,14 @@ pub struct NetemFlags {
     /// listener's `expired` totals); in [1, 1e7].
     #[arg(long, default_value_t = RelayConfig::DEFAULT_UDP_IDLE_S)]
     pub udp_idle_s: f64,
+    /// Deliver the datagrams the corruption impairment flipped a bit of. By
+    /// default they are dropped (and counted as `checksum_dropped`), as the
+    /// receiving host's kernel drops a UDP datagram whose checksum fails, and
+    /// as Linux netem's corrupted packets never reach the receiver either;
+    /// delivered, they test a stack's own integrity checks (one makes Zenoh
+    /// close its UDP link).
+    #[arg(long)]
+    pub deliver_corrupt: bool,
     /// Logs as JSON lines.
     #[arg(long)]
     pub log_json: bool,
@@ -135,6 +143,7 @@ pub fn run(f: NetemFlags) -> anyhow::Result<()> {
         spin_us: f.spin_us,
         cpu_latency_us: f.cpu_latency_us,
         udp_idle_s: f.udp_idle_s,
+        deliver_corrupt: f.deliver_corrupt,
     })
     .context("cannot start the relay")?;
     tracing::info!(
@@ -187,7 +196,8 @@ pub fn run(f: NetemFlags) -> anyhow::Result<()> {
                 "duplicated": s.duplicated,
                 "reordered": s.reordered,
                 "corrupted": s.corrupted,
-                "send_failed": r.send_failed,
+                "send_failed": r.undelivered.send_failed,
+                "checksum_dropped": r.undelivered.checksum_dropped,
                 "after_expiry": r.after_expiry,
                 "loss_rate": s.loss_rate(),
             })

@@ -59,6 +59,13 @@ pub struct RelayConfig {
     /// fill [`MAX_UDP_CLIENTS`] and the relay would refuse the next. In [1, 1e7]
     /// (a shorter time would forget live clients between their datagrams).
     pub udp_idle_s: f64,
+    /// Deliver the datagrams the corruption impairment flipped a bit of. A
+    /// relay between hosts drops them by default, as the receiver's kernel
+    /// drops a UDP datagram whose checksum fails (Linux netem corrupts after
+    /// the checksum, so the receiver never sees them either); delivered, they
+    /// reach the application as a checksum that missed the error would let
+    /// them (and one such datagram makes Zenoh close its UDP link).
+    pub deliver_corrupt: bool,
 }
 
 impl RelayConfig {
@@ -84,6 +91,9 @@ struct Direction {
     /// Datagrams the emulator delivered whose send failed (counted as delivered
     /// by the emulator, which cannot know).
     send_failed: AtomicU64,
+    /// Datagrams the emulator delivered with a bit flipped that were not sent
+    /// (`deliver_corrupt` off: the receiver's UDP checksum would drop them).
+    checksum_dropped: AtomicU64,
     /// When a datagram last came in or was taken out to be sent (ns since the
     /// relay's epoch; written under `emu`'s lock).
     last_ns: AtomicU64,
@@ -97,26 +107,46 @@ struct RetiredDirection {
     /// `udp <listen> expired ->` or `<-`.
     name: String,
     stats: LinkStats,
-    send_failed: u64,
+    undelivered: Undelivered,
     after_expiry: u64,
+}
+
+/// Datagrams the emulator delivered that did not go out.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Undelivered {
+    /// Their send failed.
+    pub send_failed: u64,
+    /// They had a bit flipped and were dropped as the receiver's UDP checksum
+    /// would drop them (unless `deliver_corrupt`).
+    pub checksum_dropped: u64,
+}
+
+impl Direction {
+    fn undelivered(&self) -> Undelivered {
+        Undelivered {
+            send_failed: self.send_failed.load(Ordering::Relaxed),
+            checksum_dropped: self.checksum_dropped.load(Ordering::Relaxed),
+        }
+    }
 }
 
 /// Every listener's expired totals.
 type Retired = Mutex<Vec<RetiredDirection>>;
 
 /// Adds an expired client's direction to its listener's totals.
-fn retire(r: &Retired, name: String, stats: &LinkStats, send_failed: u64, after_expiry: u64) {
+fn retire(r: &Retired, name: String, stats: &LinkStats, u: Undelivered, after_expiry: u64) {
     let Ok(mut r) = r.lock() else { return };
     match r.iter_mut().find(|t| t.name == name) {
         Some(t) => {
             t.stats.absorb(stats);
-            t.send_failed += send_failed;
+            t.undelivered.send_failed += u.send_failed;
+            t.undelivered.checksum_dropped += u.checksum_dropped;
             t.after_expiry += after_expiry;
         }
         None => r.push(RetiredDirection {
             name,
             stats: stats.clone(),
-            send_failed,
+            undelivered: u,
             after_expiry,
         }),
     }
@@ -129,8 +159,8 @@ pub struct DirectionReport {
     pub name: String,
     /// The emulator's counters.
     pub stats: LinkStats,
-    /// Of `stats.delivered`, the datagrams whose send failed.
-    pub send_failed: u64,
+    /// Of `stats.delivered`, the datagrams that did not go out.
+    pub undelivered: Undelivered,
     /// Datagrams from the forward side that came for a client just forgotten,
     /// while its upstream socket closed (an expired total's only; not in
     /// `stats`).
@@ -148,7 +178,7 @@ pub struct RelayMetrics {
 }
 
 /// The outcomes of `teleop_netem_datagrams_total`.
-const OUTCOMES: [&str; 8] = [
+const OUTCOMES: [&str; 9] = [
     "sent",
     "delivered",
     "lost",
@@ -156,12 +186,13 @@ const OUTCOMES: [&str; 8] = [
     "reordered",
     "corrupted",
     "send_failed",
+    "checksum_dropped",
     "after_expiry",
 ];
 
 impl RelayMetrics {
     /// Sets a direction's datagram gauges.
-    fn set_datagrams(&self, name: &str, s: &LinkStats, send_failed: u64, after_expiry: u64) {
+    fn set_datagrams(&self, name: &str, s: &LinkStats, u: Undelivered, after_expiry: u64) {
         let values = [
             s.sent,
             s.delivered,
@@ -169,7 +200,8 @@ impl RelayMetrics {
             s.duplicated,
             s.reordered,
             s.corrupted,
-            send_failed,
+            u.send_failed,
+            u.checksum_dropped,
             after_expiry,
         ];
         for (outcome, v) in OUTCOMES.iter().zip(values) {
@@ -262,6 +294,7 @@ struct Ctx {
     fifo_priority: i32,
     fifo_warned: Arc<AtomicBool>,
     spin: Duration,
+    deliver_corrupt: bool,
 }
 
 impl Ctx {
@@ -409,6 +442,7 @@ impl Relay {
             fifo_priority: cfg.fifo_priority,
             fifo_warned: Arc::new(AtomicBool::new(false)),
             spin: Duration::from_micros(cfg.spin_us as u64),
+            deliver_corrupt: cfg.deliver_corrupt,
         });
         for (n, (listen, forward)) in cfg.udp.iter().enumerate() {
             let sock = UdpSocket::bind(listen)
@@ -449,15 +483,15 @@ impl Relay {
         if let Ok(dirs) = self.directions.lock() {
             for d in dirs.iter() {
                 if let Ok(e) = d.emu.lock() {
-                    let failed = d.send_failed.load(Ordering::Relaxed);
-                    self.metrics.set_datagrams(&d.name, e.stats(), failed, 0);
+                    self.metrics
+                        .set_datagrams(&d.name, e.stats(), d.undelivered(), 0);
                 }
             }
         }
         if let Ok(r) = self.retired.lock() {
             for t in r.iter() {
                 self.metrics
-                    .set_datagrams(&t.name, &t.stats, t.send_failed, t.after_expiry);
+                    .set_datagrams(&t.name, &t.stats, t.undelivered, t.after_expiry);
             }
         }
     }
@@ -490,7 +524,7 @@ impl Relay {
                         d.emu.lock().ok().map(|e| DirectionReport {
                             name: d.name.clone(),
                             stats: e.stats().clone(),
-                            send_failed: d.send_failed.load(Ordering::Relaxed),
+                            undelivered: d.undelivered(),
                             after_expiry: 0,
                         })
                     })
@@ -501,7 +535,7 @@ impl Relay {
             reports.extend(r.iter().map(|t| DirectionReport {
                 name: t.name.clone(),
                 stats: t.stats.clone(),
-                send_failed: t.send_failed,
+                undelivered: t.undelivered,
                 after_expiry: t.after_expiry,
             }));
         }
@@ -581,6 +615,7 @@ fn new_direction(ctx: &Ctx, name: String, seed: u64) -> Arc<Direction> {
         wake: Condvar::new(),
         sleeping_until_ns: AtomicU64::new(0),
         send_failed: AtomicU64::new(0),
+        checksum_dropped: AtomicU64::new(0),
         last_ns: AtomicU64::new(ctx.epoch.elapsed().as_nanos() as u64),
         closed: AtomicBool::new(false),
     });
@@ -649,9 +684,14 @@ fn deliver(
                     let Some(sched) = g.next_due().filter(|&d| d <= now) else {
                         break;
                     };
-                    let Some(n) = g.poll(now, &mut buf) else {
+                    let Some(got) = g.poll_delivery(now, &mut buf) else {
                         break;
                     };
+                    if got.corrupted && !ctx.deliver_corrupt {
+                        d.checksum_dropped.fetch_add(1, Ordering::Relaxed);
+                        continue;
+                    }
+                    let n = got.len;
                     batch.extend_from_slice(&buf[..n]);
                     due_at.push((n, sched));
                 }
@@ -950,7 +990,13 @@ fn udp_listener(
                         }
                         if after_expiry > 0 {
                             let name = format!("udp {listen} expired <-");
-                            retire(&c.retired, name, &LinkStats::new(), 0, after_expiry);
+                            retire(
+                                &c.retired,
+                                name,
+                                &LinkStats::new(),
+                                Undelivered::default(),
+                                after_expiry,
+                            );
                         }
                     })
                 };
@@ -1025,7 +1071,7 @@ fn expire_idle(ctx: &Ctx, listen: SocketAddr, clients: &mut HashMap<SocketAddr, 
             // Under the locks: offer_all takes nothing more from here on.
             for (d, e) in [(&c.fwd, &a), (&c.back, &b)] {
                 d.closed.store(true, Ordering::Relaxed);
-                finals.push((e.stats().clone(), d.send_failed.load(Ordering::Relaxed)));
+                finals.push((e.stats().clone(), d.undelivered()));
             }
         }
         c.fwd.wake.notify_all();
@@ -1036,9 +1082,9 @@ fn expire_idle(ctx: &Ctx, listen: SocketAddr, clients: &mut HashMap<SocketAddr, 
             // nor see the client in neither place.
             ctx.metrics.forget_datagrams(&c.fwd.name);
             ctx.metrics.forget_datagrams(&c.back.name);
-            for (arrow, (stats, failed)) in ["->", "<-"].into_iter().zip(finals) {
+            for (arrow, (stats, undelivered)) in ["->", "<-"].into_iter().zip(finals) {
                 let name = format!("udp {listen} expired {arrow}");
-                retire(&ctx.retired, name, &stats, failed, 0);
+                retire(&ctx.retired, name, &stats, undelivered, 0);
             }
         }
         tracing::info!(
@@ -1507,6 +1553,7 @@ mod tests {
             spin_us: 0,
             cpu_latency_us: -1,
             udp_idle_s,
+            deliver_corrupt: false,
         })
         .unwrap()
     }
@@ -1540,6 +1587,7 @@ mod tests {
             spin_us,
             cpu_latency_us: -1,
             udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
+            deliver_corrupt: false,
         })
         .unwrap();
         probe
@@ -1776,6 +1824,60 @@ mod tests {
         relay.stop();
     }
 
+    /// A datagram the link corrupts is dropped by default, as the receiving
+    /// host's UDP checksum would drop it, and counted; with `deliver_corrupt`
+    /// it arrives with one bit flipped.
+    #[test]
+    fn corrupted_datagrams_are_dropped_as_a_checksum_would_unless_asked_for() {
+        for deliver_corrupt in [false, true] {
+            let mut link = LinkConfig::default();
+            link.corrupt.probability = 1.0;
+            let listen = free_udp_addr();
+            let relay = Relay::start(RelayConfig {
+                udp: vec![(listen, echo_server())],
+                tcp: vec![],
+                link,
+                seed: 1,
+                fifo_priority: 0,
+                spin_us: 0,
+                cpu_latency_us: -1,
+                udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
+                deliver_corrupt,
+            })
+            .unwrap();
+            let s = UdpSocket::bind("127.0.0.1:0").unwrap();
+            s.set_read_timeout(Some(Duration::from_millis(300)))
+                .unwrap();
+            let sent = [0u8; 16];
+            let mut got = Vec::new();
+            for _ in 0..5 {
+                s.send_to(&sent, listen).unwrap();
+                let mut b = [0u8; 64];
+                if let Ok((n, _)) = s.recv_from(&mut b) {
+                    got.push(b[..n].to_vec());
+                }
+            }
+            let (reports, _) = relay.stop();
+            let out = reports.iter().find(|r| r.name.ends_with("->")).unwrap();
+            assert_eq!(out.stats.sent, 5);
+            if deliver_corrupt {
+                // Corrupted on the way out and again on the way back: two bits
+                // (none when the same bit flipped twice, one time in 128).
+                assert_eq!(got.len(), 5, "{got:?}");
+                for g in &got {
+                    let flipped: u32 = g.iter().zip(&sent).map(|(a, b)| (a ^ b).count_ones()).sum();
+                    assert!(flipped == 2 || flipped == 0, "{g:?}");
+                }
+                assert!(got.iter().any(|g| g[..] != sent[..]), "{got:?}");
+                assert_eq!(out.undelivered.checksum_dropped, 0);
+            } else {
+                assert!(got.is_empty(), "{got:?}");
+                assert_eq!(out.undelivered.checksum_dropped, 5, "{:?}", out.undelivered);
+                assert_eq!(out.stats.corrupted, 5);
+            }
+        }
+    }
+
     /// Every named profile makes a relay that carries datagrams both ways; on
     /// those with a bottleneck, a datagram larger than its whole queue is lost
     /// as oversize (`wifi` and `mobile-bad` refused to start: their queues are
@@ -1795,6 +1897,7 @@ mod tests {
                 spin_us: 0,
                 cpu_latency_us: -1,
                 udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
+                deliver_corrupt: false,
             })
             .unwrap_or_else(|e| panic!("profile {name}: {e}"));
             let s = UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -1923,6 +2026,7 @@ mod tests {
             spin_us,
             cpu_latency_us: -1,
             udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
+            deliver_corrupt: false,
         };
         let e = Relay::start(cfg(100, 0))
             .err()

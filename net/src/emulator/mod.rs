@@ -103,6 +103,15 @@ mod stream {
     pub const TRACE: u64 = 6;
 }
 
+/// One datagram [`LinkEmulator::poll_delivery`] took out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Delivery {
+    /// Bytes copied out.
+    pub len: usize,
+    /// A bit of it was flipped (the corruption impairment).
+    pub corrupted: bool,
+}
+
 /// A seeded one-way datagram link with delay, loss, duplication, reordering,
 /// corruption, rate limit, blackouts and trace replay. See the module docs.
 #[derive(Debug, Clone)]
@@ -234,6 +243,7 @@ impl LinkEmulator {
                 len: bytes.len(),
                 seq,
                 delay_ns: due_ns - now_ns,
+                corrupted: corrupt,
             };
             match self.queue.push(due_ns, meta, bytes) {
                 Some(payload) => {
@@ -253,6 +263,13 @@ impl LinkEmulator {
     /// first `out.len()` bytes, the returned length is the number copied and the
     /// delivery is counted as truncated; use a buffer of `max_datagram` bytes.
     pub fn poll(&mut self, now: Duration, out: &mut [u8]) -> Option<usize> {
+        self.poll_delivery(now, out).map(|d| d.len)
+    }
+
+    /// [`poll`](Self::poll), saying also whether the datagram had a bit flipped
+    /// (a relay between real hosts drops those, as the receiver's UDP checksum
+    /// would).
+    pub fn poll_delivery(&mut self, now: Duration, out: &mut [u8]) -> Option<Delivery> {
         let meta = self.queue.pop_due(to_ns(now), out)?;
         self.stats.delivered += 1;
         self.stats.delay.record(meta.delay_ns);
@@ -263,7 +280,10 @@ impl LinkEmulator {
         if out.len() < meta.len {
             self.stats.truncated += 1;
         }
-        Some(meta.len.min(out.len()))
+        Some(Delivery {
+            len: meta.len.min(out.len()),
+            corrupted: meta.corrupted,
+        })
     }
 
     /// When, at or after `now`, the next datagram becomes due (time since the

@@ -67,6 +67,8 @@ pub(crate) struct SlotMeta {
     pub(crate) seq: u64,
     /// Scheduled delivery − send time (ns).
     pub(crate) delay_ns: u64,
+    /// A bit of this copy was flipped.
+    pub(crate) corrupted: bool,
 }
 
 /// Bits of a heap key holding the slot index (`QUEUE_CAPACITY_LIMIT` = 2²⁰).
