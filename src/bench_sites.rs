@@ -729,6 +729,7 @@ fn demo_flags(
         relay_fifo_priority: RELAY_DEFAULT.0,
         relay_spin_us: RELAY_DEFAULT.1,
         relay_cpu_latency_us: RELAY_DEFAULT.2,
+        watchdog_ms: None,
         quiet_summary: true,
     }
 }

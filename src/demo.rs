@@ -81,9 +81,49 @@ pub struct DemoFlags {
     /// -1: none).
     #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     pub relay_cpu_latency_us: i32,
+    /// The sites' packet watchdog, ms (`[site] watchdog_ms`; 2–10000): a gap
+    /// this long between valid packets is a lost link and a restart through
+    /// start-up [from the link: 1.5 × the longest gap between deliveries of a
+    /// 1 kHz stream over 60 s of the relay's link, emulated here with the same
+    /// seed, and at least 30 ms].
+    #[arg(long)]
+    pub watchdog_ms: Option<f64>,
     /// Do not print the summary table (the bench reads the returned figures).
     #[arg(skip)]
     pub quiet_summary: bool,
+}
+
+/// The shortest watchdog the demo sets (ms): what the sites default to.
+const MIN_WATCHDOG_MS: f64 = 30.0;
+
+/// The watchdog a link needs (ms): 1.5 × the longest gap between deliveries
+/// of a 1 kHz stream over 60 s of `link` (seeded `seed`), at least
+/// [`MIN_WATCHDOG_MS`], at most the sites' 10 s. A path whose delay swings by
+/// tens of ms in order (`mobile-bad`) leaves gaps far beyond 30 ms many times
+/// a minute, each a lost link and a restart through start-up: with the sites'
+/// default the demo on such a link hardly follows at all.
+fn watchdog_for(link: &teleop_net::emulator::LinkConfig, seed: u64) -> f64 {
+    let Ok(mut e) = teleop_net::emulator::LinkEmulator::new(link.clone(), seed) else {
+        return MIN_WATCHDOG_MS;
+    };
+    let mut buf = vec![0u8; link.max_datagram.max(96)];
+    let (mut last, mut longest) = (None::<u64>, 0u64);
+    // 96-byte datagrams each ms for 60 s, then 2 s for the last to arrive.
+    for ms in 0..62_000u64 {
+        let now = Duration::from_millis(ms);
+        if ms < 60_000 {
+            e.send(now, &[0u8; 96]);
+        }
+        while e.poll(now, &mut buf).is_some() {
+            if let Some(l) = last {
+                longest = longest.max(ms - l);
+            }
+            last = Some(ms);
+        }
+    }
+    (1.5 * longest as f64)
+        .ceil()
+        .clamp(MIN_WATCHDOG_MS, 10_000.0)
 }
 
 /// `STIFFNESS,DAMPING`: two finite non-negative numbers.
@@ -284,10 +324,11 @@ fn friction_toml(scheme: &str) -> String {
     )
 }
 
-fn site_toml(role: &str, f: &DemoFlags, p: &Ports, out: &Path) -> String {
+fn site_toml(role: &str, f: &DemoFlags, p: &Ports, out: &Path, watchdog_ms: f64) -> String {
     let scale = f.force_scale;
+    let degraded = watchdog_ms.min(10.0);
     let common = format!(
-        "[site]\ncell = {cell:?}\nmetrics = \"127.0.0.1:{metrics}\"\nseries = {series:?}\nwatchdog_ms = 30\ndegraded_ms = 10\n\n[loop]\nrate_hz = 1000\n{loop_keys}\n[scheme]\nkind = {scheme:?}\n\n[supervisor]\nforce_scale = {scale:?}\n\n[channel]\nkind = {channel:?}\n\n",
+        "[site]\ncell = {cell:?}\nmetrics = \"127.0.0.1:{metrics}\"\nseries = {series:?}\nwatchdog_ms = {watchdog_ms:?}\ndegraded_ms = {degraded:?}\n\n[loop]\nrate_hz = 1000\n{loop_keys}\n[scheme]\nkind = {scheme:?}\n\n[supervisor]\nforce_scale = {scale:?}\n\n[channel]\nkind = {channel:?}\n\n",
         cell = f.cell,
         metrics = if role == "slave" {
             p.slave_metrics
@@ -438,8 +479,18 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
     let p = Ports::choose(f.base_port)?;
     let slave_cfg = out.join("slave.toml");
     let master_cfg = out.join("master.toml");
-    std::fs::write(&slave_cfg, site_toml("slave", &f, &p, &out))?;
-    std::fs::write(&master_cfg, site_toml("master", &f, &p, &out))?;
+    if let Some(w) = f.watchdog_ms
+        && !(w.is_finite() && (2.0..=10_000.0).contains(&w))
+    {
+        bail!("--watchdog-ms must be in [2, 10000] ms, got {w}");
+    }
+    let watchdog_ms = match f.watchdog_ms {
+        Some(w) => w,
+        None if f.direct => MIN_WATCHDOG_MS,
+        None => watchdog_for(&link, f.seed),
+    };
+    std::fs::write(&slave_cfg, site_toml("slave", &f, &p, &out, watchdog_ms))?;
+    std::fs::write(&master_cfg, site_toml("master", &f, &p, &out, watchdog_ms))?;
     // Parse them the way the sites will, so a mistake shows here, named.
     teleop_slave_site::SlaveConfig::load(&slave_cfg)?;
     teleop_master_site::MasterConfig::load(&master_cfg)?;
@@ -468,7 +519,7 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
         )
     };
     println!(
-        "teleop demo: {} over {} {path}, {} s; output in {}",
+        "teleop demo: {} over {} {path}, {} s, watchdog {watchdog_ms} ms; output in {}",
         f.scheme,
         f.channel,
         f.duration,
@@ -1019,6 +1070,29 @@ fn relay_rows(netem_log: &str) -> Vec<(String, String)> {
 mod tests {
     use super::*;
     use std::f64::consts::PI;
+
+    #[test]
+    fn the_watchdog_covers_the_gaps_of_the_link_it_runs_over() {
+        use teleop_net::emulator::LinkConfig;
+        // The default link keeps the sites' 30 ms; an ideal one too.
+        for name in ["ideal", "internet"] {
+            let w = watchdog_for(&LinkConfig::profile(name).unwrap(), 1);
+            assert_eq!(w, MIN_WATCHDOG_MS, "{name}");
+        }
+        // A path whose delay swings by tens of ms in order leaves longer gaps.
+        let mobile = LinkConfig::profile("mobile-bad").unwrap();
+        let w = watchdog_for(&mobile, 1);
+        assert!(w > 60.0 && w <= 10_000.0, "mobile-bad: {w} ms");
+        // A 50 ms blackout in a lossless link: 1.5 × 51 ms.
+        let out = LinkConfig {
+            blackouts: vec![teleop_net::emulator::loss::Blackout {
+                start_s: 1.0,
+                end_s: 1.05,
+            }],
+            ..LinkConfig::default()
+        };
+        assert_eq!(watchdog_for(&out, 1), 77.0);
+    }
 
     #[test]
     fn the_relays_exit_report_reads_as_rows() {
