@@ -32,6 +32,20 @@
 //! not there fails fast with an error. An endpoint carrying Zenoh's
 //! `#exit_on_failure=false` (the UDP link over a lossy path) is connected in the
 //! background instead, retried until its handshake gets through.
+//!
+//! A link that closes while its transport stays up (the UDP link whose lease
+//! ran out in a two-second outage of the UDP path, or that Zenoh closed on a
+//! datagram it could not decode, while the TCP link carried on) is dialled
+//! again by Zenoh only when the link's address, as Zenoh prints it, is the
+//! configured endpoint letter for letter. So the session does not hand Zenoh
+//! the endpoints as written ([`ConnectPlan`]): a background endpoint goes
+//! without its retry keys (its `#…` part; its retry periods become the
+//! session's `connect/retry`, and every endpoint is in the background unless
+//! it says otherwise), with its metadata sorted as Zenoh sorts it and a `udp/`
+//! host name resolved once, at start; the others go first, each marked
+//! `#exit_on_failure=true`, so Zenoh still waits for them, in order, before the
+//! session opens — the TCP link is up before the UDP handshake begins, and the
+//! transport never starts on the lossy link.
 
 use crate::ShellError;
 use serde::Deserialize;
@@ -174,6 +188,138 @@ fn check_host_port(endpoint: &str) -> Result<(), String> {
     Ok(())
 }
 
+/// The `connect` endpoints as a peer's Zenoh session gets them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConnectPlan {
+    /// `connect/endpoints`: without the retry keys, metadata sorted, a `udp/`
+    /// host resolved.
+    pub endpoints: Vec<String>,
+    /// Some endpoint asked to be connected in the background
+    /// (`#exit_on_failure=false`): then the session's `connect/exit_on_failure`
+    /// is false and the others carry `exit_on_failure=true` themselves.
+    pub background: bool,
+    /// `connect/retry`: the smallest `retry_period_init_ms`,
+    /// `retry_period_max_ms` and `retry_period_increase_factor` the endpoints
+    /// give (Zenoh's defaults where none does).
+    pub retry: (Option<i64>, Option<i64>, Option<f64>),
+}
+
+/// `k=v;k2=v2` as Zenoh keeps it: sorted by key.
+fn sorted_params(p: &str) -> String {
+    let mut kv: Vec<&str> = p.split(';').filter(|s| !s.is_empty()).collect();
+    kv.sort_by_key(|s| s.split_once('=').map_or(*s, |(k, _)| k));
+    kv.join(";")
+}
+
+/// The first address `host:port` resolves to, as Zenoh prints a link's address.
+fn resolve_first(addr: &str) -> Result<String, String> {
+    use std::net::ToSocketAddrs;
+    match addr.to_socket_addrs() {
+        Ok(mut a) => match a.next() {
+            Some(a) => Ok(a.to_string()),
+            None => Err(format!("{addr:?} resolves to no address")),
+        },
+        Err(e) => Err(format!("cannot resolve {addr:?}: {e}")),
+    }
+}
+
+impl ZenohSection {
+    /// How the `connect` endpoints reach Zenoh (peer mode; a client keeps
+    /// them as written: Zenoh dials a client's one link again itself).
+    pub fn connect_plan(&self) -> Result<ConnectPlan, ShellError> {
+        let mut plan = ConnectPlan {
+            endpoints: Vec::new(),
+            background: false,
+            retry: (None, None, None),
+        };
+        if self.mode == "client" {
+            plan.endpoints = self.connect.clone();
+            return Ok(plan);
+        }
+        // Foreground endpoints first (Zenoh connects them in order, waiting
+        // for each), then the background ones.
+        let mut fg = Vec::new();
+        let mut bg = Vec::new();
+        for e in &self.connect {
+            let ep: zenoh::config::EndPoint = e.parse().map_err(|err| {
+                ShellError::Zenoh(format!(
+                    "zenoh.connect: {e:?} is not a Zenoh endpoint: {err}"
+                ))
+            })?;
+            let (proto, addr) = (ep.protocol().as_str(), ep.address().as_str());
+            // Zenoh's retry keys become the session's; other keys stay.
+            let mut rest = Vec::new();
+            let mut background = false;
+            for kv in ep.config().as_str().split(';').filter(|s| !s.is_empty()) {
+                let (k, v) = kv.split_once('=').unwrap_or((kv, ""));
+                match k {
+                    "exit_on_failure" => background |= v.trim() == "false",
+                    "retry_period_init_ms" | "retry_period_max_ms" => {
+                        let n: i64 = v.trim().parse().map_err(|_| {
+                            ShellError::Zenoh(format!(
+                                "zenoh.connect: {e:?}: {k} = {v:?} is not a whole number of ms"
+                            ))
+                        })?;
+                        let slot = if k == "retry_period_init_ms" {
+                            &mut plan.retry.0
+                        } else {
+                            &mut plan.retry.1
+                        };
+                        *slot = Some(slot.map_or(n, |m: i64| m.min(n)));
+                    }
+                    "retry_period_increase_factor" => {
+                        let f: f64 = v.trim().parse().map_err(|_| {
+                            ShellError::Zenoh(format!(
+                                "zenoh.connect: {e:?}: {k} = {v:?} is not a number"
+                            ))
+                        })?;
+                        plan.retry.2 = Some(plan.retry.2.map_or(f, |m: f64| m.min(f)));
+                    }
+                    _ => rest.push(kv),
+                }
+            }
+            plan.background |= background;
+            // A plain UDP link's address is what Zenoh compares: resolved.
+            let addr = if proto == "udp" && background {
+                resolve_first(addr)
+                    .map_err(|why| ShellError::Zenoh(format!("zenoh.connect: {e:?}: {why}")))?
+            } else {
+                addr.to_string()
+            };
+            let mut out = format!("{proto}/{addr}");
+            let meta = sorted_params(ep.metadata().as_str());
+            if !meta.is_empty() {
+                out.push('?');
+                out.push_str(&meta);
+            }
+            if background {
+                // As Zenoh will print its link: nothing after `#` (other keys
+                // there would stop it being dialled again).
+                if !rest.is_empty() {
+                    return Err(ShellError::Zenoh(format!(
+                        "zenoh.connect: {e:?}: an endpoint connected in the background (exit_on_failure=false) may carry only Zenoh's retry keys after '#' (retry_period_init_ms, retry_period_max_ms, retry_period_increase_factor), got {:?}",
+                        rest.join(";")
+                    )));
+                }
+                bg.push(out);
+            } else {
+                rest.push("exit_on_failure=true");
+                out.push('#');
+                out.push_str(&rest.join(";"));
+                fg.push(out);
+            }
+        }
+        if plan.background {
+            plan.endpoints = fg.into_iter().chain(bg).collect();
+        } else {
+            // Nothing in the background: the endpoints go as written.
+            plan.endpoints = self.connect.clone();
+            plan.retry = (None, None, None);
+        }
+        Ok(plan)
+    }
+}
+
 impl ZenohSection {
     /// Checks values; `Err((key, message))` names the key under `[zenoh]`.
     pub fn validate(&self) -> Result<(), (String, String)> {
@@ -312,7 +458,8 @@ impl ZenohSection {
         };
         set(&mut c, "mode", json(&self.mode))?;
         set(&mut c, "listen/endpoints", json(&self.listen))?;
-        set(&mut c, "connect/endpoints", json(&self.connect))?;
+        let plan = self.connect_plan()?;
+        set(&mut c, "connect/endpoints", json(&plan.endpoints))?;
         set(
             &mut c,
             "scouting/multicast/enabled",
@@ -358,7 +505,27 @@ impl ZenohSection {
                 "connect/timeout_ms",
                 self.connect_timeout_ms.to_string(),
             )?;
-            set(&mut c, "connect/exit_on_failure", "true".into())?;
+            // In the background (retried until it connects) when an endpoint
+            // asks so; then `open_with` waits for the others itself.
+            set(
+                &mut c,
+                "connect/exit_on_failure",
+                (!plan.background).to_string(),
+            )?;
+            let (init, max, factor) = plan.retry;
+            if init.is_some() || max.is_some() || factor.is_some() {
+                let mut retry = serde_json::Map::new();
+                if let Some(v) = init {
+                    retry.insert("period_init_ms".into(), v.into());
+                }
+                if let Some(v) = max {
+                    retry.insert("period_max_ms".into(), v.into());
+                }
+                if let Some(v) = factor {
+                    retry.insert("period_increase_factor".into(), v.into());
+                }
+                set(&mut c, "connect/retry", json(&retry))?;
+            }
         }
         set(
             &mut c,
@@ -483,6 +650,7 @@ pub fn valid_cell(cell: &str) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::sync::Arc;
 
     #[test]
     fn an_ip_endpoint_needs_a_host_and_a_port_zenoh_can_use() {
@@ -536,6 +704,194 @@ mod tests {
         assert_eq!(bad_lease.validate().unwrap_err().0, "zenoh.lease_ms");
         assert!(ZenohSection::default().validate().is_ok());
         assert!(ZenohSection::default().to_config().is_ok());
+    }
+
+    #[test]
+    fn connect_endpoints_reach_zenoh_as_it_prints_their_links() {
+        let z = ZenohSection {
+            connect: vec![
+                "tcp/127.0.0.1:7447".into(),
+                "udp/localhost:7448?rel=0;prio=1-1#retry_period_max_ms=1000;exit_on_failure=false;retry_period_init_ms=200".into(),
+            ],
+            ..Default::default()
+        };
+        let plan = z.connect_plan().unwrap();
+        // The background one as Zenoh prints its link: the host resolved (to
+        // what it resolves to first), the metadata sorted, the retry keys the
+        // session's; the other marked to be waited for, and first.
+        let local = resolve_first("localhost:7448").unwrap();
+        assert_eq!(
+            plan.endpoints,
+            vec![
+                "tcp/127.0.0.1:7447#exit_on_failure=true".to_string(),
+                format!("udp/{local}?prio=1-1;rel=0")
+            ]
+        );
+        assert!(plan.background);
+        assert_eq!(plan.retry, (Some(200), Some(1000), None));
+        // The order given does not matter: what Zenoh waits for goes first.
+        let reversed = ZenohSection {
+            connect: z.connect.iter().rev().cloned().collect(),
+            ..Default::default()
+        };
+        assert_eq!(reversed.connect_plan().unwrap().endpoints, plan.endpoints);
+        // Without a background endpoint they go as written.
+        let fg = ZenohSection {
+            connect: vec!["tcp/127.0.0.1:7447".into(), "udp/127.0.0.1:7448#x=1".into()],
+            ..Default::default()
+        };
+        let plan = fg.connect_plan().unwrap();
+        assert!(!plan.background);
+        assert_eq!(plan.endpoints, fg.connect);
+        // A client's endpoints go as written.
+        let client = ZenohSection {
+            mode: "client".into(),
+            connect: vec!["udp/localhost:7448#exit_on_failure=false".into()],
+            ..Default::default()
+        };
+        assert_eq!(client.connect_plan().unwrap().endpoints, client.connect);
+        // A UDP host that does not resolve, or a retry period that is not a
+        // number, is an error naming the endpoint.
+        for (e, says) in [
+            (
+                "udp/no-such-host.invalid:7448#exit_on_failure=false",
+                "no-such-host.invalid",
+            ),
+            (
+                "udp/127.0.0.1:7448#exit_on_failure=false;x=1",
+                "only Zenoh's retry keys",
+            ),
+            (
+                "udp/127.0.0.1:7448#retry_period_init_ms=soon",
+                "whole number",
+            ),
+        ] {
+            let z = ZenohSection {
+                connect: vec![e.into()],
+                ..Default::default()
+            };
+            let m = z.connect_plan().unwrap_err().to_string();
+            assert!(m.contains(says) && m.contains("zenoh.connect"), "{e}: {m}");
+        }
+    }
+
+    /// A UDP link that closes while the session's TCP link stays up (its lease
+    /// ran out in an outage of the UDP path) is dialled again, and the session
+    /// opens on TCP first. As the demo writes its endpoint, Zenoh never dialled
+    /// it again: it compares the link's address with the configured endpoint
+    /// letter for letter, and the retry keys after `#` made them differ.
+    #[test]
+    fn a_lost_udp_link_is_dialled_again_while_tcp_carries_the_session() {
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .unwrap();
+        rt.block_on(async {
+            let port = |udp: bool| {
+                if udp {
+                    std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+                } else {
+                    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+                }
+            };
+            let (tcp, udp, gate) = (port(false), port(true), port(true));
+            let listener = ZenohSection {
+                listen: vec![format!("tcp/127.0.0.1:{tcp}"), format!("udp/127.0.0.1:{udp}")],
+                lease_ms: 500,
+                ..Default::default()
+            };
+            // The UDP link goes through a gate that can be shut (a path outage).
+            let open = Arc::new(std::sync::atomic::AtomicBool::new(true));
+            let gate_sock = std::net::UdpSocket::bind(("127.0.0.1", gate)).unwrap();
+            gate_sock.set_read_timeout(Some(Duration::from_millis(50))).unwrap();
+            let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let relay = {
+                let (open, stop) = (open.clone(), stop.clone());
+                std::thread::spawn(move || {
+                    use std::collections::HashMap;
+                    let up: std::net::SocketAddr = ([127, 0, 0, 1], udp).into();
+                    let mut clients: HashMap<std::net::SocketAddr, Arc<std::net::UdpSocket>> =
+                        HashMap::new();
+                    let mut b = vec![0u8; 65_536];
+                    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                        let Ok((n, from)) = gate_sock.recv_from(&mut b) else { continue };
+                        if !open.load(std::sync::atomic::Ordering::Relaxed) {
+                            continue;
+                        }
+                        let s = clients.entry(from).or_insert_with(|| {
+                            let s = Arc::new(std::net::UdpSocket::bind("127.0.0.1:0").unwrap());
+                            s.connect(up).unwrap();
+                            let (back, s2, open) = (gate_sock.try_clone().unwrap(), s.clone(), open.clone());
+                            s2.set_read_timeout(Some(Duration::from_millis(50))).unwrap();
+                            let stop = stop.clone();
+                            std::thread::spawn(move || {
+                                let mut b = vec![0u8; 65_536];
+                                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                                    if let Ok(n) = s2.recv(&mut b)
+                                        && open.load(std::sync::atomic::Ordering::Relaxed)
+                                    {
+                                        let _ = back.send_to(&b[..n], from);
+                                    }
+                                }
+                            });
+                            s
+                        });
+                        let _ = s.send(&b[..n]);
+                    }
+                })
+            };
+            let dialler = ZenohSection {
+                connect: vec![
+                    format!("tcp/127.0.0.1:{tcp}"),
+                    format!("udp/127.0.0.1:{gate}?prio=1-1;rel=0#exit_on_failure=false;retry_period_init_ms=200;retry_period_max_ms=1000"),
+                ],
+                lease_ms: 500,
+                ..Default::default()
+            };
+            let a = listener.open().await.unwrap();
+            let b = dialler.open().await.unwrap();
+            // Zenoh waited for the TCP link before it opened the session.
+            let tcp_up = b
+                .info()
+                .links()
+                .await
+                .any(|l| l.dst().protocol().as_str() == "tcp");
+            assert!(tcp_up, "the session opened before its TCP link");
+            let udp_links = |s: &zenoh::Session| {
+                let s = s.clone();
+                async move {
+                    s.info()
+                        .links()
+                        .await
+                        .filter(|l| l.dst().protocol().as_str() == "udp")
+                        .count()
+                }
+            };
+            let wait = |want: usize| {
+                let b = b.clone();
+                async move {
+                    let t0 = std::time::Instant::now();
+                    while t0.elapsed() < Duration::from_secs(10) {
+                        if udp_links(&b).await == want {
+                            return true;
+                        }
+                        tokio::time::sleep(Duration::from_millis(50)).await;
+                    }
+                    false
+                }
+            };
+            assert!(wait(1).await, "the UDP link never came up");
+            open.store(false, std::sync::atomic::Ordering::Relaxed);
+            assert!(wait(0).await, "the UDP link outlived its lease in the outage");
+            assert_eq!(b.info().peers_zid().await.count(), 1, "the TCP link carries the session");
+            open.store(true, std::sync::atomic::Ordering::Relaxed);
+            assert!(wait(1).await, "the UDP link was not dialled again after the outage");
+            let _ = b.close().await;
+            let _ = a.close().await;
+            stop.store(true, std::sync::atomic::Ordering::Relaxed);
+            relay.join().unwrap();
+        });
     }
 
     #[test]
