@@ -350,6 +350,13 @@ impl ZenohSection {
                 }
             }
         }
+        // How the endpoints would reach Zenoh: a bad key after `#`, or a
+        // background UDP host that does not resolve, is a config error here.
+        if let Err(e) = self.connect_plan() {
+            let m = e.to_string();
+            let m = m.strip_prefix("zenoh: ").unwrap_or(&m).to_string();
+            return Err(("zenoh.connect".into(), m));
+        }
         let secure = |e: &String| e.starts_with("tls/") || e.starts_with("quic/");
         for (key, list) in [
             ("zenoh.listen", &self.listen),
@@ -772,6 +779,10 @@ mod tests {
             };
             let m = z.connect_plan().unwrap_err().to_string();
             assert!(m.contains(says) && m.contains("zenoh.connect"), "{e}: {m}");
+            // Found when the configuration is checked, before anything starts.
+            let (k, m) = z.validate().unwrap_err();
+            assert_eq!(k, "zenoh.connect");
+            assert!(m.contains(says), "{e}: {m}");
         }
     }
 
