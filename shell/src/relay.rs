@@ -1302,28 +1302,22 @@ fn connect_pair(
     b: TcpStream,
     delay: Duration,
     k: u64,
-    release: Defer<impl FnOnce() + Send + 'static>,
+    release: Defer<impl FnOnce() + Send + Sync + 'static>,
 ) {
     let _ = a.set_nodelay(true);
     let _ = b.set_nodelay(true);
     let _ = a.set_nonblocking(false);
-    // Both directions hold the connection; it ends with the last.
-    let ends = Arc::new(std::sync::atomic::AtomicUsize::new(2));
-    let release = Arc::new(Mutex::new(Some(release)));
+    // Both directions hold the connection: the guard, shared, gives the slot
+    // back when the last of them lets go of it.
+    let release = Arc::new(release);
     for (dir, r, w) in [
         ("->", a.try_clone(), b.try_clone()),
         ("<-", b.try_clone(), a.try_clone()),
     ] {
-        let (ends, release) = (ends.clone(), release.clone());
-        let end = move || {
-            if ends.fetch_sub(1, Ordering::Relaxed) == 1 {
-                // Dropping the guard gives the slot back.
-                drop(release.lock().ok().and_then(|mut g| g.take()));
-            }
-        };
-        match (r, w) {
-            (Ok(r), Ok(w)) => splice(ctx, format!("tcp {here} {dir}"), r, w, delay, k, end),
-            _ => end(),
+        let held = release.clone();
+        let end = move || drop(held);
+        if let (Ok(r), Ok(w)) = (r, w) {
+            splice(ctx, format!("tcp {here} {dir}"), r, w, delay, k, end);
         }
     }
 }
@@ -1544,7 +1538,17 @@ mod tests {
         link: LinkConfig,
         udp_idle_s: f64,
     ) -> Relay {
-        Relay::start(RelayConfig {
+        Relay::start(plain_config(udp, tcp, link, udp_idle_s)).unwrap()
+    }
+
+    /// [`plain_relay`]'s configuration.
+    fn plain_config(
+        udp: Vec<(SocketAddr, SocketAddr)>,
+        tcp: Vec<(SocketAddr, SocketAddr)>,
+        link: LinkConfig,
+        udp_idle_s: f64,
+    ) -> RelayConfig {
+        RelayConfig {
             udp,
             tcp,
             link,
@@ -1554,8 +1558,7 @@ mod tests {
             cpu_latency_us: -1,
             udp_idle_s,
             deliver_corrupt: false,
-        })
-        .unwrap()
+        }
     }
 
     /// Whether the one-byte datagram `b` sent from `s` through the relay at
@@ -1833,16 +1836,10 @@ mod tests {
             let mut link = LinkConfig::default();
             link.corrupt.probability = 1.0;
             let listen = free_udp_addr();
+            let udp = vec![(listen, echo_server())];
             let relay = Relay::start(RelayConfig {
-                udp: vec![(listen, echo_server())],
-                tcp: vec![],
-                link,
-                seed: 1,
-                fifo_priority: 0,
-                spin_us: 0,
-                cpu_latency_us: -1,
-                udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
                 deliver_corrupt,
+                ..plain_config(udp, vec![], link, RelayConfig::DEFAULT_UDP_IDLE_S)
             })
             .unwrap();
             let s = UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -1888,18 +1885,9 @@ mod tests {
         for name in PROFILE_NAMES {
             let link = LinkConfig::profile(name).unwrap();
             let listen = free_udp_addr();
-            let relay = Relay::start(RelayConfig {
-                udp: vec![(listen, echo_server())],
-                tcp: vec![],
-                link: link.clone(),
-                seed: 1,
-                fifo_priority: 0,
-                spin_us: 0,
-                cpu_latency_us: -1,
-                udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
-                deliver_corrupt: false,
-            })
-            .unwrap_or_else(|e| panic!("profile {name}: {e}"));
+            let udp = vec![(listen, echo_server())];
+            let cfg = plain_config(udp, vec![], link.clone(), RelayConfig::DEFAULT_UDP_IDLE_S);
+            let relay = Relay::start(cfg).unwrap_or_else(|e| panic!("profile {name}: {e}"));
             let s = UdpSocket::bind("127.0.0.1:0").unwrap();
             // Lossy profiles may lose a few: ten tries.
             assert!(
