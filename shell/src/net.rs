@@ -226,7 +226,7 @@ fn resolve_first(addr: &str) -> Result<String, String> {
 impl ZenohSection {
     /// How the `connect` endpoints reach Zenoh (peer mode; a client keeps
     /// them as written: Zenoh dials a client's one link again itself).
-    pub fn connect_plan(&self) -> Result<ConnectPlan, ShellError> {
+    pub fn connect_plan(&self) -> Result<ConnectPlan, String> {
         let mut plan = ConnectPlan {
             endpoints: Vec::new(),
             background: false,
@@ -241,11 +241,9 @@ impl ZenohSection {
         let mut fg = Vec::new();
         let mut bg = Vec::new();
         for e in &self.connect {
-            let ep: zenoh::config::EndPoint = e.parse().map_err(|err| {
-                ShellError::Zenoh(format!(
-                    "zenoh.connect: {e:?} is not a Zenoh endpoint: {err}"
-                ))
-            })?;
+            let ep: zenoh::config::EndPoint = e
+                .parse()
+                .map_err(|err| format!("zenoh.connect: {e:?} is not a Zenoh endpoint: {err}"))?;
             let (proto, addr) = (ep.protocol().as_str(), ep.address().as_str());
             // Zenoh's retry keys become the session's; other keys stay.
             let mut rest = Vec::new();
@@ -256,9 +254,7 @@ impl ZenohSection {
                     "exit_on_failure" => background |= v.trim() == "false",
                     "retry_period_init_ms" | "retry_period_max_ms" => {
                         let n: i64 = v.trim().parse().map_err(|_| {
-                            ShellError::Zenoh(format!(
-                                "zenoh.connect: {e:?}: {k} = {v:?} is not a whole number of ms"
-                            ))
+                            format!("zenoh.connect: {e:?}: {k} = {v:?} is not a whole number of ms")
                         })?;
                         let slot = if k == "retry_period_init_ms" {
                             &mut plan.retry.0
@@ -269,9 +265,7 @@ impl ZenohSection {
                     }
                     "retry_period_increase_factor" => {
                         let f: f64 = v.trim().parse().map_err(|_| {
-                            ShellError::Zenoh(format!(
-                                "zenoh.connect: {e:?}: {k} = {v:?} is not a number"
-                            ))
+                            format!("zenoh.connect: {e:?}: {k} = {v:?} is not a number")
                         })?;
                         plan.retry.2 = Some(plan.retry.2.map_or(f, |m: f64| m.min(f)));
                     }
@@ -281,8 +275,7 @@ impl ZenohSection {
             plan.background |= background;
             // A plain UDP link's address is what Zenoh compares: resolved.
             let addr = if proto == "udp" && background {
-                resolve_first(addr)
-                    .map_err(|why| ShellError::Zenoh(format!("zenoh.connect: {e:?}: {why}")))?
+                resolve_first(addr).map_err(|why| format!("zenoh.connect: {e:?}: {why}"))?
             } else {
                 addr.to_string()
             };
@@ -296,10 +289,10 @@ impl ZenohSection {
                 // As Zenoh will print its link: nothing after `#` (other keys
                 // there would stop it being dialled again).
                 if !rest.is_empty() {
-                    return Err(ShellError::Zenoh(format!(
+                    return Err(format!(
                         "zenoh.connect: {e:?}: an endpoint connected in the background (exit_on_failure=false) may carry only Zenoh's retry keys after '#' (retry_period_init_ms, retry_period_max_ms, retry_period_increase_factor), got {:?}",
                         rest.join(";")
-                    )));
+                    ));
                 }
                 bg.push(out);
             } else {
@@ -352,9 +345,7 @@ impl ZenohSection {
         }
         // How the endpoints would reach Zenoh: a bad key after `#`, or a
         // background UDP host that does not resolve, is a config error here.
-        if let Err(e) = self.connect_plan() {
-            let m = e.to_string();
-            let m = m.strip_prefix("zenoh: ").unwrap_or(&m).to_string();
+        if let Err(m) = self.connect_plan() {
             return Err(("zenoh.connect".into(), m));
         }
         let secure = |e: &String| e.starts_with("tls/") || e.starts_with("quic/");
@@ -465,7 +456,7 @@ impl ZenohSection {
         };
         set(&mut c, "mode", json(&self.mode))?;
         set(&mut c, "listen/endpoints", json(&self.listen))?;
-        let plan = self.connect_plan()?;
+        let plan = self.connect_plan().map_err(ShellError::Zenoh)?;
         set(&mut c, "connect/endpoints", json(&plan.endpoints))?;
         set(
             &mut c,
@@ -513,7 +504,7 @@ impl ZenohSection {
                 self.connect_timeout_ms.to_string(),
             )?;
             // In the background (retried until it connects) when an endpoint
-            // asks so; then `open_with` waits for the others itself.
+            // asks so; the others then carry `exit_on_failure=true` themselves.
             set(
                 &mut c,
                 "connect/exit_on_failure",
@@ -657,7 +648,6 @@ pub fn valid_cell(cell: &str) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::sync::Arc;
 
     #[test]
     fn an_ip_endpoint_needs_a_host_and_a_port_zenoh_can_use() {
@@ -777,7 +767,7 @@ mod tests {
                 connect: vec![e.into()],
                 ..Default::default()
             };
-            let m = z.connect_plan().unwrap_err().to_string();
+            let m = z.connect_plan().unwrap_err();
             assert!(m.contains(says) && m.contains("zenoh.connect"), "{e}: {m}");
             // Found when the configuration is checked, before anything starts.
             let (k, m) = z.validate().unwrap_err();
@@ -806,52 +796,32 @@ mod tests {
                     std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
                 }
             };
-            let (tcp, udp, gate) = (port(false), port(true), port(true));
+            let (tcp, udp) = (port(false), port(true));
             let listener = ZenohSection {
                 listen: vec![format!("tcp/127.0.0.1:{tcp}"), format!("udp/127.0.0.1:{udp}")],
                 lease_ms: 500,
                 ..Default::default()
             };
-            // The UDP link goes through a gate that can be shut (a path outage).
-            let open = Arc::new(std::sync::atomic::AtomicBool::new(true));
-            let gate_sock = std::net::UdpSocket::bind(("127.0.0.1", gate)).unwrap();
-            gate_sock.set_read_timeout(Some(Duration::from_millis(50))).unwrap();
-            let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
-            let relay = {
-                let (open, stop) = (open.clone(), stop.clone());
-                std::thread::spawn(move || {
-                    use std::collections::HashMap;
-                    let up: std::net::SocketAddr = ([127, 0, 0, 1], udp).into();
-                    let mut clients: HashMap<std::net::SocketAddr, Arc<std::net::UdpSocket>> =
-                        HashMap::new();
-                    let mut b = vec![0u8; 65_536];
-                    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-                        let Ok((n, from)) = gate_sock.recv_from(&mut b) else { continue };
-                        if !open.load(std::sync::atomic::Ordering::Relaxed) {
-                            continue;
-                        }
-                        let s = clients.entry(from).or_insert_with(|| {
-                            let s = Arc::new(std::net::UdpSocket::bind("127.0.0.1:0").unwrap());
-                            s.connect(up).unwrap();
-                            let (back, s2, open) = (gate_sock.try_clone().unwrap(), s.clone(), open.clone());
-                            s2.set_read_timeout(Some(Duration::from_millis(50))).unwrap();
-                            let stop = stop.clone();
-                            std::thread::spawn(move || {
-                                let mut b = vec![0u8; 65_536];
-                                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-                                    if let Ok(n) = s2.recv(&mut b)
-                                        && open.load(std::sync::atomic::Ordering::Relaxed)
-                                    {
-                                        let _ = back.send_to(&b[..n], from);
-                                    }
-                                }
-                            });
-                            s
-                        });
-                        let _ = s.send(&b[..n]);
-                    }
-                })
-            };
+            // The UDP link goes through the relay, whose path is out from 3 to
+            // 5 s after it starts (the TCP link goes straight).
+            let gate = port(true);
+            let mut link = teleop_net::emulator::LinkConfig::default();
+            link.blackouts = vec![teleop_net::emulator::Blackout {
+                start_s: 3.0,
+                end_s: 5.0,
+            }];
+            let relay = crate::relay::Relay::start(crate::relay::RelayConfig {
+                udp: vec![(([127, 0, 0, 1], gate).into(), ([127, 0, 0, 1], udp).into())],
+                tcp: vec![],
+                link,
+                seed: 1,
+                fifo_priority: 0,
+                spin_us: 0,
+                cpu_latency_us: -1,
+                udp_idle_s: crate::relay::RelayConfig::DEFAULT_UDP_IDLE_S,
+                deliver_corrupt: false,
+            })
+            .unwrap();
             let dialler = ZenohSection {
                 connect: vec![
                     format!("tcp/127.0.0.1:{tcp}"),
@@ -893,15 +863,12 @@ mod tests {
                 }
             };
             assert!(wait(1).await, "the UDP link never came up");
-            open.store(false, std::sync::atomic::Ordering::Relaxed);
             assert!(wait(0).await, "the UDP link outlived its lease in the outage");
             assert_eq!(b.info().peers_zid().await.count(), 1, "the TCP link carries the session");
-            open.store(true, std::sync::atomic::Ordering::Relaxed);
             assert!(wait(1).await, "the UDP link was not dialled again after the outage");
             let _ = b.close().await;
             let _ = a.close().await;
-            stop.store(true, std::sync::atomic::Ordering::Relaxed);
-            relay.join().unwrap();
+            relay.stop();
         });
     }
 
