@@ -805,11 +805,13 @@ mod tests {
             // The UDP link goes through the relay, whose path is out from 3 to
             // 5 s after it starts (the TCP link goes straight).
             let gate = port(true);
-            let mut link = teleop_net::emulator::LinkConfig::default();
-            link.blackouts = vec![teleop_net::emulator::Blackout {
-                start_s: 3.0,
-                end_s: 5.0,
-            }];
+            let link = teleop_net::emulator::LinkConfig {
+                blackouts: vec![teleop_net::emulator::Blackout {
+                    start_s: 3.0,
+                    end_s: 5.0,
+                }],
+                ..Default::default()
+            };
             let relay = crate::relay::Relay::start(crate::relay::RelayConfig {
                 udp: vec![(([127, 0, 0, 1], gate).into(), ([127, 0, 0, 1], udp).into())],
                 tcp: vec![],
