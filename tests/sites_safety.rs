@@ -1,6 +1,7 @@
 //! What must be shown, 4–7: a killed master (the slave holds within 50 ms; a
 //! restarted master is followed only after its start-up), the e-stop from either
-//! site, hostile packets on the data and control keys, bad configurations.
+//! site, hostile packets on the data and control keys, bad configurations; and
+//! an outage of the whole path, after which the sites engage again.
 
 mod common;
 use common::*;
@@ -82,6 +83,109 @@ fn killed_master_the_slave_holds_within_50_ms_and_resumes_only_after_start_up() 
         "resumed {gap_s:.2} s after holding: without a start-up?"
     );
     assert!(slave_log.contains("master's hello accepted"), "{slave_log}");
+}
+
+/// The whole path between the sites goes (the relay killed: both its TCP and
+/// its UDP path) and comes back 2 s later. Zenoh closes the transport, and would
+/// dial both links again at once; a transport that opened on the lossy UDP link
+/// lost its declarations there (the peer's liveliness token, its subscriptions)
+/// and the sites never engaged again (5 of 8 such outages, `internet` profile and
+/// `lossy-ci`). The operator site reopens its session, the reliable link first.
+#[test]
+fn after_an_outage_of_the_whole_path_the_sites_engage_and_follow_again() {
+    let _serial = serial();
+    let p = pair("outage", "wave", "free-sinusoid", "");
+    let (rt, ru) = (free_tcp(), free_udp());
+    let relay_metrics = free_tcp();
+    let (lt, lu) = (format!("tcp/127.0.0.1:{rt}"), format!("udp/127.0.0.1:{ru}"));
+    let (ft, fu) = (
+        format!("tcp/127.0.0.1:{}", p.slave_tcp),
+        format!("udp/127.0.0.1:{}", p.slave_udp),
+    );
+    let rm = format!("127.0.0.1:{relay_metrics}");
+    let relay_args = [
+        "netem",
+        "--listen",
+        &lt,
+        "--forward",
+        &ft,
+        "--listen",
+        &lu,
+        "--forward",
+        &fu,
+        "--profile",
+        "internet",
+        "--metrics",
+        &rm,
+    ];
+    let slave = Proc::spawn(
+        &p.dir,
+        "slave",
+        &["slave", "--config", p.slave_cfg.to_str().unwrap()],
+    );
+    let mut relay = Proc::spawn(&p.dir, "relay", &relay_args);
+    assert!(
+        wait_metrics(relay_metrics, Duration::from_secs(10), |_| true),
+        "the relay never served its metrics\n{}",
+        relay.log_text()
+    );
+    let udp = format!(
+        "udp/127.0.0.1:{ru}?prio=1-1;rel=0#exit_on_failure=false;retry_period_init_ms=200;retry_period_max_ms=1000"
+    );
+    let master = Proc::spawn(
+        &p.dir,
+        "master",
+        &[
+            "master",
+            "--config",
+            p.master_cfg.to_str().unwrap(),
+            "--connect",
+            &lt,
+            "--connect",
+            &udp,
+        ],
+    );
+    let follows = |m: &[(String, f64)]| {
+        metric(m, "teleop_mode", "") == 1.0 && metric(m, "teleop_link_state", "") == 1.0
+    };
+    assert!(
+        wait_metrics(p.slave_metrics, Duration::from_secs(30), follows),
+        "the slave never followed through the relay\n{}\n{}",
+        slave.log_text(),
+        master.log_text()
+    );
+    std::thread::sleep(Duration::from_secs(1));
+    relay.signal(libc::SIGKILL);
+    let _ = relay.child.wait();
+    std::thread::sleep(Duration::from_secs(2));
+    assert!(
+        wait_metrics(p.slave_metrics, Duration::from_secs(1), |m| metric(
+            m,
+            "teleop_mode",
+            ""
+        ) != 1.0),
+        "the slave still followed with the path gone\n{}",
+        slave.log_text()
+    );
+    let relay2 = Proc::spawn(&p.dir, "relay2", &relay_args);
+    let back = wait_metrics(p.slave_metrics, Duration::from_secs(20), follows);
+    let reopened = scrape(p.master_metrics)
+        .map(|m| metric(&m, "teleop_session_reopened_total", ""))
+        .unwrap_or(-1.0);
+    let (master_log, slave_log) = (master.stop(), slave.stop());
+    let _ = relay2.stop();
+    assert!(
+        back,
+        "the sites never followed again after the path came back\n--- master\n{master_log}\n--- slave\n{slave_log}"
+    );
+    assert!(
+        reopened >= 1.0,
+        "the master did not reopen its session ({reopened})\n{master_log}"
+    );
+    assert!(
+        master_log.contains("Zenoh session open again"),
+        "{master_log}"
+    );
 }
 
 #[test]

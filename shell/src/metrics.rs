@@ -54,6 +54,12 @@ pub struct SiteMetrics {
     pub unknown_identity: IntCounter,
     /// The paired peer connected but did not engage within 10 s (times).
     pub never_engaged: IntCounter,
+    /// Transports to a peer that opened on a best-effort link (a reliable one
+    /// joined later).
+    pub opened_best_effort: IntCounter,
+    /// Times this site closed and reopened its Zenoh session because its last
+    /// reliable link went.
+    pub reopened: IntCounter,
     /// When this site's certificate expires (Unix seconds; 0 without TLS).
     pub cert_expiry: Gauge,
     /// TLS handshakes that failed on this site's links, by reason.
@@ -261,6 +267,22 @@ impl SiteMetrics {
                 IntCounter::new(
                     "teleop_never_engaged_total",
                     "Times the paired peer was connected for 10 s without engaging (access control or configuration)",
+                )
+                .unwrap(),
+            ),
+            opened_best_effort: reg(
+                r,
+                IntCounter::new(
+                    "teleop_transports_opened_best_effort_total",
+                    "Transports to a peer that opened on a best-effort (UDP) link before a reliable one joined: what was declared on them before may be lost",
+                )
+                .unwrap(),
+            ),
+            reopened: reg(
+                r,
+                IntCounter::new(
+                    "teleop_session_reopened_total",
+                    "Times this site closed its Zenoh session and opened it again, the reliable link first, because its last reliable link went (sites that dial a best-effort link beside it)",
                 )
                 .unwrap(),
             ),

@@ -24,6 +24,12 @@
 //! match ([`teleop_net::wire::check_hello`]) is refused on both sides and logged
 //! with what differs. Data flow only after both Hellos are accepted.
 //!
+//! The Zenoh session: a site that dials a best-effort link beside the reliable
+//! one closes its session when its last reliable link goes and opens it again,
+//! the reliable link first ([`Binding`]; docs/links.md, "When the whole path
+//! goes"); meanwhile the peer counts as gone, and the send thread gets the new
+//! data publisher through a ring.
+//!
 //! Direction on `ctrl`: both sites publish and subscribe the one key, so each
 //! tells its own packets from the peer's by the packet index: the master's
 //! control packets carry odd indices, the slave's even ones.
@@ -677,6 +683,200 @@ pub fn random_session() -> u64 {
 enum CtrlMsg {
     Packet(Vec<u8>),
     PeerAlive(bool),
+    /// A link of the transport to `zid` added or removed (on the session
+    /// opened `generation`-th).
+    Link {
+        generation: u64,
+        zid: zenoh::session::ZenohId,
+        reliable: bool,
+        added: bool,
+    },
+}
+
+/// What a site declares to its peer: the subscribers and the liveliness token.
+#[derive(Clone)]
+struct Interest {
+    data_key: String,
+    ctrl_key: String,
+    token_key: String,
+    alive_key: String,
+    rx: Arc<SharedProducer<Datagram>>,
+    ctrl: tokio::sync::mpsc::Sender<CtrlMsg>,
+}
+
+/// Held while declared; dropping it undeclares everything.
+struct Declared {
+    _data: zenoh::pubsub::Subscriber<()>,
+    _ctrl: zenoh::pubsub::Subscriber<()>,
+    _token: zenoh::liveliness::LivelinessToken,
+    _alive: zenoh::pubsub::Subscriber<()>,
+}
+
+impl Interest {
+    async fn declare(&self, session: &zenoh::Session) -> Result<Declared, ShellError> {
+        let zerr = |what: &str, e: zenoh::Error| ShellError::Zenoh(format!("{what}: {e}"));
+        let rxp = self.rx.clone();
+        let data = session
+            .declare_subscriber(self.data_key.clone())
+            .callback(move |s| {
+                let bytes = s.payload().to_bytes();
+                rxp.push(Datagram::from_bytes(monotonic_ns(), &bytes));
+            })
+            .await
+            .map_err(|e| zerr("subscribing to the peer's data", e))?;
+        let ct = self.ctrl.clone();
+        let ctrl = session
+            .declare_subscriber(self.ctrl_key.clone())
+            .callback(move |s| {
+                let _ = ct.try_send(CtrlMsg::Packet(s.payload().to_bytes().into_owned()));
+            })
+            .await
+            .map_err(|e| zerr("subscribing to ctrl", e))?;
+        let token = session
+            .liveliness()
+            .declare_token(self.token_key.clone())
+            .await
+            .map_err(|e| zerr("declaring the liveliness token", e))?;
+        let ct = self.ctrl.clone();
+        let alive = session
+            .liveliness()
+            .declare_subscriber(self.alive_key.clone())
+            .history(true)
+            .callback(move |s| {
+                let alive = s.kind() == zenoh::sample::SampleKind::Put;
+                let _ = ct.try_send(CtrlMsg::PeerAlive(alive));
+            })
+            .await
+            .map_err(|e| zerr("subscribing to the peer's liveliness", e))?;
+        Ok(Declared {
+            _data: data,
+            _ctrl: ctrl,
+            _token: token,
+            _alive: alive,
+        })
+    }
+}
+
+/// How a site opens its Zenoh session and declares what it publishes and
+/// subscribes to: at start, and again when the session is reopened.
+#[derive(Clone)]
+struct Binding {
+    zenoh: ZenohSection,
+    cell: String,
+    data_key: String,
+    ctrl_key: String,
+    state_key: String,
+    interest: Interest,
+}
+
+/// One open session and everything declared on it, but the data publisher
+/// (the send thread holds that).
+struct Bound {
+    session: zenoh::Session,
+    ctrl_pub: zenoh::pubsub::Publisher<'static>,
+    state_pub: zenoh::pubsub::Publisher<'static>,
+    _declared: Declared,
+    _link_events: zenoh::session::LinkEventsListener<()>,
+}
+
+impl Binding {
+    /// Opens the session (the connect plan: the reliable link first) and
+    /// declares everything; link events arrive tagged with `generation`.
+    async fn bind(
+        &self,
+        generation: u64,
+    ) -> Result<(Bound, zenoh::pubsub::Publisher<'static>), ShellError> {
+        let zerr = |what: &str, e: zenoh::Error| ShellError::Zenoh(format!("{what}: {e}"));
+        let session = self.zenoh.open_site(&self.cell).await?;
+        let data_pub = session
+            .declare_publisher(self.data_key.clone())
+            .congestion_control(CongestionControl::Drop)
+            .priority(Priority::RealTime)
+            .express(true)
+            .reliability(Reliability::BestEffort)
+            .await
+            .map_err(|e| zerr("declaring the data publisher", e))?;
+        let ctrl_pub = session
+            .declare_publisher(self.ctrl_key.clone())
+            .congestion_control(CongestionControl::Block)
+            .priority(Priority::InteractiveHigh)
+            .reliability(Reliability::Reliable)
+            .await
+            .map_err(|e| zerr("declaring the ctrl publisher", e))?;
+        let state_pub = session
+            .declare_publisher(self.state_key.clone())
+            .congestion_control(CongestionControl::Drop)
+            .priority(Priority::Data)
+            .reliability(Reliability::BestEffort)
+            .await
+            .map_err(|e| zerr("declaring the state publisher", e))?;
+        let declared = self.interest.declare(&session).await?;
+        let ct = self.interest.ctrl.clone();
+        let link_events = session
+            .info()
+            .link_events_listener()
+            .history(true)
+            .callback(move |e| {
+                let reliable = e.link().reliability() != Some(Reliability::BestEffort);
+                let added = e.kind() == zenoh::sample::SampleKind::Put;
+                let _ = ct.try_send(CtrlMsg::Link {
+                    generation,
+                    zid: *e.link().zid(),
+                    reliable,
+                    added,
+                });
+            })
+            .await
+            .map_err(|e| zerr("listening for link events", e))?;
+        Ok((
+            Bound {
+                session,
+                ctrl_pub,
+                state_pub,
+                _declared: declared,
+                _link_events: link_events,
+            },
+            data_pub,
+        ))
+    }
+}
+
+/// The links of one peer's transport, as the link events tell them.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+struct TransportLinks {
+    reliable: u32,
+    best_effort: u32,
+    /// The transport's first link was a best-effort one and no reliable link
+    /// has joined it since: what was declared on it may have been lost.
+    opened_best_effort: bool,
+}
+
+impl TransportLinks {
+    /// Applies one link event; true when a reliable link has just joined a
+    /// transport that opened on a best-effort one. A transport whose last link
+    /// goes is forgotten (`None`).
+    fn apply(mut self, reliable: bool, added: bool) -> (Option<Self>, bool) {
+        let fresh = self.reliable + self.best_effort == 0;
+        let count = if reliable {
+            &mut self.reliable
+        } else {
+            &mut self.best_effort
+        };
+        if added {
+            *count += 1;
+        } else {
+            *count = count.saturating_sub(1);
+        }
+        let mut joined = false;
+        if added && fresh {
+            self.opened_best_effort = !reliable;
+        } else if added && reliable && self.opened_best_effort {
+            self.opened_best_effort = false;
+            joined = true;
+        }
+        let left = (self.reliable + self.best_effort > 0).then_some(self);
+        (left, joined)
+    }
 }
 
 /// Runs a site until `duration`, SIGINT/SIGTERM or a fatal error. Must run inside a
@@ -726,81 +926,58 @@ pub async fn run_site<C: SiteController>(
     };
     let mut rec_events: Vec<(u64, &'static str, String)> = Vec::new();
     spec.zenoh.warn_at_start();
-    let session = spec.zenoh.open_site(&spec.cell).await?;
+    let (own_key, peer_key, state_key) = match role {
+        Role::Master => (&keys.m2s, &keys.s2m, &keys.state_master),
+        Role::Slave => (&keys.s2m, &keys.m2s, &keys.state),
+    };
+    let (rx_prod, rx_cons) = crate::queue::prefaulted(1024, Datagram::from_bytes(0, &[]));
+    let rx_prod = Arc::new(SharedProducer::new(rx_prod));
+    let (ctrl_tx, mut ctrl_rx) = tokio::sync::mpsc::channel::<CtrlMsg>(256);
+    let binding = Binding {
+        zenoh: spec.zenoh.clone(),
+        cell: spec.cell.clone(),
+        data_key: own_key.clone(),
+        ctrl_key: keys.ctrl.clone(),
+        state_key: state_key.clone(),
+        interest: Interest {
+            data_key: peer_key.clone(),
+            ctrl_key: keys.ctrl.clone(),
+            token_key: format!("{}/{}", keys.alive, role.as_str()),
+            alive_key: format!("{}/{}", keys.alive, role.peer().as_str()),
+            rx: rx_prod.clone(),
+            ctrl: ctrl_tx.clone(),
+        },
+    };
+    // The session is opened again when its last reliable link goes, if this
+    // site dials a best-effort link beside it (docs/links.md, "When the whole
+    // path goes"): Zenoh would dial both at once, and a transport that opens on
+    // the UDP link loses what is declared on it.
+    let reopens = spec
+        .zenoh
+        .connect_plan()
+        .map(|p| p.background && spec.zenoh.mode == "peer")
+        .unwrap_or(false);
+    let mut generation = 0u64;
+    let (first, data_pub) = binding.bind(generation).await?;
     tracing::info!(
         site = role.as_str(),
         cell = spec.cell.as_str(),
-        zid = %session.zid(),
+        zid = %first.session.zid(),
         listen = ?spec.zenoh.listen,
         connect = ?spec.zenoh.connect,
         metrics = ?spec.metrics,
         rate_hz = spec.loop_cfg.rate_hz,
         "Zenoh session open"
     );
-    let zerr = |what: &str, e: zenoh::Error| ShellError::Zenoh(format!("{what}: {e}"));
-    let (own_key, peer_key, state_key) = match role {
-        Role::Master => (&keys.m2s, &keys.s2m, &keys.state_master),
-        Role::Slave => (&keys.s2m, &keys.m2s, &keys.state),
-    };
-    let data_pub = session
-        .declare_publisher(own_key.clone())
-        .congestion_control(CongestionControl::Drop)
-        .priority(Priority::RealTime)
-        .express(true)
-        .reliability(Reliability::BestEffort)
-        .await
-        .map_err(|e| zerr("declaring the data publisher", e))?;
-    let ctrl_pub = session
-        .declare_publisher(keys.ctrl.clone())
-        .congestion_control(CongestionControl::Block)
-        .priority(Priority::InteractiveHigh)
-        .reliability(Reliability::Reliable)
-        .await
-        .map_err(|e| zerr("declaring the ctrl publisher", e))?;
-    let state_pub = session
-        .declare_publisher(state_key.clone())
-        .congestion_control(CongestionControl::Drop)
-        .priority(Priority::Data)
-        .reliability(Reliability::BestEffort)
-        .await
-        .map_err(|e| zerr("declaring the state publisher", e))?;
-
-    let (rx_prod, rx_cons) = crate::queue::prefaulted(1024, Datagram::from_bytes(0, &[]));
-    let rx_prod = Arc::new(SharedProducer::new(rx_prod));
-    let rxp = rx_prod.clone();
-    let _data_sub = session
-        .declare_subscriber(peer_key.clone())
-        .callback(move |s| {
-            let bytes = s.payload().to_bytes();
-            rxp.push(Datagram::from_bytes(monotonic_ns(), &bytes));
-        })
-        .await
-        .map_err(|e| zerr("subscribing to the peer's data", e))?;
-    let (ctrl_tx, mut ctrl_rx) = tokio::sync::mpsc::channel::<CtrlMsg>(256);
-    let ct = ctrl_tx.clone();
-    let _ctrl_sub = session
-        .declare_subscriber(keys.ctrl.clone())
-        .callback(move |s| {
-            let _ = ct.try_send(CtrlMsg::Packet(s.payload().to_bytes().into_owned()));
-        })
-        .await
-        .map_err(|e| zerr("subscribing to ctrl", e))?;
-    let _token = session
-        .liveliness()
-        .declare_token(format!("{}/{}", keys.alive, role.as_str()))
-        .await
-        .map_err(|e| zerr("declaring the liveliness token", e))?;
-    let ct = ctrl_tx.clone();
-    let _alive_sub = session
-        .liveliness()
-        .declare_subscriber(format!("{}/{}", keys.alive, role.peer().as_str()))
-        .history(true)
-        .callback(move |s| {
-            let alive = s.kind() == zenoh::sample::SampleKind::Put;
-            let _ = ct.try_send(CtrlMsg::PeerAlive(alive));
-        })
-        .await
-        .map_err(|e| zerr("subscribing to the peer's liveliness", e))?;
+    let mut bound = Some(first);
+    let mut reopening: Option<tokio::task::JoinHandle<(Bound, zenoh::pubsub::Publisher<'static>)>> =
+        None;
+    // The data publisher travels to the send thread (`None`: no session now).
+    let (mut pub_prod, mut pub_cons) =
+        RingBuffer::<Option<zenoh::pubsub::Publisher<'static>>>::new(4);
+    let _ = pub_prod.push(Some(data_pub));
+    let mut transports: std::collections::HashMap<zenoh::session::ZenohId, TransportLinks> =
+        Default::default();
 
     // Queues and the loop.
     let shared = Arc::new(Shared::default());
@@ -846,11 +1023,16 @@ pub async fn run_site<C: SiteController>(
                 0
             };
             let mut sender = Anticipation::new(period_ns, spin);
+            let mut data_pub: Option<zenoh::pubsub::Publisher<'static>> = None;
             while !ps.load(Ordering::Relaxed) {
+                // A reopened session's publisher (`None` while there is none).
+                while let Ok(p) = pub_cons.pop() {
+                    data_pub = p;
+                }
                 while let Ok(d) = tx_cons.pop() {
                     sender.made(d.at_ns);
-                    if psh.data_link_up.load(Ordering::Relaxed) {
-                        let _ = data_pub.put(d.as_slice().to_vec()).wait();
+                    if let (true, Some(p)) = (psh.data_link_up.load(Ordering::Relaxed), &data_pub) {
+                        let _ = p.put(d.as_slice().to_vec()).wait();
                     } else {
                         psh.held_back.fetch_add(1, Ordering::Relaxed);
                     }
@@ -996,6 +1178,18 @@ pub async fn run_site<C: SiteController>(
         tokio::select! {
             _ = &mut sleep_end => break Ok(()),
             _ = sigint.recv() => { tracing::info!(site = role.as_str(), "SIGINT: stopping"); break Ok(()) }
+            r = async { reopening.as_mut().expect("guarded").await }, if reopening.is_some() => {
+                reopening = None;
+                match r {
+                    Ok((b, p)) => {
+                        tracing::info!(site = role.as_str(), zid = %b.session.zid(), "Zenoh session open again");
+                        rec_events.push((monotonic_ns(), "session_reopened", b.session.zid().to_string()));
+                        bound = Some(b);
+                        let _ = pub_prod.push(Some(p));
+                    }
+                    Err(e) => break Err(ShellError::Zenoh(format!("reopening the session: {e}"))),
+                }
+            }
             _ = sigterm.recv() => { tracing::info!(site = role.as_str(), "SIGTERM: stopping"); break Ok(()) }
             _ = sigusr1.recv() => {
                 tracing::warn!(site = role.as_str(), "local e-stop (SIGUSR1): latched until cleared here (SIGUSR2)");
@@ -1011,6 +1205,51 @@ pub async fn run_site<C: SiteController>(
             msg = ctrl_rx.recv() => {
                 let Some(msg) = msg else { continue };
                 match msg {
+                    CtrlMsg::Link { generation: g, zid, reliable, added } => {
+                        if g != generation { continue; }
+                        let (left, joined) =
+                            transports.get(&zid).copied().unwrap_or_default().apply(reliable, added);
+                        match left {
+                            Some(t) => { transports.insert(zid, t); }
+                            None => { transports.remove(&zid); }
+                        }
+                        if joined {
+                            metrics.opened_best_effort.inc();
+                            rec_events.push((monotonic_ns(), "opened_best_effort", zid.to_string()));
+                            tracing::warn!(site = role.as_str(), peer = %zid, "the transport to a peer opened on its best-effort (UDP) link: what was declared before the reliable link joined may be lost (the peer's liveliness, its subscriptions); the site that dials both links reopens its session when the reliable one goes, so it comes back first");
+                        }
+                        let reliable_left = transports.values().any(|t| t.reliable > 0);
+                        if reopens && reliable && !added && !reliable_left && reopening.is_none()
+                            && let Some(old) = bound.take()
+                        {
+                            generation += 1;
+                            transports.clear();
+                            let _ = pub_prod.push(None);
+                            shared.data_link_up.store(!needs_link, Ordering::Relaxed);
+                            // The closed session's subscribers say nothing more: the
+                            // peer is gone for this site until the new one sees it.
+                            let _ = ctrl_tx.try_send(CtrlMsg::PeerAlive(false));
+                            metrics.reopened.inc();
+                            rec_events.push((monotonic_ns(), "session_reopening", String::new()));
+                            tracing::warn!(site = role.as_str(), "the reliable link is gone: closing the Zenoh session and opening it again, the reliable link first (Zenoh would dial every link at once)");
+                            let b = binding.clone();
+                            let g = generation;
+                            let site = role.as_str();
+                            reopening = Some(tokio::spawn(async move {
+                                let _ = old.session.close().await;
+                                drop(old);
+                                loop {
+                                    match b.bind(g).await {
+                                        Ok(x) => break x,
+                                        Err(e) => {
+                                            tracing::warn!(site, "reopening the Zenoh session: {e}; trying again");
+                                            tokio::time::sleep(Duration::from_millis(500)).await;
+                                        }
+                                    }
+                                }
+                            }));
+                        }
+                    }
                     CtrlMsg::PeerAlive(alive) => {
                         let was = shared.peer_alive.swap(alive, Ordering::Relaxed);
                         if was != alive {
@@ -1069,7 +1308,7 @@ pub async fn run_site<C: SiteController>(
                                             }
                                             ctrl_index += 2;
                                             let reply = ctrl_packet(s, ctrl_index, Payload::Hello(spec.hello));
-                                            let _ = ctrl_pub.put(reply).await;
+                                            if let Some(b) = &bound { let _ = b.ctrl_pub.put(reply).await; }
                                         }
                                     },
                                     Err(m) => {
@@ -1091,7 +1330,7 @@ pub async fn run_site<C: SiteController>(
                                         if role == Role::Slave {
                                             ctrl_index += 2;
                                             let reply = ctrl_packet(p.header.session, ctrl_index, Payload::Hello(spec.hello));
-                                            let _ = ctrl_pub.put(reply).await;
+                                            if let Some(b) = &bound { let _ = b.ctrl_pub.put(reply).await; }
                                         }
                                     }
                                 }
@@ -1129,7 +1368,7 @@ pub async fn run_site<C: SiteController>(
                             first_hello_logged = true;
                         }
                         let pkt = ctrl_packet(my_session, ctrl_index * 2 + 1, Payload::Hello(spec.hello));
-                        let _ = ctrl_pub.put(pkt).await;
+                        if let Some(b) = &bound { let _ = b.ctrl_pub.put(pkt).await; }
                     }
                     ctrl_index += 1;
                 }
@@ -1137,7 +1376,7 @@ pub async fn run_site<C: SiteController>(
                     let s = shared.session.load(Ordering::Relaxed);
                     let idx = match role { Role::Master => ctrl_index * 2 + 1, Role::Slave => { ctrl_index += 2; ctrl_index } };
                     let pkt = ctrl_packet(s, idx, Payload::EStop(EStopReason::OPERATOR));
-                    let _ = ctrl_pub.put(pkt).await;
+                    if let Some(b) = &bound { let _ = b.ctrl_pub.put(pkt).await; }
                 }
             }
             _ = drain.tick() => {
@@ -1175,7 +1414,7 @@ pub async fn run_site<C: SiteController>(
                     state_due = false;
                     state_tick = Some(last.tick);
                     let doc = state_json(role, &spec.cell, &last);
-                    let _ = state_pub.put(doc.to_string()).encoding(zenoh::bytes::Encoding::APPLICATION_JSON).await;
+                    if let Some(b) = &bound { let _ = b.state_pub.put(doc.to_string()).encoding(zenoh::bytes::Encoding::APPLICATION_JSON).await; }
                 }
                 metrics.rx_queue_drops.set(rx_prod.drops.get() as i64);
                 metrics.snapshot_drops.set(shared.snap_drops.get() as i64);
@@ -1203,11 +1442,10 @@ pub async fn run_site<C: SiteController>(
                 }
             }
             _ = link_timer.tick(), if needs_link => {
-                let up = session
-                    .info()
-                    .links()
-                    .await
-                    .any(|l| l.reliability() == Some(Reliability::BestEffort));
+                let up = match &bound {
+                    Some(b) => b.session.info().links().await.any(|l| l.reliability() == Some(Reliability::BestEffort)),
+                    None => false,
+                };
                 let was = shared.data_link_up.swap(up, Ordering::Relaxed);
                 if up && !was {
                     tracing::info!(site = role.as_str(), "a best-effort (UDP) link to the peer is up: the data flow");
@@ -1230,7 +1468,11 @@ pub async fn run_site<C: SiteController>(
                 let mut counts = [0i64; crate::security::PeerIdentity::ALL.len()];
                 let mut now_transports = std::collections::HashSet::new();
                 let mut peer_connected = false;
-                for l in session.info().links().await {
+                let links: Vec<zenoh::session::Link> = match &bound {
+                    Some(b) => b.session.info().links().await.collect(),
+                    None => Vec::new(),
+                };
+                for l in links {
                     let cn = l.auth_identifier();
                     let id = match &access {
                         Some(a) => a.classify(cn, &mesh_routers),
@@ -1284,7 +1526,7 @@ pub async fn run_site<C: SiteController>(
                     state_due = false;
                     state_tick = Some(last.tick);
                     let doc = state_json(role, &spec.cell, &last);
-                    let _ = state_pub.put(doc.to_string()).encoding(zenoh::bytes::Encoding::APPLICATION_JSON).await;
+                    if let Some(b) = &bound { let _ = b.state_pub.put(doc.to_string()).encoding(zenoh::bytes::Encoding::APPLICATION_JSON).await; }
                 } else {
                     state_due = true;
                 }
@@ -1344,7 +1586,12 @@ pub async fn run_site<C: SiteController>(
     if let Some(t) = metrics_task {
         t.abort();
     }
-    let _ = session.close().await;
+    if let Some(t) = reopening.take() {
+        t.abort();
+    }
+    if let Some(b) = bound.take() {
+        let _ = b.session.close().await;
+    }
     result?;
     Ok(SiteReport {
         last,
@@ -1467,5 +1714,33 @@ mod tests {
         a.made(0);
         assert_eq!(a.next(40 * US), Next::Park(Duration::from_micros(35)));
         assert_eq!(a.next(75 * US), Next::SpinUntil(125 * US));
+    }
+
+    #[test]
+    fn a_transport_that_opens_on_the_best_effort_link_is_told_when_a_reliable_one_joins() {
+        let t = TransportLinks::default();
+        // Opened on TCP, then UDP joins: nothing to say.
+        let (t1, j) = t.apply(true, true);
+        assert!(!j);
+        let (t1, j) = t1.unwrap().apply(false, true);
+        assert!(!j && !t1.unwrap().opened_best_effort);
+        // Opened on UDP: TCP joining is the moment to say so, once.
+        let (u, j) = t.apply(false, true);
+        assert!(!j && u.unwrap().opened_best_effort);
+        let (u, j) = u.unwrap().apply(true, true);
+        assert!(j);
+        let (u, j) = u.unwrap().apply(true, false);
+        assert!(!j);
+        let (u, j) = u.unwrap().apply(true, true);
+        assert!(!j, "said once per transport");
+        // The last link going forgets the transport; the next one starts afresh.
+        let (u, _) = u.unwrap().apply(true, false);
+        let (u, _) = u.unwrap().apply(false, false);
+        assert_eq!(u, None);
+        let (again, _) = TransportLinks::default().apply(false, true);
+        assert!(again.unwrap().opened_best_effort);
+        // A removal never underflows.
+        let (x, _) = TransportLinks::default().apply(true, false);
+        assert_eq!(x, None);
     }
 }

@@ -163,6 +163,7 @@ pub struct Pair {
     pub master_metrics: u16,
     pub slave_metrics: u16,
     pub slave_tcp: u16,
+    pub slave_udp: u16,
 }
 
 pub fn pair(name: &str, scheme: &str, preset: &str, extra_slave: &str) -> Pair {
@@ -191,6 +192,7 @@ pub fn pair(name: &str, scheme: &str, preset: &str, extra_slave: &str) -> Pair {
         master_metrics: mm,
         slave_metrics: sm,
         slave_tcp: tcp,
+        slave_udp: udp,
     }
 }
 
