@@ -455,6 +455,7 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
     let netem_flags = crate::netem::NetemFlags {
         listen: vec![],
         forward: vec![],
+        list_profiles: false,
         profile: f.set.is_empty().then(|| f.profile.clone()),
         link: None,
         set: f.set.clone(),

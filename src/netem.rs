@@ -12,11 +12,15 @@ use teleop_shell::relay::{Relay, RelayConfig};
 pub struct NetemFlags {
     /// Address to listen on, `udp/HOST:PORT` or `tcp/HOST:PORT` (repeatable; the
     /// n-th `--listen` pairs with the n-th `--forward`).
-    #[arg(long, required = true)]
+    #[arg(long, required_unless_present = "list_profiles")]
     pub listen: Vec<String>,
     /// Where to forward what arrives on the matching `--listen`.
-    #[arg(long, required = true)]
+    #[arg(long, required_unless_present = "list_profiles")]
     pub forward: Vec<String>,
+    /// Print every named profile as the `[link.emulator]` keys it sets (a file
+    /// for `--link` to start from) and exit.
+    #[arg(long, exclusive = true)]
+    pub list_profiles: bool,
     /// A named link profile (`teleop netem --list-profiles`); default `internet`.
     #[arg(long, conflicts_with = "link")]
     pub profile: Option<String>,
@@ -85,6 +89,20 @@ fn parse_locator(s: &str) -> anyhow::Result<(bool, SocketAddr)> {
     Ok((udp, a))
 }
 
+/// Every named profile as TOML `[link.emulator]` keys, each under a comment
+/// naming it.
+pub fn profile_list() -> anyhow::Result<String> {
+    let mut out = String::new();
+    for name in teleop_net::emulator::PROFILE_NAMES {
+        let cfg = LinkConfig::profile(name)?;
+        let text = toml::to_string(&cfg).with_context(|| format!("writing profile {name}"))?;
+        out.push_str(&format!(
+            "# --profile {name} (as a file for --link: the lines up to the next profile)\n{text}\n"
+        ));
+    }
+    Ok(out)
+}
+
 /// The link the flags describe.
 pub fn link_from_flags(f: &NetemFlags) -> anyhow::Result<LinkConfig> {
     let cfg = if let Some(path) = &f.link {
@@ -105,6 +123,10 @@ pub fn link_from_flags(f: &NetemFlags) -> anyhow::Result<LinkConfig> {
 
 /// `teleop netem`.
 pub fn run(f: NetemFlags) -> anyhow::Result<()> {
+    if f.list_profiles {
+        print!("{}", profile_list()?);
+        return Ok(());
+    }
     teleop_shell::logging::init(f.log_json);
     if f.listen.len() != f.forward.len() {
         bail!(

@@ -39,7 +39,7 @@ pub const QUEUE_CAPACITY_LIMIT: usize = 1 << 20;
 pub const QUEUE_BYTES_LIMIT: usize = 1 << 30;
 
 /// Everything the link does to datagrams. See the module docs for the format.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LinkConfig {
     /// Propagation delay and jitter.

@@ -66,7 +66,7 @@ const NORMAL_CLIP: f64 = 4.0;
 const PARETO_CLIP: f64 = 32767.0 / 8192.0;
 
 /// Shape of the jitter around the mean delay (netem's `distribution`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum DelayDistribution {
     /// Uniform in [μ − σ, μ + σ] (netem's default).
@@ -166,7 +166,7 @@ pub fn inverse_normal_cdf(p: f64) -> f64 {
 }
 
 /// The order in which delayed datagrams may leave the link.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum DeliveryOrder {
     /// netem's default: each datagram leaves at send time + its own delay, so with
@@ -182,7 +182,7 @@ pub enum DeliveryOrder {
 
 /// Delay settings (netem's `delay TIME [JITTER [CORRELATION]] [distribution DIST]`,
 /// plus the delivery order: see the module docs).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DelayConfig {
     /// Mean one-way delay μ (ms), finite and ≥ 0.

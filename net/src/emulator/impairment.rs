@@ -22,7 +22,7 @@ use teleop_core::rng::Rng;
 use super::delay::CorrelatedUniform;
 
 /// A probability with netem-style correlation, for duplication and corruption.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Chance {
     /// Probability per datagram, in [0, 1]; 0 disables the impairment.
@@ -32,7 +32,7 @@ pub struct Chance {
 }
 
 /// netem's `reorder` settings.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ReorderConfig {
     /// Probability that an eligible datagram skips the delay, in [0, 1]; 0 disables.

@@ -20,7 +20,7 @@ use teleop_core::rng::Rng;
 use super::delay::CorrelatedUniform;
 
 /// Random loss model. Probabilities are fractions in [0, 1] (netem's percent / 100).
-#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Deserialize, serde::Serialize)]
 #[serde(tag = "model", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum LossConfig {
     /// No random loss.
@@ -178,7 +178,7 @@ impl LossModel {
 
 /// A scheduled outage: every datagram sent at a time `t` with `start_s ≤ t < end_s`
 /// (seconds since the epoch of the `now` arguments) is lost.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Blackout {
     /// Start of the window (s), finite and ≥ 0.

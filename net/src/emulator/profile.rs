@@ -263,6 +263,18 @@ mod tests {
     use super::*;
 
     #[test]
+    /// `teleop netem --list-profiles` prints them so, for `--link FILE`.
+    fn every_profile_written_as_toml_reads_back_as_the_same_link() {
+        for name in PROFILE_NAMES {
+            let p = LinkConfig::profile(name).unwrap();
+            let text = toml::to_string(&p).unwrap();
+            let back: LinkConfig =
+                toml::from_str(&text).unwrap_or_else(|e| panic!("{name}: {e}\n{text}"));
+            assert_eq!(back, p, "{name}:\n{text}");
+        }
+    }
+
+    #[test]
     fn every_named_profile_is_valid_and_unknown_names_list_the_known_ones() {
         for name in PROFILE_NAMES {
             let c: LinkConfig = name.parse().unwrap();

@@ -14,7 +14,7 @@ use serde::Deserialize;
 /// Bottleneck rate limit (netem's `rate`), applied before the propagation delay: a
 /// datagram starts serializing when the link is free, takes `len / bytes_per_s`
 /// seconds, then travels with its drawn delay.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RateConfig {
     /// Link rate (bytes/s), finite and > 0.

@@ -33,7 +33,7 @@ use thiserror::Error;
 use super::delay::ns_f64_to_u64;
 
 /// What happens after the last row of a trace.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum TraceEnd {
     /// Start again from the first row.
@@ -44,7 +44,7 @@ pub enum TraceEnd {
 }
 
 /// Where the trace comes from. Exactly one of `path` and `csv` is given.
-#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct TraceConfig {
     /// A CSV file, read once when the emulator is built.
