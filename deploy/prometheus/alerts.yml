@@ -94,3 +94,12 @@ groups:
         annotations:
           summary: "cell {{ $labels.cell }}: the {{ $labels.site }} is connected but does not engage"
           description: "Access control or mismatched configurations: check both sites' [zenoh.access] / the router's [[router.cell]] and the sites' logs."
+
+      - alert: TeleopSessionFlapping
+        # The operator site closes and reopens its Zenoh session each time its
+        # whole path goes (docs/links.md, "When the whole path goes").
+        expr: increase(teleop_session_reopened_total[10m]) >= 3
+        labels: {severity: warning}
+        annotations:
+          summary: "cell {{ $labels.cell }}: the {{ $labels.site }} lost its whole path to the peer {{ $value | printf \"%.0f\" }} times in 10 minutes"
+          description: "Every TCP and UDP link went at once each time, and each time the robot held until start-up again: check the path (a relay, a VPN, a NAT's timeouts)."

@@ -221,3 +221,23 @@ tests:
             exp_annotations:
               summary: "cell c1: the master is connected but does not engage"
               description: "Access control or mismatched configurations: check both sites' [zenoh.access] / the router's [[router.cell]] and the sites' logs."
+
+  - name: session flapping
+    interval: 1m
+    input_series:
+      - series: 'teleop_session_reopened_total{instance="ops:9101",cell="c1",site="master"}'
+        values: '0 1 1 2 2 3 3 3 3 3 3 3 3 3 3 3 3 3 3 3'
+    alert_rule_test:
+      - eval_time: 4m
+        alertname: TeleopSessionFlapping
+        exp_alerts: []
+      - eval_time: 6m
+        alertname: TeleopSessionFlapping
+        exp_alerts:
+          - exp_labels: {severity: warning, instance: "ops:9101", cell: c1, site: master}
+            exp_annotations:
+              summary: "cell c1: the master lost its whole path to the peer 3 times in 10 minutes"
+              description: "Every TCP and UDP link went at once each time, and each time the robot held until start-up again: check the path (a relay, a VPN, a NAT's timeouts)."
+      - eval_time: 19m
+        alertname: TeleopSessionFlapping
+        exp_alerts: []
