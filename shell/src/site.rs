@@ -1236,13 +1236,17 @@ pub async fn run_site<C: SiteController>(
                             let g = generation;
                             let site = role.as_str();
                             reopening = Some(tokio::spawn(async move {
+                                let since = tokio::time::Instant::now();
                                 let _ = old.session.close().await;
                                 drop(old);
+                                let mut attempt = 0u64;
                                 loop {
+                                    attempt += 1;
                                     match b.bind(g).await {
                                         Ok(x) => break x,
                                         Err(e) => {
-                                            tracing::warn!(site, "reopening the Zenoh session: {e}; trying again");
+                                            let waited_s = since.elapsed().as_secs();
+                                            tracing::warn!(site, attempt, waited_s, "reopening the Zenoh session: {e}; trying again");
                                             tokio::time::sleep(Duration::from_millis(500)).await;
                                         }
                                     }
@@ -1453,14 +1457,17 @@ pub async fn run_site<C: SiteController>(
                 if up {
                     link_wait = None;
                 } else {
-                    // Said once the wait has lasted 1 s, then every 10 s while it lasts.
+                    // Said once the wait has lasted 1 s, then every 10 s while it
+                    // lasts; not while the session is being reopened (that says so).
                     let now = tokio::time::Instant::now();
                     let (since, logged) = link_wait.get_or_insert((now, None));
-                    if now - *since >= Duration::from_secs(1)
+                    if bound.is_some()
+                        && now - *since >= Duration::from_secs(1)
                         && logged.is_none_or(|t: tokio::time::Instant| now - t >= Duration::from_secs(10))
                     {
                         *logged = Some(now);
-                        tracing::warn!(site = role.as_str(), "no best-effort (UDP) link to the peer yet: the data are held back rather than sent on the reliable link (a UDP endpoint tagged ?prio=1-1;rel=0 carries them; zenoh.data_link = \"any\" sends them on whatever link exists)");
+                        let waited_s = (now - *since).as_secs();
+                        tracing::warn!(site = role.as_str(), waited_s, "no best-effort (UDP) link to the peer yet: the data are held back rather than sent on the reliable link (a UDP endpoint tagged ?prio=1-1;rel=0 carries them; zenoh.data_link = \"any\" sends them on whatever link exists)");
                     }
                 }
             }
