@@ -85,6 +85,85 @@ fn killed_master_the_slave_holds_within_50_ms_and_resumes_only_after_start_up() 
     assert!(slave_log.contains("master's hello accepted"), "{slave_log}");
 }
 
+/// A robot site that listens on UDP needs a best-effort link for its data
+/// (`zenoh.data_link = "auto"`). Alone, with no peer, it says nothing about UDP
+/// (there is no link to miss); an operator site that dials TCP only gives it a
+/// reliable link and no UDP one: its data are held back and counted, never sent
+/// on TCP, it says so once, and it does not follow.
+#[test]
+fn a_peer_on_the_reliable_link_alone_gets_no_data_and_the_site_says_why() {
+    let _serial = serial();
+    let p = pair("tcponly", "wave", "free-sinusoid", "");
+    let cfg = std::fs::read_to_string(&p.master_cfg).unwrap();
+    let tcp_only = format!("connect = [\"tcp/127.0.0.1:{}\"]", p.slave_tcp);
+    let cfg: String = cfg
+        .lines()
+        .map(|l| {
+            if l.starts_with("connect = ") {
+                tcp_only.clone()
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    assert!(cfg.contains(&tcp_only), "{cfg}");
+    std::fs::write(&p.master_cfg, cfg).unwrap();
+    const WARNING: &str = "the data are held back rather than sent on the reliable link";
+    let slave = Proc::spawn(
+        &p.dir,
+        "slave",
+        &["slave", "--config", p.slave_cfg.to_str().unwrap()],
+    );
+    assert!(
+        wait_metrics(p.slave_metrics, Duration::from_secs(20), |_| true),
+        "the slave never served its metrics\n{}",
+        slave.log_text()
+    );
+    // Alone for 2.5 s: more than the 1 s after which a missing UDP link is said.
+    std::thread::sleep(Duration::from_millis(2500));
+    assert!(
+        !slave.log_text().contains(WARNING),
+        "a missing UDP link was reported with no peer at all:\n{}",
+        slave.log_text()
+    );
+    let master = Proc::spawn(
+        &p.dir,
+        "master",
+        &["master", "--config", p.master_cfg.to_str().unwrap()],
+    );
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(20) && !slave.log_text().contains(WARNING) {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(
+        slave.log_text().contains(WARNING),
+        "the slave never said its data had no UDP link:\n{}\n{}",
+        slave.log_text(),
+        master.log_text()
+    );
+    std::thread::sleep(Duration::from_millis(1000));
+    let m = scrape(p.slave_metrics).unwrap();
+    assert_eq!(metric(&m, "teleop_data_link_up", ""), 0.0);
+    assert!(
+        metric(&m, "teleop_data_held_back_total", "") > 100.0,
+        "the slave's data were not held back: {}",
+        metric(&m, "teleop_data_held_back_total", "")
+    );
+    assert_ne!(
+        metric(&m, "teleop_mode", ""),
+        1.0,
+        "the slave follows over TCP"
+    );
+    let slave_log = slave.stop();
+    let _ = master.stop();
+    assert_eq!(
+        slave_log.matches(WARNING).count(),
+        1,
+        "said more than once within 10 s:\n{slave_log}"
+    );
+}
+
 /// The whole path between the sites goes (the relay killed: both its TCP and
 /// its UDP path) and comes back 2 s later. Zenoh closes the transport, and would
 /// dial both links again at once; a transport that opened on the lossy UDP link

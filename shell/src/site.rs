@@ -1213,6 +1213,15 @@ pub async fn run_site<C: SiteController>(
                             Some(t) => { transports.insert(zid, t); }
                             None => { transports.remove(&zid); }
                         }
+                        // The last best-effort link went: Zenoh now sends the data on
+                        // whatever link is left (TCP). Held back at once, not at the
+                        // next poll of the links, 100 ms of samples later.
+                        if needs_link && !reliable && !added
+                            && !transports.values().any(|t| t.best_effort > 0)
+                            && shared.data_link_up.swap(false, Ordering::Relaxed)
+                        {
+                            tracing::info!(site = role.as_str(), "the best-effort (UDP) link to the peer closed: the data are held back until it is up again");
+                        }
                         if joined {
                             metrics.opened_best_effort.inc();
                             rec_events.push((monotonic_ns(), "opened_best_effort", zid.to_string()));
@@ -1446,28 +1455,32 @@ pub async fn run_site<C: SiteController>(
                 }
             }
             _ = link_timer.tick(), if needs_link => {
-                let up = match &bound {
-                    Some(b) => b.session.info().links().await.any(|l| l.reliability() == Some(Reliability::BestEffort)),
-                    None => false,
+                // (a link to any peer, a best-effort one among them)
+                let (linked, up) = match &bound {
+                    Some(b) => b.session.info().links().await.fold((false, false), |(_, be), l| {
+                        (true, be || l.reliability() == Some(Reliability::BestEffort))
+                    }),
+                    None => (false, false),
                 };
                 let was = shared.data_link_up.swap(up, Ordering::Relaxed);
                 if up && !was {
                     tracing::info!(site = role.as_str(), "a best-effort (UDP) link to the peer is up: the data flow");
                 }
-                if up {
+                if up || !linked {
+                    // With no link to a peer at all there is no UDP link to miss:
+                    // the link state (connecting, lost) and the reopening say so.
                     link_wait = None;
                 } else {
-                    // Said once the wait has lasted 1 s, then every 10 s while it
-                    // lasts; not while the session is being reopened (that says so).
+                    // A reliable link and no best-effort one beside it: said once the
+                    // wait has lasted 1 s, then every 10 s while it lasts.
                     let now = tokio::time::Instant::now();
                     let (since, logged) = link_wait.get_or_insert((now, None));
-                    if bound.is_some()
-                        && now - *since >= Duration::from_secs(1)
+                    if now - *since >= Duration::from_secs(1)
                         && logged.is_none_or(|t: tokio::time::Instant| now - t >= Duration::from_secs(10))
                     {
                         *logged = Some(now);
                         let waited_s = (now - *since).as_secs();
-                        tracing::warn!(site = role.as_str(), waited_s, "no best-effort (UDP) link to the peer yet: the data are held back rather than sent on the reliable link (a UDP endpoint tagged ?prio=1-1;rel=0 carries them; zenoh.data_link = \"any\" sends them on whatever link exists)");
+                        tracing::warn!(site = role.as_str(), waited_s, "a reliable link to the peer and no best-effort (UDP) link beside it yet: the data are held back rather than sent on the reliable link (a UDP endpoint tagged ?prio=1-1;rel=0 carries them; zenoh.data_link = \"any\" sends them on whatever link exists)");
                     }
                 }
             }
