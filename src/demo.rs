@@ -84,8 +84,9 @@ pub struct DemoFlags {
     /// The sites' packet watchdog, ms (`[site] watchdog_ms`; 2–10000): a gap
     /// this long between valid packets is a lost link and a restart through
     /// start-up [from the link: 1.5 × the longest gap between deliveries of a
-    /// 1 kHz stream over 60 s of the relay's link, emulated here with the same
-    /// seed, and at least 30 ms].
+    /// 1 kHz stream over 60 s of the relay's link without its blackouts (the
+    /// outages it is there to catch), emulated here with the same seed, and at
+    /// least 30 ms].
     #[arg(long)]
     pub watchdog_ms: Option<f64>,
     /// Do not print the summary table (the bench reads the returned figures).
@@ -97,13 +98,20 @@ pub struct DemoFlags {
 const MIN_WATCHDOG_MS: f64 = 30.0;
 
 /// The watchdog a link needs (ms): 1.5 × the longest gap between deliveries
-/// of a 1 kHz stream over 60 s of `link` (seeded `seed`), at least
-/// [`MIN_WATCHDOG_MS`], at most the sites' 10 s. A path whose delay swings by
-/// tens of ms in order (`mobile-bad`) leaves gaps far beyond 30 ms many times
-/// a minute, each a lost link and a restart through start-up: with the sites'
-/// default the demo on such a link hardly follows at all.
+/// of a 1 kHz stream over 60 s of `link` (seeded `seed`) without its
+/// blackouts, at least [`MIN_WATCHDOG_MS`], at most the sites' 10 s. A path
+/// whose delay swings by tens of ms in order (`mobile-bad`) leaves gaps far
+/// beyond 30 ms many times a minute, each a lost link and a restart through
+/// start-up: with the sites' default the demo on such a link hardly follows at
+/// all. A blackout is the outage the watchdog is there to catch, not the
+/// path's rhythm: a watchdog stretched over it would have the robot follow a
+/// silent link to its end.
 fn watchdog_for(link: &teleop_net::emulator::LinkConfig, seed: u64) -> f64 {
-    let Ok(mut e) = teleop_net::emulator::LinkEmulator::new(link.clone(), seed) else {
+    let path = teleop_net::emulator::LinkConfig {
+        blackouts: Vec::new(),
+        ..link.clone()
+    };
+    let Ok(mut e) = teleop_net::emulator::LinkEmulator::new(path, seed) else {
         return MIN_WATCHDOG_MS;
     };
     let mut buf = vec![0u8; link.max_datagram.max(96)];
@@ -1084,15 +1092,39 @@ mod tests {
         let mobile = LinkConfig::profile("mobile-bad").unwrap();
         let w = watchdog_for(&mobile, 1);
         assert!(w > 60.0 && w <= 10_000.0, "mobile-bad: {w} ms");
-        // A 50 ms blackout in a lossless link: 1.5 × 51 ms.
+        // A blackout is the outage the watchdog must catch: it does not stretch
+        // it (a 2 s one in a lossless link, or in mobile-bad, changes nothing).
+        let blackout = vec![teleop_net::emulator::loss::Blackout {
+            start_s: 1.0,
+            end_s: 3.0,
+        }];
         let out = LinkConfig {
-            blackouts: vec![teleop_net::emulator::loss::Blackout {
-                start_s: 1.0,
-                end_s: 1.05,
-            }],
+            blackouts: blackout.clone(),
             ..LinkConfig::default()
         };
-        assert_eq!(watchdog_for(&out, 1), 77.0);
+        assert_eq!(watchdog_for(&out, 1), MIN_WATCHDOG_MS);
+        let mobile_out = LinkConfig {
+            blackouts: blackout,
+            ..mobile.clone()
+        };
+        assert_eq!(watchdog_for(&mobile_out, 1), w);
+        // Bursts of loss are the path's: 100 datagrams lost in a row each time
+        // the bad state is entered (Gilbert–Elliott, r = 1 %) leave gaps of
+        // about 100 ms, which the watchdog covers.
+        let bursty = LinkConfig {
+            loss: teleop_net::emulator::loss::LossConfig::GilbertElliott {
+                p: 0.0005,
+                r: Some(0.01),
+                one_minus_h: 1.0,
+                one_minus_k: 0.0,
+            },
+            ..LinkConfig::default()
+        };
+        assert!(
+            watchdog_for(&bursty, 1) > 100.0,
+            "{}",
+            watchdog_for(&bursty, 1)
+        );
     }
 
     #[test]
