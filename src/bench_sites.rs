@@ -712,7 +712,7 @@ fn demo_flags(
 ) -> crate::demo::DemoFlags {
     crate::demo::DemoFlags {
         scheme: "wave".into(),
-        channel: "csm".into(),
+        channel: Some("csm".into()),
         profile: "internet".into(),
         set: vec![],
         duration: f.duration,

@@ -21,9 +21,10 @@ pub struct DemoFlags {
     /// Scheme: kfb, peb, wave, wave_matrix, tdpa.
     #[arg(long, default_value = "wave")]
     pub scheme: String,
-    /// Channel: plain, csm, wave-integral (the last two for wave schemes).
-    #[arg(long, default_value = "csm")]
-    pub channel: String,
+    /// Channel: plain, csm, wave-integral (the last two for wave schemes)
+    /// [default: csm for the wave schemes, plain for the others].
+    #[arg(long)]
+    pub channel: Option<String>,
     /// The relay's link profile (ideal, lan, wifi, transatlantic, internet, mobile-bad, satellite, lossy-ci).
     #[arg(long, default_value = "internet")]
     pub profile: String,
@@ -92,6 +93,20 @@ pub struct DemoFlags {
     /// Do not print the summary table (the bench reads the returned figures).
     #[arg(skip)]
     pub quiet_summary: bool,
+}
+
+impl DemoFlags {
+    /// The channel: `--channel`, or CSM for the wave schemes and the plain
+    /// channel for the others (which send no waves).
+    pub fn channel(&self) -> &str {
+        self.channel
+            .as_deref()
+            .unwrap_or(if self.scheme.starts_with("wave") {
+                "csm"
+            } else {
+                "plain"
+            })
+    }
 }
 
 /// The shortest watchdog the demo sets (ms): what the sites default to.
@@ -345,7 +360,7 @@ fn site_toml(role: &str, f: &DemoFlags, p: &Ports, out: &Path, watchdog_ms: f64)
         },
         series = out.join(format!("{role}-series.csv")).display().to_string(),
         scheme = f.scheme,
-        channel = f.channel,
+        channel = f.channel(),
         loop_keys = f
             .loop_keys
             .iter()
@@ -425,16 +440,16 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
             valid_schemes.join(", ")
         );
     }
-    if !["plain", "csm", "wave-integral"].contains(&f.channel.as_str()) {
+    if !["plain", "csm", "wave-integral"].contains(&f.channel()) {
         bail!(
             "--channel {:?}: must be plain, csm or wave-integral",
-            f.channel
+            f.channel()
         );
     }
-    if !f.scheme.starts_with("wave") && f.channel != "plain" {
+    if !f.scheme.starts_with("wave") && f.channel() != "plain" {
         bail!(
             "--channel {} carries waves; --scheme {} sends none (use --channel plain)",
-            f.channel,
+            f.channel(),
             f.scheme
         );
     }
@@ -530,7 +545,7 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
     println!(
         "teleop demo: {} over {} {path}, {} s, watchdog {watchdog_ms} ms; output in {}",
         f.scheme,
-        f.channel,
+        f.channel(),
         f.duration,
         out.display()
     );
@@ -886,7 +901,7 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<DemoS
         });
     let sum = DemoSummary {
         scheme: f.scheme.clone(),
-        channel: f.channel.clone(),
+        channel: f.channel().to_string(),
         link: if f.set.is_empty() {
             f.profile.clone()
         } else {
@@ -1079,6 +1094,28 @@ fn relay_rows(netem_log: &str) -> Vec<(String, String)> {
 mod tests {
     use super::*;
     use std::f64::consts::PI;
+
+    #[test]
+    fn the_channel_defaults_to_one_the_scheme_can_use() {
+        use clap::Parser;
+        #[derive(Parser)]
+        struct Cli {
+            #[command(flatten)]
+            f: DemoFlags,
+        }
+        let channel = |args: &[&str]| {
+            let cli = Cli::try_parse_from(std::iter::once("demo").chain(args.iter().copied()));
+            cli.unwrap().f.channel().to_string()
+        };
+        assert_eq!(channel(&[]), "csm");
+        assert_eq!(channel(&["--scheme", "wave_matrix"]), "csm");
+        for scheme in ["kfb", "peb", "tdpa"] {
+            assert_eq!(channel(&["--scheme", scheme]), "plain", "{scheme}");
+        }
+        // Given, it is kept (and a wave channel without waves refused at start).
+        assert_eq!(channel(&["--scheme", "kfb", "--channel", "csm"]), "csm");
+        assert_eq!(channel(&["--channel", "wave-integral"]), "wave-integral");
+    }
 
     #[test]
     fn the_watchdog_covers_the_gaps_of_the_link_it_runs_over() {
