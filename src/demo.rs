@@ -617,8 +617,19 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
             break;
         }
         if let Some((name, st)) = kids.exited() {
+            let rec = out.join(format!("{name}.mcap"));
+            // A site that did not stop itself left its recording without its
+            // summary section; every complete chunk of it is still there.
+            let repair = if name != "netem" && !f.no_record && !st.success() && rec.exists() {
+                format!(
+                    "\nits recording was not closed; what it holds up to the end: teleop record repair {}",
+                    rec.display()
+                )
+            } else {
+                String::new()
+            };
             failure = Some(format!(
-                "teleop {name} exited early ({st}):\n{}",
+                "teleop {name} exited early ({st}):\n{}{repair}",
                 tail(&out.join(format!("{name}.log")))
             ));
             break;
