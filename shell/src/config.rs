@@ -33,7 +33,7 @@ pub enum ConfigError {
         source: std::io::Error,
     },
     /// Not TOML, an unknown key, or a value of the wrong type.
-    #[error("{file}:{line}:{column}: key `{key}`: {message}")]
+    #[error("{}", located(.file, *.line, *.column, .key, .message))]
     Parse {
         /// The file.
         file: PathBuf,
@@ -76,6 +76,22 @@ pub enum ConfigError {
     },
 }
 
+/// `FILE:LINE:COLUMN: key `KEY`: MESSAGE`, without the place or the key where
+/// there is none.
+fn located(file: &Path, line: usize, column: usize, key: &str, message: &str) -> String {
+    let place = match (line, column) {
+        (0, _) => String::new(),
+        (l, 0) => format!(":{l}"),
+        (l, c) => format!(":{l}:{c}"),
+    };
+    let key = if key.is_empty() {
+        String::new()
+    } else {
+        format!("key `{key}`: ")
+    };
+    format!("{}{place}: {key}{message}", file.display())
+}
+
 /// Reads and parses `file`; returns the value and the source text (for
 /// [`invalid`]).
 pub fn load<T: DeserializeOwned>(file: &Path) -> Result<(T, String), ConfigError> {
@@ -103,6 +119,16 @@ pub fn parse<T: DeserializeOwned>(file: &Path, source: &str) -> Result<T, Config
         if message.starts_with("unknown field") && key.is_empty() {
             message = format!("{message} (top level)");
         }
+        // A field missing from the top level comes with an empty span at the
+        // start: not the first key's place (a missing table's field carries
+        // the table's header as its span).
+        let (line, column, key) = match e.span() {
+            Some(s) if s.is_empty() && s.start == 0 && message.starts_with("missing field") => {
+                message = format!("{message} (top level)");
+                (0, 0, String::new())
+            }
+            _ => (line, column, key),
+        };
         ConfigError::Parse {
             file: file.to_path_buf(),
             line,
@@ -255,6 +281,31 @@ mod tests {
         assert!(msg.starts_with("robot.toml:3:"), "{msg}");
         assert!(msg.contains("gian"), "{msg}");
         assert!(msg.contains("site"), "{msg}");
+    }
+
+    #[test]
+    fn a_missing_table_is_named_at_the_top_level_and_a_missing_key_at_its_table() {
+        #[derive(Debug, Deserialize)]
+        #[allow(dead_code)]
+        struct Loose {
+            site: Site,
+        }
+        // `[site]` missing: no line, no key of another table.
+        for src in ["[zenoh]\nmode = \"peer\"\n", "# nothing\n", ""] {
+            let e = parse::<Loose>(Path::new("op.toml"), src).unwrap_err();
+            assert_eq!(
+                e.to_string(),
+                "op.toml: missing field `site` (top level)",
+                "{src:?}"
+            );
+        }
+        // `rate` missing from `[site]`, itself after another table.
+        let src = "[other]\nx = 1\n\n[site]\ncell = \"a\"\n";
+        let e = parse::<Loose>(Path::new("op.toml"), src).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "op.toml:4:1: key `site`: missing field `rate`"
+        );
     }
 
     #[test]
