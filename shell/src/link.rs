@@ -2,15 +2,20 @@
 //!
 //! | state        | when |
 //! |--------------|------|
-//! | `Connecting` | no Hello of the peer accepted yet, or no valid packet since |
+//! | `Connecting` | no Hello of the peer accepted yet, or no valid packets flowing since |
 //! | `Engaged`    | Hello accepted, peer alive, newest valid packet at most `degraded_after` old |
 //! | `Degraded`   | engaged, but the newest valid packet is older than `degraded_after` |
 //! | `Lost`       | was engaged, and the newest valid packet is older than the watchdog, or the peer's liveliness token is gone |
 //!
 //! "Valid packet" is one the receive endpoint accepted (decoded, right session,
 //! newer than the last): garbage, replays and other sessions never refresh the
-//! link. From `Lost` the link goes back to `Engaged` when valid packets flow again;
-//! whether the robot may follow then is the site's start-up rule, not the link's.
+//! link. From `Connecting` or `Lost` the link goes to `Engaged` only when valid
+//! packets flow: [`ENGAGE_AFTER`] of them, each within the watchdog of the one
+//! before. One stray packet does not: the sample Zenoh sends on the reliable link in
+//! the instant its best-effort link closes (it falls back to any link) arrived a
+//! whole delay after the loss and made the link engaged for 11 ms, and then lost
+//! once more. Whether the robot may follow then is the site's start-up rule, not
+//! the link's.
 
 use serde::Serialize;
 
@@ -31,6 +36,11 @@ pub enum LinkState {
 }
 
 impl LinkState {
+    /// Engaged or degraded: samples from the peer are in use.
+    pub fn is_up(self) -> bool {
+        matches!(self, LinkState::Engaged | LinkState::Degraded)
+    }
+
     /// Lower-case name, as in the state JSON and the metrics.
     pub fn as_str(self) -> &'static str {
         match self {
@@ -42,6 +52,10 @@ impl LinkState {
     }
 }
 
+/// Valid packets in a row (each within the watchdog of the one before) that take
+/// the link from `Connecting` or `Lost` to `Engaged`.
+pub const ENGAGE_AFTER: u32 = 3;
+
 /// The link supervisor.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LinkSupervisor {
@@ -50,6 +64,8 @@ pub struct LinkSupervisor {
     hello_ok: bool,
     peer_alive: bool,
     last_valid_us: Option<u64>,
+    /// Valid packets in a row, each within `watchdog_us` of the one before.
+    streak: u32,
     ever_engaged: bool,
     state: LinkState,
     /// Times the link went to `Lost`.
@@ -66,6 +82,7 @@ impl LinkSupervisor {
             hello_ok: false,
             peer_alive: true,
             last_valid_us: None,
+            streak: 0,
             ever_engaged: false,
             state: LinkState::Connecting,
             losses: 0,
@@ -77,6 +94,7 @@ impl LinkSupervisor {
         self.hello_ok = ok;
         if !ok {
             self.last_valid_us = None;
+            self.streak = 0;
         }
     }
 
@@ -87,6 +105,14 @@ impl LinkSupervisor {
 
     /// A valid packet was accepted at `now_us`.
     pub fn on_valid_packet(&mut self, now_us: u64) {
+        let flowing = self
+            .last_valid_us
+            .is_some_and(|t| now_us.saturating_sub(t) <= self.watchdog_us);
+        self.streak = if flowing {
+            self.streak.saturating_add(1)
+        } else {
+            1
+        };
         self.last_valid_us = Some(now_us);
     }
 
@@ -98,9 +124,16 @@ impl LinkSupervisor {
     /// The state at `now_us`.
     pub fn update(&mut self, now_us: u64) -> LinkState {
         let age = self.age_us(now_us);
+        // Up already, or packets flowing: a single one does not engage.
+        let flows = matches!(self.state, LinkState::Engaged | LinkState::Degraded)
+            || self.streak >= ENGAGE_AFTER;
         let next = match (self.hello_ok, age) {
-            (true, Some(a)) if self.peer_alive && a <= self.degraded_us => LinkState::Engaged,
-            (true, Some(a)) if self.peer_alive && a <= self.watchdog_us => LinkState::Degraded,
+            (true, Some(a)) if flows && self.peer_alive && a <= self.degraded_us => {
+                LinkState::Engaged
+            }
+            (true, Some(a)) if flows && self.peer_alive && a <= self.watchdog_us => {
+                LinkState::Degraded
+            }
             _ if self.ever_engaged => LinkState::Lost,
             _ => LinkState::Connecting,
         };
@@ -131,15 +164,55 @@ mod tests {
         l.on_valid_packet(1_000);
         assert_eq!(l.update(1_000), LinkState::Connecting, "no hello yet");
         l.set_hello(true);
+        l.on_valid_packet(1_500);
+        assert_eq!(l.update(1_500), LinkState::Connecting, "two packets");
+        l.on_valid_packet(2_000);
         assert_eq!(l.update(2_000), LinkState::Engaged);
-        assert_eq!(l.update(11_001), LinkState::Degraded);
-        assert_eq!(l.update(31_000), LinkState::Degraded, "age = watchdog");
-        assert_eq!(l.update(31_001), LinkState::Lost);
+        assert_eq!(l.update(12_000), LinkState::Engaged, "age = degraded");
+        assert_eq!(l.update(12_001), LinkState::Degraded);
+        assert_eq!(l.update(32_000), LinkState::Degraded, "age = watchdog");
+        assert_eq!(l.update(32_001), LinkState::Lost);
         assert_eq!(l.losses, 1);
-        l.on_valid_packet(40_000);
-        assert_eq!(l.update(40_500), LinkState::Engaged);
+        for t in [40_000, 41_000, 42_000] {
+            l.on_valid_packet(t);
+        }
+        assert_eq!(l.update(42_500), LinkState::Engaged);
+        // Once up, one packet within the watchdog keeps it up.
+        assert_eq!(l.update(60_000), LinkState::Degraded);
+        l.on_valid_packet(65_000);
+        assert_eq!(l.update(65_000), LinkState::Engaged);
         l.set_peer_alive(false);
-        assert_eq!(l.update(40_600), LinkState::Lost, "liveliness gone");
+        assert_eq!(l.update(65_100), LinkState::Lost, "liveliness gone");
         assert_eq!(l.losses, 2);
+    }
+
+    #[test]
+    fn a_stray_packet_after_a_loss_does_not_engage_the_link() {
+        let mut l = LinkSupervisor::new(30_000, 10_000);
+        l.set_hello(true);
+        for t in (0..5_000).step_by(1_000) {
+            l.on_valid_packet(t);
+            assert_eq!(l.update(t).is_up(), t >= 2_000, "{t}");
+        }
+        assert_eq!(l.update(40_000), LinkState::Lost);
+        // One packet a second later (a sample on the reliable link as the
+        // best-effort one closed), then silence: the link stays lost, and
+        // the loss is counted once.
+        l.on_valid_packet(1_000_000);
+        assert_eq!(l.update(1_000_000), LinkState::Lost);
+        assert_eq!(l.update(1_020_000), LinkState::Lost);
+        assert_eq!(l.update(1_040_000), LinkState::Lost);
+        assert_eq!(l.losses, 1);
+        // Packets farther apart than the watchdog never make a streak.
+        for k in 1..10u64 {
+            l.on_valid_packet(1_000_000 + k * 31_000);
+            assert_eq!(l.update(1_000_000 + k * 31_000), LinkState::Lost, "{k}");
+        }
+        // A flow engages it again on its third packet.
+        for (i, t) in [2_000_000u64, 2_001_000, 2_002_000].into_iter().enumerate() {
+            l.on_valid_packet(t);
+            assert_eq!(l.update(t).is_up(), i == 2, "{t}");
+        }
+        assert_eq!(l.losses, 1);
     }
 }
