@@ -85,6 +85,41 @@ impl<S: tracing::Subscriber> tracing_subscriber::Layer<S> for HandshakeCounter {
     }
 }
 
+/// Whether Zenoh's event is one teleop says itself, with Zenoh's text in it:
+/// the orchestrator's "Unable to connect to any of …" when a session does not
+/// open, which every caller returns as its error (and a site reopening its
+/// session logs with the attempt's number), so it is not printed twice.
+pub fn said_by_teleop(target: &str, message: &str) -> bool {
+    target == "zenoh::net::runtime::orchestrator"
+        && message.starts_with("Unable to connect to any of")
+}
+
+/// The printer's filter of [`said_by_teleop`] events.
+struct NotTwice;
+
+impl<S> tracing_subscriber::layer::Filter<S> for NotTwice {
+    fn enabled(
+        &self,
+        _meta: &tracing::Metadata<'_>,
+        _cx: &tracing_subscriber::layer::Context<'_, S>,
+    ) -> bool {
+        true
+    }
+    fn event_enabled(
+        &self,
+        event: &tracing::Event<'_>,
+        _cx: &tracing_subscriber::layer::Context<'_, S>,
+    ) -> bool {
+        let target = event.metadata().target();
+        if !target.starts_with("zenoh::net::runtime") {
+            return true;
+        }
+        let mut v = MessageVisitor(String::new());
+        event.record(&mut v);
+        !said_by_teleop(target, &v.0)
+    }
+}
+
 /// Installs the global subscriber once; later calls do nothing.
 pub fn init(json: bool) {
     use tracing_subscriber::filter::Targets;
@@ -106,7 +141,7 @@ pub fn init(json: bool) {
         fmt::layer().with_writer(std::io::stderr).boxed()
     };
     let _ = tracing_subscriber::registry()
-        .with(printer.with_filter(filter))
+        .with(printer.with_filter(filter).with_filter(NotTwice))
         .with(counter)
         .try_init();
 }
@@ -114,6 +149,18 @@ pub fn init(json: bool) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_zenohs_failed_open_is_left_to_teleop() {
+        let failed = "Unable to connect to any of [Single(tcp/127.0.0.1:26493#exit_on_failure=true)]. Timeout! at orchestrator.rs:388.";
+        assert!(said_by_teleop("zenoh::net::runtime::orchestrator", failed));
+        assert!(!said_by_teleop(
+            "zenoh::net::runtime::orchestrator",
+            "Unable to open listener tcp/0.0.0.0:7447"
+        ));
+        assert!(!said_by_teleop("zenoh::net::runtime", failed));
+        assert!(!said_by_teleop("teleop_shell::site", failed));
+    }
 
     #[test]
     fn zenohs_handshake_failures_are_told_apart() {
