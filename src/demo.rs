@@ -122,31 +122,70 @@ const MIN_WATCHDOG_MS: f64 = 30.0;
 /// path's rhythm: a watchdog stretched over it would have the robot follow a
 /// silent link to its end.
 fn watchdog_for(link: &teleop_net::emulator::LinkConfig, seed: u64) -> f64 {
-    let path = teleop_net::emulator::LinkConfig {
-        blackouts: Vec::new(),
-        ..link.clone()
-    };
-    let Ok(mut e) = teleop_net::emulator::LinkEmulator::new(path, seed) else {
+    let Some(r) = LinkRhythm::of(link, seed) else {
         return MIN_WATCHDOG_MS;
     };
-    let mut buf = vec![0u8; link.max_datagram.max(96)];
-    let (mut last, mut longest) = (None::<u64>, 0u64);
-    // 96-byte datagrams each ms for 60 s, then 2 s for the last to arrive.
-    for ms in 0..62_000u64 {
-        let now = Duration::from_millis(ms);
-        if ms < 60_000 {
-            e.send(now, &[0u8; 96]);
-        }
-        while e.poll(now, &mut buf).is_some() {
-            if let Some(l) = last {
-                longest = longest.max(ms - l);
-            }
-            last = Some(ms);
-        }
-    }
-    (1.5 * longest as f64)
+    (1.5 * r.longest_gap_ms as f64)
         .ceil()
         .clamp(MIN_WATCHDOG_MS, 10_000.0)
+}
+
+/// Zenoh's handshake timeout the demo sets on a link (ms, `[zenoh]
+/// open_timeout_ms`): the handshake crosses the path four times (two round
+/// trips), so 6 × the longest one-way delay of the emulated stream plus 100 ms,
+/// in [500, 2000] (2000 is the sites' default). A handshake that lost one of its
+/// messages is tried again only after it, so over a lossy path each failed try
+/// of the UDP link cost the sites' 2 s while the data waited.
+fn open_timeout_for(link: &teleop_net::emulator::LinkConfig, seed: u64) -> u64 {
+    LinkRhythm::of(link, seed).map_or(2000, |r| (6 * r.longest_delay_ms + 100).clamp(500, 2000))
+}
+
+/// What a 1 kHz stream of 96-byte datagrams meets over 60 s of a link without
+/// its blackouts (emulated with the relay's seed).
+struct LinkRhythm {
+    /// The longest gap between two deliveries (ms).
+    longest_gap_ms: u64,
+    /// The longest time from sending to delivery (ms).
+    longest_delay_ms: u64,
+}
+
+impl LinkRhythm {
+    fn of(link: &teleop_net::emulator::LinkConfig, seed: u64) -> Option<LinkRhythm> {
+        let path = teleop_net::emulator::LinkConfig {
+            blackouts: Vec::new(),
+            ..link.clone()
+        };
+        let mut e = teleop_net::emulator::LinkEmulator::new(path, seed).ok()?;
+        let mut buf = vec![0u8; link.max_datagram.max(96)];
+        let (mut last, mut longest_gap_ms, mut longest_delay_ms) = (None::<u64>, 0u64, 0u64);
+        // Each datagram carries the ms it was sent; 60 s, then 2 s for the last
+        // to arrive.
+        for ms in 0..62_000u64 {
+            let now = Duration::from_millis(ms);
+            if ms < 60_000 {
+                let mut d = [0u8; 96];
+                d[..8].copy_from_slice(&ms.to_le_bytes());
+                e.send(now, &d);
+            }
+            while let Some(n) = e.poll(now, &mut buf) {
+                if let Some(l) = last {
+                    longest_gap_ms = longest_gap_ms.max(ms - l);
+                }
+                last = Some(ms);
+                // (a corrupted one may carry any number)
+                if n >= 8 {
+                    let sent = u64::from_le_bytes(buf[..8].try_into().expect("8 bytes"));
+                    if sent <= ms {
+                        longest_delay_ms = longest_delay_ms.max(ms - sent);
+                    }
+                }
+            }
+        }
+        Some(LinkRhythm {
+            longest_gap_ms,
+            longest_delay_ms,
+        })
+    }
 }
 
 /// `STIFFNESS,DAMPING`: two finite non-negative numbers.
@@ -347,7 +386,14 @@ fn friction_toml(scheme: &str) -> String {
     )
 }
 
-fn site_toml(role: &str, f: &DemoFlags, p: &Ports, out: &Path, watchdog_ms: f64) -> String {
+fn site_toml(
+    role: &str,
+    f: &DemoFlags,
+    p: &Ports,
+    out: &Path,
+    watchdog_ms: f64,
+    open_timeout_ms: u64,
+) -> String {
     let scale = f.force_scale;
     let degraded = watchdog_ms.min(10.0);
     let common = format!(
@@ -382,14 +428,14 @@ fn site_toml(role: &str, f: &DemoFlags, p: &Ports, out: &Path, watchdog_ms: f64)
     };
     if role == "slave" {
         format!(
-            "# Written by `teleop demo`: the robot site as the demo ran it.\n{common}[zenoh]\nmode = \"peer\"\nlisten = [\"tcp/127.0.0.1:{}\", \"udp/127.0.0.1:{}\"]\n\n[environment]\nkind = \"stiff_surface\"\npoint_cm = [35.0, 0.0, 33.86]\nstiffness_n_per_m = 30000.0\n{}",
+            "# Written by `teleop demo`: the robot site as the demo ran it.\n{common}[zenoh]\nmode = \"peer\"\nlisten = [\"tcp/127.0.0.1:{}\", \"udp/127.0.0.1:{}\"]\nopen_timeout_ms = {open_timeout_ms}\n\n[environment]\nkind = \"stiff_surface\"\npoint_cm = [35.0, 0.0, 33.86]\nstiffness_n_per_m = 30000.0\n{}",
             p.slave_tcp,
             p.slave_udp,
             friction_toml(&f.scheme)
         )
     } else {
         format!(
-            "# Written by `teleop demo`: the operator site as the demo ran it. Both links go\n# through `teleop netem` (unless --direct): TCP (delay only) for Zenoh's session,\n# UDP (delay and loss) for the real-time data.\n{common}[zenoh]\nmode = \"peer\"\nconnect = [\"tcp/127.0.0.1:{}\", \"udp/127.0.0.1:{}?prio=1-1;rel=0#exit_on_failure=false;retry_period_init_ms=200;retry_period_max_ms=1000\"]\nconnect_timeout_ms = 10000\n\n[operator]\npreset = \"press-and-glide\"\ndepth_cm = 2.0\n{}",
+            "# Written by `teleop demo`: the operator site as the demo ran it. Both links go\n# through `teleop netem` (unless --direct): TCP (delay only) for Zenoh's session,\n# UDP (delay and loss) for the real-time data.\n{common}[zenoh]\nmode = \"peer\"\nconnect = [\"tcp/127.0.0.1:{}\", \"udp/127.0.0.1:{}?prio=1-1;rel=0#exit_on_failure=false;retry_period_init_ms=200;retry_period_max_ms=1000\"]\nconnect_timeout_ms = 10000\n# Zenoh's handshake timeout, from the link's delay (a lost handshake message is\n# tried again after it).\nopen_timeout_ms = {open_timeout_ms}\n\n[operator]\npreset = \"press-and-glide\"\ndepth_cm = 2.0\n{}",
             via_tcp,
             via_udp,
             f.hand.map_or(String::new(), |(k, c)| format!(
@@ -513,8 +559,14 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
         None if f.direct => MIN_WATCHDOG_MS,
         None => watchdog_for(&link, f.seed),
     };
-    std::fs::write(&slave_cfg, site_toml("slave", &f, &p, &out, watchdog_ms))?;
-    std::fs::write(&master_cfg, site_toml("master", &f, &p, &out, watchdog_ms))?;
+    let open_timeout_ms = if f.direct {
+        500
+    } else {
+        open_timeout_for(&link, f.seed)
+    };
+    let site = |role| site_toml(role, &f, &p, &out, watchdog_ms, open_timeout_ms);
+    std::fs::write(&slave_cfg, site("slave"))?;
+    std::fs::write(&master_cfg, site("master"))?;
     // Parse them the way the sites will, so a mistake shows here, named.
     teleop_slave_site::SlaveConfig::load(&slave_cfg)?;
     teleop_master_site::MasterConfig::load(&master_cfg)?;
@@ -1126,6 +1178,26 @@ mod tests {
         // Given, it is kept (and a wave channel without waves refused at start).
         assert_eq!(channel(&["--scheme", "kfb", "--channel", "csm"]), "csm");
         assert_eq!(channel(&["--channel", "wave-integral"]), "wave-integral");
+    }
+
+    #[test]
+    fn the_handshake_timeout_follows_the_links_delay() {
+        use teleop_net::emulator::LinkConfig;
+        let t = |name: &str| open_timeout_for(&LinkConfig::profile(name).unwrap(), 1);
+        // Short paths: the floor. The internet profile's longest one-way delay
+        // (40 ± 10 ms, ρ 0.95) keeps it within a few ms of it.
+        for name in ["ideal", "lan", "wifi"] {
+            assert_eq!(t(name), 500, "{name}");
+        }
+        assert!((500..=700).contains(&t("internet")), "{}", t("internet"));
+        // 300 ± 10 ms one way: 6 × 330 + 100 is above the sites' default.
+        assert_eq!(t("satellite"), 2000);
+        // 80 ± 40 ms Pareto-normal: between.
+        assert!(
+            (900..2000).contains(&t("mobile-bad")),
+            "{}",
+            t("mobile-bad")
+        );
     }
 
     #[test]
