@@ -89,11 +89,13 @@ fn killed_master_the_slave_holds_within_50_ms_and_resumes_only_after_start_up() 
 /// (`zenoh.data_link = "auto"`). Alone, with no peer, it says nothing about UDP
 /// (there is no link to miss); an operator site that dials TCP only gives it a
 /// reliable link and no UDP one: its data are held back and counted, never sent
-/// on TCP, it says so once, and it does not follow.
+/// on TCP, it says so once (after two handshake timeouts, at least 1 s), and it
+/// does not follow.
 #[test]
 fn a_peer_on_the_reliable_link_alone_gets_no_data_and_the_site_says_why() {
     let _serial = serial();
-    let p = pair("tcponly", "wave", "free-sinusoid", "");
+    // A 0.5 s handshake timeout: the warning comes after 1 s.
+    let p = pair("tcponly", "wave", "free-sinusoid", "open_timeout_ms = 500");
     let cfg = std::fs::read_to_string(&p.master_cfg).unwrap();
     let tcp_only = format!("connect = [\"tcp/127.0.0.1:{}\"]", p.slave_tcp);
     let cfg: String = cfg

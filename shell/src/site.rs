@@ -995,6 +995,12 @@ pub async fn run_site<C: SiteController>(
     let pump_stop = Arc::new(AtomicBool::new(false));
     let ps = pump_stop.clone();
     let needs_link = spec.zenoh.requires_best_effort_link();
+    // A UDP link missing beside the reliable one is said once it has been
+    // missing for two of Zenoh's handshake timeouts, at least 1 s: over a long
+    // path (a satellite's 600 ms round trip) its handshake alone takes longer
+    // than 1 s.
+    let link_warn_after =
+        Duration::from_millis(spec.zenoh.open_timeout_ms.saturating_mul(2).max(1000));
     shared.data_link_up.store(!needs_link, Ordering::Relaxed);
     let psh = shared.clone();
     let send_rt = crate::rt::LoopConfig {
@@ -1472,10 +1478,10 @@ pub async fn run_site<C: SiteController>(
                     link_wait = None;
                 } else {
                     // A reliable link and no best-effort one beside it: said once the
-                    // wait has lasted 1 s, then every 10 s while it lasts.
+                    // wait has lasted `link_warn_after`, then every 10 s while it lasts.
                     let now = tokio::time::Instant::now();
                     let (since, logged) = link_wait.get_or_insert((now, None));
-                    if now - *since >= Duration::from_secs(1)
+                    if now - *since >= link_warn_after
                         && logged.is_none_or(|t: tokio::time::Instant| now - t >= Duration::from_secs(10))
                     {
                         *logged = Some(now);
