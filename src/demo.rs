@@ -112,32 +112,13 @@ impl DemoFlags {
 /// The shortest watchdog the demo sets (ms): what the sites default to.
 const MIN_WATCHDOG_MS: f64 = 30.0;
 
-/// The watchdog a link needs (ms): 1.5 × the longest gap between deliveries
-/// of a 1 kHz stream over 60 s of `link` (seeded `seed`) without its
-/// blackouts, at least [`MIN_WATCHDOG_MS`], at most the sites' 10 s. A path
-/// whose delay swings by tens of ms in order (`mobile-bad`) leaves gaps far
-/// beyond 30 ms many times a minute, each a lost link and a restart through
-/// start-up: with the sites' default the demo on such a link hardly follows at
-/// all. A blackout is the outage the watchdog is there to catch, not the
-/// path's rhythm: a watchdog stretched over it would have the robot follow a
-/// silent link to its end.
-fn watchdog_for(link: &teleop_net::emulator::LinkConfig, seed: u64) -> f64 {
-    let Some(r) = LinkRhythm::of(link, seed) else {
-        return MIN_WATCHDOG_MS;
-    };
-    (1.5 * r.longest_gap_ms as f64)
-        .ceil()
-        .clamp(MIN_WATCHDOG_MS, 10_000.0)
-}
-
-/// Zenoh's handshake timeout the demo sets on a link (ms, `[zenoh]
-/// open_timeout_ms`): the handshake crosses the path four times (two round
-/// trips), so 6 × the longest one-way delay of the emulated stream plus 100 ms,
-/// in [500, 2000] (2000 is the sites' default). A handshake that lost one of its
-/// messages is tried again only after it, so over a lossy path each failed try
-/// of the UDP link cost the sites' 2 s while the data waited.
-fn open_timeout_for(link: &teleop_net::emulator::LinkConfig, seed: u64) -> u64 {
-    LinkRhythm::of(link, seed).map_or(2000, |r| (6 * r.longest_delay_ms + 100).clamp(500, 2000))
+/// The sites' watchdog (ms) and Zenoh's handshake timeout (ms) the demo sets on
+/// `link` (seeded `seed`), from one emulated stream ([`LinkRhythm`]); the
+/// sites' defaults when the link cannot be emulated.
+fn link_timing(link: &teleop_net::emulator::LinkConfig, seed: u64) -> (f64, u64) {
+    LinkRhythm::of(link, seed).map_or((MIN_WATCHDOG_MS, 2000), |r| {
+        (r.watchdog_ms(), r.open_timeout_ms())
+    })
 }
 
 /// What a 1 kHz stream of 96-byte datagrams meets over 60 s of a link without
@@ -185,6 +166,30 @@ impl LinkRhythm {
             longest_gap_ms,
             longest_delay_ms,
         })
+    }
+
+    /// The watchdog the link needs (ms): 1.5 × the longest gap between
+    /// deliveries, at least [`MIN_WATCHDOG_MS`], at most the sites' 10 s. A
+    /// path whose delay swings by tens of ms in order (`mobile-bad`) leaves gaps
+    /// far beyond 30 ms many times a minute, each a lost link and a restart
+    /// through start-up: with the sites' default the demo on such a link hardly
+    /// follows at all. A blackout is the outage the watchdog is there to catch,
+    /// not the path's rhythm (the stream runs without them): a watchdog
+    /// stretched over it would have the robot follow a silent link to its end.
+    fn watchdog_ms(&self) -> f64 {
+        (1.5 * self.longest_gap_ms as f64)
+            .ceil()
+            .clamp(MIN_WATCHDOG_MS, 10_000.0)
+    }
+
+    /// Zenoh's handshake timeout (ms, `[zenoh] open_timeout_ms`): the
+    /// handshake crosses the path four times (two round trips), so 6 × the
+    /// longest one-way delay plus 100 ms, in [500, 2000] (2000 is the sites'
+    /// default). A handshake that lost one of its messages is tried again only
+    /// after it, so over a lossy path each failed try of the UDP link cost the
+    /// sites' 2 s while the data waited.
+    fn open_timeout_ms(&self) -> u64 {
+        (6 * self.longest_delay_ms + 100).clamp(500, 2000)
     }
 }
 
@@ -554,16 +559,12 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
     {
         bail!("--watchdog-ms must be in [2, 10000] ms, got {w}");
     }
-    let watchdog_ms = match f.watchdog_ms {
-        Some(w) => w,
-        None if f.direct => MIN_WATCHDOG_MS,
-        None => watchdog_for(&link, f.seed),
-    };
-    let open_timeout_ms = if f.direct {
-        500
+    let (link_watchdog_ms, open_timeout_ms) = if f.direct {
+        (MIN_WATCHDOG_MS, 500)
     } else {
-        open_timeout_for(&link, f.seed)
+        link_timing(&link, f.seed)
     };
+    let watchdog_ms = f.watchdog_ms.unwrap_or(link_watchdog_ms);
     let site = |role| site_toml(role, &f, &p, &out, watchdog_ms, open_timeout_ms);
     std::fs::write(&slave_cfg, site("slave"))?;
     std::fs::write(&master_cfg, site("master"))?;
@@ -1156,6 +1157,14 @@ fn relay_rows(netem_log: &str) -> Vec<(String, String)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn watchdog_for(link: &teleop_net::emulator::LinkConfig, seed: u64) -> f64 {
+        link_timing(link, seed).0
+    }
+
+    fn open_timeout_for(link: &teleop_net::emulator::LinkConfig, seed: u64) -> u64 {
+        link_timing(link, seed).1
+    }
     use std::f64::consts::PI;
 
     #[test]

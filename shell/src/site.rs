@@ -693,6 +693,11 @@ enum CtrlMsg {
     },
 }
 
+/// A Zenoh error while `what`.
+fn zerr(what: &str, e: zenoh::Error) -> ShellError {
+    ShellError::Zenoh(format!("{what}: {e}"))
+}
+
 /// What a site declares to its peer: the subscribers and the liveliness token.
 #[derive(Clone)]
 struct Interest {
@@ -714,7 +719,6 @@ struct Declared {
 
 impl Interest {
     async fn declare(&self, session: &zenoh::Session) -> Result<Declared, ShellError> {
-        let zerr = |what: &str, e: zenoh::Error| ShellError::Zenoh(format!("{what}: {e}"));
         let rxp = self.rx.clone();
         let data = session
             .declare_subscriber(self.data_key.clone())
@@ -786,7 +790,6 @@ impl Binding {
         &self,
         generation: u64,
     ) -> Result<(Bound, zenoh::pubsub::Publisher<'static>), ShellError> {
-        let zerr = |what: &str, e: zenoh::Error| ShellError::Zenoh(format!("{what}: {e}"));
         let session = self.zenoh.open_site(&self.cell).await?;
         let data_pub = session
             .declare_publisher(self.data_key.clone())
