@@ -730,6 +730,7 @@ fn demo_flags(
         relay_spin_us: RELAY_DEFAULT.1,
         relay_cpu_latency_us: RELAY_DEFAULT.2,
         watchdog_ms: None,
+        contact_force_max: crate::demo::ForceGuard::DEMO,
         quiet_summary: true,
     }
 }

@@ -90,6 +90,11 @@ pub struct DemoFlags {
     /// least 30 ms].
     #[arg(long)]
     pub watchdog_ms: Option<f64>,
+    /// The robot site's contact-force guard, N, or `off` (`[supervisor]
+    /// contact_force_max_n`; README, "The contact-force guard"): over it the arm
+    /// yields, holds, and waits for the operator's start-up.
+    #[arg(long, value_parser = parse_force_guard, default_value = "40")]
+    pub contact_force_max: ForceGuard,
     /// Do not print the summary table (the bench reads the returned figures).
     #[arg(skip)]
     pub quiet_summary: bool,
@@ -194,6 +199,30 @@ impl LinkRhythm {
 }
 
 /// `STIFFNESS,DAMPING`: two finite non-negative numbers.
+/// `--contact-force-max`: a limit in newtons, or none.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForceGuard(pub Option<f64>);
+
+impl ForceGuard {
+    /// What the demo sets unless told otherwise: above every stable run's peak
+    /// on the demo's surface in the lab (29 N, PEB's first impact at 0 ms),
+    /// under the unstable runs' pounding (79–149 N), which it stops after the
+    /// first impact.
+    pub const DEMO: ForceGuard = ForceGuard(Some(40.0));
+}
+
+fn parse_force_guard(s: &str) -> Result<ForceGuard, String> {
+    if s == "off" {
+        return Ok(ForceGuard(None));
+    }
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(ForceGuard(Some(v))),
+        _ => Err(format!(
+            "--contact-force-max {s:?}: expected a force in newtons > 0, or off"
+        )),
+    }
+}
+
 fn parse_hand(s: &str) -> Result<(f64, f64), String> {
     let (k, c) = s.split_once(',').ok_or_else(|| {
         format!("--hand {s:?}: expected STIFFNESS,DAMPING (N/m,N·s/m), like 100,5")
@@ -402,8 +431,12 @@ fn site_toml(
     let scale = f.force_scale;
     let degraded = watchdog_ms.min(10.0);
     let common = format!(
-        "[site]\ncell = {cell:?}\nmetrics = \"127.0.0.1:{metrics}\"\nseries = {series:?}\nwatchdog_ms = {watchdog_ms:?}\ndegraded_ms = {degraded:?}\n\n[loop]\nrate_hz = 1000\n{loop_keys}\n[scheme]\nkind = {scheme:?}\n\n[supervisor]\nforce_scale = {scale:?}\n\n[channel]\nkind = {channel:?}\n\n",
+        "[site]\ncell = {cell:?}\nmetrics = \"127.0.0.1:{metrics}\"\nseries = {series:?}\nwatchdog_ms = {watchdog_ms:?}\ndegraded_ms = {degraded:?}\n\n[loop]\nrate_hz = 1000\n{loop_keys}\n[scheme]\nkind = {scheme:?}\n\n[supervisor]\nforce_scale = {scale:?}\n{guard}\n[channel]\nkind = {channel:?}\n\n",
         cell = f.cell,
+        guard = match f.contact_force_max.0 {
+            Some(n) if role == "slave" => format!("contact_force_max_n = {n:?}\n"),
+            _ => String::new(),
+        },
         metrics = if role == "slave" {
             p.slave_metrics
         } else {
@@ -772,6 +805,7 @@ fn mode_name(code: f64) -> &'static str {
         2 => "clutched",
         3 => "holding",
         4 => "e-stopped",
+        5 => "force-limited",
         _ => "?",
     }
 }
@@ -833,6 +867,9 @@ pub struct DemoSummary {
     pub relay_delivery_error_us: Option<[f64; 3]>,
     pub master_ticks: usize,
     slave_ticks: usize,
+    /// Times the robot's contact-force guard tripped, and the time it yielded (s).
+    force_guard_trips: u64,
+    force_guard_s: f64,
 }
 
 /// The master's pose carried to the slave's frame by the anchors taken when both
@@ -881,6 +918,12 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<DemoS
     let (mut fk_sq, mut fk_n, mut ctrl_sq, mut following_ticks, mut contact_ticks) =
         (0.0, 0u64, 0.0, 0u64, 0u64);
     let mut max_force = 0.0f64;
+    let trips = s
+        .windows(2)
+        .filter(|w| w[1].force_limited && !w[0].force_limited)
+        .count() as u64
+        + u64::from(s[0].force_limited);
+    let yield_ticks = s.iter().filter(|r| r.force_limited).count();
     for (k, sr) in s.iter().enumerate() {
         let Some(mr) = at_or_before(&m, sr.t_ns) else {
             continue;
@@ -972,6 +1015,8 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<DemoS
             f.set.join(" ")
         },
         following_s: following_ticks as f64 * 1e-3,
+        force_guard_trips: trips,
+        force_guard_s: yield_ticks as f64 * 1e-3,
         min_channel_energy_j: min_e,
         passive: min_e >= -1e-9,
         rtt_ms_p50: quantile(&mut rtt, 0.5),
@@ -1051,6 +1096,20 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<DemoS
         t,
         "| contact: time / max force | {:.1} s / {:.2} N |",
         sum.contact_s, sum.max_contact_force_n
+    );
+    let _ = writeln!(
+        t,
+        "| robot's contact-force guard ({}): trips / time yielding | {} / {:.3} s{} |",
+        f.contact_force_max
+            .0
+            .map_or("off".to_string(), |n| format!("{n} N")),
+        sum.force_guard_trips,
+        sum.force_guard_s,
+        if sum.force_guard_trips > 0 {
+            " (the slave then waits for the operator's start-up)"
+        } else {
+            ""
+        }
     );
     let _ = writeln!(
         t,
@@ -1187,6 +1246,56 @@ mod tests {
         // Given, it is kept (and a wave channel without waves refused at start).
         assert_eq!(channel(&["--scheme", "kfb", "--channel", "csm"]), "csm");
         assert_eq!(channel(&["--channel", "wave-integral"]), "wave-integral");
+    }
+
+    #[test]
+    fn the_robots_contact_force_guard_is_on_unless_turned_off() {
+        use clap::Parser;
+        #[derive(Parser)]
+        struct Cli {
+            #[command(flatten)]
+            f: DemoFlags,
+        }
+        let parse = |args: &[&str]| {
+            Cli::try_parse_from(std::iter::once("demo").chain(args.iter().copied()))
+                .map(|c| c.f)
+                .map_err(|e| e.to_string())
+        };
+        let ports = Ports {
+            relay_tcp: 1,
+            relay_udp: 2,
+            slave_tcp: 3,
+            slave_udp: 4,
+            master_metrics: 5,
+            slave_metrics: 6,
+            relay_metrics: 7,
+        };
+        let slave = |f: &DemoFlags| site_toml("slave", f, &ports, Path::new("/o"), 30.0, 500);
+        let f = parse(&[]).unwrap();
+        assert_eq!(f.contact_force_max, ForceGuard::DEMO);
+        assert!(
+            slave(&f).contains("[supervisor]\nforce_scale = 0.25\ncontact_force_max_n = 40.0\n")
+        );
+        // The operator's site has no such key (the Hellos would not mind).
+        assert!(
+            !site_toml("master", &f, &ports, Path::new("/o"), 30.0, 500).contains("contact_force")
+        );
+        let f = parse(&["--contact-force-max", "25"]).unwrap();
+        assert!(slave(&f).contains("contact_force_max_n = 25.0\n"));
+        let f = parse(&["--contact-force-max", "off"]).unwrap();
+        assert!(!slave(&f).contains("contact_force"));
+        for bad in ["0", "-3", "nan", "inf", "much"] {
+            let e = parse(&[&format!("--contact-force-max={bad}")]).unwrap_err();
+            assert!(
+                e.contains("expected a force in newtons > 0, or off"),
+                "{bad}: {e}"
+            );
+        }
+        // What the demo writes is a configuration its robot site accepts.
+        let text = slave(&parse(&[]).unwrap());
+        let cfg: teleop_slave_site::config::SlaveConfig =
+            teleop_shell::config::parse(Path::new("slave.toml"), &text).unwrap();
+        assert_eq!(cfg.supervisor.contact_force_max_n, Some(40.0));
     }
 
     #[test]

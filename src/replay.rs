@@ -526,17 +526,20 @@ fn what_if(f: &ReplayFlags, sets: &[(Role, Vec<PathBuf>, Recording)]) -> anyhow:
             base.insert(key.into(), v.clone());
         }
     }
-    // The robot site's own supervisor keys: its friction compensation.
-    if let Some(fc) = stab
-        .get("supervisor")
-        .and_then(|v| v.as_table())
-        .and_then(|t| t.get("slave_friction"))
-    {
-        let sup = base
-            .entry("supervisor")
-            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        if let Some(t) = sup.as_table_mut() {
-            t.insert("slave_friction".into(), fc.clone());
+    // The robot site's own supervisor keys: its friction compensation and its
+    // contact-force guard.
+    for key in ["slave_friction", "contact_force_max_n"] {
+        if let Some(v) = stab
+            .get("supervisor")
+            .and_then(|v| v.as_table())
+            .and_then(|t| t.get(key))
+        {
+            let sup = base
+                .entry("supervisor")
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            if let Some(t) = sup.as_table_mut() {
+                t.insert(key.into(), v.clone());
+            }
         }
     }
     if let Some(v) = stab.get("environment") {

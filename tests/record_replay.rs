@@ -384,8 +384,12 @@ fn a_demo_recording_replays_and_its_what_if_under_waves_has_no_oscillation() {
         "whatif",
         // The force reflected unscaled to a light grip, with which KFB over
         // the 40 ms link bounces on the stiff surface (the session itself is
-        // active and rings; the lab's 5.2 KFB scenario says why).
+        // active and rings; the lab's 5.2 KFB scenario says why). The robot's
+        // contact-force guard is off: it would stop the ringing session this
+        // test replays under waves.
         &[
+            "--contact-force-max",
+            "off",
             "--scheme",
             "kfb",
             "--channel",

@@ -1,7 +1,8 @@
 //! What must be shown, 4–7: a killed master (the slave holds within 50 ms; a
 //! restarted master is followed only after its start-up), the e-stop from either
 //! site, hostile packets on the data and control keys, bad configurations; and
-//! an outage of the whole path, after which the sites engage again.
+//! an outage of the whole path, after which the sites engage again; and the
+//! robot site's contact-force guard.
 
 mod common;
 use common::*;
@@ -611,4 +612,91 @@ fn bad_configs_fail_fast_with_an_error_naming_file_line_and_key() {
     let (code, err, _) = run_bad(&["demo", "--scheme", "kfb", "--channel", "csm"]);
     assert_ne!(code, 0);
     assert!(err.contains("--channel csm"), "{err}");
+}
+
+/// The robot site enforces `[supervisor] contact_force_max_n` whatever the
+/// operator commands: the demo's press on the stiff surface (about 6 N under
+/// waves) against a 3 N limit trips the guard, counted in
+/// `teleop_safety_events_total{event="force_limit"}`; the arm yields, then
+/// holds and does not follow again while the operator keeps following without
+/// a new start-up; the site says so once.
+#[test]
+fn the_robot_site_yields_at_its_contact_force_limit_and_waits_for_the_start_up() {
+    let _serial = serial();
+    let p = pair(
+        "forceguard",
+        "wave",
+        "press-and-glide",
+        "\n[environment]\nkind = \"stiff_surface\"\npoint_cm = [35.0, 0.0, 33.86]\nstiffness_n_per_m = 30000.0\n",
+    );
+    let cfg = std::fs::read_to_string(&p.slave_cfg).unwrap();
+    let guarded = cfg.replace(
+        "[supervisor]\nforce_scale = 0.25\n",
+        "[supervisor]\nforce_scale = 0.25\ncontact_force_max_n = 3.0\n",
+    );
+    assert_ne!(cfg, guarded);
+    std::fs::write(&p.slave_cfg, guarded).unwrap();
+    let slave = Proc::spawn(
+        &p.dir,
+        "slave",
+        &["slave", "--config", p.slave_cfg.to_str().unwrap()],
+    );
+    let master = Proc::spawn(
+        &p.dir,
+        "master",
+        &["master", "--config", p.master_cfg.to_str().unwrap()],
+    );
+    let tripped = |m: &[(String, f64)]| {
+        metric(m, "teleop_safety_events_total", "event=\"force_limit\"") > 0.0
+    };
+    assert!(
+        wait_metrics(p.slave_metrics, Duration::from_secs(40), tripped),
+        "the guard never tripped\n{}\n{}",
+        slave.log_text(),
+        master.log_text()
+    );
+    let t_trip = monotonic_ns();
+    std::thread::sleep(Duration::from_millis(2500));
+    let m = scrape(p.master_metrics).expect("master metrics");
+    assert_eq!(
+        metric(&m, "teleop_mode", ""),
+        1.0,
+        "the operator's site still follows"
+    );
+    let s = scrape(p.slave_metrics).expect("slave metrics");
+    assert_eq!(
+        metric(&s, "teleop_mode", ""),
+        0.0,
+        "the robot waits for a start-up"
+    );
+    let slave_log = slave.stop();
+    let _ = master.stop();
+    let rows = series::read(&p.dir.join("slave.csv")).unwrap();
+    let yielded: Vec<_> = rows.iter().filter(|r| r.force_limited).collect();
+    assert!(!yielded.is_empty(), "no tick force-limited in the series");
+    let last_yield = yielded.last().unwrap().t_ns;
+    let after: Vec<_> = rows
+        .iter()
+        .filter(|r| r.t_ns > last_yield && r.t_ns < t_trip + 2_000_000_000)
+        .collect();
+    assert!(after.len() > 1000, "{} ticks after the trip", after.len());
+    assert!(
+        after.iter().all(|r| !r.following && !r.force_limited),
+        "followed again without a start-up"
+    );
+    let pressed = after
+        .iter()
+        .map(|r| (r.f_env[0].powi(2) + r.f_env[1].powi(2) + r.f_env[2].powi(2)).sqrt())
+        .fold(0.0_f64, f64::max);
+    assert!(
+        pressed < 3.0,
+        "{pressed} N pressed after the trip: over the limit"
+    );
+    assert_eq!(
+        slave_log
+            .matches("contact force over supervisor.contact_force_max_n")
+            .count(),
+        1,
+        "{slave_log}"
+    );
 }

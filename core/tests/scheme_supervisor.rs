@@ -1023,3 +1023,99 @@ fn the_masters_warm_up_changes_no_result() {
     assert!(faults > 0, "no kinematics fault in the unreachable stretch");
     assert_eq!(plain.status().mode, Mode::Following);
 }
+
+#[test]
+fn the_contact_force_guard_yields_then_holds_until_the_start_up() {
+    let kd = SupervisorConfig::default().hold_kd;
+    for scheme in all_schemes() {
+        let sup = SupervisorConfig {
+            bias_time_s: 0.0,
+            contact_force_max_n: Some(20.0),
+            ..SupervisorConfig::default()
+        };
+        let (_, mut s) = sides(&scheme, &sup);
+        let mut startup = cmd([0.0; 6]);
+        startup.flags.clutch = true;
+        let mut tick = 0u64;
+        let mut step = |s: &mut BoxedSlave, q: [f64; 6], fz: f64, rx: &Sample| {
+            let mut r = sr(q);
+            r.wrench[2] = fz;
+            tick += 1;
+            s.step(tick, &r, Some(rx)).0
+        };
+        for _ in 0..10 {
+            step(&mut s, Q0, 0.0, &startup);
+        }
+        for _ in 0..40 {
+            step(&mut s, Q0, 15.0, &cmd([0.0; 6]));
+        }
+        assert_eq!(
+            s.status().mode,
+            Mode::Following,
+            "{}: 15 N < 20 N",
+            scheme.name()
+        );
+        assert_eq!(s.status().events.force_limit, 0);
+        // 25 N while joint 1 moves at 0.5 rad/s and the master commands motion:
+        // the arm yields, damping alone.
+        let mut q = Q0;
+        let mut c = SlaveCommand::default();
+        for _ in 0..30 {
+            q[0] += 0.0005;
+            c = step(&mut s, q, 25.0, &cmd([1.0; 6]));
+            assert_eq!(s.status().mode, Mode::ForceLimited, "{}", scheme.name());
+        }
+        assert_eq!(s.status().events.force_limit, 30, "{}", scheme.name());
+        assert!(
+            c.tau[0] < 0.0 && c.tau[0] > -kd[0] * 0.6,
+            "{}: joint 1 damped against its motion: {:?}",
+            scheme.name(),
+            c.tau
+        );
+        assert!(
+            c.tau[1..].iter().all(|t| t.abs() < 1e-9),
+            "{}: no torque but the damping: {:?}",
+            scheme.name(),
+            c.tau
+        );
+        // Over half the limit: still yielding.
+        step(&mut s, q, 12.0, &cmd([1.0; 6]));
+        assert_eq!(s.status().mode, Mode::ForceLimited, "{}", scheme.name());
+        // Under half: it holds where it is, and the master's commands do not
+        // move it until the master's start-up.
+        for _ in 0..50 {
+            step(&mut s, q, 5.0, &cmd([1.0; 6]));
+            assert_eq!(s.status().mode, Mode::WaitingForStart, "{}", scheme.name());
+        }
+        let mut pushed = q;
+        pushed[0] += 0.01;
+        let c = step(&mut s, pushed, 5.0, &cmd([1.0; 6]));
+        assert!(
+            c.tau[0] < 0.0,
+            "{}: the hold pulls back to where the arm came to rest: {:?}",
+            scheme.name(),
+            c.tau
+        );
+        step(&mut s, q, 5.0, &startup);
+        step(&mut s, q, 5.0, &cmd([0.0; 6]));
+        assert_eq!(s.status().mode, Mode::Following, "{}", scheme.name());
+        // The e-stop comes first: pressed over the limit, the arm holds.
+        let mut stop = cmd([0.0; 6]);
+        stop.flags.estop = true;
+        step(&mut s, q, 40.0, &stop);
+        assert_eq!(s.status().mode, Mode::EStopped, "{}", scheme.name());
+    }
+    // Off unless set: any force, still following.
+    let mut s = following_slave(&SchemeConfig::Peb(PebConfig::default()), Q0);
+    let mut r = sr(Q0);
+    r.wrench[2] = 1e4;
+    s.step(50, &r, Some(&cmd([0.0; 6])));
+    assert_eq!(s.status().mode, Mode::Following);
+    assert_eq!(s.status().events.force_limit, 0);
+    let bad = SupervisorConfig {
+        contact_force_max_n: Some(-1.0),
+        ..SupervisorConfig::default()
+    };
+    let e = bad.validate().unwrap_err().to_string();
+    assert!(e.contains("supervisor.contact_force_max_n"), "{e}");
+}

@@ -58,6 +58,14 @@ groups:
           summary: "cell {{ $labels.cell }}: e-stop latched at the {{ $labels.site }}"
           description: "Cleared only locally, at each site (SIGUSR2 or the device)."
 
+      - alert: TeleopForceLimit
+        # The robot site's contact-force guard ([supervisor] contact_force_max_n).
+        expr: increase(teleop_safety_events_total{event="force_limit"}[1m]) > 0
+        labels: {severity: critical}
+        annotations:
+          summary: "cell {{ $labels.cell }}: the robot pressed over its contact-force limit"
+          description: "The arm yielded and holds; it follows again only after the operator's start-up (press and release the button)."
+
       - alert: TeleopRecordingLoss
         expr: increase(teleop_record_dropped_total[1m]) > 0 or teleop_record_errors_total > 0
         labels: {severity: warning}

@@ -133,6 +133,23 @@ tests:
               summary: "cell c1: e-stop latched at the master"
               description: "Cleared only locally, at each site (SIGUSR2 or the device)."
 
+  - name: contact-force guard
+    interval: 1s
+    input_series:
+      - series: 'teleop_safety_events_total{cell="c1",site="slave",event="force_limit"}'
+        values: '0x9 30x10'
+    alert_rule_test:
+      - eval_time: 5s
+        alertname: TeleopForceLimit
+        exp_alerts: []
+      - eval_time: 15s
+        alertname: TeleopForceLimit
+        exp_alerts:
+          - exp_labels: {severity: critical, cell: c1, site: slave, event: force_limit}
+            exp_annotations:
+              summary: "cell c1: the robot pressed over its contact-force limit"
+              description: "The arm yielded and holds; it follows again only after the operator's start-up (press and release the button)."
+
   - name: recording loss
     interval: 1s
     input_series:

@@ -455,6 +455,7 @@ pub fn mode_code(m: teleop_core::scheme::Mode) -> i64 {
         Mode::Clutched => 2,
         Mode::Holding => 3,
         Mode::EStopped => 4,
+        Mode::ForceLimited => 5,
     }
 }
 

@@ -461,6 +461,7 @@ pub fn mode_by_name(name: &str) -> Option<Mode> {
         Mode::Clutched,
         Mode::Holding,
         Mode::EStopped,
+        Mode::ForceLimited,
     ]
     .into_iter()
     .find(|&m| mode_name(m) == name)
@@ -934,7 +935,7 @@ struct EventTracker {
     prev: Option<Snapshot>,
     /// Per safety counter ([`crate::snapshot::safety_counts`]): the tick its current run of
     /// increments began, while it increments every tick.
-    runs: [Option<u64>; 7],
+    runs: [Option<u64>; crate::snapshot::SAFETY_COUNTERS],
 }
 
 impl EventTracker {

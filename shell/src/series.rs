@@ -78,6 +78,8 @@ pub struct SeriesRow {
     pub t_ns: u64,
     /// Following.
     pub following: bool,
+    /// The robot's contact-force guard has tripped: the arm yields.
+    pub force_limited: bool,
     /// E-stop latched.
     pub estop: bool,
     /// Link engaged or degraded.
@@ -128,6 +130,7 @@ pub fn read(path: &std::path::Path) -> std::io::Result<Vec<SeriesRow>> {
             Some(SeriesRow {
                 t_ns: int(0)?,
                 following: f[2] == "following",
+                force_limited: f[2] == "force_limited",
                 link_up: f[3] == "engaged" || f[3] == "degraded",
                 estop: f[4] == "1",
                 port_energy_j: num(5)?,

@@ -1162,6 +1162,8 @@ pub async fn run_site<C: SiteController>(
     let mut logged_link = LinkState::Connecting;
     let mut logged_losses = 0u64;
     let mut logged_mode = Mode::WaitingForStart;
+    let mut logged_force_limit = 0u64;
+    let mut force_limit_said = false;
     let mut estop_logged = false;
     // Who is connected, by certificate: what a site can see of access control
     // (Zenoh drops a denied node's messages without a word).
@@ -1457,6 +1459,18 @@ pub async fn run_site<C: SiteController>(
                 if last.mode != logged_mode {
                     tracing::info!(site = role.as_str(), from = mode_name(logged_mode), to = mode_name(last.mode), "mode");
                     logged_mode = last.mode;
+                }
+                // The contact-force guard: once a trip (a short one between two
+                // drains still shows in its counter), again only after it ended.
+                if last.events.force_limit > logged_force_limit {
+                    if !force_limit_said {
+                        let f = last.force[..3].iter().map(|v| v * v).sum::<f64>().sqrt();
+                        tracing::warn!(site = role.as_str(), force_n = format!("{f:.1}"), "contact force over supervisor.contact_force_max_n: the arm yields, then holds; it follows again after the operator's start-up (press and release the button)");
+                        force_limit_said = true;
+                    }
+                    logged_force_limit = last.events.force_limit;
+                } else if last.mode != Mode::ForceLimited {
+                    force_limit_said = false;
                 }
                 if last.estop && !estop_logged {
                     tracing::warn!(site = role.as_str(), "e-stop latched");

@@ -33,9 +33,12 @@ impl Role {
     }
 }
 
+/// How many safety counters [`safety_counts`] lists.
+pub const SAFETY_COUNTERS: usize = 8;
+
 /// The safety counters by name (the metrics' `kind` label, the recording's
 /// events), in a fixed order.
-pub fn safety_counts(e: &SafetyEvents) -> [(&'static str, u64); 7] {
+pub fn safety_counts(e: &SafetyEvents) -> [(&'static str, u64); SAFETY_COUNTERS] {
     [
         ("non_finite_input", e.non_finite_input),
         ("stale_command", e.stale_command),
@@ -44,6 +47,7 @@ pub fn safety_counts(e: &SafetyEvents) -> [(&'static str, u64); 7] {
         ("velocity_limit", e.velocity_limit),
         ("saturated", e.saturated),
         ("kinematics_fault", e.kinematics_fault),
+        ("force_limit", e.force_limit),
     ]
 }
 
@@ -55,6 +59,7 @@ pub fn mode_name(m: Mode) -> &'static str {
         Mode::Clutched => "clutched",
         Mode::Holding => "holding",
         Mode::EStopped => "estopped",
+        Mode::ForceLimited => "force_limited",
     }
 }
 

@@ -65,6 +65,10 @@ pub enum Mode {
     Holding,
     /// The latched e-stop (appendix B.1): master torques zero, slave holds.
     EStopped,
+    /// Slave only: the contact force passed `supervisor.contact_force_max_n`;
+    /// the arm yields (joint damping only) until the force is under half of
+    /// it, then holds and waits for the master's start-up.
+    ForceLimited,
 }
 
 /// Counts of ticks on which each safety event happened.
@@ -84,6 +88,9 @@ pub struct SafetyEvents {
     pub saturated: u64,
     /// Master: kinematics failed (outside the workspace); last Jacobian kept.
     pub kinematics_fault: u64,
+    /// Slave: the contact force was over `supervisor.contact_force_max_n` (the
+    /// arm yields).
+    pub force_limit: u64,
 }
 
 /// A side's status after its last tick.

@@ -44,6 +44,16 @@
 //!   every torque is saturated and checked finite (a non-finite torque is replaced
 //!   by the hold torque, and by zero if even that is not finite).
 //!
+//! - the contact-force guard (`contact_force_max_n`, off unless set): when the
+//!   bias-removed F/T force |F| (translational, N) exceeds the limit, in any
+//!   mode but the e-stop, the slave stops following and yields: its torque is
+//!   the joint damping −K_d q̇ alone (the drive compensates gravity), so
+//!   whatever presses on the tool pushes the arm back, and the damping takes
+//!   power (passive). Once |F| is at most half the limit the arm holds where it
+//!   is and follows again only after the master's start-up (button pressed and
+//!   released), as after a lost link: nothing resumes a motion that pressed too
+//!   hard without the operator. Ticks over the limit count as `force_limit`.
+//!
 //! E-stop: either side's local e-stop, or the flag in any received sample, latches
 //! forever; the latched side sets the flag in everything it sends, so the other
 //! side latches one channel delay later. Master torques are then zero and the slave
@@ -131,6 +141,12 @@ pub struct SupervisorConfig {
     /// `[supervisor.slave_friction]`: the slave's joint Coulomb-friction
     /// compensation while following [off].
     pub slave_friction: FrictionCompensation,
+    /// Slave: the largest contact force the arm may exert (N): the norm of the
+    /// bias-removed F/T force [none]. Above it the arm yields (joint damping
+    /// only) until the force is back under half of it, then holds there and
+    /// follows again only through the master's start-up (module docs). A slave
+    /// setting: not in the Hello, the master ignores it.
+    pub contact_force_max_n: Option<f64>,
 }
 
 /// Coulomb-friction compensation at the slave's joints
@@ -235,6 +251,7 @@ impl Default for SupervisorConfig {
             master_observer_hz: 5.0,
             master_observer_settle_s: 0.3,
             slave_friction: FrictionCompensation::default(),
+            contact_force_max_n: None,
         }
     }
 }
@@ -348,6 +365,9 @@ impl SupervisorConfig {
             positive,
             "positive",
         )?;
+        if let Some(f) = self.contact_force_max_n {
+            check_all("supervisor.contact_force_max_n", &[f], positive, "positive")?;
+        }
         Ok(())
     }
 }
@@ -859,6 +879,10 @@ pub struct SlaveRunner<L: SlaveLaw> {
     tracking_error: [f64; 6],
     dissipated: f64,
     friction: Option<FrictionCompensation>,
+    force_max: Option<f64>,
+    /// The contact-force guard has tripped and the force is not yet back
+    /// under half the limit.
+    yielding: bool,
 }
 
 impl<L: SlaveLaw> SlaveRunner<L> {
@@ -907,6 +931,8 @@ impl<L: SlaveLaw> SlaveRunner<L> {
                 .slave_friction
                 .active()
                 .then(|| cfg.slave_friction.clone()),
+            force_max: cfg.contact_force_max_n,
+            yielding: false,
         })
     }
 
@@ -1005,6 +1031,23 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
             Vector6::zeros()
         };
         self.n += 1;
+        // The contact-force guard, on the bias-removed force.
+        if let Some(f_max) = self.force_max
+            && bias_done
+            && !self.estop
+        {
+            let f = wrench.fixed_rows::<3>(0).norm();
+            if f > f_max {
+                self.events.force_limit += 1;
+                self.yielding = true;
+            } else if self.yielding && f <= 0.5 * f_max {
+                // Hold here; follow again only through the start-up.
+                self.yielding = false;
+                self.q_hold = q;
+                self.followed = false;
+                self.armed = false;
+            }
+        }
         // Watchdog and the master's flags.
         match rx {
             Some(s) => {
@@ -1018,6 +1061,8 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
         let stale = self.since_rx > self.stale_ticks;
         self.mode = if self.estop {
             Mode::EStopped
+        } else if self.yielding {
+            Mode::ForceLimited
         } else if !bias_done
             || !self.ever_rx
             || (!self.followed && (self.master_flags.clutch || !self.armed))
@@ -1059,6 +1104,9 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
         self.port = out.port;
         self.tracking_error = out.tracking_error;
         self.dissipated = out.dissipated;
+        if self.yielding && !self.estop {
+            self.q_hold = q;
+        }
         let hold = self.hold_torque(&q, &qd);
         let mut tau = match (following, out.tau) {
             (true, Some(t)) => {
@@ -1083,6 +1131,7 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
                 }
                 t
             }
+            _ if self.mode == Mode::ForceLimited => Vector6::from_fn(|j, _| -self.kd[j] * qd[j]),
             _ => hold,
         };
         let mut fast = false;
@@ -1157,6 +1206,7 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
         if let Some(q) = self.q_good {
             self.q_hold = q;
         }
+        self.yielding = false;
         self.followed = false;
         self.armed = false;
         self.was_following = false;
