@@ -619,7 +619,8 @@ fn bad_configs_fail_fast_with_an_error_naming_file_line_and_key() {
 /// waves) against a 3 N limit trips the guard, counted in
 /// `teleop_safety_events_total{event="force_limit"}`; the arm yields, then
 /// holds and does not follow again while the operator keeps following without
-/// a new start-up; the site says so once.
+/// a new start-up; the robot's site says so once, and the operator's site,
+/// 2 s later, that the robot does not follow.
 #[test]
 fn the_robot_site_yields_at_its_contact_force_limit_and_waits_for_the_start_up() {
     let _serial = serial();
@@ -656,7 +657,7 @@ fn the_robot_site_yields_at_its_contact_force_limit_and_waits_for_the_start_up()
         master.log_text()
     );
     let t_trip = monotonic_ns();
-    std::thread::sleep(Duration::from_millis(2500));
+    std::thread::sleep(Duration::from_millis(3000));
     let m = scrape(p.master_metrics).expect("master metrics");
     assert_eq!(
         metric(&m, "teleop_mode", ""),
@@ -670,7 +671,15 @@ fn the_robot_site_yields_at_its_contact_force_limit_and_waits_for_the_start_up()
         "the robot waits for a start-up"
     );
     let slave_log = slave.stop();
-    let _ = master.stop();
+    let master_log = master.stop();
+    // The operator's site, which still follows, says the robot does not.
+    assert_eq!(
+        master_log
+            .matches("the robot has not followed for 2 s while this site follows")
+            .count(),
+        1,
+        "{master_log}"
+    );
     let rows = series::read(&p.dir.join("slave.csv")).unwrap();
     let yielded: Vec<_> = rows.iter().filter(|r| r.force_limited).collect();
     assert!(!yielded.is_empty(), "no tick force-limited in the series");
