@@ -21,7 +21,11 @@ pub struct Location {
 
 impl std::fmt::Display for Location {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}:{}:{}", self.file.display(), self.line, self.column)?;
+        // Line 0: no place in the file (a field missing from the top level).
+        match (self.line, self.column) {
+            (0, _) => write!(f, "{}", self.file.display())?,
+            (l, c) => write!(f, "{}:{l}:{c}", self.file.display())?,
+        }
         if !self.key.is_empty() {
             write!(f, ": key `{}`", self.key)?;
         }

@@ -285,7 +285,16 @@ impl Scenario {
             {
                 return inner;
             }
-            let message = e.message().lines().next().unwrap_or("").trim().to_string();
+            let mut message = e.message().lines().next().unwrap_or("").trim().to_string();
+            // A field missing from the top level comes with an empty span at
+            // the start of the file, which is no place in it.
+            let (line, column, key) = match e.span() {
+                Some(s) if s.is_empty() && s.start == 0 && message.starts_with("missing field") => {
+                    message = format!("{message} (top level)");
+                    (0, 0, String::new())
+                }
+                _ => (line, column, key),
+            };
             LabError::Parse {
                 location: Location {
                     file: file.to_path_buf(),

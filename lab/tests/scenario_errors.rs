@@ -140,3 +140,20 @@ fn errors_inside_the_pieces_sections_name_their_keys() {
     let (loc, msg) = located(&GOOD.replace("delay_ms = 50", "profile = \"moon\""));
     assert_eq!((loc.key.as_str(), loc.line), ("link.profile", 9), "{msg}");
 }
+
+#[test]
+fn a_field_missing_from_the_top_level_is_named_as_such_with_no_false_place() {
+    let (loc, text) = located(&GOOD.replace("name = \"good\"\n", ""));
+    assert_eq!(loc.line, 0, "{text}");
+    assert_eq!(
+        text, "scenarios/bad.toml: missing field `name` (top level)",
+        "{text}"
+    );
+    // Unknown at the top level: its line and key.
+    let (loc, text) = located(&GOOD.replace("duration_s = 2.0", "duration_s = 2.0\ndurations = 1"));
+    assert_eq!(loc.line, 4, "{text}");
+    assert!(
+        text.starts_with("scenarios/bad.toml:4:1: key `durations`: unknown field"),
+        "{text}"
+    );
+}
