@@ -1062,50 +1062,80 @@ fn record_thread(
         let t = rec.t_ns;
         out.write(6, t, &*rec, c)
     };
+    let mut faults = 0u64;
     while let Ok(batch) = rx.recv() {
         rec.snapshots_dropped = batch.snapshots_dropped;
         rec.datagrams_dropped = batch.datagrams_dropped;
-        let step = (|| -> Result<(), RecordError> {
-            for (t, kind, detail) in &batch.events {
-                let tick = tracker.prev.map(|p| p.tick).unwrap_or(0);
-                let e = EventRec {
-                    tick,
-                    t_ns: *t,
-                    kind: (*kind).into(),
-                    detail: detail.clone(),
-                };
-                out.write(5, *t, &e, &counters)?;
-            }
-            // Datagrams and ticks interleaved in tick order.
-            let mut di = 0;
-            for s in &batch.snaps {
-                while di < batch.datagrams.len() && batch.datagrams[di].tick <= s.tick {
-                    let d = &batch.datagrams[di];
+        // A bug that panics on one batch costs that batch, not the session's
+        // recording: the batch is left, the fault recorded and counted
+        // (`teleop_record_errors_total`), and the next batches are written.
+        let step = std::panic::catch_unwind(std::panic::AssertUnwindSafe(
+            || -> Result<(), RecordError> {
+                #[cfg(test)]
+                if batch.events.iter().any(|e| e.1 == "test_panic") {
+                    panic!("injected by a test");
+                }
+                for (t, kind, detail) in &batch.events {
+                    let tick = tracker.prev.map(|p| p.tick).unwrap_or(0);
+                    let e = EventRec {
+                        tick,
+                        t_ns: *t,
+                        kind: (*kind).into(),
+                        detail: detail.clone(),
+                    };
+                    out.write(5, *t, &e, &counters)?;
+                }
+                // Datagrams and ticks interleaved in tick order.
+                let mut di = 0;
+                for s in &batch.snaps {
+                    while di < batch.datagrams.len() && batch.datagrams[di].tick <= s.tick {
+                        let d = &batch.datagrams[di];
+                        let topic = if d.verdict == Verdict::Sent { 3 } else { 4 };
+                        out.write(topic, d.d.at_ns, &DatagramRec::new(d), &counters)?;
+                        di += 1;
+                    }
+                    out.write(1, s.t_ns, &IoRec::new(s), &counters)?;
+                    if s.tick.is_multiple_of(state_every) {
+                        out.write(2, s.t_ns, &StateRec::new(s), &counters)?;
+                    }
+                    events.clear();
+                    tracker.events(s, &mut events);
+                    for e in &events {
+                        out.write(5, e.t_ns, e, &counters)?;
+                    }
+                }
+                for d in &batch.datagrams[di..] {
                     let topic = if d.verdict == Verdict::Sent { 3 } else { 4 };
                     out.write(topic, d.d.at_ns, &DatagramRec::new(d), &counters)?;
-                    di += 1;
                 }
-                out.write(1, s.t_ns, &IoRec::new(s), &counters)?;
-                if s.tick.is_multiple_of(state_every) {
-                    out.write(2, s.t_ns, &StateRec::new(s), &counters)?;
+                let now = crate::clock::monotonic_ns();
+                if now - last_report >= 1_000_000_000 {
+                    last_report = now;
+                    report(&mut out, &mut rec, false, &counters)?;
                 }
-                events.clear();
-                tracker.events(s, &mut events);
-                for e in &events {
-                    out.write(5, e.t_ns, e, &counters)?;
-                }
+                Ok(())
+            },
+        ));
+        let step = step.unwrap_or_else(|panic| {
+            let what = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "a panic".into());
+            counters.errors.fetch_add(1, Ordering::Relaxed);
+            faults += 1;
+            if faults == 1 {
+                tracing::error!("the recorder failed on a batch of {} ticks ({what}); it goes on with the next ones (teleop_record_errors_total counts the failures)", batch.snaps.len());
             }
-            for d in &batch.datagrams[di..] {
-                let topic = if d.verdict == Verdict::Sent { 3 } else { 4 };
-                out.write(topic, d.d.at_ns, &DatagramRec::new(d), &counters)?;
-            }
-            let now = crate::clock::monotonic_ns();
-            if now - last_report >= 1_000_000_000 {
-                last_report = now;
-                report(&mut out, &mut rec, false, &counters)?;
-            }
-            Ok(())
-        })();
+            let t = crate::clock::monotonic_ns();
+            let e = EventRec {
+                tick: tracker.prev.map(|p| p.tick).unwrap_or(0),
+                t_ns: t,
+                kind: "recorder_fault".into(),
+                detail: format!("a batch of {} ticks not written: {what}", batch.snaps.len()),
+            };
+            out.write(5, t, &e, &counters)
+        });
         if let Err(e) = step {
             return Err(fail(e, &counters));
         }
@@ -2002,6 +2032,40 @@ mod tests {
             })
             .sum();
         assert_eq!(gaps, dropped);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_batch_the_recorder_fails_on_costs_that_batch_not_the_recording() {
+        let dir = std::env::temp_dir().join(format!("teleop-record-fault-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("f.mcap");
+        let sec = RecordSection {
+            path: Some(path.display().to_string()),
+            ..RecordSection::default()
+        };
+        let per = 20u64;
+        let mut batches: Vec<Batch> = (0..5).map(|b| batch(b * per, per)).collect();
+        batches[2].events.push((0, "test_panic", String::new()));
+        let (files, _, _) = write_batches(&sec, info(), batches).unwrap();
+        assert_eq!(files, vec![path.clone()]);
+        let rec = read(&path, Select::default()).unwrap();
+        assert!(rec.recorder.last().is_some_and(|r| r.last), "not closed");
+        assert_eq!(rec.io.len() as u64, 4 * per, "the other batches' ticks");
+        let faults: Vec<_> = rec
+            .events
+            .iter()
+            .filter(|e| e.kind == "recorder_fault")
+            .collect();
+        assert_eq!(faults.len(), 1, "{:?}", rec.events);
+        assert!(
+            faults[0]
+                .detail
+                .contains("20 ticks not written: injected by a test"),
+            "{}",
+            faults[0].detail
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 
