@@ -24,7 +24,7 @@ import time
 
 import zenoh
 
-MODES = {"waiting_for_start", "following", "clutched", "holding", "estopped"}
+MODES = {"waiting_for_start", "following", "clutched", "holding", "estopped", "force_limited"}
 LINKS = {"connecting", "engaged", "degraded", "lost"}
 PACKETS = ("sent", "received", "accepted", "lost", "refused")
 VECTORS = ("pose", "force", "tracking_error")
