@@ -18,10 +18,8 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use teleop_core::device::{MasterCommand, MasterReading, SlaveCommand, SlaveReading};
-use teleop_core::scheme::Mode;
 use teleop_master_site::MasterConfig;
-use teleop_master_site::device::MasterDriver;
-use teleop_shell::link::LinkState;
+use teleop_master_site::device::{MasterDriver, SiteView};
 use teleop_shell::record::{self, IoRec, Recording, Select};
 use teleop_shell::site::SiteController;
 use teleop_shell::snapshot::{Role, Snapshot, mode_name};
@@ -169,7 +167,7 @@ impl MasterDriver for TapeMaster {
             estop: t.estop,
         }
     }
-    fn write(&mut self, _cmd: &MasterCommand, _mode: Mode, _link: LinkState) {}
+    fn write(&mut self, _cmd: &MasterCommand, _view: &SiteView) {}
     fn torque_limits(&self) -> [f64; 7] {
         self.limits
     }

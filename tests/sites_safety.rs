@@ -619,10 +619,12 @@ fn bad_configs_fail_fast_with_an_error_naming_file_line_and_key() {
 /// waves) against a 3 N limit trips the guard, counted in
 /// `teleop_safety_events_total{event="force_limit"}`; the arm yields, then
 /// holds and does not follow again while the operator keeps following without
-/// a new start-up; the robot's site says so once, and the operator's site,
-/// 2 s later, that the robot does not follow.
+/// a new start-up; the robot's site says so, and the operator's site, 2 s
+/// later, that the robot does not follow; the scripted operator answers that
+/// warning with a start-up (button pressed and released), and only then does
+/// the robot follow again.
 #[test]
-fn the_robot_site_yields_at_its_contact_force_limit_and_waits_for_the_start_up() {
+fn the_robot_site_yields_at_its_contact_force_limit_and_follows_again_after_the_start_up() {
     let _serial = serial();
     let p = pair(
         "forceguard",
@@ -656,8 +658,9 @@ fn the_robot_site_yields_at_its_contact_force_limit_and_waits_for_the_start_up()
         slave.log_text(),
         master.log_text()
     );
-    let t_trip = monotonic_ns();
-    std::thread::sleep(Duration::from_millis(3000));
+    // Two seconds after the trip the robot still waits and the operator's site
+    // still follows.
+    std::thread::sleep(Duration::from_millis(2000));
     let m = scrape(p.master_metrics).expect("master metrics");
     assert_eq!(
         metric(&m, "teleop_mode", ""),
@@ -670,30 +673,51 @@ fn the_robot_site_yields_at_its_contact_force_limit_and_waits_for_the_start_up()
         0.0,
         "the robot waits for a start-up"
     );
+    // The scripted operator answers the site's warning with a start-up, and the
+    // robot follows again.
+    let following = |m: &[(String, f64)]| metric(m, "teleop_mode", "") == 1.0;
+    assert!(
+        wait_metrics(p.slave_metrics, Duration::from_secs(10), following),
+        "the robot never followed again\n{}\n{}",
+        slave.log_text(),
+        master.log_text()
+    );
     let slave_log = slave.stop();
     let master_log = master.stop();
-    // The operator's site, which still follows, says the robot does not.
-    assert_eq!(
-        master_log
-            .matches("the robot has not followed for 2 s while this site follows")
-            .count(),
-        1,
+    // The operator's site, which still followed, said the robot did not.
+    assert!(
+        master_log.contains("the robot has not followed for 2 s while this site follows"),
         "{master_log}"
     );
     let rows = series::read(&p.dir.join("slave.csv")).unwrap();
-    let yielded: Vec<_> = rows.iter().filter(|r| r.force_limited).collect();
-    assert!(!yielded.is_empty(), "no tick force-limited in the series");
-    let last_yield = yielded.last().unwrap().t_ns;
-    let after: Vec<_> = rows
+    let mrows = series::read(&p.dir.join("master.csv")).unwrap();
+    let first_yield = rows
         .iter()
-        .filter(|r| r.t_ns > last_yield && r.t_ns < t_trip + 2_000_000_000)
-        .collect();
-    assert!(after.len() > 1000, "{} ticks after the trip", after.len());
+        .position(|r| r.force_limited)
+        .expect("no tick force-limited in the series");
+    let end_yield = first_yield
+        + rows[first_yield..]
+            .iter()
+            .position(|r| !r.force_limited)
+            .expect("the trip never ended");
+    let resumed = end_yield
+        + rows[end_yield..]
+            .iter()
+            .position(|r| r.following)
+            .expect("the series never follows again");
+    let (t_end, t_resumed) = (rows[end_yield].t_ns, rows[resumed].t_ns);
+    // Between the trip's end and the resumption the robot held, pressing at
+    // most half the limit once the arm settled, and did not follow...
     assert!(
-        after.iter().all(|r| !r.following && !r.force_limited),
-        "followed again without a start-up"
+        resumed - end_yield > 1000,
+        "{} ticks held",
+        resumed - end_yield
     );
-    let pressed = after
+    assert!(
+        rows[end_yield..resumed].iter().all(|r| !r.force_limited),
+        "tripped again while holding"
+    );
+    let pressed = rows[end_yield..resumed]
         .iter()
         .map(|r| (r.f_env[0].powi(2) + r.f_env[1].powi(2) + r.f_env[2].powi(2)).sqrt())
         .fold(0.0_f64, f64::max);
@@ -701,11 +725,28 @@ fn the_robot_site_yields_at_its_contact_force_limit_and_waits_for_the_start_up()
         pressed < 3.0,
         "{pressed} N pressed after the trip: over the limit"
     );
-    assert_eq!(
+    // ...until the operator pressed and released the button: the operator's
+    // site clutched (did not follow) between the trip and the resumption.
+    let clutch: Vec<_> = mrows
+        .iter()
+        .filter(|r| r.t_ns > t_end && r.t_ns < t_resumed && r.link_up && !r.following)
+        .collect();
+    assert!(
+        clutch.len() > 100,
+        "the robot followed again without the operator's start-up ({} clutched ticks before it)",
+        clutch.len()
+    );
+    let pressed_at = clutch[0].t_ns;
+    assert!(
+        pressed_at > t_end + 2_000_000_000,
+        "the operator pressed {} ms after the trip ended, before the warning",
+        (pressed_at - t_end) / 1_000_000
+    );
+    assert!(
         slave_log
             .matches("contact force over supervisor.contact_force_max_n")
-            .count(),
-        1,
+            .count()
+            >= 1,
         "{slave_log}"
     );
 }

@@ -1,7 +1,7 @@
 //! The master's loop body: device → scheme master side → device, and the fade of
 //! the force when the link goes (the only thing the site adds to the scheme).
 
-use crate::device::MasterDriver;
+use crate::device::{MasterDriver, SiteView};
 use teleop_core::channel::Sample;
 use teleop_core::energy::port_power;
 use teleop_core::kinematics::pantograph::Pantograph;
@@ -84,6 +84,10 @@ pub struct MasterController<D: MasterDriver> {
     energy: f64,
     fade: ForceFade,
     limits: [f64; 7],
+    /// The robot's last received sample said it does not follow.
+    robot_not_following: bool,
+    /// Ticks this site has followed, the link up, while the robot did not.
+    robot_waiting: u64,
 }
 
 impl<D: MasterDriver> MasterController<D> {
@@ -101,6 +105,8 @@ impl<D: MasterDriver> MasterController<D> {
             energy: 0.0,
             fade: ForceFade::new(0),
             limits,
+            robot_not_following: false,
+            robot_waiting: 0,
         }
     }
 
@@ -139,8 +145,23 @@ impl<D: MasterDriver> SiteController for MasterController<D> {
         );
         snap.io.tau = cmd.tau;
         snap.io.out = out;
+        // The robot sends its samples with the clutch flag set while it does
+        // not follow.
+        if let Some(s) = rx {
+            self.robot_not_following = s.flags.clutch;
+        }
+        if status.mode == Mode::Following && up && self.robot_not_following {
+            self.robot_waiting += 1;
+        } else {
+            self.robot_waiting = 0;
+        }
+        let view = SiteView {
+            mode: status.mode,
+            link: snap.link,
+            robot_waiting_s: self.robot_waiting as f64 * self.dt,
+        };
         let d2 = monotonic_ns();
-        self.driver.write(&cmd, status.mode, snap.link);
+        self.driver.write(&cmd, &view);
         let d3 = monotonic_ns();
         snap.device_ns = (d1 - d0) + (d3 - d2);
         let port = self.side.port();
@@ -152,6 +173,7 @@ impl<D: MasterDriver> SiteController for MasterController<D> {
         snap.events = status.events;
         snap.port_power_w = p;
         snap.port_energy_j = self.energy;
+        snap.peer_waiting_ticks = self.robot_waiting;
         snap.force = self.driver.displayed_wrench();
         out
     }
@@ -219,7 +241,7 @@ mod tests {
                 estop: false,
             }
         }
-        fn write(&mut self, cmd: &teleop_core::device::MasterCommand, _: Mode, _: LinkState) {
+        fn write(&mut self, cmd: &teleop_core::device::MasterCommand, _: &SiteView) {
             self.last = cmd.tau;
         }
         fn torque_limits(&self) -> [f64; 7] {

@@ -16,14 +16,28 @@ use teleop_core::scheme::Mode;
 use teleop_core::sim::{HandParams, MasterDevice, MasterParams, Operator, OperatorScript};
 use teleop_shell::link::LinkState;
 
+/// What the operator's site shows its operator this tick: a driver for real
+/// hardware may light a lamp from it or ignore it; the simulated operator reacts
+/// to it as a person watching the screen would.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SiteView {
+    /// This site's mode.
+    pub mode: Mode,
+    /// The link's state.
+    pub link: LinkState,
+    /// For how long (s) the robot has reported that it does not follow while
+    /// this site follows with the link up (its own safety stopped it, e.g. its
+    /// contact-force guard, and it waits for a start-up); 0 otherwise. The site
+    /// warns at 2 s.
+    pub robot_waiting_s: f64,
+}
+
 /// A haptic master device.
 pub trait MasterDriver: Send + 'static {
     /// This tick's readings (rad, button, e-stop).
     fn read(&mut self) -> MasterReading;
-    /// Applies motor torques (N·m) for this tick; `mode` and `link` are the site's
-    /// state (a simulated operator reacts to them as a person watching the screen
-    /// would).
-    fn write(&mut self, cmd: &MasterCommand, mode: Mode, link: LinkState);
+    /// Applies motor torques (N·m) for this tick; `view` is the site's state.
+    fn write(&mut self, cmd: &MasterCommand, view: &SiteView);
     /// Motor torque limits per joint (N·m).
     fn torque_limits(&self) -> [f64; 7];
     /// A device fault, if any (the site e-stops on it).
@@ -37,13 +51,22 @@ pub trait MasterDriver: Send + 'static {
     }
 }
 
+/// After how long (s) of the robot not following while this site follows the
+/// simulated operator gives it a start-up: the site's warning (2 s) and a
+/// person's half second to read it.
+const ROBOT_WAITING_REACT_S: f64 = 2.5;
+
 /// The simulated pantograph and its operator.
 ///
 /// The operator's script starts when the link first engages (before that the hand
 /// holds the handle with the button pressed, as a person waiting for the robot
 /// would). When the site goes back to start-up after following (link lost, e-stop
 /// cleared), the operator presses the button again after 0.5 s and releases it
-/// 0.3 s later, inside the workspace: the start-up procedure of 5.6 item 3.
+/// 0.3 s later, inside the workspace: the start-up procedure of 5.6 item 3. When
+/// the robot stops following on its own while this site follows (its
+/// contact-force guard), the operator presses and releases the button the same
+/// way 0.5 s after the site's warning ([`SiteView::robot_waiting_s`] at 2 s):
+/// the start-up the robot waits for.
 pub struct SimMaster {
     device: MasterDevice<Pantograph>,
     operator: Operator,
@@ -103,12 +126,21 @@ impl MasterDriver for SimMaster {
         }
     }
 
-    fn write(&mut self, cmd: &MasterCommand, mode: Mode, link: LinkState) {
+    fn write(&mut self, cmd: &MasterCommand, view: &SiteView) {
+        let link = view.link;
         if self.script_t0.is_none() && matches!(link, LinkState::Engaged | LinkState::Degraded) {
             self.script_t0 = Some(self.t);
         }
         // Start-up again after following: press, then release, like a person would.
-        match mode {
+        match view.mode {
+            Mode::Following
+                if view.robot_waiting_s >= ROBOT_WAITING_REACT_S
+                    && self.t >= self.repress_until + 0.5 =>
+            {
+                // The robot waits for a start-up: give it one.
+                self.repress_until = self.t + 0.3;
+                self.waiting_since = None;
+            }
             Mode::Following | Mode::Clutched => {
                 self.was_following = true;
                 self.waiting_since = None;
@@ -138,5 +170,66 @@ impl MasterDriver for SimMaster {
 
     fn displayed_wrench(&self) -> [f64; 6] {
         self.last_wrench
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn view(mode: Mode, robot_waiting_s: f64) -> SiteView {
+        SiteView {
+            mode,
+            link: LinkState::Engaged,
+            robot_waiting_s,
+        }
+    }
+
+    /// The scripted operator gives a robot that waits for a start-up one: 0.5 s
+    /// after the site's warning (2 s) it presses the button for 0.3 s and
+    /// releases it, and not before; a robot that waits less gets nothing.
+    #[test]
+    fn the_scripted_operator_answers_a_waiting_robot_with_a_start_up() {
+        let mut m = SimMaster::new(
+            MasterParams::default(),
+            OperatorScript::press_and_glide(2.0),
+            HandParams::default(),
+            1000.0,
+            None,
+        )
+        .unwrap();
+        let cmd = MasterCommand::default();
+        // Engaged and following, the script's own button released.
+        let mut pressed = Vec::new();
+        for k in 0..6000u32 {
+            let waiting = if k < 1000 {
+                0.0
+            } else if k < 3000 {
+                // The robot waits 2 s, then follows again (its samples clear).
+                f64::from(k - 1000) * 1e-3
+            } else {
+                f64::from(k - 3000) * 1e-3
+            };
+            let script_button = m.operator.button(m.script_t());
+            let r = m.read();
+            pressed.push(r.button && !script_button);
+            let mode = if r.button {
+                Mode::Clutched
+            } else {
+                Mode::Following
+            };
+            // While the operator presses, the site clutches and the count ends.
+            let waiting = if r.button { 0.0 } else { waiting };
+            m.write(&cmd, &view(mode, waiting));
+        }
+        // Nothing for the robot that waited 2 s and then followed (k < 3000).
+        assert!(!pressed[..3000].iter().any(|&p| p), "pressed too early");
+        // The one that kept waiting: a press from 2.5 s on, for 0.3 s.
+        let first = pressed.iter().position(|&p| p).expect("never pressed");
+        assert!((5500..=5502).contains(&first), "pressed at tick {first}");
+        // 0.3 s on a clock summed from 1 ms steps: 300 ticks, one either way.
+        let len = pressed[first..].iter().take_while(|&&p| p).count();
+        assert!((299..=301).contains(&len), "held for {len} ticks");
+        assert!(!pressed[first + len..].iter().any(|&p| p), "pressed twice");
     }
 }

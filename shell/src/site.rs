@@ -1165,7 +1165,6 @@ pub async fn run_site<C: SiteController>(
     let mut logged_force_limit = 0u64;
     // The operator's site: samples from a robot that does not follow while this
     // site does (its contact-force guard tripped, or it missed the start-up).
-    let mut robot_idle = 0u64;
     let robot_idle_said_after = (2.0 * spec.loop_cfg.rate_hz) as u64;
     let mut robot_idle_said = false;
     let mut force_limit_said = false;
@@ -1421,23 +1420,15 @@ pub async fn run_site<C: SiteController>(
                     if recorder.is_some() {
                         batch.snaps.push(s);
                     }
-                    if role == Role::Master && let Some(rx) = s.io.rx {
-                        let engaged = matches!(s.link, LinkState::Engaged | LinkState::Degraded);
-                        if s.mode == Mode::Following && engaged && rx.flags.clutch {
-                            robot_idle += 1;
-                        } else {
-                            robot_idle = 0;
-                        }
+                    if s.peer_waiting_ticks == 0 {
+                        robot_idle_said = false;
+                    } else if s.peer_waiting_ticks >= robot_idle_said_after && !robot_idle_said {
+                        tracing::warn!(site = role.as_str(), "the robot has not followed for 2 s while this site follows (its own safety stopped it, e.g. its contact-force guard): press and release the button to start up again");
+                        rec_events.push((monotonic_ns(), "peer_not_following", "2 s".into()));
+                        robot_idle_said = true;
                     }
                     last = s;
                     snapshots += 1;
-                }
-                if robot_idle >= robot_idle_said_after && !robot_idle_said {
-                    tracing::warn!(site = role.as_str(), "the robot has not followed for 2 s while this site follows (its own safety stopped it, e.g. its contact-force guard): press and release the button to start up again");
-                    rec_events.push((monotonic_ns(), "peer_not_following", "2 s".into()));
-                    robot_idle_said = true;
-                } else if robot_idle == 0 {
-                    robot_idle_said = false;
                 }
                 if recorder.is_none() {
                     // Kept only for a recording.

@@ -131,6 +131,10 @@ pub struct Snapshot {
     pub expansions: u64,
     /// Safety event counters.
     pub events: SafetyEvents,
+    /// Master: ticks in a row this site has followed, the link up, while the
+    /// robot's samples said it does not follow (its own safety stopped it and it
+    /// waits for a start-up); 0 on the slave. The site warns at 2 s.
+    pub peer_waiting_ticks: u64,
     /// The controller's inputs and outputs this tick, exactly (recording, replay).
     pub io: ControllerIo,
 }
