@@ -547,6 +547,33 @@ fn bad_configs_fail_fast_with_an_error_naming_file_line_and_key() {
         "{err}"
     );
 
+    // A supervisor's and a scheme's value out of range: their own key and
+    // line, not the section's header.
+    let sup = dir.join("sup.toml");
+    std::fs::write(
+        &sup,
+        "[scheme]\nkind = \"wave\"\n\n[supervisor]\nforce_scale = 0.25\ncontact_force_max_n = -4.0\n",
+    )
+    .unwrap();
+    let (code, err, _) = run_bad(&["slave", "--config", sup.to_str().unwrap()]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("sup.toml:6: key `supervisor.contact_force_max_n`: invalid value: supervisor.contact_force_max_n = -4 is invalid (positive)"),
+        "{err}"
+    );
+    let gain = dir.join("gain.toml");
+    std::fs::write(
+        &gain,
+        "[scheme]\nkind = \"peb\"\nki = [1.0, 1.0, -1.0, 1.0, 1.0, 1.0]\n",
+    )
+    .unwrap();
+    let (code, err, _) = run_bad(&["master", "--config", gain.to_str().unwrap()]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("gain.toml:3: key `scheme.ki`: invalid value: peb.ki[2] = -1 is invalid"),
+        "{err}"
+    );
+
     // A value a flag set is the flag's, not the line of the file setting the key.
     let dur = dir.join("dur.toml");
     std::fs::write(

@@ -161,19 +161,11 @@ pub fn validate(s: &Scenario) -> Result<(), (String, String)> {
         (key, e.to_string())
     };
     if let Err(e) = s.scheme.validate() {
-        let key = match &e {
-            scheme::SchemeError::BadValue { field, .. } => {
-                let f = strip_field(field);
-                let f = f.split_once('.').map_or(f.as_str(), |(_, rest)| rest);
-                format!("scheme.{f}")
-            }
-            _ => "scheme".to_string(),
-        };
-        return Err((key, e.to_string()));
+        return Err((e.config_key("scheme"), e.to_string()));
     }
     s.supervisor
         .validate()
-        .map_err(|e| ("supervisor".to_string(), e.to_string()))?;
+        .map_err(|e| (e.config_key("supervisor"), e.to_string()))?;
     s.devices
         .arm
         .params

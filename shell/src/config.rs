@@ -47,7 +47,7 @@ pub enum ConfigError {
         message: String,
     },
     /// A value out of range or inconsistent with another.
-    #[error("{file}:{line}: key `{key}`: invalid value: {message}")]
+    #[error("{}", located(.file, *.line, 0, .key, &format!("invalid value: {}", .message)))]
     Invalid {
         /// The file.
         file: PathBuf,
@@ -179,12 +179,21 @@ pub fn flag_of(key: &str) -> Option<&'static str> {
     })
 }
 
-/// An error for the dotted `key`, located at the line of `source` where it is set
-/// (0 if the file does not spell it).
+/// An error for the dotted `key`, located at the line of `source` where it is set,
+/// else where its nearest enclosing table or inline table is (0 if the file
+/// spells none of them).
 pub fn invalid(file: &Path, source: &str, key: &str, message: String) -> ConfigError {
+    let mut line = find_key_line(source, key);
+    let mut at = key;
+    while line == 0
+        && let Some((parent, _)) = at.rsplit_once('.')
+    {
+        line = find_key_line(source, parent);
+        at = parent;
+    }
     ConfigError::Invalid {
         file: file.to_path_buf(),
-        line: find_key_line(source, key),
+        line,
         key: key.to_string(),
         message,
     }
@@ -316,8 +325,24 @@ mod tests {
             e.to_string(),
             "x.toml:3: key `site.rate`: invalid value: too slow"
         );
+        // Not in the file (a default): no line.
         let e = invalid(Path::new("x.toml"), src, "loop.rate_hz", "m".into());
-        assert!(e.to_string().starts_with("x.toml:0:"));
+        assert_eq!(
+            e.to_string(),
+            "x.toml: key `loop.rate_hz`: invalid value: m"
+        );
+        // A key inside an inline table: the line of the table.
+        let src = "[supervisor]\nslave_friction = { coulomb_nm = [1, -1] }\n";
+        let e = invalid(
+            Path::new("x.toml"),
+            src,
+            "supervisor.slave_friction.coulomb_nm",
+            "m".into(),
+        );
+        assert_eq!(
+            e.to_string(),
+            "x.toml:2: key `supervisor.slave_friction.coulomb_nm`: invalid value: m"
+        );
     }
 
     #[test]

@@ -48,10 +48,10 @@ impl SiteSections<'_> {
         self.zenoh.validate()?;
         self.scheme
             .validate()
-            .map_err(|e| ("scheme".to_string(), e.to_string()))?;
+            .map_err(|e| (e.config_key("scheme"), e.to_string()))?;
         self.supervisor
             .validate()
-            .map_err(|e| ("supervisor".to_string(), e.to_string()))?;
+            .map_err(|e| (e.config_key("supervisor"), e.to_string()))?;
         session::check_channel(self.scheme, self.channel, self.loop_cfg.rate_hz)
     }
 

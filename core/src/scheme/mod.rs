@@ -276,9 +276,10 @@ pub fn values_to_pose(v: &[f64; 6]) -> Pose {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SchemeError {
     /// A configuration value is out of range.
-    #[error("scheme config: {field} = {value} is invalid ({why})")]
+    #[error("{field} = {value} is invalid ({why})")]
     BadValue {
-        /// Dotted field name, e.g. `peb.ki[2]`.
+        /// Dotted field name, e.g. `peb.ki[2]` (an array's element) or
+        /// `supervisor.force_scale` (a single value).
         field: String,
         /// The value given.
         value: f64,
@@ -296,6 +297,31 @@ pub enum SchemeError {
     Wave(#[from] WaveError),
 }
 
+impl SchemeError {
+    /// The dotted configuration key the error is about, for a file's
+    /// `[scheme]` (`section` "scheme": `peb.ki[2]` → `scheme.ki`) or
+    /// `[supervisor]` (`section` "supervisor": `supervisor.force_scale`); the
+    /// section itself when the error names no field of it.
+    pub fn config_key(&self, section: &str) -> String {
+        let SchemeError::BadValue { field, .. } = self else {
+            return section.to_string();
+        };
+        let base = field.split('[').next().unwrap_or(field);
+        if section == "supervisor" {
+            return match base.strip_prefix("supervisor.") {
+                Some(rest) => format!("supervisor.{rest}"),
+                None => section.to_string(),
+            };
+        }
+        match base.split_once('.') {
+            Some((scheme, rest)) if !scheme.starts_with("supervisor") => {
+                format!("{section}.{rest}")
+            }
+            _ => section.to_string(),
+        }
+    }
+}
+
 pub(crate) fn check_all(
     field: &'static str,
     values: &[f64],
@@ -305,7 +331,12 @@ pub(crate) fn check_all(
     for (i, &v) in values.iter().enumerate() {
         if !ok(v) {
             return Err(SchemeError::BadValue {
-                field: format!("{field}[{i}]"),
+                // A single value is named without an index.
+                field: if values.len() == 1 {
+                    field.to_string()
+                } else {
+                    format!("{field}[{i}]")
+                },
                 value: v,
                 why,
             });
@@ -459,4 +490,54 @@ pub fn build<K: MasterKinematics + 'static>(
             )?),
         ),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An error names the key a configuration file writes: an array's element
+    /// by its array, a scheme's field under `[scheme]`, a single value without
+    /// an index.
+    #[test]
+    fn an_error_names_the_configuration_key_it_is_about() {
+        let e = check_all("peb.ki", &[1.0, 1.0, -1.0], nonneg, "≥ 0").unwrap_err();
+        assert_eq!(e.to_string(), "peb.ki[2] = -1 is invalid (≥ 0)");
+        assert_eq!(e.config_key("scheme"), "scheme.ki");
+        let e = check_all("supervisor.force_scale", &[-1.0], nonneg, "≥ 0").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "supervisor.force_scale = -1 is invalid (≥ 0)"
+        );
+        assert_eq!(e.config_key("supervisor"), "supervisor.force_scale");
+        let e = check_all(
+            "supervisor.slave_friction.coulomb_nm",
+            &[0.0, -1.0],
+            nonneg,
+            "≥ 0",
+        )
+        .unwrap_err();
+        assert_eq!(
+            e.config_key("supervisor"),
+            "supervisor.slave_friction.coulomb_nm"
+        );
+        assert_eq!(SchemeError::BadRate(5.0).config_key("scheme"), "scheme");
+        // Every scheme's and the supervisor's own check, through validate.
+        let cfg = SupervisorConfig {
+            contact_force_max_n: Some(0.0),
+            ..SupervisorConfig::default()
+        };
+        assert_eq!(
+            cfg.validate().unwrap_err().config_key("supervisor"),
+            "supervisor.contact_force_max_n"
+        );
+        let cfg = SchemeConfig::Wave(wave::WaveConfig {
+            master_cutoff: [-1.0; 6],
+            ..wave::WaveConfig::default()
+        });
+        assert_eq!(
+            cfg.validate().unwrap_err().config_key("scheme"),
+            "scheme.master_cutoff"
+        );
+    }
 }
