@@ -509,9 +509,18 @@ fn tail(p: &Path) -> String {
     lines[lines.len().saturating_sub(15)..].join("\n")
 }
 
-/// `teleop demo`.
+/// `teleop demo`; Ctrl-C ends it with [`Interrupted`] once what ran is
+/// summarized.
 pub fn run(f: DemoFlags) -> anyhow::Result<()> {
-    run_summary(f).map(|_| ())
+    let out = f.out.clone();
+    let sum = run_summary(f)?;
+    match sum.interrupted_after_s {
+        Some(after) => Err(anyhow::Error::new(Interrupted(format!(
+            "interrupted {after:.1} s after the sites engaged; the summary of that run is in {}",
+            out.display()
+        )))),
+        None => Ok(()),
+    }
 }
 
 /// `teleop demo`, returning its merged figures.
@@ -785,8 +794,31 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
     } else {
         std::fs::read_to_string(out.join("netem.log")).unwrap_or_default()
     };
-    summarize(&f, &out, &netem_log)
+    let interrupted_after_s = interrupted
+        .load(std::sync::atomic::Ordering::Relaxed)
+        .then(|| engaged_at.map_or(0.0, |a| a.elapsed().as_secs_f64()));
+    match summarize(&f, &out, &netem_log, interrupted_after_s) {
+        Err(e) if interrupted_after_s.is_some() => Err(anyhow::Error::new(Interrupted(format!(
+            "interrupted before the sites wrote anything to summarize ({e:#}); their logs are in {}",
+            out.display()
+        )))),
+        r => r,
+    }
 }
+
+/// `teleop demo` stopped by Ctrl-C: the children are stopped and what they
+/// wrote is summarized; the command exits with 130, as an interrupted command
+/// does.
+#[derive(Debug)]
+pub struct Interrupted(pub String);
+
+impl std::fmt::Display for Interrupted {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Interrupted {}
 
 static mut INTERRUPTED: Option<std::sync::Arc<std::sync::atomic::AtomicBool>> = None;
 
@@ -867,6 +899,9 @@ pub struct DemoSummary {
     pub relay_delivery_error_us: Option<[f64; 3]>,
     pub master_ticks: usize,
     slave_ticks: usize,
+    /// Ctrl-C stopped the run this many seconds after the sites engaged (0:
+    /// before they did); `None`: it ran its whole duration.
+    pub interrupted_after_s: Option<f64>,
     /// Times the robot's contact-force guard tripped, and the time it yielded (s).
     force_guard_trips: u64,
     force_guard_s: f64,
@@ -896,7 +931,12 @@ fn fk_error(
     (mapped, err)
 }
 
-fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<DemoSummary> {
+fn summarize(
+    f: &DemoFlags,
+    out: &Path,
+    netem_log: &str,
+    interrupted_after_s: Option<f64>,
+) -> anyhow::Result<DemoSummary> {
     let m =
         series::read(&out.join("master-series.csv")).context("cannot read the master's series")?;
     let s =
@@ -1054,6 +1094,7 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<DemoS
         relay_delivery_error_us: relay_err,
         master_ticks: m.len(),
         slave_ticks: s.len(),
+        interrupted_after_s,
     };
     teleop_lab::output::csv::write_file(&out.join("series.csv"), &rows)?;
     teleop_lab::output::plot::write_all(out, "teleop demo", &rows, 0.25)?;
@@ -1064,6 +1105,13 @@ fn summarize(f: &DemoFlags, out: &Path, netem_log: &str) -> anyhow::Result<DemoS
     let mut t = String::new();
     use std::fmt::Write as _;
     let _ = writeln!(t, "| figure | value |\n|---|---|");
+    if let Some(after) = interrupted_after_s {
+        let _ = writeln!(
+            t,
+            "| run | interrupted (Ctrl-C) {after:.1} s after the sites engaged, of the {:.0} s asked |",
+            f.duration
+        );
+    }
     let _ = writeln!(
         t,
         "| scheme / channel / link | {} / {} / {} |",

@@ -165,6 +165,11 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         // The reader went away (`teleop lab | head`): nothing left to say to it.
         Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
+        // Ctrl-C: 128 + SIGINT, as a shell reports an interrupted command.
+        Err(e) if e.downcast_ref::<demo::Interrupted>().is_some() => {
+            eprintln!("teleop: {e:#}");
+            ExitCode::from(130)
+        }
         Err(e) => {
             eprintln!("teleop: {e:#}");
             ExitCode::FAILURE

@@ -9,7 +9,9 @@
 //!   to its last complete chunk; `teleop record repair` writes the summary back;
 //!   the repaired file replays bit-identically;
 //! - rotation by time gives a series of files that replays as one;
-//! - a what-if of a stiff-contact KFB session under waves: the oscillation goes.
+//! - a what-if of a stiff-contact KFB session under waves: the oscillation goes;
+//! - Ctrl-C stops `teleop demo` cleanly: no child left, both recordings closed,
+//!   the summary of what ran, exit status 130.
 
 mod common;
 use common::*;
@@ -543,5 +545,145 @@ fn a_wave_demo_whose_robot_compensates_friction_replays_as_recorded() {
     }
     for k in ["recorded", "as_recorded", "what_if"] {
         assert_eq!(w[k]["oscillating"], false, "{k}: {w}");
+    }
+}
+
+/// The children of process `pid` (from /proc).
+fn children_of(pid: u32) -> Vec<u32> {
+    let mut v = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
+            continue;
+        };
+        // pid (comm) state ppid …: comm may hold spaces, so after the last ')'.
+        let ppid = stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().nth(1))
+            .and_then(|s| s.parse::<u32>().ok());
+        if ppid == Some(pid) {
+            v.push(p);
+        }
+    }
+    v
+}
+
+/// Ctrl-C (SIGINT) in the middle of `teleop demo`: the sites and the relay
+/// stop, none is left running, both recordings are closed (complete, nothing
+/// to repair) and replay bit for bit, the summary of what ran is written and
+/// says it was interrupted, and the demo exits with 130.
+#[test]
+fn ctrl_c_stops_the_demo_cleanly_and_keeps_what_it_recorded() {
+    let _serial = serial();
+    let dir = tempdir("democtrlc");
+    let mut demo = Command::new(TELEOP)
+        .args(["demo", "--duration", "60", "--out"])
+        .arg(dir.path())
+        .args(["--cell", &format!("ctrlc{}", std::process::id())])
+        .env("NO_COLOR", "1")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run teleop demo");
+    let pid = demo.id();
+    // A failed assertion still stops the demo (and it its children).
+    struct Interrupt(u32);
+    impl Drop for Interrupt {
+        fn drop(&mut self) {
+            if Path::new(&format!("/proc/{}", self.0)).exists() {
+                // SAFETY: a signal to the child this test started.
+                unsafe { libc::kill(self.0 as i32, libc::SIGINT) };
+            }
+        }
+    }
+    let _interrupt = Interrupt(pid);
+    // The progress lines, until three seconds after the sites engaged.
+    let stdout = demo.stdout.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let lines = std::thread::spawn(move || {
+        use std::io::BufRead;
+        let mut seen = Vec::new();
+        for l in std::io::BufReader::new(stdout)
+            .lines()
+            .map_while(Result::ok)
+        {
+            if l.starts_with("t   3.") {
+                let _ = tx.send(());
+            }
+            seen.push(l);
+        }
+        seen
+    });
+    let engaged = rx.recv_timeout(Duration::from_secs(60)).is_ok();
+    let kids = children_of(pid);
+    if !engaged {
+        let _ = demo.kill();
+        let _ = demo.wait();
+        panic!(
+            "the demo never engaged:\n{}",
+            lines.join().unwrap().join("\n")
+        );
+    }
+    assert_eq!(kids.len(), 3, "the demo's children: {kids:?}");
+    // SAFETY: a signal to the child this test started.
+    unsafe { libc::kill(pid as i32, libc::SIGINT) };
+    let t_int = Instant::now();
+    let status = loop {
+        if let Some(st) = demo.try_wait().unwrap() {
+            break Some(st);
+        }
+        if t_int.elapsed() > Duration::from_secs(30) {
+            let _ = demo.kill();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let mut err = String::new();
+    use std::io::Read;
+    let _ = demo.stderr.take().unwrap().read_to_string(&mut err);
+    let out = lines.join().unwrap().join("\n");
+    let status = status
+        .unwrap_or_else(|| panic!("the demo did not stop within 30 s of Ctrl-C\n{out}\n{err}"));
+    for k in &kids {
+        let left = std::fs::read_to_string(format!("/proc/{k}/stat")).is_ok();
+        if left {
+            // SAFETY: a process this test's child started.
+            unsafe { libc::kill(*k as i32, libc::SIGKILL) };
+        }
+        assert!(!left, "child {k} still running after the demo exited");
+    }
+    assert_eq!(status.code(), Some(130), "{out}\n{err}");
+    assert!(
+        out.contains("interrupted: stopping the sites and the relay"),
+        "{out}"
+    );
+    assert!(
+        err.contains("interrupted") && err.contains("after the sites engaged"),
+        "{err}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let after = summary["interrupted_after_s"]
+        .as_f64()
+        .expect("interrupted_after_s");
+    assert!((2.0..30.0).contains(&after), "interrupted after {after} s");
+    let md = std::fs::read_to_string(dir.join("summary.md")).unwrap();
+    assert!(md.contains("| run | interrupted (Ctrl-C)"), "{md}");
+    for site in ["master", "slave"] {
+        let rec = read_all(&dir.join(format!("{site}.mcap")));
+        assert!(rec.truncated.is_none(), "{site}: {:?}", rec.truncated);
+        assert!(
+            rec.recorder.last().is_some_and(|r| r.last),
+            "{site}'s recording has no closing report"
+        );
+        assert!(
+            rec.io.len() > 2000,
+            "{site}: {} ticks recorded",
+            rec.io.len()
+        );
+        let (ok, text) = teleop(&["replay", dir.join(format!("{site}.mcap")).to_str().unwrap()]);
+        assert!(ok && text.contains("bit-identical"), "{site}: {text}");
     }
 }
