@@ -685,9 +685,9 @@ fn the_robot_site_yields_at_its_contact_force_limit_and_follows_again_after_the_
         slave.log_text(),
         master.log_text()
     );
-    // Two seconds after the trip the robot still waits and the operator's site
-    // still follows.
-    std::thread::sleep(Duration::from_millis(2000));
+    // 1.5 s after the trip (the scripted operator answers at 2.5 s) the robot
+    // still waits and the operator's site still follows.
+    std::thread::sleep(Duration::from_millis(1500));
     let m = scrape(p.master_metrics).expect("master metrics");
     assert_eq!(
         metric(&m, "teleop_mode", ""),
@@ -763,11 +763,14 @@ fn the_robot_site_yields_at_its_contact_force_limit_and_follows_again_after_the_
         "the robot followed again without the operator's start-up ({} clutched ticks before it)",
         clutch.len()
     );
+    // The site warns 2 s after the robot's first "not following" (the trip),
+    // and the scripted operator answers 0.5 s later.
     let pressed_at = clutch[0].t_ns;
+    let t_trip = rows[first_yield].t_ns;
     assert!(
-        pressed_at > t_end + 2_000_000_000,
-        "the operator pressed {} ms after the trip ended, before the warning",
-        (pressed_at - t_end) / 1_000_000
+        pressed_at > t_trip + 2_000_000_000,
+        "the operator pressed {} ms after the trip, before the warning",
+        (pressed_at - t_trip) / 1_000_000
     );
     assert!(
         slave_log

@@ -342,6 +342,7 @@ fn following_slave(scheme: &SchemeConfig, q: [f64; 6]) -> BoxedSlave {
     // the slave follows only after it has seen it.
     let mut startup = cmd([0.0; 6]);
     startup.flags.clutch = true;
+    startup.flags.button = true;
     for tick in 0..10 {
         s.step(tick, &sr(q), Some(&startup));
     }
@@ -368,6 +369,8 @@ fn slave_does_not_follow_a_master_whose_start_up_it_never_saw() {
         // After a restart (link lost), following needs the start-up again.
         let mut startup = cmd([0.0; 6]);
         startup.flags.clutch = true;
+        startup.flags.button = true;
+        startup.flags.button = true;
         s.step(50, &sr(q), Some(&startup));
         s.step(51, &sr(q), Some(&cmd([0.0; 6])));
         assert_eq!(s.status().mode, Mode::Following, "{}", scheme.name());
@@ -1036,18 +1039,23 @@ fn the_contact_force_guard_yields_then_holds_until_the_start_up() {
         let (_, mut s) = sides(&scheme, &sup);
         let mut startup = cmd([0.0; 6]);
         startup.flags.clutch = true;
+        startup.flags.button = true;
+        startup.flags.button = true;
         let mut tick = 0u64;
-        let mut step = |s: &mut BoxedSlave, q: [f64; 6], fz: f64, rx: &Sample| {
+        let pressed = |q: [f64; 6], fz: f64| {
             let mut r = sr(q);
             r.wrench[2] = fz;
+            r
+        };
+        let mut step = |s: &mut BoxedSlave, r: SlaveReading, rx: &Sample| {
             tick += 1;
             s.step(tick, &r, Some(rx)).0
         };
         for _ in 0..10 {
-            step(&mut s, Q0, 0.0, &startup);
+            step(&mut s, pressed(Q0, 0.0), &startup);
         }
         for _ in 0..40 {
-            step(&mut s, Q0, 15.0, &cmd([0.0; 6]));
+            step(&mut s, pressed(Q0, 15.0), &cmd([0.0; 6]));
         }
         assert_eq!(
             s.status().mode,
@@ -1062,7 +1070,7 @@ fn the_contact_force_guard_yields_then_holds_until_the_start_up() {
         let mut c = SlaveCommand::default();
         for _ in 0..30 {
             q[0] += 0.0005;
-            c = step(&mut s, q, 25.0, &cmd([1.0; 6]));
+            c = step(&mut s, pressed(q, 25.0), &cmd([1.0; 6]));
             assert_eq!(s.status().mode, Mode::ForceLimited, "{}", scheme.name());
         }
         assert_eq!(s.status().events.force_limit, 30, "{}", scheme.name());
@@ -1079,31 +1087,116 @@ fn the_contact_force_guard_yields_then_holds_until_the_start_up() {
             c.tau
         );
         // Over half the limit: still yielding.
-        step(&mut s, q, 12.0, &cmd([1.0; 6]));
+        step(&mut s, pressed(q, 12.0), &cmd([1.0; 6]));
         assert_eq!(s.status().mode, Mode::ForceLimited, "{}", scheme.name());
         // Under half: it holds where it is, and the master's commands do not
         // move it until the master's start-up.
         for _ in 0..50 {
-            step(&mut s, q, 5.0, &cmd([1.0; 6]));
+            step(&mut s, pressed(q, 5.0), &cmd([1.0; 6]));
             assert_eq!(s.status().mode, Mode::WaitingForStart, "{}", scheme.name());
         }
         let mut pushed = q;
         pushed[0] += 0.01;
-        let c = step(&mut s, pushed, 5.0, &cmd([1.0; 6]));
+        let c = step(&mut s, pressed(pushed, 5.0), &cmd([1.0; 6]));
         assert!(
             c.tau[0] < 0.0,
             "{}: the hold pulls back to where the arm came to rest: {:?}",
             scheme.name(),
             c.tau
         );
-        step(&mut s, q, 5.0, &startup);
-        step(&mut s, q, 5.0, &cmd([0.0; 6]));
+        // A sample with the clutch flag alone (a master whose encoders read no
+        // number for a tick sends one) is no start-up.
+        let mut glitch = cmd([0.0; 6]);
+        glitch.flags.clutch = true;
+        step(&mut s, pressed(q, 5.0), &glitch);
+        for _ in 0..20 {
+            step(&mut s, pressed(q, 5.0), &cmd([0.0; 6]));
+        }
+        assert_eq!(
+            s.status().mode,
+            Mode::WaitingForStart,
+            "{}: followed after a clutch flag without the button",
+            scheme.name()
+        );
+        step(&mut s, pressed(q, 5.0), &startup);
+        step(&mut s, pressed(q, 5.0), &cmd([0.0; 6]));
         assert_eq!(s.status().mode, Mode::Following, "{}", scheme.name());
-        // The e-stop comes first: pressed over the limit, the arm holds.
+        // A trip with the button held (the operator clutched): that press is
+        // no start-up; a lost link (restart) does not end the yield; a press
+        // and release during the yield is the start-up, and following resumes
+        // when the yield ends.
+        let mut clutched = startup;
+        clutched.flags.clutch = true;
+        step(&mut s, pressed(q, 5.0), &clutched);
+        step(&mut s, pressed(q, 25.0), &clutched);
+        assert_eq!(s.status().mode, Mode::ForceLimited, "{}", scheme.name());
+        s.restart(false);
+        step(&mut s, pressed(q, 15.0), &cmd([0.0; 6]));
+        assert_eq!(
+            s.status().mode,
+            Mode::ForceLimited,
+            "{}: a restart ended the yield",
+            scheme.name()
+        );
+        step(&mut s, pressed(q, 5.0), &cmd([0.0; 6]));
+        step(&mut s, pressed(q, 5.0), &cmd([0.0; 6]));
+        assert_eq!(
+            s.status().mode,
+            Mode::WaitingForStart,
+            "{}: the press held over the trip counted",
+            scheme.name()
+        );
+        step(&mut s, pressed(q, 25.0), &cmd([0.0; 6]));
+        step(&mut s, pressed(q, 25.0), &startup);
+        step(&mut s, pressed(q, 25.0), &cmd([0.0; 6]));
+        assert_eq!(s.status().mode, Mode::ForceLimited, "{}", scheme.name());
+        step(&mut s, pressed(q, 5.0), &cmd([0.0; 6]));
+        assert_eq!(
+            s.status().mode,
+            Mode::Following,
+            "{}: the start-up given during the yield",
+            scheme.name()
+        );
+        // A force that reads no number is over the limit; a torque channel that
+        // reads none does not hide a force over it.
+        let trips = s.status().events.force_limit;
+        let mut r = sr(q);
+        r.wrench[1] = f64::NAN;
+        step(&mut s, r, &cmd([0.0; 6]));
+        assert_eq!(
+            s.status().mode,
+            Mode::ForceLimited,
+            "{}: NaN force",
+            scheme.name()
+        );
+        let mut r = sr(q);
+        r.wrench[2] = 25.0;
+        r.wrench[4] = f64::INFINITY;
+        step(&mut s, r, &cmd([0.0; 6]));
+        assert_eq!(s.status().mode, Mode::ForceLimited, "{}", scheme.name());
+        assert_eq!(
+            s.status().events.force_limit,
+            trips + 2,
+            "{}",
+            scheme.name()
+        );
+        step(&mut s, pressed(q, 5.0), &cmd([0.0; 6]));
+        assert_eq!(s.status().mode, Mode::WaitingForStart, "{}", scheme.name());
+        step(&mut s, pressed(q, 5.0), &startup);
+        step(&mut s, pressed(q, 5.0), &cmd([0.0; 6]));
+        assert_eq!(s.status().mode, Mode::Following, "{}", scheme.name());
+        // The e-stop comes first: pressed over the limit, the arm holds, no
+        // torque of the damping's, and the guard does not count.
+        let trips = s.status().events.force_limit;
         let mut stop = cmd([0.0; 6]);
         stop.flags.estop = true;
-        step(&mut s, q, 40.0, &stop);
+        let mut moving = q;
+        moving[0] += 0.0005;
+        step(&mut s, pressed(q, 40.0), &stop);
+        let c = step(&mut s, pressed(moving, 40.0), &stop);
         assert_eq!(s.status().mode, Mode::EStopped, "{}", scheme.name());
+        assert_eq!(s.status().events.force_limit, trips, "{}", scheme.name());
+        assert!(c.tau.iter().all(|t| t.is_finite()), "{}", scheme.name());
     }
     // Off unless set: any force, still following.
     let mut s = following_slave(&SchemeConfig::Peb(PebConfig::default()), Q0);

@@ -187,6 +187,9 @@ impl<D: MasterDriver> SiteController for MasterController<D> {
 
     fn restart(&mut self, clear_estop: bool) {
         self.side.restart(clear_estop);
+        // The robot's word from before the restart says nothing now.
+        self.robot_not_following = false;
+        self.robot_waiting = 0;
     }
 
     fn warm(&mut self) {

@@ -221,7 +221,7 @@ impl SiteMetrics {
             estop: ig("teleop_estop_latched", "1 while the e-stop is latched"),
             mode: ig(
                 "teleop_mode",
-                "Side mode: 0 waiting for start, 1 following, 2 clutched, 3 holding, 4 e-stopped",
+                "Side mode: 0 waiting for start, 1 following, 2 clutched, 3 holding, 4 e-stopped, 5 force-limited (the robot's contact-force guard)",
             ),
             since_packet: g(
                 "teleop_since_packet_seconds",

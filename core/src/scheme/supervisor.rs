@@ -52,7 +52,10 @@
 //!   power (passive). Once |F| is at most half the limit the arm holds where it
 //!   is and follows again only after the master's start-up (button pressed and
 //!   released), as after a lost link: nothing resumes a motion that pressed too
-//!   hard without the operator. Ticks over the limit count as `force_limit`.
+//!   hard without the operator. A press from the trip on counts (one during the
+//!   yield resumes following when the yield ends); a restart (a lost link) does
+//!   not end the yield; a force that reads no number is over the limit. Ticks
+//!   over the limit count as `force_limit`.
 //!
 //! E-stop: either side's local e-stop, or the flag in any received sample, latches
 //! forever; the latched side sets the flag in everything it sends, so the other
@@ -60,7 +63,7 @@
 //! holds its position (a controlled stop; the hardware e-stop of B.1 also cuts
 //! power).
 
-use nalgebra::{SMatrix, Vector6};
+use nalgebra::{SMatrix, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
 use super::{
@@ -867,8 +870,8 @@ pub struct SlaveRunner<L: SlaveLaw> {
     since_rx: u64,
     ever_rx: bool,
     master_flags: Flags,
-    /// The master's clutch flag has been seen since the start or the last
-    /// restart: its start-up is under way.
+    /// The master's button has been seen going down since the start, the last
+    /// restart or the contact-force guard's trip: its start-up is under way.
     armed: bool,
     followed: bool,
     was_following: bool,
@@ -1036,16 +1039,28 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
             && bias_done
             && !self.estop
         {
-            let f = wrench.fixed_rows::<3>(0).norm();
+            // The force alone: a torque channel that reads no number does not
+            // hide it, and a force that reads none (a sensor overloaded or
+            // failed) is over any limit.
+            let force = &reading.wrench[..3];
+            let f = if force.iter().all(|v| v.is_finite()) {
+                (Vector3::from_column_slice(force) - self.bias.fixed_rows::<3>(0)).norm()
+            } else {
+                f64::INFINITY
+            };
             if f > f_max {
                 self.events.force_limit += 1;
-                self.yielding = true;
+                if !self.yielding {
+                    // The start-up owed begins now: a press of the button from
+                    // here on (during the yield too) counts, none before.
+                    self.yielding = true;
+                    self.followed = false;
+                    self.armed = false;
+                }
             } else if self.yielding && f <= 0.5 * f_max {
                 // Hold here; follow again only through the start-up.
                 self.yielding = false;
                 self.q_hold = q;
-                self.followed = false;
-                self.armed = false;
             }
         }
         // Watchdog and the master's flags.
@@ -1053,8 +1068,12 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
             Some(s) => {
                 self.since_rx = 0;
                 self.ever_rx = true;
+                // The start-up: the operator's button pressed (seen going
+                // down in the master's samples) and then released. A sample
+                // with the clutch flag alone (the master's encoders reading no
+                // number for a tick, say) is none.
+                self.armed |= s.flags.button && !self.master_flags.button;
                 self.master_flags = s.flags;
-                self.armed |= s.flags.clutch;
             }
             None => self.since_rx = self.since_rx.saturating_add(1),
         }
@@ -1206,7 +1225,8 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
         if let Some(q) = self.q_good {
             self.q_hold = q;
         }
-        self.yielding = false;
+        // A yield outlasts a restart (a lost link, the peer's e-stop): only the
+        // force ends it.
         self.followed = false;
         self.armed = false;
         self.was_following = false;
