@@ -730,7 +730,8 @@ fn demo_flags(
         relay_spin_us: RELAY_DEFAULT.1,
         relay_cpu_latency_us: RELAY_DEFAULT.2,
         watchdog_ms: None,
-        contact_force_max: crate::demo::ForceGuard::DEMO,
+        contact_force_max: crate::demo::Limit::DEMO_FORCE,
+        tool_speed_max: crate::demo::Limit::DEMO_TOOL_SPEED,
         quiet_summary: true,
     }
 }

@@ -94,7 +94,12 @@ pub struct DemoFlags {
     /// contact_force_max_n`; README, "The contact-force guard"): over it the arm
     /// yields, holds, and waits for the operator's start-up.
     #[arg(long, value_parser = parse_force_guard, default_value = "40")]
-    pub contact_force_max: ForceGuard,
+    pub contact_force_max: Limit,
+    /// The robot site's tool speed limit, m/s, or `off` (`[supervisor]
+    /// tool_speed_max_m_s`; README, "The contact-force guard"): faster, the
+    /// arm gets joint damping alone, so it meets a surface with less momentum.
+    #[arg(long, value_parser = parse_speed_limit, default_value = "off")]
+    pub tool_speed_max: Limit,
     /// Do not print the summary table (the bench reads the returned figures).
     #[arg(skip)]
     pub quiet_summary: bool,
@@ -199,28 +204,37 @@ impl LinkRhythm {
 }
 
 /// `STIFFNESS,DAMPING`: two finite non-negative numbers.
-/// `--contact-force-max`: a limit in newtons, or none.
+/// `--contact-force-max`, `--tool-speed-max`: a limit, or none (`off`).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ForceGuard(pub Option<f64>);
+pub struct Limit(pub Option<f64>);
 
-impl ForceGuard {
-    /// What the demo sets unless told otherwise: above every stable run's peak
-    /// on the demo's surface in the lab (29 N, PEB's first impact at 0 ms),
-    /// under the unstable runs' pounding (79–149 N), which it stops after the
-    /// first impact.
-    pub const DEMO: ForceGuard = ForceGuard(Some(40.0));
+impl Limit {
+    /// The contact-force guard the demo sets unless told otherwise (N): above
+    /// every stable run's peak on the demo's surface in the lab (29 N, PEB's
+    /// first impact at 0 ms), under the unstable runs' pounding (79–149 N),
+    /// which it stops after the first impact.
+    pub const DEMO_FORCE: Limit = Limit(Some(40.0));
+    /// The tool speed limit the demo sets unless told otherwise: none (the
+    /// README's "The contact-force guard" says why).
+    pub const DEMO_TOOL_SPEED: Limit = Limit(None);
 }
 
-fn parse_force_guard(s: &str) -> Result<ForceGuard, String> {
+fn parse_limit(s: &str, flag: &str, unit: &str) -> Result<Limit, String> {
     if s == "off" {
-        return Ok(ForceGuard(None));
+        return Ok(Limit(None));
     }
     match s.trim().parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(ForceGuard(Some(v))),
-        _ => Err(format!(
-            "--contact-force-max {s:?}: expected a force in newtons > 0, or off"
-        )),
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(Limit(Some(v))),
+        _ => Err(format!("{flag} {s:?}: expected {unit} > 0, or off")),
     }
+}
+
+fn parse_speed_limit(s: &str) -> Result<Limit, String> {
+    parse_limit(s, "--tool-speed-max", "a speed in m/s")
+}
+
+fn parse_force_guard(s: &str) -> Result<Limit, String> {
+    parse_limit(s, "--contact-force-max", "a force in newtons")
 }
 
 fn parse_hand(s: &str) -> Result<(f64, f64), String> {
@@ -433,9 +447,17 @@ fn site_toml(
     let common = format!(
         "[site]\ncell = {cell:?}\nmetrics = \"127.0.0.1:{metrics}\"\nseries = {series:?}\nwatchdog_ms = {watchdog_ms:?}\ndegraded_ms = {degraded:?}\n\n[loop]\nrate_hz = 1000\n{loop_keys}\n[scheme]\nkind = {scheme:?}\n\n[supervisor]\nforce_scale = {scale:?}\n{guard}\n[channel]\nkind = {channel:?}\n\n",
         cell = f.cell,
-        guard = match f.contact_force_max.0 {
-            Some(n) if role == "slave" => format!("contact_force_max_n = {n:?}\n"),
-            _ => String::new(),
+        guard = if role == "slave" {
+            let mut g = String::new();
+            if let Some(n) = f.contact_force_max.0 {
+                g += &format!("contact_force_max_n = {n:?}\n");
+            }
+            if let Some(v) = f.tool_speed_max.0 {
+                g += &format!("tool_speed_max_m_s = {v:?}\n");
+            }
+            g
+        } else {
+            String::new()
         },
         metrics = if role == "slave" {
             p.slave_metrics
@@ -1147,10 +1169,13 @@ fn summarize(
     );
     let _ = writeln!(
         t,
-        "| robot's contact-force guard ({}): trips / time yielding | {} / {:.3} s{} |",
+        "| robot's contact-force guard ({}, tool speed {}): trips / time yielding | {} / {:.3} s{} |",
         f.contact_force_max
             .0
             .map_or("off".to_string(), |n| format!("{n} N")),
+        f.tool_speed_max
+            .0
+            .map_or("off".to_string(), |v| format!("{v} m/s")),
         sum.force_guard_trips,
         sum.force_guard_s,
         if sum.force_guard_trips > 0 {
@@ -1320,13 +1345,17 @@ mod tests {
         };
         let slave = |f: &DemoFlags| site_toml("slave", f, &ports, Path::new("/o"), 30.0, 500);
         let f = parse(&[]).unwrap();
-        assert_eq!(f.contact_force_max, ForceGuard::DEMO);
+        assert_eq!(f.contact_force_max, Limit::DEMO_FORCE);
+        assert_eq!(f.tool_speed_max, Limit::DEMO_TOOL_SPEED);
         assert!(
             slave(&f).contains("[supervisor]\nforce_scale = 0.25\ncontact_force_max_n = 40.0\n")
         );
+        assert!(!slave(&f).contains("tool_speed"));
         // The operator's site has no such key (the Hellos would not mind).
         assert!(
             !site_toml("master", &f, &ports, Path::new("/o"), 30.0, 500).contains("contact_force")
+                && !site_toml("master", &f, &ports, Path::new("/o"), 30.0, 500)
+                    .contains("tool_speed")
         );
         let f = parse(&["--contact-force-max", "25"]).unwrap();
         assert!(slave(&f).contains("contact_force_max_n = 25.0\n"));
@@ -1339,11 +1368,27 @@ mod tests {
                 "{bad}: {e}"
             );
         }
+        let f = parse(&["--tool-speed-max", "0.25"]).unwrap();
+        assert!(slave(&f).contains("contact_force_max_n = 40.0\ntool_speed_max_m_s = 0.25\n"));
+        let f = parse(&["--tool-speed-max", "off"]).unwrap();
+        assert!(!slave(&f).contains("tool_speed"));
+        for bad in ["0", "-3", "nan", "fast"] {
+            let e = parse(&[&format!("--tool-speed-max={bad}")]).unwrap_err();
+            assert!(
+                e.contains("expected a speed in m/s > 0, or off"),
+                "{bad}: {e}"
+            );
+        }
         // What the demo writes is a configuration its robot site accepts.
         let text = slave(&parse(&[]).unwrap());
         let cfg: teleop_slave_site::config::SlaveConfig =
             teleop_shell::config::parse(Path::new("slave.toml"), &text).unwrap();
         assert_eq!(cfg.supervisor.contact_force_max_n, Some(40.0));
+        assert_eq!(cfg.supervisor.tool_speed_max_m_s, None);
+        let text = slave(&parse(&["--tool-speed-max", "0.1"]).unwrap());
+        let cfg: teleop_slave_site::config::SlaveConfig =
+            teleop_shell::config::parse(Path::new("slave.toml"), &text).unwrap();
+        assert_eq!(cfg.supervisor.tool_speed_max_m_s, Some(0.1));
     }
 
     #[test]

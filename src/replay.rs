@@ -524,9 +524,13 @@ fn what_if(f: &ReplayFlags, sets: &[(Role, Vec<PathBuf>, Recording)]) -> anyhow:
             base.insert(key.into(), v.clone());
         }
     }
-    // The robot site's own supervisor keys: its friction compensation and its
-    // contact-force guard.
-    for key in ["slave_friction", "contact_force_max_n"] {
+    // The robot site's own supervisor keys: its friction compensation, its
+    // contact-force guard and its tool speed limit.
+    for key in [
+        "slave_friction",
+        "contact_force_max_n",
+        "tool_speed_max_m_s",
+    ] {
         if let Some(v) = stab
             .get("supervisor")
             .and_then(|v| v.as_table())

@@ -1212,3 +1212,60 @@ fn the_contact_force_guard_yields_then_holds_until_the_start_up() {
     let e = bad.validate().unwrap_err().to_string();
     assert!(e.contains("supervisor.contact_force_max_n"), "{e}");
 }
+
+/// `tool_speed_max_m_s`: a tool faster than the limit while following gets the
+/// joint damping alone (counted with the joints' velocity limit), whatever the
+/// master commands; a slower one the scheme's torque; off unless set.
+#[test]
+fn a_tool_over_its_speed_limit_is_damped_and_reported() {
+    let kd = SupervisorConfig::default().hold_kd;
+    let run = |limit: Option<f64>, rad_s: f64| {
+        let sup = SupervisorConfig {
+            bias_time_s: 0.0,
+            tool_speed_max_m_s: limit,
+            ..SupervisorConfig::default()
+        };
+        let (_, mut s) = sides(&SchemeConfig::Peb(PebConfig::default()), &sup);
+        let mut startup = cmd([0.0; 6]);
+        startup.flags.clutch = true;
+        startup.flags.button = true;
+        for tick in 0..10 {
+            s.step(tick, &sr(Q0), Some(&startup));
+        }
+        for tick in 10..50 {
+            s.step(tick, &sr(Q0), Some(&cmd([0.0; 6])));
+        }
+        assert_eq!(s.status().mode, Mode::Following);
+        // The base joint turns at `rad_s` (the tool some 40 cm out: 0.5 rad/s
+        // is about 0.2 m/s) while the master commands motion.
+        let mut q = Q0;
+        let mut c = SlaveCommand::default();
+        for tick in 50..100 {
+            q[0] += rad_s * 1e-3;
+            c = s.step(tick, &sr(q), Some(&cmd([5.0; 6]))).0;
+        }
+        assert_eq!(s.status().mode, Mode::Following);
+        (c.tau, s.status().events.velocity_limit)
+    };
+    let (fast, n) = run(Some(0.1), 0.5);
+    assert!(n > 0, "not reported");
+    assert!(
+        fast[0] < 0.0 && fast[0] > -kd[0] * 0.6 && fast[1..].iter().all(|t| t.abs() < 1e-12),
+        "damping alone: {fast:?}"
+    );
+    // Without the limit, or slower than it: the scheme's torque, not reported.
+    for (limit, rad_s) in [(None, 0.5), (Some(0.1), 0.05)] {
+        let (tau, n) = run(limit, rad_s);
+        assert_eq!(n, 0, "{limit:?} at {rad_s} rad/s");
+        assert!(
+            tau[1..].iter().any(|t| t.abs() > 1e-6),
+            "{limit:?} at {rad_s} rad/s: {tau:?}"
+        );
+    }
+    let bad = SupervisorConfig {
+        tool_speed_max_m_s: Some(0.0),
+        ..SupervisorConfig::default()
+    };
+    let e = bad.validate().unwrap_err();
+    assert_eq!(e.config_key("supervisor"), "supervisor.tool_speed_max_m_s");
+}

@@ -2,7 +2,9 @@
 //! the simulated arm and stiff surface: PEB over 50 ms pounds the surface
 //! (experiment 5.5, unstable); with the guard the arm yields after the first
 //! impact, holds, and waits for a start-up the scripted operator never gives.
-//! A stable wave run with the same limit never trips.
+//! A stable wave run with the same limit never trips. The tool's speed limit
+//! (`supervisor.tool_speed_max_m_s`) takes most of the first impact's peak,
+//! which the force guard cannot.
 //! Run in release: `cargo test -p teleop-lab --release --test force_guard`.
 
 use std::path::Path;
@@ -25,6 +27,16 @@ fn guarded(name: &str) -> String {
     t.replace(
         "force_scale = 0.25\n",
         &format!("force_scale = 0.25\ncontact_force_max_n = {LIMIT_N:?}\n"),
+    )
+}
+
+const SPEED_M_S: f64 = 0.1;
+
+/// Both limits: the force guard and the tool's speed.
+fn guarded_and_slowed(name: &str) -> String {
+    guarded(name).replace(
+        &format!("contact_force_max_n = {LIMIT_N:?}\n"),
+        &format!("contact_force_max_n = {LIMIT_N:?}\ntool_speed_max_m_s = {SPEED_M_S:?}\n"),
     )
 }
 
@@ -102,4 +114,40 @@ fn a_stable_contact_under_the_limit_never_trips_the_guard() {
         assert_eq!(a, b, "at {} s", a.t);
     }
     assert_eq!(s0.max_contact_force_n, s1.max_contact_force_n);
+}
+
+/// The first impact's peak is momentum the force guard cannot take back; a
+/// tool speed limit of 0.1 m/s on the robot's side lets the arm meet the
+/// surface slower: the unstable PEB of 5.5 peaks at about 45 N instead of 124 N.
+/// The stable wave run on the same surface moves slower than the limit and is
+/// tick for tick the same with both limits.
+#[test]
+fn a_tool_speed_limit_takes_most_of_the_first_impact() {
+    let name = "5.5-stiff-peb-50ms";
+    let (file, _) = text(name);
+    let (s1, _) = run(file, guarded(name));
+    let (s2, r2) = run(file, guarded_and_slowed(name));
+    eprintln!(
+        "first-impact peak: {:.1} N with the force guard, {:.1} N with the speed limit too",
+        s1.max_contact_force_n, s2.max_contact_force_n
+    );
+    assert!(s1.max_contact_force_n > 100.0, "{}", s1.max_contact_force_n);
+    assert!(
+        s2.max_contact_force_n < 0.5 * s1.max_contact_force_n,
+        "{} N against {} N",
+        s2.max_contact_force_n,
+        s1.max_contact_force_n
+    );
+    assert!(
+        following_s(&r2) > 0.5,
+        "the arm still followed the operator"
+    );
+    let name = "5.2-stiff-wave-0ms";
+    let (file, plain) = text(name);
+    let (_, r0) = run(file, plain.to_string());
+    let (_, r1) = run(file, guarded_and_slowed(name));
+    assert_eq!(r0.rows.len(), r1.rows.len());
+    for (a, b) in r0.rows.iter().zip(&r1.rows) {
+        assert_eq!(a, b, "at {} s", a.t);
+    }
 }

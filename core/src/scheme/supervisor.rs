@@ -150,6 +150,14 @@ pub struct SupervisorConfig {
     /// follows again only through the master's start-up (module docs). A slave
     /// setting: not in the Hello, the master ignores it.
     pub contact_force_max_n: Option<f64>,
+    /// Slave: the tool's largest translational speed while following (m/s), by
+    /// the Jacobian from the joints' velocities [none]. Above it the scheme's
+    /// torque gives way to the joint damping −K_d q̇ (as over a joint's velocity
+    /// limit, and counted with it) until the tool is slower again: an arm that
+    /// meets a surface at this speed or less hits it with less momentum than
+    /// any force guard can take back. A slave setting: not in the Hello, the
+    /// master ignores it.
+    pub tool_speed_max_m_s: Option<f64>,
 }
 
 /// Coulomb-friction compensation at the slave's joints
@@ -255,6 +263,7 @@ impl Default for SupervisorConfig {
             master_observer_settle_s: 0.3,
             slave_friction: FrictionCompensation::default(),
             contact_force_max_n: None,
+            tool_speed_max_m_s: None,
         }
     }
 }
@@ -370,6 +379,9 @@ impl SupervisorConfig {
         )?;
         if let Some(f) = self.contact_force_max_n {
             check_all("supervisor.contact_force_max_n", &[f], positive, "positive")?;
+        }
+        if let Some(v) = self.tool_speed_max_m_s {
+            check_all("supervisor.tool_speed_max_m_s", &[v], positive, "positive")?;
         }
         Ok(())
     }
@@ -883,6 +895,8 @@ pub struct SlaveRunner<L: SlaveLaw> {
     dissipated: f64,
     friction: Option<FrictionCompensation>,
     force_max: Option<f64>,
+    /// `tool_speed_max_m_s` in cm/s (the pose's unit).
+    tool_speed_max_cm_s: Option<f64>,
     /// The contact-force guard has tripped and the force is not yet back
     /// under half the limit.
     yielding: bool,
@@ -935,6 +949,7 @@ impl<L: SlaveLaw> SlaveRunner<L> {
                 .active()
                 .then(|| cfg.slave_friction.clone()),
             force_max: cfg.contact_force_max_n,
+            tool_speed_max_cm_s: cfg.tool_speed_max_m_s.map(|v| 100.0 * v),
             yielding: false,
         })
     }
@@ -1154,6 +1169,13 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
             _ => hold,
         };
         let mut fast = false;
+        if following
+            && let Some(v_max) = self.tool_speed_max_cm_s
+            && xdot.fixed_rows::<3>(0).norm() > v_max
+        {
+            tau = Vector6::from_fn(|j, _| -self.kd[j] * qd[j]);
+            fast = true;
+        }
         for j in 0..6 {
             if qd[j].abs() > self.qd_max[j] {
                 tau[j] = -self.kd[j] * qd[j];
