@@ -132,6 +132,9 @@ pub fn master(flags: SiteFlags) -> anyhow::Result<()> {
     let mut cfg = teleop_master_site::MasterConfig::load(&flags.config)?;
     apply_flags!(cfg, &flags);
     cfg.validate()?;
+    for unused in cfg.unused() {
+        tracing::warn!("{unused}");
+    }
     let r = runtime()?.block_on(teleop_master_site::run(cfg))?;
     report(&r);
     Ok(())

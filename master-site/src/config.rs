@@ -173,6 +173,33 @@ impl MasterConfig {
         Ok(())
     }
 
+    /// What the file sets that this site does not use: the robot site's own
+    /// `[supervisor]` keys (its contact-force guard, its tool speed limit, its
+    /// friction compensation), which the Hellos do not compare; one line per
+    /// key, naming file and line, for a warning at start-up.
+    pub fn unused(&self) -> Vec<String> {
+        let sup = &self.supervisor;
+        let set = [
+            ("contact_force_max_n", sup.contact_force_max_n.is_some()),
+            ("tool_speed_max_m_s", sup.tool_speed_max_m_s.is_some()),
+            ("slave_friction", sup.slave_friction.active()),
+        ];
+        set.iter()
+            .filter(|(_, on)| *on)
+            .map(|(key, _)| {
+                let key = format!("supervisor.{key}");
+                let place = match teleop_shell::config::key_line(&self.source, &key) {
+                    0 => String::new(),
+                    line => format!(":{line}"),
+                };
+                format!(
+                    "{}{place}: `{key}` is the robot site's setting: this operator's site does not use it (set it in the robot's configuration)",
+                    self.file.display()
+                )
+            })
+            .collect()
+    }
+
     /// The shared sections.
     pub fn sections(&self) -> SiteSections<'_> {
         SiteSections {
@@ -224,5 +251,38 @@ impl MasterConfig {
             MasterController::new(driver, master, 1.0 / self.loop_cfg.rate_hz)
                 .with_force_fade(self.device.force_fade_ms * 1e-3),
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config(text: &str) -> MasterConfig {
+        let mut c: MasterConfig = teleop_shell::config::parse(Path::new("op.toml"), text).unwrap();
+        c.file = PathBuf::from("op.toml");
+        c.source = text.to_string();
+        c.validate().unwrap();
+        c
+    }
+
+    /// The robot site's own `[supervisor]` keys in the operator's file are
+    /// named with their line (the site warns), and nothing else is.
+    #[test]
+    fn the_robots_own_keys_in_the_operators_file_are_named() {
+        let c = config(
+            "[scheme]\nkind = \"wave\"\n\n[supervisor]\nforce_scale = 0.25\ncontact_force_max_n = 40.0\ntool_speed_max_m_s = 0.1\n",
+        );
+        assert_eq!(
+            c.unused(),
+            [
+                "op.toml:6: `supervisor.contact_force_max_n` is the robot site's setting: this operator's site does not use it (set it in the robot's configuration)",
+                "op.toml:7: `supervisor.tool_speed_max_m_s` is the robot site's setting: this operator's site does not use it (set it in the robot's configuration)",
+            ]
+        );
+        let c = config("[scheme]\nkind = \"wave\"\n\n[supervisor]\nforce_scale = 0.25\n");
+        assert!(c.unused().is_empty());
+        let shipped = include_str!("../../examples/sites/master.toml");
+        assert!(config(shipped).unused().is_empty());
     }
 }

@@ -183,6 +183,17 @@ pub fn flag_of(key: &str) -> Option<&'static str> {
 /// else where its nearest enclosing table or inline table is (0 if the file
 /// spells none of them).
 pub fn invalid(file: &Path, source: &str, key: &str, message: String) -> ConfigError {
+    ConfigError::Invalid {
+        file: file.to_path_buf(),
+        line: key_line(source, key),
+        key: key.to_string(),
+        message,
+    }
+}
+
+/// 1-based line of `source` where the dotted `key` is set, else where its
+/// nearest enclosing table or inline table is; 0 if the file spells none.
+pub fn key_line(source: &str, key: &str) -> usize {
     let mut line = find_key_line(source, key);
     let mut at = key;
     while line == 0
@@ -191,12 +202,7 @@ pub fn invalid(file: &Path, source: &str, key: &str, message: String) -> ConfigE
         line = find_key_line(source, parent);
         at = parent;
     }
-    ConfigError::Invalid {
-        file: file.to_path_buf(),
-        line,
-        key: key.to_string(),
-        message,
-    }
+    line
 }
 
 /// 1-based line and column of byte `at`.
