@@ -521,58 +521,41 @@ fn run_bad(args: &[&str]) -> (i32, String, Duration) {
 fn bad_configs_fail_fast_with_an_error_naming_file_line_and_key() {
     let _serial = serial();
     let dir = tempdir("badcfg");
-    let unknown = dir.join("unknown.toml");
-    std::fs::write(
-        &unknown,
-        "[site]\ncell = \"x\"\ngian = 3\n\n[scheme]\nkind = \"wave\"\n",
-    )
-    .unwrap();
-    let (code, err, _) = run_bad(&["slave", "--config", unknown.to_str().unwrap()]);
-    assert_ne!(code, 0);
-    assert!(
-        err.contains("unknown.toml:3") && err.contains("gian"),
-        "{err}"
-    );
-
-    let rate = dir.join("rate.toml");
-    std::fs::write(
-        &rate,
-        "[loop]\nrate_hz = 50000\n\n[scheme]\nkind = \"wave\"\n",
-    )
-    .unwrap();
-    let (code, err, _) = run_bad(&["master", "--config", rate.to_str().unwrap()]);
-    assert_ne!(code, 0);
-    assert!(
-        err.contains("rate.toml:2") && err.contains("loop.rate_hz"),
-        "{err}"
-    );
-
-    // A supervisor's and a scheme's value out of range: their own key and
-    // line, not the section's header.
-    let sup = dir.join("sup.toml");
-    std::fs::write(
-        &sup,
-        "[scheme]\nkind = \"wave\"\n\n[supervisor]\nforce_scale = 0.25\ncontact_force_max_n = -4.0\n",
-    )
-    .unwrap();
-    let (code, err, _) = run_bad(&["slave", "--config", sup.to_str().unwrap()]);
-    assert_ne!(code, 0);
-    assert!(
-        err.contains("sup.toml:6: key `supervisor.contact_force_max_n`: invalid value: supervisor.contact_force_max_n = -4 is invalid (positive)"),
-        "{err}"
-    );
-    let gain = dir.join("gain.toml");
-    std::fs::write(
-        &gain,
-        "[scheme]\nkind = \"peb\"\nki = [1.0, 1.0, -1.0, 1.0, 1.0, 1.0]\n",
-    )
-    .unwrap();
-    let (code, err, _) = run_bad(&["master", "--config", gain.to_str().unwrap()]);
-    assert_ne!(code, 0);
-    assert!(
-        err.contains("gain.toml:3: key `scheme.ki`: invalid value: peb.ki[2] = -1 is invalid"),
-        "{err}"
-    );
+    // Each file is refused with its own place: an unknown key, an
+    // out-of-range rate, and a supervisor's and a scheme's value out of range
+    // at their own key and line (not the section's header).
+    for (name, site, text, says) in [
+        (
+            "unknown.toml",
+            "slave",
+            "[site]\ncell = \"x\"\ngian = 3\n\n[scheme]\nkind = \"wave\"\n",
+            "unknown.toml:3:1: key `site.gian`: unknown field `gian`",
+        ),
+        (
+            "rate.toml",
+            "master",
+            "[loop]\nrate_hz = 50000\n\n[scheme]\nkind = \"wave\"\n",
+            "rate.toml:2: key `loop.rate_hz`",
+        ),
+        (
+            "sup.toml",
+            "slave",
+            "[scheme]\nkind = \"wave\"\n\n[supervisor]\nforce_scale = 0.25\ncontact_force_max_n = -4.0\n",
+            "sup.toml:6: key `supervisor.contact_force_max_n`: invalid value: supervisor.contact_force_max_n = -4 is invalid (positive)",
+        ),
+        (
+            "gain.toml",
+            "master",
+            "[scheme]\nkind = \"peb\"\nki = [1.0, 1.0, -1.0, 1.0, 1.0, 1.0]\n",
+            "gain.toml:3: key `scheme.ki`: invalid value: peb.ki[2] = -1 is invalid",
+        ),
+    ] {
+        let file = dir.join(name);
+        std::fs::write(&file, text).unwrap();
+        let (code, err, _) = run_bad(&[site, "--config", file.to_str().unwrap()]);
+        assert_ne!(code, 0, "{name}");
+        assert!(err.contains(says), "{name}: {err}");
+    }
 
     // A value a flag set is the flag's, not the line of the file setting the key.
     let dur = dir.join("dur.toml");
