@@ -531,21 +531,14 @@ fn tail(p: &Path) -> String {
     lines[lines.len().saturating_sub(15)..].join("\n")
 }
 
-/// `teleop demo`; Ctrl-C ends it with [`Interrupted`] once what ran is
-/// summarized.
+/// `teleop demo`.
 pub fn run(f: DemoFlags) -> anyhow::Result<()> {
-    let out = f.out.clone();
-    let sum = run_summary(f)?;
-    match sum.interrupted_after_s {
-        Some(after) => Err(anyhow::Error::new(Interrupted(format!(
-            "interrupted {after:.1} s after the sites engaged; the summary of that run is in {}",
-            out.display()
-        )))),
-        None => Ok(()),
-    }
+    run_summary(f).map(|_| ())
 }
 
-/// `teleop demo`, returning its merged figures.
+/// `teleop demo`, returning its merged figures; Ctrl-C ends it with
+/// [`Interrupted`] once what ran is summarized (a bench of several runs stops
+/// there too).
 pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
     let valid_schemes = ["kfb", "peb", "wave", "wave_matrix", "tdpa"];
     if !valid_schemes.contains(&f.scheme.as_str()) {
@@ -728,9 +721,11 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
     let mut engaged_at: Option<Instant> = None;
     let mut last_print = Instant::now() - Duration::from_secs(2);
     let mut failure: Option<String> = None;
+    let mut interrupted_after_s: Option<f64> = None;
     loop {
         if interrupted.load(std::sync::atomic::Ordering::Relaxed) {
             println!("interrupted: stopping the sites and the relay");
+            interrupted_after_s = Some(engaged_at.map_or(0.0, |a| a.elapsed().as_secs_f64()));
             break;
         }
         if let Some((name, st)) = kids.exited() {
@@ -808,6 +803,12 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
     kids.stop("master", grace);
     kids.stop("slave", grace);
     kids.stop("netem", grace);
+    // Ctrl-C is this run's no longer: after it, as before it, it stops the
+    // process (a bench between two demo runs).
+    // SAFETY: restores the default disposition; the handler stored to an atomic only.
+    unsafe {
+        libc::signal(libc::SIGINT, libc::SIG_DFL);
+    }
     if let Some(msg) = failure {
         bail!("{msg}");
     }
@@ -816,16 +817,22 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
     } else {
         std::fs::read_to_string(out.join("netem.log")).unwrap_or_default()
     };
-    let interrupted_after_s = interrupted
-        .load(std::sync::atomic::Ordering::Relaxed)
-        .then(|| engaged_at.map_or(0.0, |a| a.elapsed().as_secs_f64()));
-    match summarize(&f, &out, &netem_log, interrupted_after_s) {
-        Err(e) if interrupted_after_s.is_some() => Err(anyhow::Error::new(Interrupted(format!(
-            "interrupted before the sites wrote anything to summarize ({e:#}); their logs are in {}",
+    let sum = match summarize(&f, &out, &netem_log, interrupted_after_s) {
+        Err(e) if interrupted_after_s.is_some() => {
+            return Err(anyhow::Error::new(Interrupted(format!(
+                "interrupted before the sites wrote anything to summarize ({e:#}); their logs are in {}",
+                out.display()
+            ))));
+        }
+        r => r?,
+    };
+    if let Some(after) = interrupted_after_s {
+        return Err(anyhow::Error::new(Interrupted(format!(
+            "interrupted {after:.1} s after the sites engaged; the summary of that run is in {}",
             out.display()
-        )))),
-        r => r,
+        ))));
     }
+    Ok(sum)
 }
 
 /// `teleop demo` stopped by Ctrl-C: the children are stopped and what they

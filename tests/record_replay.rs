@@ -548,23 +548,28 @@ fn a_wave_demo_whose_robot_compensates_friction_replays_as_recorded() {
     }
 }
 
-/// The children of process `pid` (from /proc).
-fn children_of(pid: u32) -> Vec<u32> {
+/// A process's parent and start time (clock ticks since boot), from
+/// /proc/PID/stat; `None` once it is gone.
+fn parent_and_start(pid: u32) -> Option<(u32, u64)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // pid (comm) state ppid … starttime (field 22): comm may hold spaces, so
+    // count after the last ')', where field 3 is the first.
+    let rest: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    Some((rest.get(1)?.parse().ok()?, rest.get(19)?.parse().ok()?))
+}
+
+/// The children of process `pid`, each with its start time (so a pid the
+/// kernel gives to another process later is not taken for it).
+fn children_of(pid: u32) -> Vec<(u32, u64)> {
     let mut v = Vec::new();
     for e in std::fs::read_dir("/proc").unwrap().flatten() {
         let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else {
             continue;
         };
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
-            continue;
-        };
-        // pid (comm) state ppid …: comm may hold spaces, so after the last ')'.
-        let ppid = stat
-            .rsplit_once(')')
-            .and_then(|(_, rest)| rest.split_whitespace().nth(1))
-            .and_then(|s| s.parse::<u32>().ok());
-        if ppid == Some(pid) {
-            v.push(p);
+        if let Some((ppid, start)) = parent_and_start(p)
+            && ppid == pid
+        {
+            v.push((p, start));
         }
     }
     v
@@ -589,16 +594,18 @@ fn ctrl_c_stops_the_demo_cleanly_and_keeps_what_it_recorded() {
         .expect("run teleop demo");
     let pid = demo.id();
     // A failed assertion still stops the demo (and it its children).
-    struct Interrupt(u32);
+    // (`None` once the demo is reaped: its pid may then be another's.)
+    struct Interrupt(Option<u32>);
     impl Drop for Interrupt {
         fn drop(&mut self) {
-            if Path::new(&format!("/proc/{}", self.0)).exists() {
-                // SAFETY: a signal to the child this test started.
-                unsafe { libc::kill(self.0 as i32, libc::SIGINT) };
+            if let Some(pid) = self.0 {
+                // SAFETY: a signal to the child this test started and has not
+                // reaped (so the pid is still its).
+                unsafe { libc::kill(pid as i32, libc::SIGINT) };
             }
         }
     }
-    let _interrupt = Interrupt(pid);
+    let mut interrupt = Interrupt(Some(pid));
     // The progress lines, until three seconds after the sites engaged.
     let stdout = demo.stdout.take().unwrap();
     let (tx, rx) = std::sync::mpsc::channel();
@@ -619,8 +626,11 @@ fn ctrl_c_stops_the_demo_cleanly_and_keeps_what_it_recorded() {
     let engaged = rx.recv_timeout(Duration::from_secs(60)).is_ok();
     let kids = children_of(pid);
     if !engaged {
-        let _ = demo.kill();
+        // SIGINT: the demo stops its children too.
+        // SAFETY: a signal to the child this test started and has not reaped.
+        unsafe { libc::kill(pid as i32, libc::SIGINT) };
         let _ = demo.wait();
+        interrupt.0 = None;
         panic!(
             "the demo never engaged:\n{}",
             lines.join().unwrap().join("\n")
@@ -632,6 +642,7 @@ fn ctrl_c_stops_the_demo_cleanly_and_keeps_what_it_recorded() {
     let t_int = Instant::now();
     let status = loop {
         if let Some(st) = demo.try_wait().unwrap() {
+            interrupt.0 = None;
             break Some(st);
         }
         if t_int.elapsed() > Duration::from_secs(30) {
@@ -646,10 +657,12 @@ fn ctrl_c_stops_the_demo_cleanly_and_keeps_what_it_recorded() {
     let out = lines.join().unwrap().join("\n");
     let status = status
         .unwrap_or_else(|| panic!("the demo did not stop within 30 s of Ctrl-C\n{out}\n{err}"));
-    for k in &kids {
-        let left = std::fs::read_to_string(format!("/proc/{k}/stat")).is_ok();
+    for (k, start) in &kids {
+        // The same process (same start time), still there after the demo.
+        let left = parent_and_start(*k).is_some_and(|(_, s)| s == *start);
         if left {
-            // SAFETY: a process this test's child started.
+            // SAFETY: a process this test's child started, identified by its
+            // start time.
             unsafe { libc::kill(*k as i32, libc::SIGKILL) };
         }
         assert!(!left, "child {k} still running after the demo exited");

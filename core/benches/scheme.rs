@@ -118,11 +118,13 @@ fn bench(c: &mut Criterion) {
     );
 }
 
-/// Ticks 0 and 1: the slave follows once it has seen the master's clutch flag.
+/// Ticks 0 and 1: the slave follows once it has seen the master's start-up
+/// (its button pressed, then released).
 fn start_following(s: &mut BoxedSlave, reading: &SlaveReading, rx: &Sample) {
     let clutched = Sample {
         flags: Flags {
             clutch: true,
+            button: true,
             ..Flags::default()
         },
         ..*rx

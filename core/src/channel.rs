@@ -13,7 +13,9 @@
 pub struct Flags {
     /// Operator's button held (clutch).
     pub clutch: bool,
-    /// Start-up button state (5.6 item 3).
+    /// Master → slave: the start-up button's state (5.6 item 3). Slave → master:
+    /// the robot waits for the operator's start-up (after a lost link, or its
+    /// contact-force guard), not merely holding.
     pub button: bool,
     /// E-stop pressed at the sender (latched by the receiver, appendix B.1).
     pub estop: bool,

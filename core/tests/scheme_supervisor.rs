@@ -416,7 +416,10 @@ fn slave_holds_position_on_stale_commands() {
         let mut s = following_slave(&scheme, Q0);
         let mut q = Q0;
         for tick in 50..300u64 {
-            let (c, _) = s.step(tick, &sr(q), None);
+            let (c, out) = s.step(tick, &sr(q), None);
+            // Holding on a stale link is not waiting for a start-up: the
+            // robot's button bit stays clear (the operator owes nothing).
+            assert!(!out.flags.button, "{}", scheme.name());
             if tick == 100 {
                 // 100 ms watchdog not yet expired.
                 assert_eq!(s.status().mode, Mode::Following, "{}", scheme.name());
@@ -1049,7 +1052,7 @@ fn the_contact_force_guard_yields_then_holds_until_the_start_up() {
         };
         let mut step = |s: &mut BoxedSlave, r: SlaveReading, rx: &Sample| {
             tick += 1;
-            s.step(tick, &r, Some(rx)).0
+            s.step(tick, &r, Some(rx))
         };
         for _ in 0..10 {
             step(&mut s, pressed(Q0, 0.0), &startup);
@@ -1070,7 +1073,7 @@ fn the_contact_force_guard_yields_then_holds_until_the_start_up() {
         let mut c = SlaveCommand::default();
         for _ in 0..30 {
             q[0] += 0.0005;
-            c = step(&mut s, pressed(q, 25.0), &cmd([1.0; 6]));
+            c = step(&mut s, pressed(q, 25.0), &cmd([1.0; 6])).0;
             assert_eq!(s.status().mode, Mode::ForceLimited, "{}", scheme.name());
         }
         assert_eq!(s.status().events.force_limit, 30, "{}", scheme.name());
@@ -1086,8 +1089,10 @@ fn the_contact_force_guard_yields_then_holds_until_the_start_up() {
             scheme.name(),
             c.tau
         );
-        // Over half the limit: still yielding.
-        step(&mut s, pressed(q, 12.0), &cmd([1.0; 6]));
+        // Over half the limit: still yielding, and saying it waits for a
+        // start-up (the robot's button bit, which the operator's site counts).
+        let (_, out) = step(&mut s, pressed(q, 12.0), &cmd([1.0; 6]));
+        assert!(out.flags.button && out.flags.clutch, "{}", scheme.name());
         assert_eq!(s.status().mode, Mode::ForceLimited, "{}", scheme.name());
         // Under half: it holds where it is, and the master's commands do not
         // move it until the master's start-up.
@@ -1097,7 +1102,7 @@ fn the_contact_force_guard_yields_then_holds_until_the_start_up() {
         }
         let mut pushed = q;
         pushed[0] += 0.01;
-        let c = step(&mut s, pressed(pushed, 5.0), &cmd([1.0; 6]));
+        let c = step(&mut s, pressed(pushed, 5.0), &cmd([1.0; 6])).0;
         assert!(
             c.tau[0] < 0.0,
             "{}: the hold pulls back to where the arm came to rest: {:?}",
@@ -1193,7 +1198,7 @@ fn the_contact_force_guard_yields_then_holds_until_the_start_up() {
         let mut moving = q;
         moving[0] += 0.0005;
         step(&mut s, pressed(q, 40.0), &stop);
-        let c = step(&mut s, pressed(moving, 40.0), &stop);
+        let c = step(&mut s, pressed(moving, 40.0), &stop).0;
         assert_eq!(s.status().mode, Mode::EStopped, "{}", scheme.name());
         assert_eq!(s.status().events.force_limit, trips, "{}", scheme.name());
         assert!(c.tau.iter().all(|t| t.is_finite()), "{}", scheme.name());

@@ -84,7 +84,7 @@ pub struct MasterController<D: MasterDriver> {
     energy: f64,
     fade: ForceFade,
     limits: [f64; 7],
-    /// The robot's last received sample said it does not follow.
+    /// The robot's last received sample said it waits for a start-up.
     robot_not_following: bool,
     /// Ticks this site has followed, the link up, while the robot did not.
     robot_waiting: u64,
@@ -145,10 +145,9 @@ impl<D: MasterDriver> SiteController for MasterController<D> {
         );
         snap.io.tau = cmd.tau;
         snap.io.out = out;
-        // The robot sends its samples with the clutch flag set while it does
-        // not follow.
+        // The robot sets its button bit while it waits for a start-up.
         if let Some(s) = rx {
-            self.robot_not_following = s.flags.clutch;
+            self.robot_not_following = s.flags.button;
         }
         if status.mode == Mode::Following && up && self.robot_not_following {
             self.robot_waiting += 1;

@@ -25,7 +25,7 @@ pub struct SiteView {
     pub mode: Mode,
     /// The link's state.
     pub link: LinkState,
-    /// For how long (s) the robot has reported that it does not follow while
+    /// For how long (s) the robot has reported that it waits for a start-up while
     /// this site follows with the link up (its own safety stopped it, e.g. its
     /// contact-force guard, and it waits for a start-up); 0 otherwise. The site
     /// warns at 2 s.

@@ -1212,9 +1212,11 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
         } else {
             0.0
         };
+        // The slave's button bit: it waits for the operator's start-up (not
+        // merely holding on a stale link), what the operator's site warns of.
         let flags = Flags {
             clutch: !following,
-            button: false,
+            button: matches!(self.mode, Mode::WaitingForStart | Mode::ForceLimited),
             estop: self.estop,
         };
         (
@@ -1248,11 +1250,19 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
             self.q_hold = q;
         }
         // A yield outlasts a restart (a lost link, the peer's e-stop): only the
-        // force ends it.
+        // force ends it, and a button held through the trip still does not
+        // count after it.
         self.followed = false;
         self.armed = false;
         self.was_following = false;
-        self.master_flags = Flags::default();
+        self.master_flags = if self.yielding {
+            Flags {
+                button: self.master_flags.button,
+                ..Flags::default()
+            }
+        } else {
+            Flags::default()
+        };
         self.mode = if self.estop {
             Mode::EStopped
         } else {
