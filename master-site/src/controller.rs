@@ -85,7 +85,7 @@ pub struct MasterController<D: MasterDriver> {
     fade: ForceFade,
     limits: [f64; 7],
     /// The robot's last received sample said it waits for a start-up.
-    robot_not_following: bool,
+    robot_waits: bool,
     /// Ticks this site has followed, the link up, while the robot did not.
     robot_waiting: u64,
 }
@@ -105,7 +105,7 @@ impl<D: MasterDriver> MasterController<D> {
             energy: 0.0,
             fade: ForceFade::new(0),
             limits,
-            robot_not_following: false,
+            robot_waits: false,
             robot_waiting: 0,
         }
     }
@@ -147,9 +147,9 @@ impl<D: MasterDriver> SiteController for MasterController<D> {
         snap.io.out = out;
         // The robot sets its button bit while it waits for a start-up.
         if let Some(s) = rx {
-            self.robot_not_following = s.flags.button;
+            self.robot_waits = s.flags.button;
         }
-        if status.mode == Mode::Following && up && self.robot_not_following {
+        if status.mode == Mode::Following && up && self.robot_waits {
             self.robot_waiting += 1;
         } else {
             self.robot_waiting = 0;
@@ -187,7 +187,7 @@ impl<D: MasterDriver> SiteController for MasterController<D> {
     fn restart(&mut self, clear_estop: bool) {
         self.side.restart(clear_estop);
         // The robot's word from before the restart says nothing now.
-        self.robot_not_following = false;
+        self.robot_waits = false;
         self.robot_waiting = 0;
     }
 

@@ -51,10 +51,10 @@ pub trait MasterDriver: Send + 'static {
     }
 }
 
-/// After how long (s) of the robot not following while this site follows the
-/// simulated operator gives it a start-up: the site's warning (2 s) and a
-/// person's half second to read it.
-const ROBOT_WAITING_REACT_S: f64 = 2.5;
+/// After how long (s) of the robot waiting while this site follows the
+/// simulated operator gives it a start-up: the site's warning and a person's
+/// half second to read it.
+const ROBOT_WAITING_REACT_S: f64 = teleop_shell::snapshot::PEER_WAITING_WARN_S + 0.5;
 
 /// The simulated pantograph and its operator.
 ///

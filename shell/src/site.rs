@@ -1163,10 +1163,11 @@ pub async fn run_site<C: SiteController>(
     let mut logged_losses = 0u64;
     let mut logged_mode = Mode::WaitingForStart;
     let mut logged_force_limit = 0u64;
-    // The operator's site: samples from a robot that does not follow while this
-    // site does (its contact-force guard tripped, or it missed the start-up).
-    let robot_idle_said_after = (2.0 * spec.loop_cfg.rate_hz) as u64;
-    let mut robot_idle_said = false;
+    // The operator's site: a robot that waits for a start-up while this site
+    // follows (its contact-force guard tripped, or it missed the start-up).
+    let robot_waiting_said_after =
+        (crate::snapshot::PEER_WAITING_WARN_S * spec.loop_cfg.rate_hz) as u64;
+    let mut robot_waiting_said = false;
     let mut force_limit_said = false;
     let mut estop_logged = false;
     // Who is connected, by certificate: what a site can see of access control
@@ -1421,11 +1422,11 @@ pub async fn run_site<C: SiteController>(
                         batch.snaps.push(s);
                     }
                     if s.peer_waiting_ticks == 0 {
-                        robot_idle_said = false;
-                    } else if s.peer_waiting_ticks >= robot_idle_said_after && !robot_idle_said {
+                        robot_waiting_said = false;
+                    } else if s.peer_waiting_ticks >= robot_waiting_said_after && !robot_waiting_said {
                         tracing::warn!(site = role.as_str(), "the robot has not followed for 2 s while this site follows (its own safety stopped it, e.g. its contact-force guard): press and release the button to start up again");
                         rec_events.push((monotonic_ns(), "peer_not_following", "2 s".into()));
-                        robot_idle_said = true;
+                        robot_waiting_said = true;
                     }
                     last = s;
                     snapshots += 1;

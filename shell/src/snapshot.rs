@@ -33,6 +33,10 @@ impl Role {
     }
 }
 
+/// After how long (s) of a robot waiting for a start-up while it follows the
+/// operator's site warns ([`Snapshot::peer_waiting_ticks`]).
+pub const PEER_WAITING_WARN_S: f64 = 2.0;
+
 /// How many safety counters [`safety_counts`] lists.
 pub const SAFETY_COUNTERS: usize = 8;
 
@@ -133,7 +137,8 @@ pub struct Snapshot {
     pub events: SafetyEvents,
     /// Master: ticks in a row this site has followed, the link up, while the
     /// robot's samples said it does not follow (its own safety stopped it and it
-    /// waits for a start-up); 0 on the slave. The site warns at 2 s.
+    /// waits for a start-up); 0 on the slave. The site warns at
+    /// [`PEER_WAITING_WARN_S`].
     pub peer_waiting_ticks: u64,
     /// The controller's inputs and outputs this tick, exactly (recording, replay).
     pub io: ControllerIo,

@@ -307,14 +307,11 @@ impl SchemeError {
             return section.to_string();
         };
         let base = field.split('[').next().unwrap_or(field);
-        if section == "supervisor" {
-            return match base.strip_prefix("supervisor.") {
-                Some(rest) => format!("supervisor.{rest}"),
-                None => section.to_string(),
-            };
-        }
-        match base.split_once('.') {
-            Some((scheme, rest)) if !scheme.starts_with("supervisor") => {
+        match (section, base.split_once('.')) {
+            // The supervisor's fields are named as the file writes them.
+            ("supervisor", Some(("supervisor", _))) => base.to_string(),
+            // A scheme's (`peb.ki`) sit under `[scheme]`.
+            (s, Some((scheme, rest))) if s != "supervisor" && scheme != "supervisor" => {
                 format!("{section}.{rest}")
             }
             _ => section.to_string(),

@@ -967,6 +967,12 @@ impl<L: SlaveLaw> SlaveRunner<L> {
     fn hold_torque(&self, q: &[f64; 6], qd: &[f64; 6]) -> Vector6<f64> {
         Vector6::from_fn(|j, _| self.kp[j] * (self.q_hold[j] - q[j]) - self.kd[j] * qd[j])
     }
+
+    /// The joint damping −K_d q̇ alone (table 4.1's K_d): what a yielding or
+    /// too fast arm gets.
+    fn damping(&self, qd: &[f64; 6]) -> Vector6<f64> {
+        Vector6::from_fn(|j, _| -self.kd[j] * qd[j])
+    }
 }
 
 impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
@@ -1165,7 +1171,7 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
                 }
                 t
             }
-            _ if self.mode == Mode::ForceLimited => Vector6::from_fn(|j, _| -self.kd[j] * qd[j]),
+            _ if self.mode == Mode::ForceLimited => self.damping(&qd),
             _ => hold,
         };
         let mut fast = false;
@@ -1173,7 +1179,7 @@ impl<L: SlaveLaw> SlaveSide for SlaveRunner<L> {
             && let Some(v_max) = self.tool_speed_max_cm_s
             && xdot.fixed_rows::<3>(0).norm() > v_max
         {
-            tau = Vector6::from_fn(|j, _| -self.kd[j] * qd[j]);
+            tau = self.damping(&qd);
             fast = true;
         }
         for j in 0..6 {
