@@ -762,4 +762,33 @@ fn the_robot_site_yields_at_its_contact_force_limit_and_follows_again_after_the_
             >= 1,
         "{slave_log}"
     );
+    // The end of each yield is logged with the peak force, which is at least
+    // the force that tripped the guard and over the limit.
+    let field = |line: &str, key: &str| -> f64 {
+        let at = line
+            .find(key)
+            .unwrap_or_else(|| panic!("no {key} in {line}"))
+            + key.len();
+        line[at..]
+            .trim_start_matches(['=', '"'])
+            .split(|c: char| c != '.' && !c.is_ascii_digit())
+            .next()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("{key} unreadable in {line}"))
+    };
+    let tripped = slave_log
+        .lines()
+        .find(|l| l.contains("contact force over supervisor.contact_force_max_n"))
+        .map(|l| field(l, "force_n"))
+        .unwrap();
+    let ended = slave_log
+        .lines()
+        .find(|l| l.contains("contact-force guard: the yield ended"))
+        .unwrap_or_else(|| panic!("the yield's end is not logged\n{slave_log}"));
+    let peak = field(ended, "peak_force_n");
+    assert!(
+        peak > 3.0 && peak >= tripped,
+        "peak {peak} N, tripped at {tripped} N: {ended}"
+    );
+    assert!(field(ended, "yielded_ms") > 0.0, "{ended}");
 }

@@ -54,7 +54,7 @@ use crate::queue::{
 use crate::record::{RecDatagram, Verdict};
 use crate::rt::{Flow, LoopConfig, LoopTiming, TickTiming};
 use crate::series::SeriesWriter;
-use crate::snapshot::{RESTART, RESTART_CLEAR, Role, Snapshot, mode_name};
+use crate::snapshot::{RESTART, RESTART_CLEAR, Role, Snapshot, Trip, mode_name};
 use serde_json::json;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -1162,13 +1162,13 @@ pub async fn run_site<C: SiteController>(
     let mut logged_link = LinkState::Connecting;
     let mut logged_losses = 0u64;
     let mut logged_mode = Mode::WaitingForStart;
-    let mut logged_force_limit = 0u64;
+    // The robot's contact-force guard, followed snapshot by snapshot.
+    let mut trips = crate::snapshot::TripWatch::default();
     // The operator's site: a robot that waits for a start-up while this site
     // follows (its contact-force guard tripped, or it missed the start-up).
     let robot_waiting_said_after =
         (crate::snapshot::PEER_WAITING_WARN_S * spec.loop_cfg.rate_hz) as u64;
     let mut robot_waiting_said = false;
-    let mut force_limit_said = false;
     let mut estop_logged = false;
     // Who is connected, by certificate: what a site can see of access control
     // (Zenoh drops a denied node's messages without a word).
@@ -1428,6 +1428,17 @@ pub async fn run_site<C: SiteController>(
                         rec_events.push((monotonic_ns(), "peer_not_following", "2 s".into()));
                         robot_waiting_said = true;
                     }
+                    match trips.observe(&s) {
+                        Some(Trip::Started { force_n }) => {
+                            tracing::warn!(site = role.as_str(), force_n = format!("{force_n:.1}"), "contact force over supervisor.contact_force_max_n: the arm yields, then holds; it follows again after the operator's start-up (press and release the button)");
+                        }
+                        Some(Trip::Ended { peak_n, ticks, to }) => {
+                            let ms = ticks as f64 * 1e3 / spec.loop_cfg.rate_hz;
+                            tracing::info!(site = role.as_str(), peak_force_n = format!("{peak_n:.1}"), yielded_ms = format!("{ms:.0}"), to = mode_name(to), "contact-force guard: the yield ended");
+                            rec_events.push((monotonic_ns(), "force_limit_end", format!("peak {peak_n:.1} N, {ms:.0} ms, to {}", mode_name(to))));
+                        }
+                        None => {}
+                    }
                     last = s;
                     snapshots += 1;
                 }
@@ -1471,18 +1482,6 @@ pub async fn run_site<C: SiteController>(
                 if last.mode != logged_mode {
                     tracing::info!(site = role.as_str(), from = mode_name(logged_mode), to = mode_name(last.mode), "mode");
                     logged_mode = last.mode;
-                }
-                // The contact-force guard: once a trip (a short one between two
-                // drains still shows in its counter), again only after it ended.
-                if last.events.force_limit > logged_force_limit {
-                    if !force_limit_said {
-                        let f = last.force[..3].iter().map(|v| v * v).sum::<f64>().sqrt();
-                        tracing::warn!(site = role.as_str(), force_n = format!("{f:.1}"), "contact force over supervisor.contact_force_max_n: the arm yields, then holds; it follows again after the operator's start-up (press and release the button)");
-                        force_limit_said = true;
-                    }
-                    logged_force_limit = last.events.force_limit;
-                } else if last.mode != Mode::ForceLimited {
-                    force_limit_said = false;
                 }
                 if last.estop && !estop_logged {
                     tracing::warn!(site = role.as_str(), "e-stop latched");

@@ -176,3 +176,142 @@ pub struct ControllerIo {
     /// The sample the controller returned for sending.
     pub out: teleop_core::channel::Sample,
 }
+
+/// What [`TripWatch`] saw in one snapshot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Trip {
+    /// The contact-force guard tripped at this tick; the force it read (N,
+    /// bias removed; ∞ when the sensor read no number).
+    Started {
+        /// |F| at the tripping tick (N).
+        force_n: f64,
+    },
+    /// The yield ended at this tick (the arm holds, or an e-stop took over).
+    Ended {
+        /// The largest |F| from the trip to here (N).
+        peak_n: f64,
+        /// Ticks from the trip to here.
+        ticks: u64,
+        /// The mode the arm left the yield for.
+        to: Mode,
+    },
+}
+
+/// Follows the robot site's contact-force guard through its snapshots, every
+/// one of them: a trip starts when the `force_limit` counter grows outside a
+/// yield and ends when the mode leaves `force_limited`; in between it keeps the
+/// peak force, which the tripping tick's reading alone does not tell.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct TripWatch {
+    seen: u64,
+    active: Option<(u64, f64)>,
+}
+
+impl TripWatch {
+    /// One snapshot, in tick order.
+    pub fn observe(&mut self, s: &Snapshot) -> Option<Trip> {
+        let f = force_norm(&s.force);
+        let grew = s.events.force_limit > self.seen;
+        self.seen = s.events.force_limit;
+        match &mut self.active {
+            None if grew => {
+                self.active = Some((s.tick, f));
+                Some(Trip::Started { force_n: f })
+            }
+            None => None,
+            Some((start, peak)) => {
+                *peak = peak.max(f);
+                if s.mode == Mode::ForceLimited {
+                    return None;
+                }
+                let t = Trip::Ended {
+                    peak_n: *peak,
+                    ticks: s.tick.saturating_sub(*start),
+                    to: s.mode,
+                };
+                self.active = None;
+                Some(t)
+            }
+        }
+    }
+}
+
+/// |F| of a wrench's force (N); ∞ when any of it reads no number (as the guard
+/// counts it).
+fn force_norm(w: &[f64; 6]) -> f64 {
+    if w[..3].iter().all(|v| v.is_finite()) {
+        w[..3].iter().map(|v| v * v).sum::<f64>().sqrt()
+    } else {
+        f64::INFINITY
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn snap(tick: u64, mode: Mode, trips: u64, fz: f64) -> Snapshot {
+        let mut s = Snapshot {
+            tick,
+            mode,
+            ..Default::default()
+        };
+        s.events.force_limit = trips;
+        s.force[2] = fz;
+        s
+    }
+
+    #[test]
+    fn a_trip_reports_its_first_reading_then_its_peak_and_length() {
+        let mut w = TripWatch::default();
+        assert_eq!(w.observe(&snap(10, Mode::Following, 0, 30.0)), None);
+        assert_eq!(
+            w.observe(&snap(11, Mode::ForceLimited, 1, 41.0)),
+            Some(Trip::Started { force_n: 41.0 })
+        );
+        // Over the limit again, then under it, the yield going on.
+        assert_eq!(w.observe(&snap(12, Mode::ForceLimited, 2, 55.0)), None);
+        assert_eq!(w.observe(&snap(13, Mode::ForceLimited, 2, 25.0)), None);
+        assert_eq!(
+            w.observe(&snap(14, Mode::WaitingForStart, 2, 15.0)),
+            Some(Trip::Ended {
+                peak_n: 55.0,
+                ticks: 3,
+                to: Mode::WaitingForStart
+            })
+        );
+        assert_eq!(w.observe(&snap(15, Mode::WaitingForStart, 2, 15.0)), None);
+        // The next trip starts afresh.
+        assert_eq!(
+            w.observe(&snap(16, Mode::ForceLimited, 3, 42.0)),
+            Some(Trip::Started { force_n: 42.0 })
+        );
+        assert_eq!(
+            w.observe(&snap(17, Mode::EStopped, 3, 60.0)),
+            Some(Trip::Ended {
+                peak_n: 60.0,
+                ticks: 1,
+                to: Mode::EStopped
+            })
+        );
+    }
+
+    #[test]
+    fn a_force_that_reads_no_number_is_an_infinite_one_and_the_yield_back_after_an_estop_is_no_new_trip()
+     {
+        let mut w = TripWatch::default();
+        assert_eq!(
+            w.observe(&snap(1, Mode::ForceLimited, 1, f64::NAN)),
+            Some(Trip::Started {
+                force_n: f64::INFINITY
+            })
+        );
+        assert!(matches!(
+            w.observe(&snap(2, Mode::EStopped, 1, 0.0)),
+            Some(Trip::Ended { peak_n, .. }) if peak_n == f64::INFINITY
+        ));
+        // Cleared, the supervisor still yields: the counter did not grow.
+        assert_eq!(w.observe(&snap(3, Mode::ForceLimited, 1, 0.0)), None);
+        assert_eq!(w.observe(&snap(4, Mode::WaitingForStart, 1, 0.0)), None);
+    }
+}
