@@ -507,6 +507,7 @@ fn relay_at(rate: f64, secs: f64, fifo: i32, cpu_latency_us: i32) -> anyhow::Res
         },
         cpu_latency_us,
         udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
+        tcp_stall_s: RelayConfig::DEFAULT_TCP_STALL_S,
         deliver_corrupt: false,
     })?;
     let recv = std::thread::spawn(move || {

@@ -597,6 +597,7 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
         spin_us: f.relay_spin_us,
         cpu_latency_us: f.relay_cpu_latency_us,
         udp_idle_s: teleop_shell::relay::RelayConfig::DEFAULT_UDP_IDLE_S,
+        tcp_stall_s: teleop_shell::relay::RelayConfig::DEFAULT_TCP_STALL_S,
         deliver_corrupt: false,
         log_json: false,
     };

@@ -61,6 +61,11 @@ pub struct NetemFlags {
     /// listener's `expired` totals); in [1, 1e7].
     #[arg(long, default_value_t = RelayConfig::DEFAULT_UDP_IDLE_S)]
     pub udp_idle_s: f64,
+    /// A TCP connection whose receiver takes nothing for this long (s) while
+    /// data wait for it (a stopped or hung process) is closed both ways; in
+    /// [1, 1e7].
+    #[arg(long, default_value_t = RelayConfig::DEFAULT_TCP_STALL_S)]
+    pub tcp_stall_s: f64,
     /// Deliver the datagrams the corruption impairment flipped a bit of. By
     /// default they are dropped (and counted as `checksum_dropped`), as the
     /// receiving host's kernel drops a UDP datagram whose checksum fails, and
@@ -141,6 +146,9 @@ pub fn run(f: NetemFlags) -> anyhow::Result<()> {
     if !(f.udp_idle_s >= 1.0 && f.udp_idle_s <= 1e7) {
         bail!("--udp-idle-s must be in [1, 1e7] s, got {}", f.udp_idle_s);
     }
+    if !(f.tcp_stall_s >= 1.0 && f.tcp_stall_s <= 1e7) {
+        bail!("--tcp-stall-s must be in [1, 1e7] s, got {}", f.tcp_stall_s);
+    }
     let mut udp = Vec::new();
     let mut tcp = Vec::new();
     for (l, w) in f.listen.iter().zip(&f.forward) {
@@ -165,6 +173,7 @@ pub fn run(f: NetemFlags) -> anyhow::Result<()> {
         spin_us: f.spin_us,
         cpu_latency_us: f.cpu_latency_us,
         udp_idle_s: f.udp_idle_s,
+        tcp_stall_s: f.tcp_stall_s,
         deliver_corrupt: f.deliver_corrupt,
     })
     .context("cannot start the relay")?;

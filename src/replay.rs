@@ -53,11 +53,12 @@ pub struct ReplayFlags {
 
 /// Runs `teleop replay`.
 pub fn run(f: ReplayFlags) -> anyhow::Result<()> {
-    let sets = load_all(&f.files)?;
-    if f.scheme.is_some() || f.channel.is_some() || !f.set.is_empty() {
+    let what_if_asked = f.scheme.is_some() || f.channel.is_some() || !f.set.is_empty();
+    let sets = load_all(&f.files, what_if_asked)?;
+    if what_if_asked {
         return what_if(&f, &sets);
     }
-    let mut failed = Vec::new();
+    let (mut diverged, mut failed) = (Vec::new(), Vec::new());
     for (role, files, rec) in &sets {
         let names = files
             .iter()
@@ -76,61 +77,127 @@ pub fn run(f: ReplayFlags) -> anyhow::Result<()> {
                 r.joints,
             ),
             Err(e) => {
-                println!("{names}: the {} site: {e}", role.as_str());
-                failed.push(role.as_str());
+                println!("{names}: the {} site: {}", role.as_str(), e.what);
+                if e.diverged {
+                    diverged.push(role.as_str());
+                } else {
+                    failed.push(role.as_str());
+                }
             }
         }
     }
-    if !failed.is_empty() {
-        bail!(
+    match (diverged.is_empty(), failed.is_empty()) {
+        (true, true) => Ok(()),
+        (false, true) => bail!(
             "the replay diverged from the recording ({})",
+            diverged.join(", ")
+        ),
+        (true, false) => bail!("could not replay the recording ({})", failed.join(", ")),
+        (false, false) => bail!(
+            "the replay diverged from the recording ({}) and could not replay the {} site's",
+            diverged.join(", "),
             failed.join(", ")
-        );
+        ),
     }
-    Ok(())
 }
 
-/// Reads every file, grouped by site, rotated series in order.
-fn load_all(files: &[PathBuf]) -> anyhow::Result<Vec<(Role, Vec<PathBuf>, Recording)>> {
-    let mut by_role: Vec<(Role, Vec<(u32, PathBuf)>)> = Vec::new();
+/// Why a site's replay stopped.
+struct Failed {
+    /// The controller's output differed from the recording's (else the
+    /// recording could not be replayed at all).
+    diverged: bool,
+    what: String,
+}
+
+impl From<String> for Failed {
+    fn from(what: String) -> Self {
+        Failed {
+            diverged: false,
+            what,
+        }
+    }
+}
+
+/// One file's session, as far as grouping a series needs it.
+struct Head {
+    index: u32,
+    path: PathBuf,
+    /// Who wrote it: a series is one session's files.
+    writer: (i64, String, String, String),
+}
+
+/// Reads every file, grouped by site, rotated series in order (the state and
+/// datagram topics only for a what-if).
+fn load_all(
+    files: &[PathBuf],
+    what_if: bool,
+) -> anyhow::Result<Vec<(Role, Vec<PathBuf>, Recording)>> {
+    let mut by_role: Vec<(Role, Vec<Head>)> = Vec::new();
     for p in files {
         let head = record::read(p, Select::default())?;
         let s = &head.sessions[0];
         let role = record::role_of(s)
             .with_context(|| format!("{}: unknown site role {:?}", p.display(), s.role))?;
+        let h = Head {
+            index: s.file_index,
+            path: p.clone(),
+            writer: (
+                s.wall_offset_ns,
+                s.boot_id.clone(),
+                s.host.clone(),
+                s.config.clone(),
+            ),
+        };
         match by_role.iter_mut().find(|(r, _)| *r == role) {
-            Some((_, v)) => v.push((s.file_index, p.clone())),
-            None => by_role.push((role, vec![(s.file_index, p.clone())])),
+            Some((_, v)) => v.push(h),
+            None => by_role.push((role, vec![h])),
         }
     }
     let mut out = Vec::new();
     for (role, mut v) in by_role {
-        v.sort();
+        v.sort_by_key(|h| h.index);
         for w in v.windows(2) {
-            if w[1].0 != w[0].0 + 1 {
+            let (a, b) = (&w[0], &w[1]);
+            if b.writer != a.writer {
+                bail!(
+                    "the {} site's files are not one series: {} and {} were written by different sessions (start time, host or configuration differ)",
+                    role.as_str(),
+                    a.path.display(),
+                    b.path.display()
+                );
+            }
+            if b.index != a.index + 1 {
                 bail!(
                     "the {} site's files are not one series: {} (file {}) then {} (file {})",
                     role.as_str(),
-                    w[0].1.display(),
-                    w[0].0,
-                    w[1].1.display(),
-                    w[1].0
+                    a.path.display(),
+                    a.index,
+                    b.path.display(),
+                    b.index
                 );
             }
         }
         let mut rec = Recording::default();
         let sel = Select {
-            state: true,
-            datagrams: true,
+            state: what_if,
+            datagrams: what_if,
         };
-        for (_, p) in &v {
+        for (i, h) in v.iter().enumerate() {
+            let p = &h.path;
             let bytes = std::fs::read(p).with_context(|| format!("cannot read {}", p.display()))?;
             record::read_into(&bytes, p, sel, &mut rec)?;
-            if let Some(t) = &rec.truncated {
+            if let Some(t) = rec.truncated.take() {
+                if i + 1 < v.len() {
+                    // The ticks up to the next file's first are missing.
+                    bail!(
+                        "{t}, and the series goes on in {}: the ticks between are missing, so it cannot be replayed past this file (replay the files before it, or `teleop record repair` shows what is left)",
+                        v[i + 1].path.display()
+                    );
+                }
                 eprintln!("note: {t}: replaying what was recorded before it");
             }
         }
-        out.push((role, v.into_iter().map(|(_, p)| p).collect(), rec));
+        out.push((role, v.into_iter().map(|h| h.path).collect(), rec));
     }
     Ok(out)
 }
@@ -215,7 +282,7 @@ fn limits<const N: usize>(v: &[f64]) -> [f64; N] {
     out
 }
 
-fn replay(role: Role, rec: &Recording, perturb: Option<u64>) -> Result<Replayed, String> {
+fn replay(role: Role, rec: &Recording, perturb: Option<u64>) -> Result<Replayed, Failed> {
     let s = &rec.sessions[0];
     let file = PathBuf::from(&s.config_file);
     let tape = Arc::new(Mutex::new(Tape::default()));
@@ -248,13 +315,13 @@ fn replay(role: Role, rec: &Recording, perturb: Option<u64>) -> Result<Replayed,
         }
     };
     let Some(first) = rec.io.first() else {
-        return Err("the recording holds no controller tick".into());
+        return Err(String::from("the recording holds no controller tick").into());
     };
     if first.tick != 0 {
-        return Err(format!(
+        return Err(Failed::from(format!(
             "the recording starts at tick {}, not 0: the controller's state before it is unknown (replay a rotated series from its first file)",
             first.tick
-        ));
+        )));
     }
     let mut restarts = 0u64;
     let mut prev: Option<u64> = None;
@@ -262,11 +329,18 @@ fn replay(role: Role, rec: &Recording, perturb: Option<u64>) -> Result<Replayed,
         if let Some(p) = prev
             && r.tick != p + 1
         {
-            return Err(format!(
-                "ticks {}..{} are missing from the recording (dropped, see /teleop/recorder): cannot replay past tick {p}",
-                p + 1,
-                r.tick
-            ));
+            return Err(Failed::from(if r.tick <= p {
+                format!(
+                    "tick {} follows tick {p}: the recording holds more than one run of the controller, which one replay cannot follow",
+                    r.tick
+                )
+            } else {
+                format!(
+                    "ticks {}..{} are missing from the recording (the recorder dropped them, see /teleop/recorder): cannot replay past tick {p}",
+                    p + 1,
+                    r.tick - 1
+                )
+            }));
         }
         prev = Some(r.tick);
         {
@@ -292,7 +366,10 @@ fn replay(role: Role, rec: &Recording, perturb: Option<u64>) -> Result<Replayed,
         };
         let io = r.controller_io();
         let out = ctrl.tick(r.tick, io.rx.as_ref(), r.estop, &mut snap);
-        diverges(r, &snap, &out, joints)?;
+        diverges(r, &snap, &out, joints).map_err(|what| Failed {
+            diverged: true,
+            what,
+        })?;
     }
     Ok(Replayed {
         ticks: rec.io.len() as u64,

@@ -821,6 +821,7 @@ mod tests {
                 spin_us: 0,
                 cpu_latency_us: -1,
                 udp_idle_s: crate::relay::RelayConfig::DEFAULT_UDP_IDLE_S,
+                tcp_stall_s: crate::relay::RelayConfig::DEFAULT_TCP_STALL_S,
                 deliver_corrupt: false,
             })
             .unwrap();

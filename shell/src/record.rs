@@ -41,7 +41,6 @@ use crate::snapshot::{ControllerIo, Role, Snapshot, mode_name};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -600,6 +599,9 @@ pub struct Recorder {
     join: Option<std::thread::JoinHandle<Result<Vec<PathBuf>, String>>>,
     /// Shared counters (metrics).
     pub counters: Arc<RecorderCounters>,
+    /// An earlier session's files found at the recording's path, and where
+    /// [`Recorder::start`] moved them (old, new), to be logged.
+    pub set_aside: Vec<(PathBuf, PathBuf)>,
 }
 
 /// Recorder errors.
@@ -652,12 +654,16 @@ impl Recorder {
                 cause: e,
             })?;
         }
+        // A site restarted with the same configuration (after a crash, say)
+        // finds its last session there: that one is kept, never overwritten.
+        let set_aside = set_aside(&path)?;
         let counters = Arc::new(RecorderCounters::default());
         let out = McapOut::create(&path, section, &info, &counters)?;
         // About 2.5 s of batches (one per 10 ms drain).
         let (tx, rx) = std::sync::mpsc::sync_channel::<Batch>(256);
         let c = counters.clone();
         let sec = section.clone();
+        let path_shown = path.display().to_string();
         let join = std::thread::Builder::new()
             .name(format!("teleop-{}-record", info.role))
             .spawn(move || {
@@ -666,13 +672,14 @@ impl Recorder {
             })
             .map_err(|e| RecordError::Io {
                 what: "cannot start the recorder thread for",
-                path: String::new(),
+                path: path_shown,
                 cause: e,
             })?;
         Ok(Recorder {
             tx: Some(tx),
             join: Some(join),
             counters,
+            set_aside,
         })
     }
 
@@ -693,6 +700,18 @@ impl Recorder {
                     .fetch_add(b.events.len() as u64, Ordering::Relaxed);
             }
         }
+    }
+
+    /// Hands the session's last batch over, waiting for room if the recorder
+    /// thread is behind (at shutdown, off the loop), then finishes the files.
+    pub fn finish_with(self, batch: Batch) -> Result<Vec<PathBuf>, String> {
+        if let Some(tx) = &self.tx
+            && let Err(e) = tx.send(batch)
+        {
+            // The recorder thread has stopped: what it wrote is what finish says.
+            self.send(e.0);
+        }
+        self.finish()
     }
 
     /// Flushes and finishes the files (the summary section written); the files written.
@@ -717,6 +736,8 @@ pub fn write_batches(
     batches: Vec<Batch>,
 ) -> Result<(Vec<PathBuf>, std::time::Duration, std::time::Duration), String> {
     let path = PathBuf::from(section.path.as_deref().unwrap_or("session.mcap"));
+    // A benchmark's scratch file: the previous run's goes.
+    let _ = std::fs::remove_file(&path);
     let counters = Arc::new(RecorderCounters::default());
     let out = McapOut::create(&path, section, &info, &counters).map_err(|e| e.to_string())?;
     let (tx, rx) = std::sync::mpsc::sync_channel::<Batch>(batches.len().max(1));
@@ -749,6 +770,90 @@ fn lower_priority() {
     unsafe {
         let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
         libc::setpriority(libc::PRIO_PROCESS, tid, 10);
+    }
+}
+
+/// Moves the files of an earlier series at `first` (the file itself and its
+/// rotated `<stem>.1.mcap`, `<stem>.2.mcap`, … up to the first one missing) to
+/// `<stem>.<UTC time it was last written>.mcap` and that name's rotated files,
+/// with `-2`, `-3`, … added where the name is taken: (old, new) for each.
+pub fn set_aside(first: &Path) -> Result<Vec<(PathBuf, PathBuf)>, RecordError> {
+    let mut old = Vec::new();
+    for i in 0u32.. {
+        let p = rotated_path(first, i);
+        if p.exists() {
+            old.push(p);
+        } else if i > 0 {
+            break;
+        }
+    }
+    let Some(newest) = old.first() else {
+        return Ok(Vec::new());
+    };
+    let io = |what, path: &Path| {
+        let path = path.display().to_string();
+        move |cause| RecordError::Io { what, path, cause }
+    };
+    let written = std::fs::metadata(newest)
+        .and_then(|m| m.modified())
+        .map_err(io("cannot read the time of", newest))?;
+    let secs = written
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0);
+    let stem = first
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let stamp = utc_stamp(secs);
+    let free = |base: &Path| (0..old.len() as u32).all(|i| !rotated_path(base, i).exists());
+    let mut base = first.with_file_name(format!("{stem}.{stamp}.mcap"));
+    let mut n = 2;
+    while !free(&base) {
+        base = first.with_file_name(format!("{stem}.{stamp}-{n}.mcap"));
+        n += 1;
+    }
+    let mut moved = Vec::new();
+    for (i, p) in old.into_iter().enumerate() {
+        let to = rotated_path(&base, i as u32);
+        std::fs::rename(&p, &to)
+            .map_err(io("cannot move an earlier session's recording aside:", &p))?;
+        moved.push((p, to));
+    }
+    sync_parent(first);
+    Ok(moved)
+}
+
+/// `YYYYMMDDTHHMMSSZ` for Unix time `secs` (UTC; proleptic Gregorian).
+fn utc_stamp(secs: i64) -> String {
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Days since 1970-01-01 to a civil date (the era algorithm of H. Hinnant).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}{m:02}{d:02}T{:02}{:02}{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+/// Syncs the folder `path` is in, so its entry survives a power cut (best
+/// effort: not every file system syncs a folder).
+fn sync_parent(path: &Path) {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    if let Ok(d) = File::open(dir) {
+        let _ = d.sync_all();
     }
 }
 
@@ -807,11 +912,17 @@ impl McapOut {
         counters: &RecorderCounters,
     ) -> Result<Self, RecordError> {
         let p = path.display().to_string();
-        let file = File::create(path).map_err(|e| RecordError::Io {
-            what: "cannot create the recording",
-            path: p.clone(),
-            cause: e,
-        })?;
+        // Never over an existing file: a session's recording is not lost to
+        // the next one's.
+        let file = File::options()
+            .write(true)
+            .create_new(true)
+            .open(path)
+            .map_err(|e| RecordError::Io {
+                what: "cannot create the recording",
+                path: p.clone(),
+                cause: e,
+            })?;
         let mcap_err = |what, e| RecordError::Mcap {
             what,
             path: p.clone(),
@@ -830,6 +941,10 @@ impl McapOut {
             .profile("teleop")
             .library(concat!("teleop ", env!("CARGO_PKG_VERSION")))
             .compression(compression)
+            // Compressed on the recorder thread itself (at nice 10), not on
+            // zstd workers, one per core at the normal priority, that compete
+            // with the loop.
+            .compression_threads(0)
             .chunk_size(Some(sec.chunk_kb * 1024))
             // Chunks are buffered and written whole: a kill leaves whole chunks.
             .disable_seeking(true)
@@ -872,6 +987,8 @@ impl McapOut {
             wall_offset_ns: info.wall_offset_ns,
         };
         out.write(0, out.started_ns, info, counters)?;
+        // The new file's name, to the disk.
+        sync_parent(path);
         Ok(out)
     }
 
@@ -906,6 +1023,15 @@ impl McapOut {
             .bytes
             .fetch_add(self.buf.len() as u64, Ordering::Relaxed);
         Ok(())
+    }
+
+    /// The whole chunks written so far, to the disk itself.
+    fn sync(&self) -> Result<(), RecordError> {
+        self.file.sync_data().map_err(|e| RecordError::Io {
+            what: "cannot sync",
+            path: self.path.display().to_string(),
+            cause: e,
+        })
     }
 
     /// Bytes on disk so far (whole chunks; the one being filled is in memory).
@@ -1112,6 +1238,8 @@ fn record_thread(
                 if now - last_report >= 1_000_000_000 {
                     last_report = now;
                     report(&mut out, &mut rec, false, &counters)?;
+                    // What is on disk stays there through a power cut too.
+                    out.sync()?;
                 }
                 Ok(())
             },
@@ -1532,7 +1660,11 @@ fn each_record(
             r => f(r)?,
         }
     }
-    Ok(None)
+    // Whole records to the end, but no end: the writer stopped (a kill) between
+    // two chunks, its usual place, since it writes chunks whole.
+    Ok(Some(format!(
+        "{p}: ends after a whole chunk without its summary section (the site stopped before it finished the file)"
+    )))
 }
 
 /// The largest chunk, uncompressed, that a recording is read with (bytes):
@@ -1676,19 +1808,28 @@ pub fn repair(input: &Path, out: &Path) -> Result<RepairReport, RecordError> {
     .inspect_err(|_| {
         let _ = std::fs::remove_file(&tmp);
     })?;
-    w.finish().map_err(|e| mcap_err("cannot finish", &tmp, e))?;
-    let mut f = w.into_inner();
-    f.flush().map_err(|e| RecordError::Io {
-        what: "cannot write",
-        path: tmp.display().to_string(),
-        cause: e,
-    })?;
-    drop(f);
-    std::fs::rename(&tmp, out).map_err(|e| RecordError::Io {
-        what: "cannot rename the repaired file to",
-        path: out.display().to_string(),
-        cause: e,
-    })?;
+    // On the disk before it replaces anything (with `--in-place`, the only
+    // copy); the half-written file goes on any failure.
+    let io = |what, path: &Path| {
+        let path = path.display().to_string();
+        move |cause| RecordError::Io { what, path, cause }
+    };
+    let done = (|| {
+        w.finish().map_err(|e| mcap_err("cannot finish", &tmp, e))?;
+        let f = w
+            .into_inner()
+            .into_inner()
+            .map_err(|e| io("cannot write", &tmp)(e.into_error()))?;
+        f.sync_all().map_err(io("cannot sync", &tmp))?;
+        drop(f);
+        std::fs::rename(&tmp, out).map_err(io("cannot rename the repaired file to", out))?;
+        sync_parent(out);
+        Ok(())
+    })();
+    if done.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    done?;
     Ok(RepairReport {
         messages,
         truncated,
@@ -1918,6 +2059,17 @@ mod tests {
         assert!(f.truncated.is_none());
         assert_eq!(f.counts, c.counts);
         assert_eq!(rep.messages, c.counts.values().sum::<u64>());
+        // Cut between two chunks, where a kill usually leaves the file: whole
+        // records to its end, but no summary: cut off, said so, and repaired.
+        let last = chunks[chunks.len() - 1] - 9;
+        std::fs::write(&cut, &bytes[..last]).unwrap();
+        let c = read(&cut, Select::default()).unwrap();
+        let t = c.truncated.clone().unwrap_or_default();
+        assert!(t.contains("without its summary section"), "{t:?}");
+        assert!(c.io.len() > 100 && (c.io.len() as u64) < n);
+        let rep = repair(&cut, &fixed).unwrap();
+        assert_eq!(rep.truncated, c.truncated);
+        assert!(read(&fixed, Select::default()).unwrap().truncated.is_none());
         // Cut inside its first chunk: nothing to repair, said so, nothing written.
         std::fs::write(&cut, &bytes[..100]).unwrap();
         let none = dir.join("none.mcap");
@@ -2130,6 +2282,69 @@ mod tests {
                 (81, "saturated: ended after 1 ticks (count 51)"),
             ]
         );
+    }
+
+    #[test]
+    fn a_site_restarted_on_the_same_path_keeps_the_earlier_session_and_its_rotated_files() {
+        let dir = std::env::temp_dir().join(format!("teleop-record-aside-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("r.mcap");
+        let sec = RecordSection {
+            path: Some(path.display().to_string()),
+            rotate_mb: Some(1.0),
+            chunk_kb: 64,
+            ..RecordSection::default()
+        };
+        // An earlier session in three files, then one in a single file.
+        let per = 10u64;
+        let first: Vec<Batch> = (0..2500).map(|b| batch(b * per, per)).collect();
+        let (old, _, _) = write_batches(&sec, info(), first).unwrap();
+        assert!(old.len() >= 3, "{old:?}");
+        let r = Recorder::start(&sec, info()).unwrap();
+        assert_eq!(r.set_aside.len(), old.len());
+        r.send(batch(0, per));
+        let files = r.finish().unwrap();
+        assert_eq!(files, vec![path.clone()]);
+        assert_eq!(read(&path, Select::default()).unwrap().io.len() as u64, per);
+        // The earlier session, whole, under one stamped stem, in order.
+        let base = &r_set_aside_base(&dir);
+        let mut io = 0;
+        for i in 0..old.len() {
+            let f = rotated_path(base, i as u32);
+            let rec = read(&f, Select::default()).unwrap();
+            assert_eq!(rec.sessions[0].role, "slave");
+            io += rec.io.len();
+        }
+        assert_eq!(io as u64, 2500 * per);
+        // A third start moves the second session aside too, under another name.
+        let r = Recorder::start(&sec, info()).unwrap();
+        assert_eq!(r.set_aside.len(), 1);
+        assert_ne!(r.set_aside[0].1, *base);
+        assert!(r.set_aside[0].1.exists() && !rotated_path(&r.set_aside[0].1, 1).exists());
+        drop(r.finish());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// The first set-aside file of the earlier series in `dir`.
+    fn r_set_aside_base(dir: &Path) -> PathBuf {
+        let mut names: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with("r.") && n.ends_with("Z.mcap"))
+            .collect();
+        names.sort();
+        assert_eq!(names.len(), 1, "{names:?}");
+        dir.join(&names[0])
+    }
+
+    #[test]
+    fn set_aside_stamps_are_utc_dates() {
+        assert_eq!(utc_stamp(0), "19700101T000000Z");
+        assert_eq!(utc_stamp(951_782_400), "20000229T000000Z");
+        assert_eq!(utc_stamp(1_798_200_000), "20261225T120000Z");
+        assert_eq!(utc_stamp(4_102_444_799), "20991231T235959Z");
+        assert_eq!(utc_stamp(-1), "19691231T235959Z");
     }
 
     #[test]

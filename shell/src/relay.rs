@@ -59,6 +59,13 @@ pub struct RelayConfig {
     /// fill [`MAX_UDP_CLIENTS`] and the relay would refuse the next. In [1, 1e7]
     /// (a shorter time would forget live clients between their datagrams).
     pub udp_idle_s: f64,
+    /// A TCP connection whose receiver has taken nothing for this long (s)
+    /// while data wait for it (a stopped or hung process: its window stays
+    /// shut) is closed both ways, as a middlebox drops a dead flow; without
+    /// this, it would hold its threads, buffers and one of the
+    /// [`MAX_TCP_CONNECTIONS`] for good while its peer reconnects beside it.
+    /// In [1, 1e7].
+    pub tcp_stall_s: f64,
     /// Deliver the datagrams the corruption impairment flipped a bit of. A
     /// relay between hosts drops them by default, as the receiver's kernel
     /// drops a UDP datagram whose checksum fails (Linux netem corrupts after
@@ -73,6 +80,10 @@ impl RelayConfig {
     /// keep-alives come several times a lease, so a live link is never idle
     /// this long.
     pub const DEFAULT_UDP_IDLE_S: f64 = 60.0;
+    /// The default time after which a TCP connection whose receiver takes
+    /// nothing is closed (s): ten of Zenoh's 1 s leases, so the peers have long
+    /// given the link up.
+    pub const DEFAULT_TCP_STALL_S: f64 = 10.0;
     /// The default SCHED_FIFO priority of the relay's UDP threads.
     pub const DEFAULT_FIFO_PRIORITY: i32 = 5;
     /// The default spin before a due time (µs).
@@ -175,6 +186,7 @@ pub struct RelayMetrics {
     datagrams: IntGaugeVec,
     delivery_error: Histogram,
     tcp_bytes: IntGaugeVec,
+    tcp_stalled: prometheus::IntCounter,
 }
 
 /// The outcomes of `teleop_netem_datagrams_total`.
@@ -248,12 +260,19 @@ impl RelayMetrics {
         .unwrap();
         registry.register(Box::new(datagrams.clone())).unwrap();
         registry.register(Box::new(delivery_error.clone())).unwrap();
+        let tcp_stalled = prometheus::IntCounter::new(
+            "teleop_netem_tcp_stalled_total",
+            "TCP connections closed because their receiver took nothing for the stall time",
+        )
+        .unwrap();
         registry.register(Box::new(tcp_bytes.clone())).unwrap();
+        registry.register(Box::new(tcp_stalled.clone())).unwrap();
         RelayMetrics {
             registry,
             datagrams,
             delivery_error,
             tcp_bytes,
+            tcp_stalled,
         }
     }
 }
@@ -289,6 +308,7 @@ struct Ctx {
     metrics: RelayMetrics,
     epoch: Instant,
     udp_idle: Duration,
+    tcp_stall: Duration,
     link: LinkConfig,
     seed: u64,
     fifo_priority: i32,
@@ -408,6 +428,12 @@ impl Relay {
                 cfg.udp_idle_s
             )));
         }
+        if !(cfg.tcp_stall_s >= 1.0 && cfg.tcp_stall_s <= 1e7) {
+            return Err(std::io::Error::other(format!(
+                "the relay's TCP stall time must be in [1, 1e7] s, got {}",
+                cfg.tcp_stall_s
+            )));
+        }
         if !(-1..=100_000).contains(&cfg.cpu_latency_us) {
             return Err(std::io::Error::other(format!(
                 "the relay's CPU latency request must be -1 (none) or in [0, 100000] µs, got {}",
@@ -437,6 +463,7 @@ impl Relay {
             metrics: RelayMetrics::new(),
             epoch: Instant::now(),
             udp_idle: Duration::from_secs_f64(cfg.udp_idle_s),
+            tcp_stall: Duration::from_secs_f64(cfg.tcp_stall_s),
             link,
             seed: cfg.seed,
             fifo_priority: cfg.fifo_priority,
@@ -1434,11 +1461,13 @@ fn splice(
                     g.1 -= bytes.len();
                     drop(g);
                     let mut off = 0;
+                    let mut progress = Instant::now();
                     while off < bytes.len() {
                         match w.write(&bytes[off..]) {
                             Ok(0) => break 'write,
                             Ok(n) => {
                                 off += n;
+                                progress = Instant::now();
                                 // What went out, also of a write cut short later.
                                 gauge.add(n as i64);
                             }
@@ -1451,6 +1480,16 @@ fn splice(
                                 ) =>
                             {
                                 if c.stop.load(Ordering::Relaxed) {
+                                    break 'write;
+                                }
+                                if progress.elapsed() >= c.tcp_stall {
+                                    // A receiver that takes nothing: the
+                                    // shutdown below ends both directions.
+                                    c.metrics.tcp_stalled.inc();
+                                    tracing::warn!(
+                                        "netem: {name}: the receiver took nothing for {:.0} s; closing the connection both ways",
+                                        c.tcp_stall.as_secs_f64()
+                                    );
                                     break 'write;
                                 }
                             }
@@ -1557,6 +1596,7 @@ mod tests {
             spin_us: 0,
             cpu_latency_us: -1,
             udp_idle_s,
+            tcp_stall_s: RelayConfig::DEFAULT_TCP_STALL_S,
             deliver_corrupt: false,
         }
     }
@@ -1590,6 +1630,7 @@ mod tests {
             spin_us,
             cpu_latency_us: -1,
             udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
+            tcp_stall_s: RelayConfig::DEFAULT_TCP_STALL_S,
             deliver_corrupt: false,
         })
         .unwrap();
@@ -1827,6 +1868,62 @@ mod tests {
         relay.stop();
     }
 
+    /// A receiver that stops reading (a stopped process: its window shuts)
+    /// does not hold its connection for good: after the stall time the relay
+    /// closes it both ways and counts it.
+    #[test]
+    fn a_tcp_receiver_that_takes_nothing_is_closed_after_the_stall_time() {
+        use std::io::{Read, Write};
+        let server = TcpListener::bind("127.0.0.1:0").unwrap();
+        let listen = TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap();
+        let tcp = vec![(listen, server.local_addr().unwrap())];
+        let relay = Relay::start(RelayConfig {
+            tcp_stall_s: 1.0,
+            ..plain_config(
+                vec![],
+                tcp,
+                LinkConfig::default(),
+                RelayConfig::DEFAULT_UDP_IDLE_S,
+            )
+        })
+        .unwrap();
+        let mut c = TcpStream::connect(listen).unwrap();
+        // The server accepts and never reads.
+        let (_stuck, _) = server.accept().unwrap();
+        c.set_write_timeout(Some(Duration::from_millis(300)))
+            .unwrap();
+        let chunk = vec![7u8; 1 << 20];
+        let mut sent = 0usize;
+        // Until the path's buffers and the relay's queue are full.
+        while sent < 256 << 20 {
+            match c.write(&chunk) {
+                Ok(n) if n > 0 => sent += n,
+                _ => break,
+            }
+        }
+        assert!(
+            sent < 256 << 20,
+            "{sent} bytes went into a receiver that reads nothing"
+        );
+        let t0 = Instant::now();
+        c.set_read_timeout(Some(Duration::from_secs(8))).unwrap();
+        let mut b = [0u8; 16];
+        let closed = match c.read(&mut b) {
+            Ok(0) => true,
+            Ok(_) => false,
+            Err(e) => !matches!(
+                e.kind(),
+                std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+            ),
+        };
+        assert!(closed, "still open after {:?}", t0.elapsed());
+        assert_eq!(relay.metrics.tcp_stalled.get(), 1);
+        relay.stop();
+    }
+
     /// A datagram the link corrupts is dropped by default, as the receiving
     /// host's UDP checksum would drop it, and counted; with `deliver_corrupt`
     /// it arrives with one bit flipped.
@@ -2014,6 +2111,7 @@ mod tests {
             spin_us,
             cpu_latency_us: -1,
             udp_idle_s: RelayConfig::DEFAULT_UDP_IDLE_S,
+            tcp_stall_s: RelayConfig::DEFAULT_TCP_STALL_S,
             deliver_corrupt: false,
         };
         let e = Relay::start(cfg(100, 0))

@@ -920,10 +920,12 @@ pub async fn run_site<C: SiteController>(
                 boot_id: crate::record::boot_id(),
                 host: crate::record::host_name(),
             };
-            Some(
-                crate::record::Recorder::start(&spec.record, info)
-                    .map_err(|e| ShellError::Record(e.to_string()))?,
-            )
+            let r = crate::record::Recorder::start(&spec.record, info)
+                .map_err(|e| ShellError::Record(e.to_string()))?;
+            for (from, to) in &r.set_aside {
+                tracing::info!(site = role.as_str(), from = %from.display(), to = %to.display(), "an earlier session's recording was at record.path: kept, moved aside");
+            }
+            Some(r)
         }
         None => None,
     };
@@ -1622,8 +1624,7 @@ pub async fn run_site<C: SiteController>(
         batch.events = std::mem::take(&mut rec_events);
         batch.snapshots_dropped = shared.snap_drops.get();
         batch.datagrams_dropped = shared.rec_drops.get();
-        r.send(batch);
-        match r.finish() {
+        match r.finish_with(batch) {
             Ok(files) => {
                 for f in &files {
                     tracing::info!(site = role.as_str(), file = %f.display(), "recording written");
