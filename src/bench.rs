@@ -186,7 +186,7 @@ pub fn record(out: &std::path::Path) -> anyhow::Result<()> {
     let (base50, base99) = loop_cost(false);
     let (rec50, rec99) = loop_cost(true);
     let (base50b, base99b) = loop_cost(false);
-    println!(
+    outln!(
         "{}",
         json!({"name": "record: loop-side pushes per tick (snapshot + 2 datagrams)", "ns_p50": rec50, "ns_p99": rec99,
                "baseline_without_datagram_pushes_ns_p50": [base50, base50b], "baseline_ns_p99": [base99, base99b],
@@ -235,7 +235,7 @@ pub fn record(out: &std::path::Path) -> anyhow::Result<()> {
     // Its CPU time: the work, however loaded the machine is; the wall time beside.
     let us_per_tick = cpu.as_secs_f64() * 1e6 / ticks as f64;
     let wall_us = wall.as_secs_f64() * 1e6 / ticks as f64;
-    println!(
+    outln!(
         "{}",
         json!({"name": "record: recorder thread per tick (JSON, zstd chunks, write)", "us_per_tick": (us_per_tick * 100.0).round() / 100.0,
                "wall_us_per_tick": (wall_us * 100.0).round() / 100.0,

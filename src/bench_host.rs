@@ -312,14 +312,14 @@ pub fn run(f: HostBenchFlags) -> anyhow::Result<()> {
                 "by_phase_25us": gaps.by_phase.to_vec(),
                 "by_ms_mod10": gaps.by_ms_mod10.to_vec(),
             });
-            println!("{fig}");
+            outln!("{fig}");
             figures.push(fig);
         }
     }
     if f.together_seconds > 0.0 {
         together(&f, &cpus, threshold_ns, &mut md, &mut figures)?;
     }
-    print!("\n{md}");
+    out!("\n{md}");
     std::fs::write(f.out.join("host.md"), &md)
         .with_context(|| format!("cannot write {}", f.out.join("host.md").display()))?;
     std::fs::write(
@@ -400,7 +400,7 @@ fn together(
         "all_at_once_stretches": stretches,
         "share_of_lost_time_on_every_cpu_percent": (1000.0 * 100.0 * both_ns as f64 / mean_lost.max(1.0)).round() / 1000.0,
     });
-    println!("{fig}");
+    outln!("{fig}");
     figures.push(fig);
     Ok(())
 }

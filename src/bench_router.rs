@@ -587,7 +587,7 @@ pub fn run(f: RouterBenchFlags) -> anyhow::Result<()> {
             loadavg()
         );
         let g = run_cells(n, f.seconds, router_cpu)?;
-        println!(
+        outln!(
             "{}",
             json!({
                 "name": format!("router {n} cells"),

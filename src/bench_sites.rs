@@ -903,7 +903,7 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
                 "canary_late_us_p99": canary,
                 "passive_every_round": rs.iter().all(|x| x.passive),
             });
-            println!("{fig}");
+            outln!("{fig}");
             figures.push(fig);
         }
     }
@@ -956,7 +956,7 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
                 zq[0], zq[1], zq[2], f.rounds, f.pings
             );
             let fig = json!({"name": key, "p50_us": r1(zq[0]), "p99_us": r1(zq[1]), "p999_us": r1(zq[2]), "p50_us_per_round": v.iter().map(|r| r1(r[0])).collect::<Vec<_>>()});
-            println!("{fig}");
+            outln!("{fig}");
             figures.push(fig);
         }
         rtt_row(
@@ -1026,7 +1026,7 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
                 "- {name}: p50 {mid:+.0} % of the same round's bare Zenoh ping-pong across two processes (median over the rounds; {lo:+.0} to {hi:+.0} %; goal: at most +10 %); {mid1:+.0} % ({lo1:+.0} to {hi1:+.0} %) of the one with both sessions in one process."
             );
             let fig = json!({"name": format!("rtt {name}"), "p50_us": r1(q[0]), "p99_us": r1(q[1]), "p999_us": r1(q[2]), "p50_us_per_round": v.iter().map(|r| r1(r[0])).collect::<Vec<_>>(), "added_to_bare_zenoh_p50_percent": r1(mid), "added_percent_per_round": per_round.iter().map(|&x| r1(x)).collect::<Vec<_>>(), "added_to_one_process_bare_zenoh_p50_percent": r1(mid1), "added_percent_per_round_one_process": per_round_one.iter().map(|&x| r1(x)).collect::<Vec<_>>()});
-            println!("{fig}");
+            outln!("{fig}");
             figures.push(fig);
         }
         let _ = writeln!(md, "\n{summary_lines}");
@@ -1068,7 +1068,7 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
                 err[2]
             );
             let fig = json!({"name": format!("relay at {} k/s, {sched}", rate / 1000.0), "fifo_priority": fifo, "cpu_latency_us": qos, "reached_fraction": run.reached, "delivered_fraction": run.delivered, "lost_in_relay_fraction": run.relay_lost, "send_refused_fraction": run.send_failed, "sink_dropped_fraction": run.sink_dropped, "delivery_error_us": [err[0], err[1], err[2]]});
-            println!("{fig}");
+            outln!("{fig}");
             figures.push(fig);
         }
     }

@@ -228,7 +228,7 @@ fn issue(f: &CertsFlags, say: bool) -> anyhow::Result<()> {
         if !say {
             continue;
         }
-        println!(
+        outln!(
             "{n}: {} and {} (0600), valid for {} until {} ({})",
             pem_path.display(),
             key_path.display(),
@@ -261,7 +261,7 @@ fn issue(f: &CertsFlags, say: bool) -> anyhow::Result<()> {
         );
         write_file(&path, text.as_bytes(), 0o644, true)?;
         if say {
-            println!("access control: {}", path.display());
+            outln!("access control: {}", path.display());
         }
     }
     Ok(())
@@ -280,7 +280,7 @@ fn show(files: &[PathBuf]) -> anyhow::Result<()> {
         } else {
             format!("{} left", human_duration(left))
         };
-        println!(
+        outln!(
             "{}: CN {:?}{}, valid {} to {} ({state})",
             f.display(),
             c.common_name,

@@ -653,7 +653,7 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
             }
         )
     };
-    println!(
+    outln!(
         "teleop demo: {} over {} {path}, {} s, watchdog {watchdog_ms} ms; output in {}",
         f.scheme,
         f.channel(),
@@ -725,7 +725,7 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
     let mut interrupted_after_s: Option<f64> = None;
     loop {
         if interrupted.load(std::sync::atomic::Ordering::Relaxed) {
-            println!("interrupted: stopping the sites and the relay");
+            outln!("interrupted: stopping the sites and the relay");
             interrupted_after_s = Some(engaged_at.map_or(0.0, |a| a.elapsed().as_secs_f64()));
             break;
         }
@@ -780,7 +780,7 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
                             0.0
                         }
                     };
-                    println!(
+                    outln!(
                         "t {:5.1} s | link {}/{} | rtt {:6.1} ms | loss m→s {:4.1} % s→m {:4.1} % | buffer {:4.2} | err {:5.2} cm | force {:5.2} N | port energy m {:7.3} J s {:7.3} J | slave {}",
                         engaged_at.map_or(0.0, |a| a.elapsed().as_secs_f64()),
                         link_name(metric(m, "teleop_link_state", None)),
@@ -1227,7 +1227,7 @@ fn summarize(
     }
     std::fs::write(out.join("summary.md"), &t)?;
     if !f.quiet_summary {
-        println!(
+        outln!(
             "\n{t}\nwritten to {}: summary.md, summary.json, series.csv, positions.svg, errors.svg, forces.svg, energy.svg, the sites' configs, series, recordings (master.mcap, slave.mcap) and logs",
             out.display()
         );

@@ -2,6 +2,29 @@
 //! and dispatch only; the work is done by the crates (`teleop-core`, `teleop-net`,
 //! and the site and lab crates).
 
+/// `println!` that returns an error instead of panicking when stdout is gone
+/// (`teleop netem … | head -1`); `main` ends quietly on a broken pipe.
+macro_rules! outln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        anyhow::Context::context(
+            writeln!(std::io::stdout(), $($t)*),
+            "cannot write to stdout",
+        )?;
+    }};
+}
+
+/// `print!` as [`outln!`] does it.
+macro_rules! out {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        anyhow::Context::context(
+            write!(std::io::stdout(), $($t)*),
+            "cannot write to stdout",
+        )?;
+    }};
+}
+
 mod bench;
 mod bench_host;
 mod bench_router;

@@ -129,7 +129,7 @@ pub fn link_from_flags(f: &NetemFlags) -> anyhow::Result<LinkConfig> {
 /// `teleop netem`.
 pub fn run(f: NetemFlags) -> anyhow::Result<()> {
     if f.list_profiles {
-        print!("{}", profile_list()?);
+        out!("{}", profile_list()?);
         return Ok(());
     }
     teleop_shell::logging::init(f.log_json);
@@ -217,7 +217,7 @@ pub fn run(f: NetemFlags) -> anyhow::Result<()> {
     let q = err.quantiles_us;
     for r in &reports {
         let s = &r.stats;
-        println!(
+        outln!(
             "{}",
             serde_json::json!({
                 "direction": r.name,
@@ -231,10 +231,18 @@ pub fn run(f: NetemFlags) -> anyhow::Result<()> {
                 "checksum_dropped": r.undelivered.checksum_dropped,
                 "after_expiry": r.after_expiry,
                 "loss_rate": s.loss_rate(),
+                // What the receiver missed: the link's losses and the
+                // datagrams the relay dropped or could not send on.
+                "missed_rate": if s.sent > 0 {
+                    (s.lost.total() + r.undelivered.checksum_dropped + r.undelivered.send_failed) as f64
+                        / s.sent as f64
+                } else {
+                    0.0
+                },
             })
         );
     }
-    println!(
+    outln!(
         "{}",
         serde_json::json!({
             "delivery_error_us": { "p50": q[0], "p99": q[1], "p999": q[2], "max": q[3] },

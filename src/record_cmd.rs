@@ -45,7 +45,7 @@ pub fn run(what: RecordWhat) -> anyhow::Result<()> {
     match what {
         RecordWhat::Info { file } => {
             let rec = record::read(&file, Select::default())?;
-            print!("{}", info(&file, &rec));
+            out!("{}", info(&file, &rec));
             Ok(())
         }
         RecordWhat::Repair {
@@ -60,13 +60,13 @@ pub fn run(what: RecordWhat) -> anyhow::Result<()> {
             };
             let r = record::repair(&file, &out)?;
             match &r.truncated {
-                Some(why) => println!(
+                Some(why) => outln!(
                     "{}: {} messages copied to {}; the rest was cut off ({why})",
                     file.display(),
                     r.messages,
                     r.out.display()
                 ),
-                None => println!(
+                None => outln!(
                     "{}: complete; {} messages copied to {}",
                     file.display(),
                     r.messages,
@@ -238,7 +238,7 @@ pub fn trace_files(
         std::fs::write(&p, csv).with_context(|| format!("cannot write {}", p.display()))?;
         let delays: Vec<f64> = rows.iter().filter(|r| !r.1).map(|r| r.0).collect();
         let mean = delays.iter().sum::<f64>() / delays.len().max(1) as f64;
-        println!(
+        outln!(
             "{}: {} datagrams, {:.1} % lost, mean delay {:.2} ms",
             p.display(),
             rows.len(),

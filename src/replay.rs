@@ -66,7 +66,7 @@ pub fn run(f: ReplayFlags) -> anyhow::Result<()> {
             .collect::<Vec<_>>()
             .join(", ");
         match replay(*role, rec, f.perturb_tick) {
-            Ok(r) => println!(
+            Ok(r) => outln!(
                 "{names}: the {} site, {} ticks replayed ({} to {}, {:.1} s), {} restarts: bit-identical (torques ×{}, sample sent ×7, mode)",
                 role.as_str(),
                 r.ticks,
@@ -77,7 +77,7 @@ pub fn run(f: ReplayFlags) -> anyhow::Result<()> {
                 r.joints,
             ),
             Err(e) => {
-                println!("{names}: the {} site: {}", role.as_str(), e.what);
+                outln!("{names}: the {} site: {}", role.as_str(), e.what);
                 if e.diverged {
                     diverged.push(role.as_str());
                 } else {
@@ -791,6 +791,6 @@ fn what_if(f: &ReplayFlags, sets: &[(Role, Vec<PathBuf>, Recording)]) -> anyhow:
         f.out.join("whatif.json"),
         serde_json::to_string_pretty(&json)?,
     )?;
-    println!("{md}written to {}", f.out.display());
+    outln!("{md}written to {}", f.out.display());
     Ok(())
 }

@@ -290,13 +290,23 @@ pub struct Relay {
     _cpu_latency: Option<crate::rt::CpuLatencyRequest>,
 }
 
-/// Delivery-time errors (ns), all of them, for the final quantiles, and when
-/// the worst one was due.
-#[derive(Default)]
+/// Delivery-time errors (ns): every one in a log-linear histogram (quantiles
+/// within 0.8 %, the maximum exact, in fixed memory however long the run), and
+/// when the worst one was due.
 struct ErrorStats {
-    ns: Vec<u64>,
+    ns: teleop_net::emulator::DelayHistogram,
     worst_ns: u64,
     worst_due: Duration,
+}
+
+impl Default for ErrorStats {
+    fn default() -> Self {
+        ErrorStats {
+            ns: teleop_net::emulator::DelayHistogram::new(),
+            worst_ns: 0,
+            worst_due: Duration::ZERO,
+        }
+    }
 }
 
 struct Ctx {
@@ -309,7 +319,8 @@ struct Ctx {
     epoch: Instant,
     udp_idle: Duration,
     tcp_stall: Duration,
-    link: LinkConfig,
+    /// The link as built and checked at start (its trace read once).
+    proto: LinkEmulator,
     seed: u64,
     fifo_priority: i32,
     fifo_warned: Arc<AtomicBool>,
@@ -404,7 +415,7 @@ impl Relay {
     pub fn start(cfg: RelayConfig) -> std::io::Result<Relay> {
         let link = relay_link(&cfg.link);
         // Check the model once, so a bad config fails here and not per client.
-        LinkEmulator::new(link.clone(), cfg.seed).map_err(|e| {
+        let proto = LinkEmulator::new(link.clone(), cfg.seed).map_err(|e| {
             std::io::Error::other(format!(
                 "{e} (the relay carries any UDP datagram, so its max_datagram is {} bytes)",
                 link.max_datagram
@@ -464,7 +475,7 @@ impl Relay {
             epoch: Instant::now(),
             udp_idle: Duration::from_secs_f64(cfg.udp_idle_s),
             tcp_stall: Duration::from_secs_f64(cfg.tcp_stall_s),
-            link,
+            proto,
             seed: cfg.seed,
             fifo_priority: cfg.fifo_priority,
             fifo_warned: Arc::new(AtomicBool::new(false)),
@@ -566,25 +577,22 @@ impl Relay {
                 after_expiry: t.after_expiry,
             }));
         }
-        let (mut ns, worst_due) = self
-            .errors
-            .lock()
-            .map(|e| (e.ns.clone(), e.worst_due))
-            .unwrap_or_default();
-        ns.sort_unstable();
-        let q = |p: f64| {
-            if ns.is_empty() {
-                f64::NAN
-            } else {
-                ns[((ns.len() - 1) as f64 * p).round() as usize] as f64 / 1000.0
+        let errors = match self.errors.lock() {
+            Ok(e) if e.ns.count() > 0 => {
+                let us = |d: Option<Duration>| d.map_or(f64::NAN, |d| d.as_secs_f64() * 1e6);
+                DeliveryErrors {
+                    quantiles_us: [
+                        us(e.ns.quantile(0.5)),
+                        us(e.ns.quantile(0.99)),
+                        us(e.ns.quantile(0.999)),
+                        us(e.ns.max()),
+                    ],
+                    worst_due_s: e.worst_due.as_secs_f64(),
+                }
             }
-        };
-        let errors = DeliveryErrors {
-            quantiles_us: [q(0.5), q(0.99), q(0.999), q(1.0)],
-            worst_due_s: if ns.is_empty() {
-                f64::NAN
-            } else {
-                worst_due.as_secs_f64()
+            _ => DeliveryErrors {
+                quantiles_us: [f64::NAN; 4],
+                worst_due_s: f64::NAN,
             },
         };
         (reports, errors)
@@ -594,8 +602,9 @@ impl Relay {
 /// How late the relay delivered, over the whole run.
 #[derive(Debug, Clone, Copy)]
 pub struct DeliveryErrors {
-    /// p50, p99, p99.9 and max of the delivery-time error (µs): when a
-    /// datagram went out (its batch's send returned) minus when it was due.
+    /// p50, p99, p99.9 (within 0.8 %) and max (exact) of the delivery-time
+    /// error (µs): when a datagram went out (its batch's send returned) minus
+    /// when it was due.
     pub quantiles_us: [f64; 4],
     /// When the latest datagram was due, in seconds since the relay started
     /// (NaN when nothing was delivered).
@@ -635,7 +644,8 @@ fn named(e: std::io::Error, what: &str) -> std::io::Error {
 }
 
 fn new_direction(ctx: &Ctx, name: String, seed: u64) -> Arc<Direction> {
-    let emu = LinkEmulator::new(ctx.link.clone(), seed).expect("checked at start");
+    // Made from the one built at start: its trace is not read again.
+    let emu = ctx.proto.with_seed(seed);
     let d = Arc::new(Direction {
         name,
         emu: Mutex::new(emu),
@@ -748,8 +758,8 @@ fn deliver(
                     late_ns.push(late.as_nanos() as u64);
                 }
                 if let Ok(mut e) = ctx.errors.lock() {
-                    if e.ns.len() < 10_000_000 {
-                        e.ns.extend_from_slice(&late_ns);
+                    for &late in &late_ns {
+                        e.ns.record(late);
                     }
                     // The batch's first datagram was due first, so it is the latest.
                     if let (Some(&late), Some(&(_, sched))) = (late_ns.first(), due_at.first())
@@ -1866,6 +1876,48 @@ mod tests {
         );
         drop(open);
         relay.stop();
+    }
+
+    /// A trace file is read once, at start: a client that comes after the file
+    /// changed or went gets the trace the relay started with (here: every
+    /// datagram lost), and no thread panics.
+    #[test]
+    fn a_link_trace_is_read_once_and_a_later_client_does_not_read_it_again() {
+        let dir = std::env::temp_dir().join(format!("teleop-relay-trace-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("all-lost.csv");
+        std::fs::write(&path, "delay_ms,lost\n1,1\n").unwrap();
+        let mut link = LinkConfig::default();
+        link.trace = Some(teleop_net::emulator::TraceConfig {
+            path: Some(path.clone()),
+            csv: None,
+            end: teleop_net::emulator::TraceEnd::Loop,
+        });
+        let listen = free_udp_addr();
+        let relay = plain_relay(
+            vec![(listen, echo_server())],
+            vec![],
+            link,
+            RelayConfig::DEFAULT_UDP_IDLE_S,
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+        // Two clients after the file went: both lost, by the trace.
+        for b in [1u8, 2] {
+            let s = UdpSocket::bind("127.0.0.1:0").unwrap();
+            assert!(!echoes(&s, listen, b, 200), "datagram {b} came back");
+        }
+        let (reports, _) = relay.stop();
+        let lost: u64 = reports
+            .iter()
+            .filter(|r| r.name.ends_with("->"))
+            .map(|r| r.stats.lost.trace)
+            .sum();
+        assert_eq!(
+            lost,
+            2,
+            "{:?}",
+            reports.iter().map(|r| &r.name).collect::<Vec<_>>()
+        );
     }
 
     /// A receiver that stops reading (a stopped process: its window shuts)

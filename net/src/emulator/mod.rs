@@ -119,7 +119,7 @@ pub struct LinkEmulator {
     config: LinkConfig,
     delay: DelaySampler,
     loss: LossModel,
-    trace: Option<Trace>,
+    trace: Option<std::sync::Arc<Trace>>,
     trace_rng: Rng,
     blackouts: BlackoutSchedule,
     duplicate: ChanceSampler,
@@ -146,7 +146,18 @@ impl LinkEmulator {
     pub fn new(config: LinkConfig, seed: u64) -> Result<Self, EmulatorError> {
         config.validate_fields()?;
         let trace = config.trace.as_ref().map(trace::load).transpose()?;
-        Ok(LinkEmulator {
+        Ok(Self::build(config, seed, trace.map(std::sync::Arc::new)))
+    }
+
+    /// A fresh link with the same settings and another seed, as
+    /// [`LinkEmulator::new`] would make it, but with the trace this one read
+    /// (shared, not read again: the file may have changed or gone since).
+    pub fn with_seed(&self, seed: u64) -> LinkEmulator {
+        Self::build(self.config.clone(), seed, self.trace.clone())
+    }
+
+    fn build(config: LinkConfig, seed: u64, trace: Option<std::sync::Arc<Trace>>) -> Self {
+        LinkEmulator {
             delay: DelaySampler::new(&config.delay, Rng::fork(seed, stream::DELAY)),
             loss: LossModel::new(&config.loss, Rng::fork(seed, stream::LOSS)),
             trace,
@@ -162,7 +173,7 @@ impl LinkEmulator {
             max_delivered_seq: None,
             stats: LinkStats::new(),
             config,
-        })
+        }
     }
 
     /// Hands one datagram to the link at time `now` (since the epoch that
