@@ -117,7 +117,15 @@ pub struct SeriesRow {
 /// Parses a series file written by [`SeriesWriter`]; a row that does not parse
 /// (the last one of a killed process, say) ends the series.
 pub fn read(path: &std::path::Path) -> std::io::Result<Vec<SeriesRow>> {
-    let text = std::fs::read_to_string(path)?;
+    let bytes = std::fs::read(path)?;
+    // A killed writer's last line may be cut inside its last field, where it
+    // still parses: only whole lines count (and bytes that are no text end the
+    // series rather than all of it).
+    let text = match std::str::from_utf8(&bytes) {
+        Ok(t) => t,
+        Err(e) => std::str::from_utf8(&bytes[..e.valid_up_to()]).unwrap_or_default(),
+    };
+    let text = text.rfind('\n').map_or("", |i| &text[..=i]);
     let mut rows = Vec::new();
     for line in text.lines().skip(1) {
         let f: Vec<&str> = line.split(',').collect();
@@ -154,4 +162,43 @@ pub fn read(path: &std::path::Path) -> std::io::Result<Vec<SeriesRow>> {
         rows.push(row);
     }
     Ok(rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_last_line_cut_inside_its_last_field_is_not_read_and_stray_bytes_end_the_series() {
+        let dir = std::env::temp_dir().join(format!("teleop-series-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("s.csv");
+        let mut w = SeriesWriter::create(&path).unwrap();
+        for tick in 0..3u64 {
+            let s = Snapshot {
+                tick,
+                t_ns: 1_000_000 * tick,
+                deadline_misses: 1234,
+                ..Default::default()
+            };
+            w.row(&s).unwrap();
+        }
+        w.flush().unwrap();
+        drop(w);
+        let full = std::fs::read(&path).unwrap();
+        assert_eq!(read(&path).unwrap().len(), 3);
+        // Cut two digits off the last row's deadline_misses (1234 → 12): that
+        // row still has every field, but it is not whole.
+        std::fs::write(&path, &full[..full.len() - 3]).unwrap();
+        let rows = read(&path).unwrap();
+        assert_eq!(rows.len(), 2);
+        assert!(rows.iter().all(|r| r.deadline_misses == 1234));
+        // A byte that is no UTF-8 in the last row: the rows before it stand.
+        let mut bad = full.clone();
+        let n = bad.len();
+        bad[n - 3] = 0xff;
+        std::fs::write(&path, &bad).unwrap();
+        assert_eq!(read(&path).unwrap().len(), 2);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
