@@ -857,6 +857,10 @@ fn sync_parent(path: &Path) {
     }
 }
 
+/// Batches in a row on which the recorder may fail (a second of them) before
+/// it stops and closes the file.
+const MAX_FAULTS_IN_A_ROW: u64 = 100;
+
 /// The path of file `index` of a rotated series starting at `first`.
 pub fn rotated_path(first: &Path, index: u32) -> PathBuf {
     if index == 0 {
@@ -1188,7 +1192,7 @@ fn record_thread(
         let t = rec.t_ns;
         out.write(6, t, &*rec, c)
     };
-    let mut faults = 0u64;
+    let (mut faults, mut in_a_row) = (0u64, 0u64);
     while let Ok(batch) = rx.recv() {
         rec.snapshots_dropped = batch.snapshots_dropped;
         rec.datagrams_dropped = batch.datagrams_dropped;
@@ -1244,6 +1248,10 @@ fn record_thread(
                 Ok(())
             },
         ));
+        let step = step.map(|r| {
+            in_a_row = 0;
+            r
+        });
         let step = step.unwrap_or_else(|panic| {
             let what = panic
                 .downcast_ref::<&str>()
@@ -1262,10 +1270,29 @@ fn record_thread(
                 kind: "recorder_fault".into(),
                 detail: format!("a batch of {} ticks not written: {what}", batch.snaps.len()),
             };
+            in_a_row += 1;
             out.write(5, t, &e, &counters)
         });
         if let Err(e) = step {
             return Err(fail(e, &counters));
+        }
+        if in_a_row >= MAX_FAULTS_IN_A_ROW {
+            // Not a batch's bad luck but a recorder that fails on everything:
+            // the file is closed whole with what it holds, and said so.
+            tracing::error!(
+                "the recorder failed on {in_a_row} batches in a row; recording stopped, the file keeps what came before"
+            );
+            let t = crate::clock::monotonic_ns();
+            let e = EventRec {
+                tick: tracker.prev.map(|p| p.tick).unwrap_or(0),
+                t_ns: t,
+                kind: "recorder_stopped".into(),
+                detail: format!("{in_a_row} batches in a row failed"),
+            };
+            if let Err(e) = out.write(5, t, &e, &counters) {
+                return Err(fail(e, &counters));
+            }
+            break;
         }
         // Rotation.
         let by_size = sec
@@ -2218,6 +2245,37 @@ mod tests {
             "{}",
             faults[0].detail
         );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_recorder_that_fails_on_every_batch_stops_after_a_second_of_them_and_closes_the_file() {
+        let dir = std::env::temp_dir().join(format!("teleop-record-faults-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("f.mcap");
+        let sec = RecordSection {
+            path: Some(path.display().to_string()),
+            ..RecordSection::default()
+        };
+        let per = 10u64;
+        // Three good batches, then every one fails (one in between that does
+        // not resets the run).
+        let mut batches: Vec<Batch> = (0..300).map(|b| batch(b * per, per)).collect();
+        for (i, b) in batches.iter_mut().enumerate().skip(3) {
+            if i != 50 {
+                b.events.push((0, "test_panic", String::new()));
+            }
+        }
+        let (files, _, _) = write_batches(&sec, info(), batches).unwrap();
+        assert_eq!(files, vec![path.clone()]);
+        let rec = read(&path, Select::default()).unwrap();
+        assert!(rec.recorder.last().is_some_and(|r| r.last), "not closed");
+        assert_eq!(rec.io.len() as u64, 4 * per, "the good batches' ticks");
+        let count = |k: &str| rec.events.iter().filter(|e| e.kind == k).count();
+        // 47 before the good one, then 100 in a row.
+        assert_eq!(count("recorder_fault"), 147);
+        assert_eq!(count("recorder_stopped"), 1);
         let _ = std::fs::remove_dir_all(&dir);
     }
 
