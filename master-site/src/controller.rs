@@ -88,6 +88,8 @@ pub struct MasterController<D: MasterDriver> {
     robot_waits: bool,
     /// Ticks this site has followed, the link up, while the robot did not.
     robot_waiting: u64,
+    /// The device's own e-stop input or its fault, at the last tick.
+    device_estop: bool,
 }
 
 impl<D: MasterDriver> MasterController<D> {
@@ -107,6 +109,7 @@ impl<D: MasterDriver> MasterController<D> {
             limits,
             robot_waits: false,
             robot_waiting: 0,
+            device_estop: false,
         }
     }
 
@@ -130,6 +133,7 @@ impl<D: MasterDriver> SiteController for MasterController<D> {
         io.fault = fault;
         io.estop = estop;
         io.rx = rx.copied();
+        self.device_estop = reading.estop || fault;
         reading.estop |= estop || fault;
         let (mut cmd, out) = self.side.step(tick, &reading, rx);
         let status = self.side.status();
@@ -143,6 +147,9 @@ impl<D: MasterDriver> SiteController for MasterController<D> {
             status.mode == Mode::WaitingForStart && read,
             &self.limits,
         );
+        // Never more than the device says it takes, whatever the
+        // configuration's limits (the supervisor saturates to those).
+        teleop_shell::site::clamp_to(&mut cmd.tau, &self.limits);
         snap.io.tau = cmd.tau;
         snap.io.out = out;
         // The robot sets its button bit while it waits for a start-up.
@@ -198,6 +205,10 @@ impl<D: MasterDriver> SiteController for MasterController<D> {
     fn torque_limits(&self) -> Vec<f64> {
         self.limits.to_vec()
     }
+
+    fn local_estop(&self) -> bool {
+        self.device_estop
+    }
 }
 
 #[cfg(test)]
@@ -232,7 +243,21 @@ mod tests {
     struct Scripted {
         q: [f64; 7],
         button: bool,
+        estop: bool,
+        limit: f64,
         last: [f64; 7],
+    }
+
+    impl Scripted {
+        fn at(q: [f64; 7], limit: f64) -> Self {
+            Scripted {
+                q,
+                button: true,
+                estop: false,
+                limit,
+                last: [0.0; 7],
+            }
+        }
     }
 
     impl MasterDriver for Scripted {
@@ -240,15 +265,61 @@ mod tests {
             teleop_core::device::MasterReading {
                 q: self.q,
                 button: self.button,
-                estop: false,
+                estop: self.estop,
             }
         }
         fn write(&mut self, cmd: &teleop_core::device::MasterCommand, _: &SiteView) {
             self.last = cmd.tau;
         }
         fn torque_limits(&self) -> [f64; 7] {
-            [1.0; 7]
+            [self.limit; 7]
         }
+    }
+
+    /// A wave master following a large wave on a driver with small torque
+    /// limits (below the supervisor's own): the motors never get more than the
+    /// driver says they take. The device's e-stop input latches the site's
+    /// e-stop ([`SiteController::local_estop`]), which the site sends its peer.
+    #[test]
+    fn the_command_stays_within_the_drivers_own_limits_and_its_estop_is_the_sites() {
+        use teleop_core::kinematics::crs::Crs;
+        use teleop_core::scheme::{SchemeConfig, SupervisorConfig, build, wave::WaveConfig};
+        let panto = Pantograph::default();
+        let home = panto.ik(&panto.home_pose()).unwrap();
+        let (side, _) = build(
+            &SchemeConfig::Wave(WaveConfig::default()),
+            1000.0,
+            &SupervisorConfig::default(),
+            panto,
+            Crs::default(),
+        )
+        .unwrap();
+        let mut c = MasterController::new(Scripted::at(home, 0.01), side, 1e-3);
+        let rx = Sample {
+            value: [40.0, 0.0, -40.0, 0.0, 0.0, 0.0],
+            ..Sample::default()
+        };
+        let mut snap = Snapshot {
+            link: LinkState::Engaged,
+            ..Snapshot::default()
+        };
+        let mut peak = 0.0_f64;
+        for k in 0..300 {
+            c.driver.button = k < 10;
+            c.tick(k, Some(&rx), false, &mut snap);
+            peak = c.driver.last.iter().fold(peak, |m, t| m.max(t.abs()));
+            assert_eq!(snap.io.tau, c.driver.last, "recorded as written");
+        }
+        assert_eq!(snap.mode, Mode::Following);
+        assert_eq!(
+            peak, 0.01,
+            "the command reached the driver's limit, no more"
+        );
+        assert!(!c.local_estop());
+        c.driver.estop = true;
+        c.tick(300, Some(&rx), false, &mut snap);
+        assert!(c.local_estop());
+        assert_eq!(c.driver.last, [0.0; 7]);
     }
 
     /// Encoders that read NaN while the force fades: the motors get no torque
@@ -267,11 +338,7 @@ mod tests {
             Crs::default(),
         )
         .unwrap();
-        let driver = Scripted {
-            q: home,
-            button: true,
-            last: [0.0; 7],
-        };
+        let driver = Scripted::at(home, 1.0);
         let mut c = MasterController::new(driver, side, 1e-3).with_force_fade(0.5);
         let rx = Sample {
             value: [2.0, 0.0, -2.0, 0.0, 0.0, 0.0],

@@ -67,6 +67,18 @@ use teleop_net::wire::{self, EStopReason, Header, Hello, Packet, Payload};
 use zenoh::Wait;
 use zenoh::qos::{CongestionControl, Priority, Reliability};
 
+/// Datagrams the loop takes from its receive ring per tick, at most (each a
+/// decode and a CRC, about 0.1 µs).
+pub const MAX_RX_PER_TICK: usize = 64;
+
+/// Clamps each torque to ±its limit (limits finite and ≥ 0) before it goes
+/// to a device; a torque that reads no number becomes 0.
+pub fn clamp_to<const N: usize>(tau: &mut [f64; N], limits: &[f64; N]) {
+    for (t, l) in tau.iter_mut().zip(limits) {
+        *t = if t.is_finite() { t.clamp(-l, *l) } else { 0.0 };
+    }
+}
+
 /// What a site runs on its loop thread: the device and the scheme's side.
 pub trait SiteController: Send + 'static {
     /// One tick: `rx` is the sample for the scheme (`None`: nothing, or the link
@@ -322,8 +334,9 @@ impl<C: SiteController> crate::rt::LoopBody for LoopState<C> {
         let clears = sh.clears.load(Ordering::Acquire);
         if clears != self.clears_seen {
             self.clears_seen = clears;
-            sh.remote_estop.store(false, Ordering::Relaxed);
-            sh.local_estop.store(false, Ordering::Relaxed);
+            // The latches were released by the clear itself, before it was
+            // counted: a press that comes after it (even before this tick)
+            // stays latched.
             sh.peer_estop_masked.store(true, Ordering::Relaxed);
             self.ctrl.restart(true);
             note(RESTART_CLEAR);
@@ -346,7 +359,11 @@ impl<C: SiteController> crate::rt::LoopBody for LoopState<C> {
         match self.ep.as_deref_mut() {
             Some(ep) => {
                 let mut arrived_us = now_us;
-                while let Ok(d) = self.rx.pop() {
+                // At most MAX_RX_PER_TICK a tick: a flood on the data key costs
+                // the tick a bounded time (the full ring drops and counts the
+                // rest); a backlog after a stall drains within a few ticks.
+                for _ in 0..MAX_RX_PER_TICK {
+                    let Ok(d) = self.rx.pop() else { break };
                     // The arrival time (stamped by the subscriber) is the receive
                     // time for the echo: the RTT then measures the path and both
                     // stacks, not the wait for the next tick.
@@ -1217,6 +1234,11 @@ pub async fn run_site<C: SiteController>(
             _ = sigusr2.recv() => {
                 tracing::warn!(site = role.as_str(), "local e-stop clear (SIGUSR2): restarting through start-up");
                 rec_events.push((monotonic_ns(), "clear_request", "SIGUSR2".into()));
+                // Released here, then counted: the loop restarts on the count,
+                // and a press after this line latches again whatever the loop
+                // has seen.
+                shared.remote_estop.store(false, Ordering::Release);
+                shared.local_estop.store(false, Ordering::Release);
                 shared.clears.fetch_add(1, Ordering::AcqRel);
                 estop_logged = false;
             }
@@ -1291,9 +1313,13 @@ pub async fn run_site<C: SiteController>(
                             shared.hello_ok.store(false, Ordering::Release);
                             if role == Role::Master {
                                 // A new session when the slave comes back: its indices restart.
-                                my_session = random_session();
-                                if let Ok(ep) = Endpoints::new(my_session, &spec.ours, &spec.theirs) {
-                                    let _ = ep_prod.push(Box::new(ep));
+                                // Only once the loop has its endpoints: a session
+                                // id with none would refuse every packet.
+                                let next = random_session();
+                                if let Ok(ep) = Endpoints::new(next, &spec.ours, &spec.theirs)
+                                    && ep_prod.push(Box::new(ep)).is_ok()
+                                {
+                                    my_session = next;
                                 }
                             }
                         }

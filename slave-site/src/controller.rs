@@ -16,19 +16,31 @@ pub struct SlaveController<D: SlaveDriver> {
     crs: Crs,
     dt: f64,
     energy: f64,
-    bias: [f64; 6],
+    /// The F/T reading's bias for the displayed force: the first reading
+    /// that is all numbers.
+    bias: Option<[f64; 6]>,
+    /// The arm's torque limits as its driver reports them, finite and ≥ 0
+    /// (one that is not: 0).
+    limits: [f64; 6],
+    /// The arm's own e-stop input or its fault, at the last tick.
+    device_estop: bool,
 }
 
 impl<D: SlaveDriver> SlaveController<D> {
     /// The arm `driver` and the scheme's slave side `side` at period `dt` (s).
     pub fn new(driver: D, side: BoxedSlave, dt: f64) -> Self {
+        let limits = driver
+            .torque_limits()
+            .map(|l| if l.is_finite() { l.abs() } else { 0.0 });
         SlaveController {
             driver,
             side,
             crs: Crs::default(),
             dt,
             energy: 0.0,
-            bias: [0.0; 6],
+            bias: None,
+            limits,
+            device_estop: false,
         }
     }
 }
@@ -46,8 +58,12 @@ impl<D: SlaveDriver> SiteController for SlaveController<D> {
         io.fault = fault;
         io.estop = estop;
         io.rx = rx.copied();
+        self.device_estop = reading.estop || fault;
         reading.estop |= estop || fault;
-        let (cmd, out) = self.side.step(tick, &reading, rx);
+        let (mut cmd, out) = self.side.step(tick, &reading, rx);
+        // Never more than the arm's driver says it takes, whatever the
+        // configuration's limits (the supervisor saturates to those).
+        teleop_shell::site::clamp_to(&mut cmd.tau, &self.limits);
         let status = self.side.status();
         snap.io.tau[..6].copy_from_slice(&cmd.tau);
         snap.io.out = out;
@@ -60,9 +76,10 @@ impl<D: SlaveDriver> SiteController for SlaveController<D> {
         if p.is_finite() {
             self.energy += self.dt * p;
         }
-        if tick == 0 {
-            self.bias = reading.wrench;
+        if self.bias.is_none() && reading.wrench.iter().all(|v| v.is_finite()) {
+            self.bias = Some(reading.wrench);
         }
+        let bias = self.bias.unwrap_or([0.0; 6]);
         snap.mode = status.mode;
         snap.events = status.events;
         snap.tracking_error = status.tracking_error;
@@ -70,8 +87,8 @@ impl<D: SlaveDriver> SiteController for SlaveController<D> {
         snap.port_energy_j = self.energy;
         snap.f_env = self.driver.environment_wrench();
         snap.contact = self.driver.in_contact();
-        for i in 0..6 {
-            snap.force[i] = reading.wrench[i] - self.bias[i];
+        for ((f, w), b) in snap.force.iter_mut().zip(&reading.wrench).zip(&bias) {
+            *f = w - b;
         }
         out
     }
@@ -94,5 +111,9 @@ impl<D: SlaveDriver> SiteController for SlaveController<D> {
 
     fn torque_limits(&self) -> Vec<f64> {
         self.driver.torque_limits().to_vec()
+    }
+
+    fn local_estop(&self) -> bool {
+        self.device_estop
     }
 }
