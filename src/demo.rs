@@ -331,11 +331,21 @@ impl Children {
 }
 
 impl Drop for Children {
+    /// SIGINT to all, as `stop` does, then the same 5 s for them to close
+    /// their recordings before SIGKILL.
     fn drop(&mut self) {
         for (_, c) in &mut self.0 {
             signal(c, libc::SIGINT);
         }
-        std::thread::sleep(Duration::from_millis(300));
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(5)
+            && self
+                .0
+                .iter_mut()
+                .any(|(_, c)| matches!(c.try_wait(), Ok(None)))
+        {
+            std::thread::sleep(Duration::from_millis(20));
+        }
         for (_, c) in &mut self.0 {
             let _ = c.kill();
             let _ = c.wait();
@@ -505,10 +515,20 @@ fn site_toml(
     }
 }
 
+impl Children {
+    /// Waits until the child `name` serves its metrics (or a stop signal came).
+    fn wait_for_metrics(&mut self, port: u16, name: &str, out: &Path) -> anyhow::Result<()> {
+        match self.0.iter_mut().find(|(n, _)| n == name) {
+            Some((_, c)) => wait_for_metrics(port, c, name, out),
+            None => Ok(()),
+        }
+    }
+}
+
 fn wait_for_metrics(port: u16, child: &mut Child, name: &str, out: &Path) -> anyhow::Result<()> {
     let t0 = Instant::now();
     while t0.elapsed() < Duration::from_secs(15) {
-        if scrape(port).is_some() {
+        if scrape(port).is_some() || stop_signal().is_some() {
             return Ok(());
         }
         if let Ok(Some(s)) = child.try_wait() {
@@ -622,22 +642,42 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
     } else {
         link_timing(&link, f.seed)
     };
+    if !(f.force_scale.is_finite() && f.force_scale >= 0.0) {
+        bail!("--force-scale must be a number ≥ 0, got {}", f.force_scale);
+    }
+    for kv in &f.loop_keys {
+        let key = kv.split('=').next().unwrap_or("").trim();
+        if !kv.contains('=') || key.is_empty() {
+            bail!("--loop {kv:?}: give KEY=VALUE, as TOML (`--loop wait=\"sleep-spin\"`)");
+        }
+        if key == "rate_hz" {
+            bail!(
+                "--loop rate_hz: the demo runs both sites at 1 kHz (its summary counts ticks as milliseconds); run `teleop slave` and `teleop master` with configurations of your own for another rate"
+            );
+        }
+    }
     let watchdog_ms = f.watchdog_ms.unwrap_or(link_watchdog_ms);
     let site = |role| site_toml(role, &f, &p, &out, watchdog_ms, open_timeout_ms);
     std::fs::write(&slave_cfg, site("slave"))?;
     std::fs::write(&master_cfg, site("master"))?;
-    // Parse them the way the sites will, so a mistake shows here, named.
-    teleop_slave_site::SlaveConfig::load(&slave_cfg)?;
-    teleop_master_site::MasterConfig::load(&master_cfg)?;
-    for name in [
-        "master-series.csv",
-        "slave-series.csv",
-        "master.mcap",
-        "slave.mcap",
-    ] {
+    // Parse them the way the sites will, so a mistake shows here, named (and
+    // leaves no configuration behind that no run used).
+    let checked = teleop_slave_site::SlaveConfig::load(&slave_cfg)
+        .map(|_| ())
+        .and_then(|()| teleop_master_site::MasterConfig::load(&master_cfg).map(|_| ()));
+    if let Err(e) = checked {
+        let _ = std::fs::remove_file(&slave_cfg);
+        let _ = std::fs::remove_file(&master_cfg);
+        return Err(e.into());
+    }
+    // What an earlier run left: nothing of it may pass for this run's.
+    for name in OUTPUTS {
         let _ = std::fs::remove_file(out.join(name));
     }
 
+    // Ctrl-C (and SIGTERM, SIGHUP): stop waiting, stop the children, still
+    // write what was recorded; from here on, before the first child starts.
+    let _signals = StopSignals::install();
     let mut kids = Children(Vec::new());
     let path = if f.direct {
         "straight to the robot site (no relay)".to_string()
@@ -653,7 +693,7 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
             }
         )
     };
-    outln!(
+    say!(
         "teleop demo: {} over {} {path}, {} s, watchdog {watchdog_ms} ms; output in {}",
         f.scheme,
         f.channel(),
@@ -661,13 +701,16 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
         out.display()
     );
     let s = |v: &str| v.to_string();
-    let mut slave = spawn(
-        &out,
-        "slave",
-        &[s("slave"), s("--config"), slave_cfg.display().to_string()],
-    )?;
-    wait_for_metrics(p.slave_metrics, &mut slave, "slave", &out)?;
-    kids.0.push((s("slave"), slave));
+    // Each child is in `kids` from its start: whatever ends the demo stops it.
+    kids.0.push((
+        s("slave"),
+        spawn(
+            &out,
+            "slave",
+            &[s("slave"), s("--config"), slave_cfg.display().to_string()],
+        )?,
+    ));
+    kids.wait_for_metrics(p.slave_metrics, "slave", &out)?;
     let mut netem_args = vec![
         s("netem"),
         s("--listen"),
@@ -696,27 +739,20 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
             netem_args.extend([s("--set"), kv.clone()]);
         }
     }
-    if !f.direct {
-        let mut netem = spawn(&out, "netem", &netem_args)?;
-        wait_for_metrics(p.relay_metrics, &mut netem, "netem", &out)?;
-        kids.0.push((s("netem"), netem));
+    if !f.direct && stop_signal().is_none() {
+        kids.0
+            .push((s("netem"), spawn(&out, "netem", &netem_args)?));
+        kids.wait_for_metrics(p.relay_metrics, "netem", &out)?;
     }
-    let master = spawn(
-        &out,
-        "master",
-        &[s("master"), s("--config"), master_cfg.display().to_string()],
-    )?;
-    kids.0.push((s("master"), master));
-
-    // Ctrl-C: stop waiting, stop the children, still write what was recorded.
-    let interrupted = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    {
-        let i = interrupted.clone();
-        // SAFETY: the handler only stores to an atomic.
-        unsafe {
-            INTERRUPTED = Some(i);
-            libc::signal(libc::SIGINT, on_sigint as *const () as libc::sighandler_t);
-        }
+    if stop_signal().is_none() {
+        kids.0.push((
+            s("master"),
+            spawn(
+                &out,
+                "master",
+                &[s("master"), s("--config"), master_cfg.display().to_string()],
+            )?,
+        ));
     }
     let t0 = Instant::now();
     let mut engaged_at: Option<Instant> = None;
@@ -724,8 +760,11 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
     let mut failure: Option<String> = None;
     let mut interrupted_after_s: Option<f64> = None;
     loop {
-        if interrupted.load(std::sync::atomic::Ordering::Relaxed) {
-            outln!("interrupted: stopping the sites and the relay");
+        if let Some(sig) = stop_signal() {
+            say!(
+                "interrupted: stopping the sites and the relay ({})",
+                signal_name(sig)
+            );
             interrupted_after_s = Some(engaged_at.map_or(0.0, |a| a.elapsed().as_secs_f64()));
             break;
         }
@@ -780,7 +819,7 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
                             0.0
                         }
                     };
-                    outln!(
+                    say!(
                         "t {:5.1} s | link {}/{} | rtt {:6.1} ms | loss m→s {:4.1} % s→m {:4.1} % | buffer {:4.2} | err {:5.2} cm | force {:5.2} N | port energy m {:7.3} J s {:7.3} J | slave {}",
                         engaged_at.map_or(0.0, |a| a.elapsed().as_secs_f64()),
                         link_name(metric(m, "teleop_link_state", None)),
@@ -806,10 +845,8 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
     kids.stop("netem", grace);
     // Ctrl-C is this run's no longer: after it, as before it, it stops the
     // process (a bench between two demo runs).
-    // SAFETY: restores the default disposition; the handler stored to an atomic only.
-    unsafe {
-        libc::signal(libc::SIGINT, libc::SIG_DFL);
-    }
+    let stopped_by = stop_signal();
+    drop(_signals);
     if let Some(msg) = failure {
         bail!("{msg}");
     }
@@ -818,47 +855,142 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
     } else {
         std::fs::read_to_string(out.join("netem.log")).unwrap_or_default()
     };
+    let sig = stopped_by.unwrap_or(libc::SIGINT);
     let sum = match summarize(&f, &out, &netem_log, interrupted_after_s) {
         Err(e) if interrupted_after_s.is_some() => {
-            return Err(anyhow::Error::new(Interrupted(format!(
-                "interrupted before the sites wrote anything to summarize ({e:#}); their logs are in {}",
-                out.display()
-            ))));
+            return Err(anyhow::Error::new(Interrupted {
+                signal: sig,
+                what: format!(
+                    "interrupted ({}) before the sites wrote anything to summarize ({e:#}); their logs are in {}",
+                    signal_name(sig),
+                    out.display()
+                ),
+            }));
         }
         r => r?,
     };
     if let Some(after) = interrupted_after_s {
-        return Err(anyhow::Error::new(Interrupted(format!(
-            "interrupted {after:.1} s after the sites engaged; the summary of that run is in {}",
-            out.display()
-        ))));
+        return Err(anyhow::Error::new(Interrupted {
+            signal: sig,
+            what: format!(
+                "interrupted ({}) {after:.1} s after the sites engaged; the summary of that run is in {}",
+                signal_name(sig),
+                out.display()
+            ),
+        }));
     }
     Ok(sum)
 }
 
-/// `teleop demo` stopped by Ctrl-C: the children are stopped and what they
-/// wrote is summarized; the command exits with 130, as an interrupted command
-/// does.
+/// `v` with `prec` decimals, `n/a` when there is no figure (NaN: no tick to
+/// take it from, a run stopped early).
+fn na(v: f64, prec: usize) -> String {
+    if v.is_nan() {
+        "n/a".into()
+    } else {
+        format!("{v:.prec$}")
+    }
+}
+
+/// Every file the demo writes in its folder but its configurations and logs
+/// (which each run writes anew): removed before a run, so a run that fails or
+/// is stopped leaves nothing of an earlier one beside its own.
+const OUTPUTS: [&str; 11] = [
+    "master-series.csv",
+    "slave-series.csv",
+    "master.mcap",
+    "slave.mcap",
+    "summary.md",
+    "summary.json",
+    "series.csv",
+    "positions.svg",
+    "errors.svg",
+    "forces.svg",
+    "energy.svg",
+];
+
+/// Progress for the terminal: a reader that went away (`teleop demo | head`)
+/// does not end the run, which still writes its summary.
+macro_rules! say {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+use say;
+
+/// The signal that asked this run to stop (SIGINT, SIGTERM, SIGHUP), 0 for none.
+static STOP_SIGNAL: std::sync::atomic::AtomicI32 = std::sync::atomic::AtomicI32::new(0);
+
+extern "C" fn on_stop_signal(sig: i32) {
+    STOP_SIGNAL.store(sig, std::sync::atomic::Ordering::Relaxed);
+}
+
+fn stop_signal() -> Option<i32> {
+    match STOP_SIGNAL.load(std::sync::atomic::Ordering::Relaxed) {
+        0 => None,
+        s => Some(s),
+    }
+}
+
+fn signal_name(sig: i32) -> &'static str {
+    match sig {
+        libc::SIGINT => "Ctrl-C",
+        libc::SIGTERM => "SIGTERM",
+        libc::SIGHUP => "SIGHUP",
+        _ => "a signal",
+    }
+}
+
+/// The demo's handlers for SIGINT, SIGTERM and SIGHUP while it runs; dropped,
+/// the default dispositions are back (a bench between two demo runs stops on
+/// Ctrl-C as any command does).
+struct StopSignals;
+
+const STOP_SIGNALS: [i32; 3] = [libc::SIGINT, libc::SIGTERM, libc::SIGHUP];
+
+impl StopSignals {
+    fn install() -> Self {
+        STOP_SIGNAL.store(0, std::sync::atomic::Ordering::Relaxed);
+        for sig in STOP_SIGNALS {
+            // SAFETY: the handler only stores to an atomic.
+            unsafe {
+                libc::signal(sig, on_stop_signal as *const () as libc::sighandler_t);
+            }
+        }
+        StopSignals
+    }
+}
+
+impl Drop for StopSignals {
+    fn drop(&mut self) {
+        for sig in STOP_SIGNALS {
+            // SAFETY: restores the default disposition.
+            unsafe {
+                libc::signal(sig, libc::SIG_DFL);
+            }
+        }
+    }
+}
+
+/// `teleop demo` stopped by Ctrl-C, SIGTERM or SIGHUP: the children are
+/// stopped and what they wrote is summarized; the command exits with 128 + the
+/// signal (130 for Ctrl-C), as an interrupted command does.
 #[derive(Debug)]
-pub struct Interrupted(pub String);
+pub struct Interrupted {
+    /// The signal.
+    pub signal: i32,
+    /// What was done.
+    pub what: String,
+}
 
 impl std::fmt::Display for Interrupted {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
+        f.write_str(&self.what)
     }
 }
 
 impl std::error::Error for Interrupted {}
-
-static mut INTERRUPTED: Option<std::sync::Arc<std::sync::atomic::AtomicBool>> = None;
-
-extern "C" fn on_sigint(_: i32) {
-    // SAFETY: set once before the handler is installed, only read here.
-    #[allow(static_mut_refs)]
-    if let Some(i) = unsafe { INTERRUPTED.as_ref() } {
-        i.store(true, std::sync::atomic::Ordering::Relaxed);
-    }
-}
 
 fn mode_name(code: f64) -> &'static str {
     match code as i64 {
@@ -1127,7 +1259,7 @@ fn summarize(
         interrupted_after_s,
     };
     teleop_lab::output::csv::write_file(&out.join("series.csv"), &rows)?;
-    teleop_lab::output::plot::write_all(out, "teleop demo", &rows, 0.25)?;
+    teleop_lab::output::plot::write_all(out, "teleop demo", &rows, f.force_scale)?;
     std::fs::write(
         out.join("summary.json"),
         serde_json::to_string_pretty(&sum)? + "\n",
@@ -1138,7 +1270,8 @@ fn summarize(
     if let Some(after) = interrupted_after_s {
         let _ = writeln!(
             t,
-            "| run | interrupted (Ctrl-C) {after:.1} s after the sites engaged, of the {:.0} s asked |",
+            "| run | interrupted ({}) {after:.1} s after the sites engaged, of the {:.0} s asked |",
+            signal_name(stop_signal().unwrap_or(libc::SIGINT)),
             f.duration
         );
     }
@@ -1161,8 +1294,9 @@ fn summarize(
     );
     let _ = writeln!(
         t,
-        "| RTT p50 / p99 | {:.1} / {:.1} ms |",
-        sum.rtt_ms_p50, sum.rtt_ms_p99
+        "| RTT p50 / p99 | {} / {} ms |",
+        na(sum.rtt_ms_p50, 1),
+        na(sum.rtt_ms_p99, 1)
     );
     let _ = writeln!(
         t,
@@ -1194,18 +1328,23 @@ fn summarize(
     );
     let _ = writeln!(
         t,
-        "| RMSE position (FK) / controller | {:.2} / {:.2} cm |",
-        sum.rmse_fk_cm, sum.rmse_ctrl_cm
+        "| RMSE position (FK) / controller | {} / {} cm |",
+        na(sum.rmse_fk_cm, 2),
+        na(sum.rmse_ctrl_cm, 2)
     );
     let _ = writeln!(
         t,
-        "| loop period p50 / p99 / p99.9 | {:.1} / {:.1} / {:.1} µs |",
-        sum.loop_period_us_p50, sum.loop_period_us_p99, sum.loop_period_us_p999
+        "| loop period p50 / p99 / p99.9 | {} / {} / {} µs |",
+        na(sum.loop_period_us_p50, 1),
+        na(sum.loop_period_us_p99, 1),
+        na(sum.loop_period_us_p999, 1)
     );
     let _ = writeln!(
         t,
-        "| loop jitter p50 / p99 / p99.9 (\\|period − 1 ms\\|) | {:.1} / {:.1} / {:.1} µs |",
-        sum.jitter_us_p50, sum.jitter_us_p99, sum.jitter_us_p999
+        "| loop jitter p50 / p99 / p99.9 (\\|period − 1 ms\\|) | {} / {} / {} µs |",
+        na(sum.jitter_us_p50, 1),
+        na(sum.jitter_us_p99, 1),
+        na(sum.jitter_us_p999, 1)
     );
     let _ = writeln!(
         t,
@@ -1214,8 +1353,10 @@ fn summarize(
     );
     let _ = writeln!(
         t,
-        "| compute per tick p50 / p99 / p99.9 (without the device) | {:.2} / {:.2} / {:.2} µs |",
-        sum.compute_us_p50, sum.compute_us_p99, sum.compute_us_p999
+        "| compute per tick p50 / p99 / p99.9 (without the device) | {} / {} / {} µs |",
+        na(sum.compute_us_p50, 2),
+        na(sum.compute_us_p99, 2),
+        na(sum.compute_us_p999, 2)
     );
     let _ = writeln!(
         t,

@@ -191,7 +191,10 @@ fn main() -> ExitCode {
         // Ctrl-C: 128 + SIGINT, as a shell reports an interrupted command.
         Err(e) if e.downcast_ref::<demo::Interrupted>().is_some() => {
             eprintln!("teleop: {e:#}");
-            ExitCode::from(130)
+            let sig = e
+                .downcast_ref::<demo::Interrupted>()
+                .map_or(2, |i| i.signal);
+            ExitCode::from(128 + sig.clamp(0, 127) as u8)
         }
         Err(e) => {
             eprintln!("teleop: {e:#}");

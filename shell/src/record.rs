@@ -1248,10 +1248,7 @@ fn record_thread(
                 Ok(())
             },
         ));
-        let step = step.map(|r| {
-            in_a_row = 0;
-            r
-        });
+        let step = step.inspect(|_| in_a_row = 0);
         let step = step.unwrap_or_else(|panic| {
             let what = panic
                 .downcast_ref::<&str>()

@@ -294,7 +294,12 @@ pub fn write_all(dir: &Path, name: &str, rows: &[Row], force_scale: f64) -> Resu
             series: vec![
                 series(rows, "environment", ORANGE_S, |r| r.f_env[a]),
                 series(rows, "displayed ÷ force scale", BLUE_M, |r| {
-                    r.f_display[a] / force_scale
+                    // Nothing displayed at scale 0 (as the metrics count it).
+                    if force_scale > 0.0 {
+                        r.f_display[a] / force_scale
+                    } else {
+                        0.0
+                    }
                 }),
             ],
         })
