@@ -482,22 +482,31 @@ impl Relay {
             spin: Duration::from_micros(cfg.spin_us as u64),
             deliver_corrupt: cfg.deliver_corrupt,
         });
-        for (n, (listen, forward)) in cfg.udp.iter().enumerate() {
+        // Every address bound before any thread starts: one that fails (a port
+        // in use) leaves nothing running behind the error.
+        let mut udp = Vec::new();
+        for (listen, forward) in &cfg.udp {
             let sock = UdpSocket::bind(listen)
                 .map_err(|e| named(e, &format!("cannot bind UDP {listen}")))?;
             big_buffers(&sock);
             sock.set_read_timeout(Some(Duration::from_millis(100)))?;
+            udp.push((sock, *listen, *forward));
+        }
+        let mut tcp = Vec::new();
+        for (listen, forward) in &cfg.tcp {
+            let lst = TcpListener::bind(listen)
+                .map_err(|e| named(e, &format!("cannot bind TCP {listen}")))?;
+            lst.set_nonblocking(true)?;
+            tcp.push((lst, listen, forward));
+        }
+        for (n, (sock, l, f)) in udp.into_iter().enumerate() {
             let c = ctx.clone();
-            let (l, f) = (*listen, *forward);
             let base = n as u64 + 1;
             ctx.spawn(format!("netem-udp-{l}"), move || {
                 udp_listener(c, sock, l, f, base)
             });
         }
-        for (listen, forward) in &cfg.tcp {
-            let lst = TcpListener::bind(listen)
-                .map_err(|e| named(e, &format!("cannot bind TCP {listen}")))?;
-            lst.set_nonblocking(true)?;
+        for (lst, listen, forward) in tcp {
             let c = ctx.clone();
             let f = *forward;
             let delay = Duration::from_secs_f64(cfg.link.delay.mean_ms.max(0.0) * 1e-3);
@@ -1278,6 +1287,10 @@ pub const MAX_TCP_CONNECTIONS: usize = 64;
 /// 16 MiB, 0.67 s of 200 Mbit/s.
 const TCP_QUEUE_BYTES: usize = 16 << 20;
 
+/// What a queued TCP chunk counts against [`TCP_QUEUE_BYTES`] at least (its
+/// allocation and queue entry beside its bytes).
+const TCP_CHUNK_COST: usize = 512;
+
 fn tcp_listener(ctx: Arc<Ctx>, lst: TcpListener, forward: SocketAddr, delay: Duration) {
     // The byte gauges are the listener's, summed over its connections (one
     // per peer address would grow with every reconnection).
@@ -1423,9 +1436,13 @@ fn splice(
                         // sender's window fills behind us).
                         loop {
                             let Ok(mut g) = q.0.lock() else { break 'read };
-                            if g.1 + n <= TCP_QUEUE_BYTES || g.0.is_empty() {
+                            // Charged at least TCP_CHUNK_COST: many tiny
+                            // reads must not make 16 MiB of payload a
+                            // gigabyte of queue entries.
+                            let cost = n.max(TCP_CHUNK_COST);
+                            if g.1 + cost <= TCP_QUEUE_BYTES || g.0.is_empty() {
                                 g.0.push_back((Instant::now() + delay, buf[..n].to_vec()));
-                                g.1 += n;
+                                g.1 += cost;
                                 break;
                             }
                             drop(g);
@@ -1468,7 +1485,7 @@ fn splice(
                     let Some((_, bytes)) = g.0.pop_front() else {
                         break;
                     };
-                    g.1 -= bytes.len();
+                    g.1 -= bytes.len().max(TCP_CHUNK_COST);
                     drop(g);
                     let mut off = 0;
                     let mut progress = Instant::now();
@@ -1876,6 +1893,24 @@ mod tests {
         );
         drop(open);
         relay.stop();
+    }
+
+    /// A relay that cannot bind one of its addresses starts nothing: the
+    /// addresses it bound before are free again at once.
+    #[test]
+    fn a_relay_that_cannot_bind_leaves_nothing_bound_or_running() {
+        let taken = TcpListener::bind("127.0.0.1:0").unwrap();
+        let listen = free_udp_addr();
+        let e = Relay::start(plain_config(
+            vec![(listen, echo_server())],
+            vec![(taken.local_addr().unwrap(), taken.local_addr().unwrap())],
+            LinkConfig::default(),
+            RelayConfig::DEFAULT_UDP_IDLE_S,
+        ))
+        .err()
+        .expect("a port in use");
+        assert!(e.to_string().contains("cannot bind TCP"), "{e}");
+        UdpSocket::bind(listen).expect("the UDP address is still held");
     }
 
     /// A trace file is read once, at start: a client that comes after the file
