@@ -187,6 +187,7 @@ pub struct RelayMetrics {
     delivery_error: Histogram,
     tcp_bytes: IntGaugeVec,
     tcp_stalled: prometheus::IntCounter,
+    refused: prometheus::IntCounterVec,
 }
 
 /// The outcomes of `teleop_netem_datagrams_total`.
@@ -265,14 +266,24 @@ impl RelayMetrics {
             "TCP connections closed because their receiver took nothing for the stall time",
         )
         .unwrap();
+        let refused = prometheus::IntCounterVec::new(
+            Opts::new(
+                "teleop_netem_refused_total",
+                "What the relay itself dropped, by listener and reason: UDP datagrams (udp_clients_full, udp_upstream_failed, udp_threads_failed) and TCP connections (tcp_connections_full, tcp_upstream_failed)",
+            ),
+            &["listener", "reason"],
+        )
+        .unwrap();
         registry.register(Box::new(tcp_bytes.clone())).unwrap();
         registry.register(Box::new(tcp_stalled.clone())).unwrap();
+        registry.register(Box::new(refused.clone())).unwrap();
         RelayMetrics {
             registry,
             datagrams,
             delivery_error,
             tcp_bytes,
             tcp_stalled,
+            refused,
         }
     }
 }
@@ -962,6 +973,8 @@ fn udp_listener(
     let mut rx = MultiRecv::new();
     let mut count = 0u64;
     let mut refused = 0u64;
+    let mut upstream_failed_said = false;
+    let listen_label = listen.to_string();
     let mut scanned = Instant::now();
     while !ctx.stop.load(Ordering::Relaxed) {
         // After the batch, so its datagrams count as its clients' activity.
@@ -980,6 +993,10 @@ fn udp_listener(
                 // Each client costs an upstream socket and three threads: a
                 // scan or spoofed sources must not grow them without bound.
                 refused += 1;
+                ctx.metrics
+                    .refused
+                    .with_label_values(&[&listen_label, "udp_clients_full"])
+                    .inc();
                 if refused == 1 {
                     tracing::warn!(
                         "netem: {listen} already relays {MAX_UDP_CLIENTS} UDP clients; datagrams from new sources ({from} first) are dropped"
@@ -995,11 +1012,22 @@ fn udp_listener(
                 } else {
                     "[::]:0".parse().unwrap()
                 };
-                let Ok(up) = UdpSocket::bind(bind).and_then(|s| s.connect(forward).map(|()| s))
-                else {
-                    tracing::error!("netem: cannot open an upstream socket to {forward}");
-                    i += 1;
-                    continue;
+                let up = match UdpSocket::bind(bind).and_then(|s| s.connect(forward).map(|()| s)) {
+                    Ok(up) => up,
+                    Err(e) => {
+                        // Counted per datagram, logged once a listener.
+                        if !std::mem::replace(&mut upstream_failed_said, true) {
+                            tracing::error!(
+                                "netem: cannot open an upstream socket to {forward} ({e}); datagrams from new clients are dropped (teleop_netem_refused_total counts them)"
+                            );
+                        }
+                        ctx.metrics
+                            .refused
+                            .with_label_values(&[&listen_label, "udp_upstream_failed"])
+                            .inc();
+                        i += 1;
+                        continue;
+                    }
                 };
                 let _ = up.set_read_timeout(Some(Duration::from_millis(100)));
                 big_buffers(&up);
@@ -1059,6 +1087,10 @@ fn udp_listener(
                     // Without all three, datagrams would wait in flight for good
                     // and the client could never expire: refused (logged).
                     close(&ctx, &client);
+                    ctx.metrics
+                        .refused
+                        .with_label_values(&[&listen_label, "udp_threads_failed"])
+                        .inc();
                     i += 1;
                     continue;
                 }
@@ -1304,6 +1336,10 @@ fn tcp_listener(ctx: Arc<Ctx>, lst: TcpListener, forward: SocketAddr, delay: Dur
         match lst.accept() {
             Ok((a, from)) => {
                 if live.load(Ordering::Relaxed) >= MAX_TCP_CONNECTIONS {
+                    ctx.metrics
+                        .refused
+                        .with_label_values(&[&here, "tcp_connections_full"])
+                        .inc();
                     if !std::mem::replace(&mut warned, true) {
                         tracing::warn!(
                             "netem: TCP {forward} already relays {MAX_TCP_CONNECTIONS} connections; closing new ones ({from} first)"
@@ -1329,6 +1365,10 @@ fn tcp_listener(ctx: Arc<Ctx>, lst: TcpListener, forward: SocketAddr, delay: Dur
                 ctx.spawn_normal(format!("netem-tcp-c{k}"), move || {
                     let Ok(b) = TcpStream::connect_timeout(&forward, TCP_CONNECT_TIMEOUT) else {
                         tracing::warn!("netem: TCP {forward} refused; closing {from}");
+                        c.metrics
+                            .refused
+                            .with_label_values(&[&here, "tcp_upstream_failed"])
+                            .inc();
                         return;
                     };
                     connect_pair(&c, &here, a, b, delay, k, release);
@@ -1711,10 +1751,17 @@ mod tests {
             echoed.push(echoes(&s, listen, i as u8, 500));
             sockets.push(s);
         }
+        let refused = relay
+            .metrics
+            .refused
+            .with_label_values(&[&listen.to_string(), "udp_clients_full"])
+            .get();
         let (reports, _) = relay.stop();
         assert!(echoed[..MAX_UDP_CLIENTS].iter().all(|&e| e), "{echoed:?}");
         assert!(echoed[MAX_UDP_CLIENTS..].iter().all(|&e| !e), "{echoed:?}");
         assert_eq!(reports.len(), 2 * MAX_UDP_CLIENTS);
+        // Each dropped datagram counted.
+        assert_eq!(refused, 3);
     }
 
     /// A client idle both ways for the relay's `udp_idle` is forgotten: its
@@ -1890,6 +1937,14 @@ mod tests {
         assert!(
             closed[MAX_TCP_CONNECTIONS..].iter().all(|&c| c),
             "{closed:?}"
+        );
+        assert_eq!(
+            relay
+                .metrics
+                .refused
+                .with_label_values(&[&listen.to_string(), "tcp_connections_full"])
+                .get(),
+            2
         );
         drop(open);
         relay.stop();
