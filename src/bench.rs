@@ -24,7 +24,7 @@ fn time<F: FnMut(u64)>(iters: u64, mut f: F) -> f64 {
 }
 
 fn print(name: &str, ns: f64) {
-    println!(
+    outln!(
         "{}",
         json!({ "name": name, "ns_per_call": (ns * 10.0).round() / 10.0 })
     );
@@ -217,6 +217,7 @@ pub fn record(out: &std::path::Path) -> anyhow::Result<()> {
         file_index: 0,
         boot_id: String::new(),
         host: String::new(),
+        driver_clamp: true,
     };
     let mut batches = Vec::new();
     for (i, chunk) in snaps.chunks(10).enumerate() {

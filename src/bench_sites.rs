@@ -927,7 +927,7 @@ pub fn run(f: SitesBenchFlags) -> anyhow::Result<()> {
                 q[0], q[1], q[2]
             );
             let fig = json!({"name": format!("rtt {name}"), "p50_us": r1(q[0]), "p99_us": r1(q[1]), "p999_us": r1(q[2]), "samples": n});
-            println!("{fig}");
+            outln!("{fig}");
             figures.push(fig);
             q
         };

@@ -629,6 +629,21 @@ pub fn run_summary(f: DemoFlags) -> anyhow::Result<DemoSummary> {
     std::fs::create_dir_all(&f.out)
         .with_context(|| format!("cannot create {}", f.out.display()))?;
     let out = f.out.canonicalize()?;
+    // The run removes what an earlier one left (below): only in a folder of
+    // the demo's own, never a user's files of the same names.
+    let ours = out.join(DEMO_MARK).exists()
+        || (out.join("slave.log").exists() && out.join("master.log").exists());
+    if !ours && let Some(name) = OUTPUTS.iter().find(|n| out.join(n).exists()) {
+        bail!(
+            "{} holds a {name} that no teleop demo wrote there: give --out a folder of its own (an empty one, or one an earlier demo wrote)",
+            out.display()
+        );
+    }
+    std::fs::write(
+        out.join(DEMO_MARK),
+        "teleop demo writes this folder; each run replaces its files\n",
+    )
+    .with_context(|| format!("cannot write in {}", out.display()))?;
     let p = Ports::choose(f.base_port)?;
     let slave_cfg = out.join("slave.toml");
     let master_cfg = out.join("master.toml");
@@ -892,6 +907,9 @@ fn na(v: f64, prec: usize) -> String {
     }
 }
 
+/// The file that marks a folder as the demo's own.
+const DEMO_MARK: &str = ".teleop-demo";
+
 /// Every file the demo writes in its folder but its configurations and logs
 /// (which each run writes anew): removed before a run, so a run that fails or
 /// is stopped leaves nothing of an earlier one beside its own.
@@ -943,31 +961,47 @@ fn signal_name(sig: i32) -> &'static str {
 }
 
 /// The demo's handlers for SIGINT, SIGTERM and SIGHUP while it runs; dropped,
-/// the default dispositions are back (a bench between two demo runs stops on
-/// Ctrl-C as any command does).
-struct StopSignals;
+/// the dispositions from before are back (a bench between two demo runs stops
+/// on Ctrl-C as any command does). A signal the demo was started with ignored
+/// (`nohup` ignores SIGHUP) stays ignored, for the demo and its children.
+struct StopSignals {
+    saved: Vec<(i32, libc::sigaction)>,
+}
 
 const STOP_SIGNALS: [i32; 3] = [libc::SIGINT, libc::SIGTERM, libc::SIGHUP];
 
 impl StopSignals {
     fn install() -> Self {
         STOP_SIGNAL.store(0, std::sync::atomic::Ordering::Relaxed);
+        let mut saved = Vec::new();
         for sig in STOP_SIGNALS {
-            // SAFETY: the handler only stores to an atomic.
+            // SAFETY: sigaction(2) with a zeroed struct we own; the handler
+            // only stores to an atomic.
             unsafe {
-                libc::signal(sig, on_stop_signal as *const () as libc::sighandler_t);
+                let mut old: libc::sigaction = std::mem::zeroed();
+                if libc::sigaction(sig, std::ptr::null(), &mut old) != 0
+                    || old.sa_sigaction == libc::SIG_IGN
+                {
+                    continue;
+                }
+                let mut new: libc::sigaction = std::mem::zeroed();
+                new.sa_sigaction = on_stop_signal as *const () as libc::sighandler_t;
+                libc::sigemptyset(&mut new.sa_mask);
+                if libc::sigaction(sig, &new, std::ptr::null_mut()) == 0 {
+                    saved.push((sig, old));
+                }
             }
         }
-        StopSignals
+        StopSignals { saved }
     }
 }
 
 impl Drop for StopSignals {
     fn drop(&mut self) {
-        for sig in STOP_SIGNALS {
-            // SAFETY: restores the default disposition.
+        for (sig, old) in &self.saved {
+            // SAFETY: restores the disposition read at install.
             unsafe {
-                libc::signal(sig, libc::SIG_DFL);
+                libc::sigaction(*sig, old, std::ptr::null_mut());
             }
         }
     }

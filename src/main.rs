@@ -2,15 +2,14 @@
 //! and dispatch only; the work is done by the crates (`teleop-core`, `teleop-net`,
 //! and the site and lab crates).
 
-/// `println!` that returns an error instead of panicking when stdout is gone
-/// (`teleop netem … | head -1`); `main` ends quietly on a broken pipe.
+/// `println!` for a command's report that neither panics nor stops the work
+/// when stdout is gone (`teleop netem … | head -1`, `certs issue … | head`):
+/// the command finishes what it does (files, exit code) and the lines no one
+/// reads are dropped.
 macro_rules! outln {
     ($($t:tt)*) => {{
         use std::io::Write as _;
-        anyhow::Context::context(
-            writeln!(std::io::stdout(), $($t)*),
-            "cannot write to stdout",
-        )?;
+        let _ = writeln!(std::io::stdout(), $($t)*);
     }};
 }
 
@@ -18,10 +17,7 @@ macro_rules! outln {
 macro_rules! out {
     ($($t:tt)*) => {{
         use std::io::Write as _;
-        anyhow::Context::context(
-            write!(std::io::stdout(), $($t)*),
-            "cannot write to stdout",
-        )?;
+        let _ = write!(std::io::stdout(), $($t)*);
     }};
 }
 

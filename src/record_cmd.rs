@@ -120,7 +120,12 @@ fn info(file: &Path, rec: &Recording) -> String {
             }
         );
     }
-    if let Some(t) = &rec.truncated {
+    if record::being_written(file) {
+        let _ = writeln!(
+            s,
+            "being written: a running site records into it; this is what it held so far"
+        );
+    } else if let Some(t) = &rec.truncated {
         let _ = writeln!(
             s,
             "cut off: {t} (`teleop record repair` writes the summary back)"

@@ -194,7 +194,14 @@ fn load_all(
                         v[i + 1].path.display()
                     );
                 }
-                eprintln!("note: {t}: replaying what was recorded before it");
+                if record::being_written(p) {
+                    eprintln!(
+                        "note: {} is being written by a running site: replaying what it holds so far",
+                        p.display()
+                    );
+                } else {
+                    eprintln!("note: {t}: replaying what was recorded before it");
+                }
             }
         }
         out.push((role, v.into_iter().map(|h| h.path).collect(), rec));
@@ -297,7 +304,8 @@ fn replay(role: Role, rec: &Recording, perturb: Option<u64>) -> Result<Replayed,
                     tape: tape.clone(),
                     limits: limits(&s.torque_limits),
                 })
-                .map_err(|e| format!("the recorded configuration does not build: {e}"))?;
+                .map_err(|e| format!("the recorded configuration does not build: {e}"))?
+                .with_driver_clamp(s.driver_clamp);
             (Box::new(ctrl), 7)
         }
         Role::Slave => {
@@ -310,7 +318,8 @@ fn replay(role: Role, rec: &Recording, perturb: Option<u64>) -> Result<Replayed,
                     tape: tape.clone(),
                     limits: limits(&s.torque_limits),
                 })
-                .map_err(|e| format!("the recorded configuration does not build: {e}"))?;
+                .map_err(|e| format!("the recorded configuration does not build: {e}"))?
+                .with_driver_clamp(s.driver_clamp);
             (Box::new(ctrl), 6)
         }
     };

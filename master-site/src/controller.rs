@@ -90,6 +90,9 @@ pub struct MasterController<D: MasterDriver> {
     robot_waiting: u64,
     /// The device's own e-stop input or its fault, at the last tick.
     device_estop: bool,
+    /// Clamp each command to the driver's own limits (off only to replay a
+    /// recording made before the clamp).
+    driver_clamp: bool,
 }
 
 impl<D: MasterDriver> MasterController<D> {
@@ -110,7 +113,15 @@ impl<D: MasterDriver> MasterController<D> {
             robot_waits: false,
             robot_waiting: 0,
             device_estop: false,
+            driver_clamp: true,
         }
+    }
+
+    /// Whether to clamp each command to the driver's own torque limits (on by
+    /// default; off only to replay a recording made before the clamp).
+    pub fn with_driver_clamp(mut self, on: bool) -> Self {
+        self.driver_clamp = on;
+        self
     }
 
     /// Fades the force over `fade_s` seconds when the link goes.
@@ -149,7 +160,9 @@ impl<D: MasterDriver> SiteController for MasterController<D> {
         );
         // Never more than the device says it takes, whatever the
         // configuration's limits (the supervisor saturates to those).
-        teleop_shell::site::clamp_to(&mut cmd.tau, &self.limits);
+        if self.driver_clamp {
+            teleop_shell::site::clamp_to(&mut cmd.tau, &self.limits);
+        }
         snap.io.tau = cmd.tau;
         snap.io.out = out;
         // The robot sets its button bit while it waits for a start-up.

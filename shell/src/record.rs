@@ -262,6 +262,11 @@ pub struct SessionInfo {
     /// The host's name.
     #[serde(default)]
     pub host: String,
+    /// The site clamped each command to its driver's own torque limits (since
+    /// 2026-12-25; a recording without the field was made before, and replays
+    /// without the clamp).
+    #[serde(default)]
+    pub driver_clamp: bool,
 }
 
 /// This host's boot id, empty where the system does not tell.
@@ -773,40 +778,73 @@ fn lower_priority() {
     }
 }
 
-/// Moves the files of an earlier series at `first` (the file itself and its
-/// rotated `<stem>.1.mcap`, `<stem>.2.mcap`, … up to the first one missing) to
-/// `<stem>.<UTC time it was last written>.mcap` and that name's rotated files,
-/// with `-2`, `-3`, … added where the name is taken: (old, new) for each.
+/// Moves the files of an earlier series at `first` (the file itself and
+/// every rotated `<stem>.N.mcap` beside it, gaps and all) to
+/// `<stem>.<UTC time the newest was last written>.mcap` and that name's
+/// rotated files, with `-2`, `-3`, … added where the name is taken: (old, new)
+/// for each. A series that holds no controller tick (a site that stopped
+/// before its loop ran, as a service restarted over and over does) is
+/// removed instead: there is nothing in it to keep.
 pub fn set_aside(first: &Path) -> Result<Vec<(PathBuf, PathBuf)>, RecordError> {
-    let mut old = Vec::new();
-    for i in 0u32.. {
-        let p = rotated_path(first, i);
-        if p.exists() {
-            old.push(p);
-        } else if i > 0 {
-            break;
-        }
-    }
-    let Some(newest) = old.first() else {
-        return Ok(Vec::new());
-    };
-    let io = |what, path: &Path| {
-        let path = path.display().to_string();
-        move |cause| RecordError::Io { what, path, cause }
-    };
-    let written = std::fs::metadata(newest)
-        .and_then(|m| m.modified())
-        .map_err(io("cannot read the time of", newest))?;
-    let secs = written
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs() as i64)
-        .unwrap_or(0);
     let stem = first
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
+    let dir = match first.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let mut old: Vec<(u32, PathBuf)> = Vec::new();
+    if first.exists() {
+        old.push((0, first.to_path_buf()));
+    }
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let index = name
+                .strip_prefix(&format!("{stem}."))
+                .and_then(|r| r.strip_suffix(".mcap"))
+                .and_then(|n| n.parse::<u32>().ok())
+                .filter(|&n| n > 0 && name == format!("{stem}.{n}.mcap"));
+            if let Some(n) = index {
+                old.push((n, e.path()));
+            }
+        }
+    }
+    if old.is_empty() {
+        return Ok(Vec::new());
+    }
+    old.sort();
+    let io = |what, path: &Path| {
+        let path = path.display().to_string();
+        move |cause| RecordError::Io { what, path, cause }
+    };
+    // Read only when small: a file with ticks in it is soon larger (and
+    // decoding a long session would hold up the site's start).
+    let empty = old.iter().all(|(_, p)| {
+        std::fs::metadata(p).is_ok_and(|m| m.len() == 0)
+            || (std::fs::metadata(p).is_ok_and(|m| m.len() < 256 << 10)
+                && read(p, Select::default()).is_ok_and(|r| r.io.is_empty()))
+    });
+    if empty {
+        for (_, p) in &old {
+            std::fs::remove_file(p).map_err(io("cannot remove an earlier empty recording", p))?;
+        }
+        return Ok(Vec::new());
+    }
+    let mut newest = std::time::UNIX_EPOCH;
+    for (_, p) in &old {
+        let t = std::fs::metadata(p)
+            .and_then(|m| m.modified())
+            .map_err(io("cannot read the time of", p))?;
+        newest = newest.max(t);
+    }
+    let secs = newest
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0);
     let stamp = utc_stamp(secs);
-    let free = |base: &Path| (0..old.len() as u32).all(|i| !rotated_path(base, i).exists());
+    let free = |base: &Path| old.iter().all(|(i, _)| !rotated_path(base, *i).exists());
     let mut base = first.with_file_name(format!("{stem}.{stamp}.mcap"));
     let mut n = 2;
     while !free(&base) {
@@ -814,8 +852,8 @@ pub fn set_aside(first: &Path) -> Result<Vec<(PathBuf, PathBuf)>, RecordError> {
         n += 1;
     }
     let mut moved = Vec::new();
-    for (i, p) in old.into_iter().enumerate() {
-        let to = rotated_path(&base, i as u32);
+    for (i, p) in old {
+        let to = rotated_path(&base, i);
         std::fs::rename(&p, &to)
             .map_err(io("cannot move an earlier session's recording aside:", &p))?;
         moved.push((p, to));
@@ -843,6 +881,20 @@ fn utc_stamp(secs: i64) -> String {
         rem % 3600 / 60,
         rem % 60
     )
+}
+
+/// A site is writing this recording now (its writer holds the file's lock):
+/// it ends at its newest chunk because the rest is still coming, not because
+/// it was cut off.
+pub fn being_written(path: &Path) -> bool {
+    use std::os::fd::AsRawFd;
+    let Ok(f) = File::open(path) else {
+        return false;
+    };
+    // SAFETY: flock(2) on a descriptor we own; a shared lock we take is
+    // released when `f` closes.
+    let r = unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_SH | libc::LOCK_NB) };
+    r != 0 && std::io::Error::last_os_error().kind() == std::io::ErrorKind::WouldBlock
 }
 
 /// Syncs the folder `path` is in, so its entry survives a power cut (best
@@ -932,6 +984,16 @@ impl McapOut {
             path: p.clone(),
             cause: e,
         };
+        // Held while the site writes (the lock goes with the file's last
+        // handle): `record info`, `repair` and `replay` can tell a live file
+        // from one its writer left.
+        {
+            use std::os::fd::AsRawFd;
+            // SAFETY: flock(2) on a descriptor this function owns.
+            unsafe {
+                libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB);
+            }
+        }
         let size_handle = file.try_clone().map_err(|e| RecordError::Io {
             what: "cannot open",
             path: p.clone(),
@@ -1193,6 +1255,7 @@ fn record_thread(
         out.write(6, t, &*rec, c)
     };
     let (mut faults, mut in_a_row) = (0u64, 0u64);
+    let mut sync_failed_said = false;
     while let Ok(batch) = rx.recv() {
         rec.snapshots_dropped = batch.snapshots_dropped;
         rec.datagrams_dropped = batch.datagrams_dropped;
@@ -1242,8 +1305,16 @@ fn record_thread(
                 if now - last_report >= 1_000_000_000 {
                     last_report = now;
                     report(&mut out, &mut rec, false, &counters)?;
-                    // What is on disk stays there through a power cut too.
-                    out.sync()?;
+                    // What is on disk stays there through a power cut too (a
+                    // file system that cannot sync, or a failed sync, is said
+                    // once; the recording goes on).
+                    if let Err(e) = out.sync()
+                        && !std::mem::replace(&mut sync_failed_said, true)
+                    {
+                        tracing::warn!(
+                            "the recorder cannot sync its file to the disk ({e}); it goes on writing, but a power cut may lose more than the last second"
+                        );
+                    }
                 }
                 Ok(())
             },
@@ -1487,7 +1558,7 @@ macro_rules! num_array {
     };
 }
 
-const SCHEMA_SESSION: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"teleop.Session","type":"object","properties":{"role":{"type":"string","enum":["master","slave"]},"cell":{"type":"string"},"version":{"type":"string"},"config_file":{"type":"string"},"config":{"type":"string"},"overrides":{"type":"string"},"hello":{"type":"object","properties":{"scheme":{"type":"string"},"protocol":{"type":"integer"},"params_hash":{"type":"string"}}},"rate_hz":{"type":"number"},"torque_limits":{"type":"array","items":{"type":"number"}},"wall_offset_ns":{"type":"integer"},"file_index":{"type":"integer"},"boot_id":{"type":"string"},"host":{"type":"string"}},"required":["role","cell","config","hello","rate_hz"]}"#;
+const SCHEMA_SESSION: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"teleop.Session","type":"object","properties":{"role":{"type":"string","enum":["master","slave"]},"cell":{"type":"string"},"version":{"type":"string"},"config_file":{"type":"string"},"config":{"type":"string"},"overrides":{"type":"string"},"hello":{"type":"object","properties":{"scheme":{"type":"string"},"protocol":{"type":"integer"},"params_hash":{"type":"string"}}},"rate_hz":{"type":"number"},"torque_limits":{"type":"array","items":{"type":"number"}},"wall_offset_ns":{"type":"integer"},"file_index":{"type":"integer"},"boot_id":{"type":"string"},"host":{"type":"string"},"driver_clamp":{"type":"boolean"}},"required":["role","cell","config","hello","rate_hz"]}"#;
 
 const SCHEMA_IO: &str = concat!(
     r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"teleop.ControllerIo","type":"object","properties":{"tick":{"type":"integer"},"t_ns":{"type":"integer"},"restarts":{"type":"array","items":{"type":"string","enum":["restart","restart_clear"]}},"q":"#,
@@ -1748,6 +1819,11 @@ pub struct RepairReport {
 pub fn repair(input: &Path, out: &Path) -> Result<RepairReport, RecordError> {
     use mcap::records::Record;
     let p = input.display().to_string();
+    if being_written(input) {
+        return Err(RecordError::Format(format!(
+            "{p} is being written by a running site: repair it once that site has stopped (a site that stops closes it whole)"
+        )));
+    }
     let bytes = std::fs::read(input).map_err(|e| RecordError::Io {
         what: "cannot read",
         path: p.clone(),
@@ -1893,6 +1969,7 @@ mod tests {
             file_index: 0,
             boot_id: String::new(),
             host: String::new(),
+            driver_clamp: true,
         }
     }
 
@@ -2377,6 +2454,20 @@ mod tests {
         assert_eq!(r.set_aside.len(), 1);
         assert_ne!(r.set_aside[0].1, *base);
         assert!(r.set_aside[0].1.exists() && !rotated_path(&r.set_aside[0].1, 1).exists());
+        // This one records no tick; beside it, a rotated file behind a gap
+        // (no `.1`, `.2`): the next start moves both aside, the stray one too,
+        // so no later rotation of the new session meets it.
+        drop(r.finish());
+        std::fs::copy(&*base, rotated_path(&path, 3)).unwrap();
+        let r = Recorder::start(&sec, info()).unwrap();
+        let moved: Vec<_> = r.set_aside.iter().map(|(a, _)| a.clone()).collect();
+        assert_eq!(moved, [path.clone(), rotated_path(&path, 3)]);
+        // A series with no tick in it (a site that stopped before its loop
+        // ran, again and again under a service manager) is not kept.
+        drop(r.finish());
+        let r = Recorder::start(&sec, info()).unwrap();
+        assert!(r.set_aside.is_empty(), "{:?}", r.set_aside);
+        assert!(path.exists());
         drop(r.finish());
         let _ = std::fs::remove_dir_all(&dir);
     }
@@ -2391,6 +2482,31 @@ mod tests {
         names.sort();
         assert_eq!(names.len(), 1, "{names:?}");
         dir.join(&names[0])
+    }
+
+    #[test]
+    fn a_file_being_written_is_told_from_one_cut_off_and_is_not_repaired() {
+        let dir = std::env::temp_dir().join(format!("teleop-record-live-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("live.mcap");
+        let sec = RecordSection {
+            path: Some(path.display().to_string()),
+            chunk_kb: 16,
+            ..RecordSection::default()
+        };
+        let r = Recorder::start(&sec, info()).unwrap();
+        for b in 0..50 {
+            r.send(batch(b * 10, 10));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(300));
+        assert!(being_written(&path));
+        let e = repair(&path, &path).unwrap_err().to_string();
+        assert!(e.contains("being written by a running site"), "{e}");
+        r.finish().unwrap();
+        assert!(!being_written(&path));
+        assert!(read(&path, Select::default()).unwrap().truncated.is_none());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -936,6 +936,7 @@ pub async fn run_site<C: SiteController>(
                 file_index: 0,
                 boot_id: crate::record::boot_id(),
                 host: crate::record::host_name(),
+                driver_clamp: true,
             };
             let r = crate::record::Recorder::start(&spec.record, info)
                 .map_err(|e| ShellError::Record(e.to_string()))?;
@@ -1237,6 +1238,9 @@ pub async fn run_site<C: SiteController>(
                 // Released here, then counted: the loop restarts on the count,
                 // and a press after this line latches again whatever the loop
                 // has seen.
+                // The peer's e-stop is masked first: one of its EStop packets
+                // between this and the loop's restart must not latch again.
+                shared.peer_estop_masked.store(true, Ordering::Release);
                 shared.remote_estop.store(false, Ordering::Release);
                 shared.local_estop.store(false, Ordering::Release);
                 shared.clears.fetch_add(1, Ordering::AcqRel);

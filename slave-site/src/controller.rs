@@ -24,6 +24,9 @@ pub struct SlaveController<D: SlaveDriver> {
     limits: [f64; 6],
     /// The arm's own e-stop input or its fault, at the last tick.
     device_estop: bool,
+    /// Clamp each command to the driver's own limits (off only to replay a
+    /// recording made before the clamp).
+    driver_clamp: bool,
 }
 
 impl<D: SlaveDriver> SlaveController<D> {
@@ -41,7 +44,17 @@ impl<D: SlaveDriver> SlaveController<D> {
             bias: None,
             limits,
             device_estop: false,
+            driver_clamp: true,
         }
+    }
+}
+
+impl<D: SlaveDriver> SlaveController<D> {
+    /// Whether to clamp each command to the driver's own torque limits (on by
+    /// default; off only to replay a recording made before the clamp).
+    pub fn with_driver_clamp(mut self, on: bool) -> Self {
+        self.driver_clamp = on;
+        self
     }
 }
 
@@ -63,7 +76,9 @@ impl<D: SlaveDriver> SiteController for SlaveController<D> {
         let (mut cmd, out) = self.side.step(tick, &reading, rx);
         // Never more than the arm's driver says it takes, whatever the
         // configuration's limits (the supervisor saturates to those).
-        teleop_shell::site::clamp_to(&mut cmd.tau, &self.limits);
+        if self.driver_clamp {
+            teleop_shell::site::clamp_to(&mut cmd.tau, &self.limits);
+        }
         let status = self.side.status();
         snap.io.tau[..6].copy_from_slice(&cmd.tau);
         snap.io.out = out;
