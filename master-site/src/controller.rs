@@ -261,6 +261,23 @@ mod tests {
         last: [f64; 7],
     }
 
+    /// A wave scheme's master side at 1 kHz, and the handle's home pose.
+    fn wave_master() -> (BoxedMaster, [f64; 7]) {
+        use teleop_core::kinematics::crs::Crs;
+        use teleop_core::scheme::{SchemeConfig, SupervisorConfig, build, wave::WaveConfig};
+        let panto = Pantograph::default();
+        let home = panto.ik(&panto.home_pose()).unwrap();
+        let (side, _) = build(
+            &SchemeConfig::Wave(WaveConfig::default()),
+            1000.0,
+            &SupervisorConfig::default(),
+            panto,
+            Crs::default(),
+        )
+        .unwrap();
+        (side, home)
+    }
+
     impl Scripted {
         fn at(q: [f64; 7], limit: f64) -> Self {
             Scripted {
@@ -295,18 +312,7 @@ mod tests {
     /// e-stop ([`SiteController::local_estop`]), which the site sends its peer.
     #[test]
     fn the_command_stays_within_the_drivers_own_limits_and_its_estop_is_the_sites() {
-        use teleop_core::kinematics::crs::Crs;
-        use teleop_core::scheme::{SchemeConfig, SupervisorConfig, build, wave::WaveConfig};
-        let panto = Pantograph::default();
-        let home = panto.ik(&panto.home_pose()).unwrap();
-        let (side, _) = build(
-            &SchemeConfig::Wave(WaveConfig::default()),
-            1000.0,
-            &SupervisorConfig::default(),
-            panto,
-            Crs::default(),
-        )
-        .unwrap();
+        let (side, home) = wave_master();
         let mut c = MasterController::new(Scripted::at(home, 0.01), side, 1e-3);
         let rx = Sample {
             value: [40.0, 0.0, -40.0, 0.0, 0.0, 0.0],
@@ -339,18 +345,7 @@ mod tests {
     /// at once, and the fade does not come back with the next good reading.
     #[test]
     fn encoders_that_read_no_number_end_a_fade_at_once() {
-        use teleop_core::kinematics::crs::Crs;
-        use teleop_core::scheme::{SchemeConfig, SupervisorConfig, build, wave::WaveConfig};
-        let panto = Pantograph::default();
-        let home = panto.ik(&panto.home_pose()).unwrap();
-        let (side, _) = build(
-            &SchemeConfig::Wave(WaveConfig::default()),
-            1000.0,
-            &SupervisorConfig::default(),
-            panto,
-            Crs::default(),
-        )
-        .unwrap();
+        let (side, home) = wave_master();
         let driver = Scripted::at(home, 1.0);
         let mut c = MasterController::new(driver, side, 1e-3).with_force_fade(0.5);
         let rx = Sample {

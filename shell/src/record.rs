@@ -1950,6 +1950,22 @@ pub fn role_of(info: &SessionInfo) -> Option<Role> {
 mod tests {
     use super::*;
 
+    /// A new, empty scratch folder of this test process.
+    fn fresh_dir(tag: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("teleop-record-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    /// The default `[record]` at `path`.
+    fn at(path: &Path) -> RecordSection {
+        RecordSection {
+            path: Some(path.display().to_string()),
+            ..RecordSection::default()
+        }
+    }
+
     fn info() -> SessionInfo {
         SessionInfo {
             role: "slave".into(),
@@ -2050,14 +2066,11 @@ mod tests {
 
     #[test]
     fn a_recording_reads_back_bit_for_bit_and_a_cut_file_repairs_to_its_complete_chunks() {
-        let dir = std::env::temp_dir().join(format!("teleop-record-unit-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = fresh_dir("unit");
         let path = dir.join("s.mcap");
         let sec = RecordSection {
-            path: Some(path.display().to_string()),
             chunk_kb: 16,
-            ..RecordSection::default()
+            ..at(&path)
         };
         let r = Recorder::start(&sec, info()).unwrap();
         let n = 3000u64;
@@ -2229,14 +2242,9 @@ mod tests {
 
     #[test]
     fn a_recorder_behind_drops_whole_batches_and_records_every_tick_datagram_and_event_lost() {
-        let dir = std::env::temp_dir().join(format!("teleop-record-drop-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = fresh_dir("drop");
         let path = dir.join("d.mcap");
-        let sec = RecordSection {
-            path: Some(path.display().to_string()),
-            ..RecordSection::default()
-        };
+        let sec = at(&path);
         let r = Recorder::start(&sec, info()).unwrap();
         // Far more batches at once than the channel holds (256): the recorder
         // thread encodes a 50-tick batch in about a millisecond, the loop side
@@ -2290,14 +2298,9 @@ mod tests {
 
     #[test]
     fn a_batch_the_recorder_fails_on_costs_that_batch_not_the_recording() {
-        let dir = std::env::temp_dir().join(format!("teleop-record-fault-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = fresh_dir("fault");
         let path = dir.join("f.mcap");
-        let sec = RecordSection {
-            path: Some(path.display().to_string()),
-            ..RecordSection::default()
-        };
+        let sec = at(&path);
         let per = 20u64;
         let mut batches: Vec<Batch> = (0..5).map(|b| batch(b * per, per)).collect();
         batches[2].events.push((0, "test_panic", String::new()));
@@ -2324,14 +2327,9 @@ mod tests {
 
     #[test]
     fn a_recorder_that_fails_on_every_batch_stops_after_a_second_of_them_and_closes_the_file() {
-        let dir = std::env::temp_dir().join(format!("teleop-record-faults-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = fresh_dir("faults");
         let path = dir.join("f.mcap");
-        let sec = RecordSection {
-            path: Some(path.display().to_string()),
-            ..RecordSection::default()
-        };
+        let sec = at(&path);
         let per = 10u64;
         // Three good batches, then every one fails (one in between that does
         // not resets the run).
@@ -2355,15 +2353,12 @@ mod tests {
 
     #[test]
     fn rotation_by_size_starts_a_new_file_once_this_one_is_that_large_on_disk() {
-        let dir = std::env::temp_dir().join(format!("teleop-record-size-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = fresh_dir("size");
         let path = dir.join("r.mcap");
         let sec = RecordSection {
-            path: Some(path.display().to_string()),
             rotate_mb: Some(1.0),
             chunk_kb: 64,
-            ..RecordSection::default()
+            ..at(&path)
         };
         let per = 10u64;
         let batches: Vec<Batch> = (0..2500).map(|b| batch(b * per, per)).collect();
@@ -2418,15 +2413,12 @@ mod tests {
 
     #[test]
     fn a_site_restarted_on_the_same_path_keeps_the_earlier_session_and_its_rotated_files() {
-        let dir = std::env::temp_dir().join(format!("teleop-record-aside-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = fresh_dir("aside");
         let path = dir.join("r.mcap");
         let sec = RecordSection {
-            path: Some(path.display().to_string()),
             rotate_mb: Some(1.0),
             chunk_kb: 64,
-            ..RecordSection::default()
+            ..at(&path)
         };
         // An earlier session in three files, then one in a single file.
         let per = 10u64;
@@ -2486,14 +2478,11 @@ mod tests {
 
     #[test]
     fn a_file_being_written_is_told_from_one_cut_off_and_is_not_repaired() {
-        let dir = std::env::temp_dir().join(format!("teleop-record-live-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = fresh_dir("live");
         let path = dir.join("live.mcap");
         let sec = RecordSection {
-            path: Some(path.display().to_string()),
             chunk_kb: 16,
-            ..RecordSection::default()
+            ..at(&path)
         };
         let r = Recorder::start(&sec, info()).unwrap();
         for b in 0..50 {
