@@ -2450,7 +2450,7 @@ mod tests {
         // (no `.1`, `.2`): the next start moves both aside, the stray one too,
         // so no later rotation of the new session meets it.
         drop(r.finish());
-        std::fs::copy(&*base, rotated_path(&path, 3)).unwrap();
+        std::fs::copy(base, rotated_path(&path, 3)).unwrap();
         let r = Recorder::start(&sec, info()).unwrap();
         let moved: Vec<_> = r.set_aside.iter().map(|(a, _)| a.clone()).collect();
         assert_eq!(moved, [path.clone(), rotated_path(&path, 3)]);

@@ -1977,12 +1977,14 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("all-lost.csv");
         std::fs::write(&path, "delay_ms,lost\n1,1\n").unwrap();
-        let mut link = LinkConfig::default();
-        link.trace = Some(teleop_net::emulator::TraceConfig {
-            path: Some(path.clone()),
-            csv: None,
-            end: teleop_net::emulator::TraceEnd::Loop,
-        });
+        let link = LinkConfig {
+            trace: Some(teleop_net::emulator::TraceConfig {
+                path: Some(path.clone()),
+                csv: None,
+                end: teleop_net::emulator::TraceEnd::Loop,
+            }),
+            ..LinkConfig::default()
+        };
         let listen = free_udp_addr();
         let relay = plain_relay(
             vec![(listen, echo_server())],
