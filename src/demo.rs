@@ -962,8 +962,8 @@ fn signal_name(sig: i32) -> &'static str {
 
 /// The demo's handlers for SIGINT, SIGTERM and SIGHUP while it runs; dropped,
 /// the dispositions from before are back (a bench between two demo runs stops
-/// on Ctrl-C as any command does). A signal the demo was started with ignored
-/// (`nohup` ignores SIGHUP) stays ignored, for the demo and its children.
+/// on Ctrl-C as any command does). SIGHUP, if the demo was started with it
+/// ignored (`nohup`), stays ignored, for the demo and its children.
 struct StopSignals {
     saved: Vec<(i32, libc::sigaction)>,
 }
@@ -979,8 +979,11 @@ impl StopSignals {
             // only stores to an atomic.
             unsafe {
                 let mut old: libc::sigaction = std::mem::zeroed();
+                // SIGHUP ignored at start is `nohup`'s wish; SIGINT ignored
+                // is only what a shell gives every background job, and a
+                // `kill -INT` must still stop the run.
                 if libc::sigaction(sig, std::ptr::null(), &mut old) != 0
-                    || old.sa_sigaction == libc::SIG_IGN
+                    || (sig == libc::SIGHUP && old.sa_sigaction == libc::SIG_IGN)
                 {
                     continue;
                 }
