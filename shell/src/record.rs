@@ -815,10 +815,6 @@ pub fn set_aside(first: &Path) -> Result<Vec<(PathBuf, PathBuf)>, RecordError> {
         return Ok(Vec::new());
     }
     old.sort();
-    let io = |what, path: &Path| {
-        let path = path.display().to_string();
-        move |cause| RecordError::Io { what, path, cause }
-    };
     // Read only when small: a file with ticks in it is soon larger (and
     // decoding a long session would hold up the site's start).
     let empty = old.iter().all(|(_, p)| {
@@ -895,6 +891,12 @@ pub fn being_written(path: &Path) -> bool {
     // released when `f` closes.
     let r = unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_SH | libc::LOCK_NB) };
     r != 0 && std::io::Error::last_os_error().kind() == std::io::ErrorKind::WouldBlock
+}
+
+/// The [`RecordError::Io`] of `what` on `path`, for `map_err`.
+fn io(what: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> RecordError {
+    let path = path.display().to_string();
+    move |cause| RecordError::Io { what, path, cause }
 }
 
 /// Syncs the folder `path` is in, so its entry survives a power cut (best
@@ -1910,10 +1912,6 @@ pub fn repair(input: &Path, out: &Path) -> Result<RepairReport, RecordError> {
     })?;
     // On the disk before it replaces anything (with `--in-place`, the only
     // copy); the half-written file goes on any failure.
-    let io = |what, path: &Path| {
-        let path = path.display().to_string();
-        move |cause| RecordError::Io { what, path, cause }
-    };
     let done = (|| {
         w.finish().map_err(|e| mcap_err("cannot finish", &tmp, e))?;
         let f = w

@@ -1235,11 +1235,10 @@ pub async fn run_site<C: SiteController>(
             _ = sigusr2.recv() => {
                 tracing::warn!(site = role.as_str(), "local e-stop clear (SIGUSR2): restarting through start-up");
                 rec_events.push((monotonic_ns(), "clear_request", "SIGUSR2".into()));
-                // Released here, then counted: the loop restarts on the count,
-                // and a press after this line latches again whatever the loop
-                // has seen.
-                // The peer's e-stop is masked first: one of its EStop packets
-                // between this and the loop's restart must not latch again.
+                // The peer's e-stop masked, the latches released, then the
+                // clear counted: the loop restarts on the count; an EStop
+                // packet from the peer in between does not latch again, and a
+                // press after this line does, whatever the loop has seen.
                 shared.peer_estop_masked.store(true, Ordering::Release);
                 shared.remote_estop.store(false, Ordering::Release);
                 shared.local_estop.store(false, Ordering::Release);
